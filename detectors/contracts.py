@@ -1,0 +1,74 @@
+"""The data that crosses the boundary between a task executor and the monitor.
+
+Any executor (ours in ``skills/``, or a user's own) builds one :class:`Observation` per monitor
+tick and hands it to :meth:`detectors.Monitor.step`, which answers with a :class:`Decision`.
+Experts answer with an :class:`ExpertOutput`; an expert without input this tick abstains with
+``confidence == 0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the monitor sees at one tick.
+
+    Attributes:
+        t: Seconds since the episode began.
+        skill: Id of the running skill (as in the task YAML).
+        description: Natural-language description of the skill (the VLM's text input).
+        progress: Skill progress in [0, 1], derived monotonically from the DMP phase ``s``.
+        features: Named feature groups, e.g. ``{"pos_rel": (3,), "force": (3,)}``; SI units.
+        frame: A new camera frame (H x W x 3, uint8, RGB), or ``None`` if none is due this tick.
+    """
+
+    t: float
+    skill: str
+    description: str
+    progress: float
+    features: Mapping[str, np.ndarray]
+    frame: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ExpertOutput:
+    """One expert's answer at one tick.
+
+    Attributes:
+        anomaly: The expert's prediction P (True = anomaly).
+        confidence: The paper's C, in [0, 1]; 0 when the expert abstains.
+        details: Diagnostic scalars, e.g. ``{"force/D_M": 2.1, "force/epsilon": 0.7}``.
+    """
+
+    anomaly: bool
+    confidence: float
+    details: Mapping[str, float] = field(default_factory=dict)
+
+    @staticmethod
+    def abstain() -> ExpertOutput:
+        """The answer of an expert that has nothing to judge this tick."""
+        return ExpertOutput(anomaly=False, confidence=0.0, details={"abstained": 1.0})
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The monitor's fused answer at one tick.
+
+    Attributes:
+        anomaly: The decision after the majority filter (what a supervisor acts on).
+        raw: The fused decision before the filter.
+        confidence: Confidence of the deciding expert (or of the fused vote).
+        expert: Name of the expert that decided.
+        experts: Every expert's output this tick, by name.
+    """
+
+    anomaly: bool
+    raw: bool
+    confidence: float
+    expert: str
+    experts: Mapping[str, ExpertOutput]
