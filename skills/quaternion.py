@@ -182,7 +182,7 @@ def quat_from_matrix(m: np.ndarray) -> np.ndarray:
         trace = r[0, 0] + r[1, 1] + r[2, 2]
         if trace > 0.0:
             s = 2.0 * np.sqrt(1.0 + trace)
-            out[i] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+            out[i, :3] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
             out[i, 3] = 0.25 * s
         else:
             k = int(np.argmax(np.diag(r)))
