@@ -15,6 +15,7 @@ References:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,6 @@ from skills.quaternion import (
     pose_in_frame,
     quat_conjugate,
     quat_error,
-    quat_exp,
     quat_multiply,
     quat_normalize,
     quat_rotate,
@@ -391,15 +391,10 @@ class CartesianDMP:
         n_sub = max(1, int(np.ceil(dt / self.max_substep - 1e-9)))
         h = dt / n_sub
         decay = np.exp(-self.alpha_s * h / (tau * (1.0 + self.alpha_err * e)))
-        a, b = self.alpha_z, self.beta_z
-        for _ in range(n_sub):
-            f = self.basis(s) @ self.weights_
-            # Semi-implicit Euler: velocities first, then poses with the new velocities.
-            z = z + h / tau * (a * (b * (g - y) - z) + f[:3])
-            eta = eta + h / tau * (a * (b * quat_error(q_g, q) - eta) + f[3:])
-            y = y + h / tau * z
-            q = quat_normalize(quat_multiply(quat_exp(0.5 * h / tau * eta), q))
-            s *= decay
+        y, z, q, eta, s = _integrate(
+            self.alpha_z, self.beta_z, self.centers, self.widths, self.weights_,
+            g, q_g, y, z, q, eta, s, h / tau, float(decay), n_sub,
+        )  # fmt: skip
         st.update(y=y, z=z, q=q, eta=eta, s=s, t=st["t"] + dt)
         return self._output()
 
@@ -546,6 +541,78 @@ class CartesianDMP:
         dmp.tau_ = _check_positive(scalar("tau_"), "tau_")
         dmp.n_demonstrations_ = int(scalar("n_demonstrations_"))
         return dmp
+
+
+def _integrate(
+    a: float,
+    b: float,
+    centers: np.ndarray,
+    widths: np.ndarray,
+    weights: np.ndarray,
+    g: np.ndarray,
+    q_g: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    q: np.ndarray,
+    eta: np.ndarray,
+    s: float,
+    k: float,
+    decay: float,
+    n_sub: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``n_sub`` semi-implicit Euler substeps of ``h = k tau`` (velocities first, then poses).
+
+    Written on Python floats: numpy's per-call overhead on 3- and 4-vectors made this loop
+    ~10x slower, and it runs every control period. Same maths as :class:`CartesianDMP`.
+    """
+    gx, gy, gz = g.tolist()
+    gqx, gqy, gqz, gqw = q_g.tolist()
+    yx, yy, yz = y.tolist()
+    zx, zy, zz = z.tolist()
+    qx, qy, qz, qw = q.tolist()
+    ex, ey, ez = eta.tolist()
+    for _ in range(n_sub):
+        psi = np.exp(-widths * (s - centers) ** 2)
+        f = ((s / max(float(psi.sum()), 1e-300)) * psi @ weights).tolist()
+        # orientation error 2 log(q_g * conj(q)), shorter way
+        cx = -gqw * qx + qw * gqx - (gqy * qz - gqz * qy)
+        cy = -gqw * qy + qw * gqy - (gqz * qx - gqx * qz)
+        cz = -gqw * qz + qw * gqz - (gqx * qy - gqy * qx)
+        cw = gqw * qw + gqx * qx + gqy * qy + gqz * qz
+        if cw < 0.0:
+            cx, cy, cz, cw = -cx, -cy, -cz, -cw
+        sin_half = math.sqrt(cx * cx + cy * cy + cz * cz)
+        scale = 2.0 * math.atan2(sin_half, min(cw, 1.0)) / sin_half if sin_half > 1e-12 else 2.0
+        zx += k * (a * (b * (gx - yx) - zx) + f[0])
+        zy += k * (a * (b * (gy - yy) - zy) + f[1])
+        zz += k * (a * (b * (gz - yz) - zz) + f[2])
+        ex += k * (a * (b * scale * cx - ex) + f[3])
+        ey += k * (a * (b * scale * cy - ey) + f[4])
+        ez += k * (a * (b * scale * cz - ez) + f[5])
+        yx += k * zx
+        yy += k * zy
+        yz += k * zz
+        # q <- exp(h / (2 tau) eta) * q
+        vx, vy, vz = 0.5 * k * ex, 0.5 * k * ey, 0.5 * k * ez
+        half = math.sqrt(vx * vx + vy * vy + vz * vz)
+        sc = math.sin(half) / half if half > 1e-12 else 1.0
+        dx, dy, dz, dw = vx * sc, vy * sc, vz * sc, math.cos(half)
+        qx, qy, qz, qw = (
+            dw * qx + qw * dx + (dy * qz - dz * qy),
+            dw * qy + qw * dy + (dz * qx - dx * qz),
+            dw * qz + qw * dz + (dx * qy - dy * qx),
+            dw * qw - (dx * qx + dy * qy + dz * qz),
+        )
+        n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
+        s *= decay
+    return (
+        np.array([yx, yy, yz]),
+        np.array([zx, zy, zz]),
+        np.array([qx, qy, qz, qw]),
+        np.array([ex, ey, ez]),
+        s,
+    )
 
 
 def _mean_quaternion(qs: np.ndarray) -> np.ndarray:
