@@ -31,6 +31,7 @@ from skills.quaternion import (
     quat_multiply,
     quat_normalize,
     quat_rotate,
+    quat_to_matrix,
 )
 
 __all__ = ["FORMAT_VERSION", "CartesianDMP", "Demonstration"]
@@ -128,7 +129,9 @@ class CartesianDMP:
 
     with ``e`` the tracking error passed to :meth:`step` (m; an orientation error counts
     ``rotation_weight`` m per rad). Without stopping ``s(t) = exp(-alpha_s t / tau)`` and
-    ``s_end = s(tau) = exp(-alpha_s)``.
+    ``s_end = s(tau) = exp(-alpha_s)``. Only the phase slows: the transformation system keeps
+    its time constant, so while the robot is held the setpoint settles near the attractor of
+    the frozen phase instead of running away from the robot.
 
     Position (Ijspeert et al. 2013), in frame ``F``::
 
@@ -339,6 +342,7 @@ class CartesianDMP:
             eta = tau * quat_rotate(q_f_inv, twist[3:])
         self._state = {
             "frame": (p_f, q_f),
+            "frame_matrix": quat_to_matrix(q_f),
             "tau": tau,
             "goal": (g, q_g),
             "y": y,
@@ -401,10 +405,10 @@ class CartesianDMP:
     def _output(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
         st = self._state
         p_f, q_f = st["frame"]
-        p, q = pose_compose(p_f, q_f, st["y"], st["q"])
-        v = quat_rotate(q_f, st["z"] / st["tau"])
-        w = quat_rotate(q_f, st["eta"] / st["tau"])
-        return p, q, v, w, float(st["s"])
+        rot = st["frame_matrix"]  # a matrix product is cheaper than quat_rotate per call
+        p = p_f + rot @ st["y"]
+        q = quat_multiply(q_f, st["q"])
+        return p, q, rot @ st["z"] / st["tau"], rot @ st["eta"] / st["tau"], float(st["s"])
 
     def rollout(
         self, dt: float, duration: float | None = None, tracking_error: float = 0.0
