@@ -1,0 +1,217 @@
+"""Strict YAML -> frozen dataclass loading.
+
+Every section of a scenario is a frozen dataclass defined next to the code that uses it (e.g.
+:mod:`robots.config`). This module turns ``yaml.safe_load`` output into those dataclasses and
+rejects, with the file and the key path, anything that does not fit:
+
+* unknown keys (the valid ones are listed),
+* wrong types (the expected type is named),
+* values outside a field's ``metadata`` bounds (``min``, ``max``, ``exclusive_min``),
+  choices (``typing.Literal``) or fixed lengths (``length``),
+* cross-field rules, raised as ``ValueError`` by a dataclass's ``__post_init__``.
+
+No raw dict travels past the loader; variants are made with ``dataclasses.replace``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration file that does not fit its schema; ``str()`` is one line for the user."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key, self.message = source, key, message
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping from ``path`` with ``yaml.safe_load``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(str(path), "", "file not found (check the path)")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        raise ConfigError(
+            str(path), "", f"{line}not valid YAML ({err.__class__.__name__})"
+        ) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), "", f"expected a mapping at top level, got {_kind(data)}")
+    return data
+
+
+def from_dict(cls: type[T], data: Any, source: str = "<config>", key: str = "") -> T:
+    """Build dataclass ``cls`` from ``data`` (a mapping), validating every field."""
+    return _convert(cls, data, source, key)
+
+
+def load(cls: type[T], path: str | Path) -> T:
+    """Load and validate a YAML file into dataclass ``cls``."""
+    return from_dict(cls, load_yaml(path), str(path))
+
+
+# --- conversion --------------------------------------------------------------------------------
+
+
+def _kind(value: Any) -> str:
+    return {
+        dict: "a mapping",
+        list: "a list",
+        str: "a string",
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        type(None): "nothing (null)",
+    }.get(type(value), type(value).__name__)
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        args = typing.get_args(tp)
+        inner = _type_name(args[0]) if args else "value"
+        return f"a list of {inner}"
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return {
+        float: "a number",
+        int: "an integer",
+        bool: "true or false",
+        str: "a string",
+        type(None): "null",
+    }.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def _join(key: str, sub: str | int) -> str:
+    return f"{key}[{sub}]" if isinstance(sub, int) else (f"{key}.{sub}" if key else sub)
+
+
+def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _convert_dataclass(tp, value, source, key)
+    if origin is typing.Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(source, key, f"expected {_type_name(tp)}, got {value!r}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, source, key)
+            except ConfigError as err:
+                errors.append(err)
+        if len(errors) == 1:
+            raise errors[0]
+        raise ConfigError(source, key, f"expected {_type_name(tp)}, got {_kind(value)}")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(source, key, f"expected {_type_name(tp)}, got {_kind(value)}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, source, _join(key, i)) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(source, key, f"expected {len(args)} values, got {len(value)}")
+        return tuple(
+            _convert(a, v, source, _join(key, i))
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
+    if origin in (dict, Mapping, typing.Mapping) or tp is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(source, key, f"expected a mapping, got {_kind(value)}")
+        args = typing.get_args(tp) or (str, Any)
+        return types.MappingProxyType(
+            {str(k): _convert(args[1], v, source, _join(key, str(k))) for k, v in value.items()}
+        )
+    if tp is Any:
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(source, key, f"expected a number, got {_kind(value)}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, key, f"expected an integer, got {_kind(value)}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, key, f"expected true or false, got {_kind(value)}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(source, key, f"expected a string, got {_kind(value)}")
+        return value
+    raise TypeError(f"unsupported config type {tp!r} at {key}")
+
+
+def _check_bounds(meta: Mapping[str, Any], value: Any, source: str, key: str) -> None:
+    if "length" in meta and isinstance(value, tuple) and len(value) != meta["length"]:
+        raise ConfigError(source, key, f"expected {meta['length']} values, got {len(value)}")
+    values = value if isinstance(value, tuple) else (value,)
+    for v in values:
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            continue
+        lo, hi = meta.get("min"), meta.get("max")
+        if lo is not None and (v <= lo if meta.get("exclusive_min") else v < lo):
+            relation = ">" if meta.get("exclusive_min") else ">="
+            raise ConfigError(source, key, f"expected a value {relation} {lo:g}, got {v!r}")
+        if hi is not None and v > hi:
+            raise ConfigError(source, key, f"expected a value <= {hi:g}, got {v!r}")
+
+
+def _convert_dataclass(cls: Any, value: Any, source: str, key: str) -> Any:
+    if value is None:
+        value = {}
+    if not isinstance(value, dict):
+        raise ConfigError(source, key, f"expected a mapping, got {_kind(value)}")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(value) - set(fields))
+    if unknown:
+        raise ConfigError(
+            source,
+            _join(key, str(unknown[0])),
+            f"unknown key; valid keys are: {', '.join(sorted(fields))}",
+        )
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for name, f in fields.items():
+        sub = _join(key, name)
+        if name not in value:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(source, sub, f"missing required key ({_type_name(hints[name])})")
+            continue
+        converted = _convert(hints[name], value[name], source, sub)
+        _check_bounds(f.metadata, converted, source, sub)
+        kwargs[name] = converted
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as err:
+        raise ConfigError(source, key or cls.__name__, str(err)) from None

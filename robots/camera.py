@@ -1,0 +1,66 @@
+"""An externally mounted RGB camera rendered with PyBullet's CPU renderer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from robots.config import CameraConfig
+
+
+class Camera:
+    """Renders H x W x 3 uint8 RGB frames from a fixed pose (``ER_TINY_RENDERER``).
+
+    A frame costs about 20 ms on a 2-core machine whatever the resolution (the meshes dominate),
+    so callers render only when the camera is due (:meth:`due`).
+
+    Args:
+        client: PyBullet client id.
+        config: Pose, field of view, resolution and rate.
+        eye_offset: Per-episode jitter of the eye position (m), from the randomiser.
+        light_direction: Direction of the light (base frame), for lighting randomisation.
+    """
+
+    def __init__(
+        self,
+        client: int,
+        config: CameraConfig,
+        eye_offset: np.ndarray | None = None,
+        light_direction: tuple[float, float, float] = (0.4, -0.6, 1.0),
+    ):
+        self.client = client
+        self.config = config
+        eye = np.asarray(config.eye, float) + (0.0 if eye_offset is None else eye_offset)
+        self.view = pb.computeViewMatrix(eye.tolist(), config.target, config.up)
+        self.projection = pb.computeProjectionMatrixFOV(
+            config.fov_deg, config.width / config.height, config.near, config.far
+        )
+        self.light_direction = light_direction
+        self.period = 1.0 / config.rate_hz
+        self._next_due = 0.0
+
+    def due(self, t: float) -> bool:
+        """True once per camera period; call with the current sim time (s)."""
+        if t + 1e-9 >= self._next_due:
+            self._next_due += self.period * max(1, int((t - self._next_due) / self.period) + 1)
+            return True
+        return False
+
+    def reset(self) -> None:
+        self._next_due = 0.0
+
+    def render(self) -> np.ndarray:
+        """One RGB frame (height, width, 3) uint8."""
+        w, h = self.config.width, self.config.height
+        _, _, rgba, _, _ = pb.getCameraImage(
+            w,
+            h,
+            self.view,
+            self.projection,
+            lightDirection=self.light_direction,
+            shadow=0,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()

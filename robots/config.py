@@ -1,0 +1,130 @@
+"""Frozen configuration dataclasses for the simulated world, arm, controller, sensors and camera.
+
+These are plain data: :mod:`demo.config` loads them from YAML and validates them (field metadata
+``min``/``max``/``choices`` give the allowed values, ``__post_init__`` checks what spans fields).
+Units are SI; angles in rad unless a name says ``_deg``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+PANDA_TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # Nm, Franka datasheet
+PANDA_READY_Q = (0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.785)  # rad, a comfortable posture
+
+
+def _positive(doc: str, **extra: object) -> dict:
+    return {"min": 0.0, "exclusive_min": True, "doc": doc, **extra}
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Physics engine settings, re-applied after every reset."""
+
+    gui: bool = field(default=False, metadata={"doc": "open the PyBullet GUI instead of DIRECT"})
+    gravity: float = field(default=-9.81, metadata={"doc": "gravity along base z, m/s^2"})
+    solver_iterations: int = field(default=50, metadata={"min": 1, "max": 1000})
+    contact_breaking_threshold: float = field(default=0.001, metadata=_positive("m"))
+    table_height: float = field(default=0.0, metadata={"min": -1.0, "max": 1.0, "doc": "m"})
+
+
+@dataclass(frozen=True)
+class RatesConfig:
+    """Loop rates. Each slower loop must run on a whole number of ticks of the faster one."""
+
+    physics_hz: float = field(default=1000.0, metadata=_positive("physics step rate"))
+    control_hz: float = field(default=1000.0, metadata=_positive("impedance control rate"))
+    monitor_hz: float = field(default=20.0, metadata=_positive("monitor tick rate"))
+
+    def __post_init__(self) -> None:
+        for slow, fast in (("control_hz", "physics_hz"), ("monitor_hz", "control_hz")):
+            ratio = getattr(self, fast) / getattr(self, slow)
+            if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+                raise ValueError(
+                    f"{slow}={getattr(self, slow):g} must divide {fast}={getattr(self, fast):g} "
+                    f"a whole number of times (got ratio {ratio:.4g})"
+                )
+
+    @property
+    def physics_dt(self) -> float:
+        return 1.0 / self.physics_hz
+
+    @property
+    def physics_steps_per_control(self) -> int:
+        return round(self.physics_hz / self.control_hz)
+
+    @property
+    def control_steps_per_monitor(self) -> int:
+        return round(self.control_hz / self.monitor_hz)
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The arm: URDF, posture and actuator limits."""
+
+    urdf: str = field(default="franka_panda/panda.urdf", metadata={"doc": "pybullet_data path"})
+    base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_q: tuple[float, ...] = field(default=PANDA_READY_Q, metadata={"length": 7})
+    finger_width: float = field(default=0.04, metadata={"min": 0.0, "max": 0.08, "doc": "m"})
+    torque_limits: tuple[float, ...] = field(
+        default=PANDA_TORQUE_LIMITS, metadata={"length": 7, "min": 0.0, "doc": "Nm"}
+    )
+    torque_rate_limit: float = field(default=1000.0, metadata=_positive("Nm/s per joint"))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Cartesian impedance gains (translation N/m, rotation Nm/rad) and the null-space posture."""
+
+    stiffness: tuple[float, ...] = field(
+        default=(1500.0, 1500.0, 1500.0, 100.0, 100.0, 100.0),
+        metadata={"length": 6, "min": 0.0, "doc": "[x y z] N/m, [rx ry rz] Nm/rad"},
+    )
+    damping_ratio: float = field(
+        default=1.0, metadata={"min": 0.0, "max": 5.0, "doc": "1 = critically damped"}
+    )
+    nullspace_stiffness: float = field(default=10.0, metadata={"min": 0.0, "doc": "Nm/rad"})
+    nullspace_damping: float = field(default=1.0, metadata={"min": 0.0, "doc": "Nm s/rad"})
+    inertia_update_steps: int = field(
+        default=5,
+        metadata={
+            "min": 1,
+            "max": 100,
+            "doc": "control steps between updates of M^-1 J^T and "
+            "Lambda (they change slowly; numpy's small-matrix inverse costs ~15 us)",
+        },
+    )
+    feedforward: bool = field(
+        default=True, metadata={"doc": "add J^T Lambda a_d for the setpoint's acceleration"}
+    )
+
+    def stiffness_array(self) -> np.ndarray:
+        return np.asarray(self.stiffness, dtype=float)
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """Wrist force/torque sensor: noise and first-order low-pass."""
+
+    force_noise_std: float = field(default=0.0, metadata={"min": 0.0, "doc": "N"})
+    torque_noise_std: float = field(default=0.0, metadata={"min": 0.0, "doc": "Nm"})
+    lowpass_hz: float = field(
+        default=0.0, metadata={"min": 0.0, "doc": "cut-off of the wrench filter; 0 = off"}
+    )
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """An external camera looking at the workspace (ER_TINY_RENDERER, RGB uint8)."""
+
+    eye: tuple[float, float, float] = (1.15, 0.0, 0.75)
+    target: tuple[float, float, float] = (0.5, 0.0, 0.15)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov_deg: float = field(default=50.0, metadata={"min": 5.0, "max": 150.0})
+    width: int = field(default=96, metadata={"min": 8, "max": 1024})
+    height: int = field(default=96, metadata={"min": 8, "max": 1024})
+    rate_hz: float = field(default=10.0, metadata=_positive("frames per second"))
+    near: float = field(default=0.05, metadata=_positive("m"))
+    far: float = field(default=4.0, metadata=_positive("m"))

@@ -1,0 +1,175 @@
+"""The Franka Panda in torque mode: joint state, dynamics queries and limited torque commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from robots.config import RobotConfig
+
+ARM_DOF = 7
+
+
+class Panda:
+    """A fixed-base Panda whose arm joints take torques and whose fingers hold a width.
+
+    Facts of ``franka_panda/panda.urdf``: 12 joints, 9 DoF (arm 0-6, fingers 9-10), joint 8
+    is the fixed hand joint (the wrist F/T sensor sits there), link 11 ``panda_grasptarget`` is
+    the TCP. PyBullet's dynamics queries need the values of all 9 DoF.
+
+    Args:
+        client: PyBullet client id.
+        config: URDF, initial posture and actuator limits.
+        tcp_link_name: Link whose frame is the TCP.
+        sensor_joint_name: Fixed joint that carries the wrist force/torque sensor.
+    """
+
+    def __init__(
+        self,
+        client: int,
+        config: RobotConfig | None = None,
+        tcp_link_name: str = "panda_grasptarget",
+        sensor_joint_name: str = "panda_hand_joint",
+    ):
+        self.client = client
+        self.config = config or RobotConfig()
+        self.body_id = pb.loadURDF(
+            self.config.urdf,
+            self.config.base_position,
+            useFixedBase=True,
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=client,
+        )
+        names = {}
+        self.dof_joints: list[int] = []
+        for j in range(pb.getNumJoints(self.body_id, physicsClientId=client)):
+            info = pb.getJointInfo(self.body_id, j, physicsClientId=client)
+            names[info[1].decode()] = j
+            names[info[12].decode()] = j  # link j has the same index as its parent joint
+            if info[2] != pb.JOINT_FIXED:
+                self.dof_joints.append(j)
+        self.arm_joints = self.dof_joints[:ARM_DOF]
+        self.finger_joints = self.dof_joints[ARM_DOF:]
+        try:
+            self.tcp_link = names[tcp_link_name]
+            self.sensor_joint = names[sensor_joint_name]
+        except KeyError as err:
+            raise ValueError(f"{self.config.urdf} has no link or joint {err}") from None
+        self.torque_limits = np.asarray(self.config.torque_limits, dtype=float)
+        self.max_torque_step = 0.0  # set by set_control_period
+        self._last_torque = np.zeros(ARM_DOF)
+        self._zeros = [0.0] * len(self.dof_joints)
+        for link in range(-1, pb.getNumJoints(self.body_id, physicsClientId=client)):
+            # PyBullet's default 0.04 velocity damping would be a force nobody compensates.
+            pb.changeDynamics(
+                self.body_id, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=client
+            )
+        self.reset(np.asarray(self.config.initial_q))
+
+    def set_control_period(self, dt: float) -> None:
+        """Torque-rate limit per command: ``torque_rate_limit * dt`` Nm."""
+        self.max_torque_step = self.config.torque_rate_limit * dt
+
+    def reset(self, q: np.ndarray) -> None:
+        """Teleport the arm to ``q`` (7,) at rest, fingers at the configured width."""
+        c = self.client
+        half_width = self.config.finger_width / 2.0
+        for j, qj in zip(self.arm_joints, q, strict=True):
+            pb.resetJointState(self.body_id, j, float(qj), 0.0, physicsClientId=c)
+        for j in self.finger_joints:
+            pb.resetJointState(self.body_id, j, half_width, 0.0, physicsClientId=c)
+        # Disable the default velocity motors so the arm is torque controlled.
+        pb.setJointMotorControlArray(
+            self.body_id,
+            self.arm_joints,
+            pb.VELOCITY_CONTROL,
+            forces=[0.0] * ARM_DOF,
+            physicsClientId=c,
+        )
+        if self.finger_joints:
+            pb.setJointMotorControlArray(
+                self.body_id,
+                self.finger_joints,
+                pb.POSITION_CONTROL,
+                targetPositions=[half_width] * len(self.finger_joints),
+                forces=[40.0] * len(self.finger_joints),
+                physicsClientId=c,
+            )
+        # Start the torque-rate limiter from gravity compensation, not from zero torque.
+        q_all, dq_all = self.joint_state()
+        self._last_torque = self.bias_torques(q_all, dq_all)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of all DoF (arm first, then fingers), rad and rad/s."""
+        states = pb.getJointStates(self.body_id, self.dof_joints, physicsClientId=self.client)
+        q = np.fromiter((s[0] for s in states), float, len(states))
+        dq = np.fromiter((s[1] for s in states), float, len(states))
+        return q, dq
+
+    def jacobian(self, q_all: np.ndarray) -> np.ndarray:
+        """Geometric TCP Jacobian (6, 7) in the base frame: [v; w] = J dq_arm."""
+        lin, ang = pb.calculateJacobian(
+            self.body_id,
+            self.tcp_link,
+            (0.0, 0.0, 0.0),
+            q_all.tolist(),
+            self._zeros,
+            self._zeros,
+            physicsClientId=self.client,
+        )
+        return np.array(lin + ang)[:, :ARM_DOF]
+
+    def bias_torques(self, q_all: np.ndarray, dq_all: np.ndarray) -> np.ndarray:
+        """Gravity plus Coriolis/centrifugal torques g(q) + C(q, dq) dq of the arm (7,), Nm."""
+        tau = pb.calculateInverseDynamics(
+            self.body_id, q_all.tolist(), dq_all.tolist(), self._zeros, physicsClientId=self.client
+        )
+        return np.asarray(tau[:ARM_DOF])
+
+    def mass_matrix(self, q_all: np.ndarray) -> np.ndarray:
+        """Joint-space inertia of the arm (7, 7), kg m^2."""
+        m = pb.calculateMassMatrix(self.body_id, q_all.tolist(), physicsClientId=self.client)
+        return np.asarray(m)[:ARM_DOF, :ARM_DOF]
+
+    def tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """TCP position (m), quaternion xyzw, linear (m/s) and angular (rad/s) velocity."""
+        s = pb.getLinkState(
+            self.body_id,
+            self.tcp_link,
+            computeLinkVelocity=1,
+            computeForwardKinematics=1,
+            physicsClientId=self.client,
+        )
+        return np.asarray(s[4]), np.asarray(s[5]), np.asarray(s[6]), np.asarray(s[7])
+
+    def apply_torque(self, tau: np.ndarray) -> np.ndarray:
+        """Send arm torques after the torque and torque-rate limits; returns what was sent."""
+        # np.minimum/np.maximum: np.clip costs several times more on 7-vectors.
+        if self.max_torque_step > 0.0:
+            last, d = self._last_torque, self.max_torque_step
+            tau = np.minimum(np.maximum(tau, last - d), last + d)
+        tau = np.minimum(np.maximum(tau, -self.torque_limits), self.torque_limits)
+        pb.setJointMotorControlArray(
+            self.body_id,
+            self.arm_joints,
+            pb.TORQUE_CONTROL,
+            forces=tau.tolist(),
+            physicsClientId=self.client,
+        )
+        self._last_torque = tau
+        return tau
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        """The arm torques (7,) Nm sent last, after the limits."""
+        return self._last_torque.copy()
+
+    def hold_torque(self) -> None:
+        """Re-send the last torques: PyBullet forgets torque commands after each physics step."""
+        pb.setJointMotorControlArray(
+            self.body_id,
+            self.arm_joints,
+            pb.TORQUE_CONTROL,
+            forces=self._last_torque.tolist(),
+            physicsClientId=self.client,
+        )

@@ -1,0 +1,161 @@
+"""A simulated Panda in a PyBullet world, offered through the ``skills.robot.Robot`` protocol.
+
+One :meth:`PandaSim.step` is one control period: the impedance controller computes torques once,
+then the physics runs ``physics_steps_per_control`` steps, applying any external disturbance and
+calling the registered per-physics-step hooks (a liquid model, ground-truth bookkeeping).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pybullet as pb
+
+from robots.camera import Camera
+from robots.config import CameraConfig, ControllerConfig, RobotConfig, SensorsConfig
+from robots.disturbance import ExternalForce, apply_forces
+from robots.impedance import CartesianImpedanceController
+from robots.panda import Panda
+from robots.world import World
+
+StepHook = Callable[[float], None]
+
+
+class PandaSim:
+    """Panda + impedance controller + wrist sensor + camera + disturbances in one world.
+
+    Args:
+        world: The physics world (already reset).
+        robot: Arm settings.
+        controller: Impedance gains.
+        sensors: Wrist sensor noise and filter.
+        camera: External camera, or None for none.
+        rng: The episode's generator (sensor noise).
+    """
+
+    def __init__(
+        self,
+        world: World,
+        robot: RobotConfig | None = None,
+        controller: ControllerConfig | None = None,
+        sensors: SensorsConfig | None = None,
+        camera: CameraConfig | None = None,
+        rng: np.random.Generator | None = None,
+        camera_eye_offset: np.ndarray | None = None,
+    ):
+        from robots.wrench import WristSensor  # local: keeps import cost off module load
+
+        self.world = world
+        self.rates = world.rates
+        self.panda = Panda(world.client, robot)
+        self.panda.set_control_period(self.control_period)
+        self.controller = CartesianImpedanceController(
+            self.panda, controller or ControllerConfig(), self.control_period
+        )
+        self.sensor = WristSensor(
+            self.panda, sensors or SensorsConfig(), world.config.gravity, self.control_period, rng
+        )
+        self.camera = Camera(world.client, camera, eye_offset=camera_eye_offset) if camera else None
+        self.objects: dict[str, int] = {}
+        self.disturbances: list[ExternalForce] = []
+        self.applied_force = np.zeros(3)  # N, the disturbance acting now (ground truth)
+        self._hooks: list[StepHook] = []
+        self._sample_wrench_every_step = (sensors or SensorsConfig()).lowpass_hz > 0.0
+        self._wrench: np.ndarray | None = None
+        pos, quat = self.tcp_pose()
+        self._setpoint = (pos, quat, np.zeros(6))
+
+    # --- the Robot protocol -------------------------------------------------------------
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.rates.control_hz
+
+    def time(self) -> float:
+        return self.world.time
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, quat, _, _ = self.panda.tcp_state()
+        return pos, quat
+
+    def tcp_twist(self) -> np.ndarray:
+        _, _, lin, ang = self.panda.tcp_state()
+        return np.concatenate((lin, ang))
+
+    def wrench(self) -> np.ndarray:
+        if self._wrench is None:
+            self._wrench = self.sensor.read()
+        return self._wrench.copy()
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        try:
+            body = self.objects[name]
+        except KeyError:
+            raise KeyError(
+                f"no object {name!r} in this scene; objects: {sorted(self.objects)}"
+            ) from None
+        pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=self.world.client)
+        return np.asarray(pos), np.asarray(quat)
+
+    def set_gains(self, stiffness: np.ndarray, damping: np.ndarray | None = None) -> None:
+        self.controller.set_gains(stiffness, damping)
+
+    def command(
+        self, position: np.ndarray, orientation: np.ndarray, twist: np.ndarray | None = None
+    ) -> None:
+        position = np.asarray(position, float)
+        orientation = np.asarray(orientation, float)
+        if position.shape != (3,) or orientation.shape != (4,):
+            raise ValueError(
+                f"setpoint needs position (3,) and quaternion xyzw (4,), got "
+                f"{position.shape} and {orientation.shape}"
+            )
+        norm = np.linalg.norm(orientation)
+        if not np.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not np.all(np.isfinite(position)):
+            raise ValueError(f"setpoint must be finite with a unit quaternion, got {orientation}")
+        twist = np.zeros(6) if twist is None else np.asarray(twist, float)
+        self._setpoint = (position, orientation / norm, twist)
+
+    def step(self) -> None:
+        panda = self.panda
+        q, dq = panda.joint_state()
+        pos, quat, lin, ang = panda.tcp_state()
+        tau = self.controller.torques(
+            q, dq, (pos, quat), np.concatenate((lin, ang)), self._setpoint[:2], self._setpoint[2]
+        )
+        panda.apply_torque(tau)
+        client, body, link = self.world.client, panda.body_id, panda.tcp_link
+        for i in range(self.rates.physics_steps_per_control):
+            if i > 0:
+                panda.hold_torque()  # zero-order hold of the torque over the control period
+            t = self.world.time
+            if self.disturbances:
+                self.applied_force = apply_forces(client, body, link, self.disturbances, t)
+            self.world.step()
+            for hook in self._hooks:
+                hook(self.world.time)
+        self._wrench = self.sensor.read() if self._sample_wrench_every_step else None
+
+    def render(self) -> np.ndarray:
+        if self.camera is None:
+            raise RuntimeError("this scene has no camera; add a camera section to the scenario")
+        return self.camera.render()
+
+    # --- beyond the protocol --------------------------------------------------------------
+    def add_step_hook(self, hook: StepHook) -> None:
+        """Call ``hook(t)`` after every physics step (t in s)."""
+        self._hooks.append(hook)
+
+    def hold_current_pose(self) -> None:
+        """Command the present TCP pose at rest (e.g. after a reset)."""
+        pos, quat = self.tcp_pose()
+        self.controller.reset()
+        self.command(pos, quat)
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        """Arm torques (7,) Nm sent at the last control step."""
+        return self.panda.last_torque
+
+    def joint_positions(self) -> np.ndarray:
+        return self.panda.joint_state()[0][:7]

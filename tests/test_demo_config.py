@@ -1,0 +1,122 @@
+"""Strict scenario loading: every kind of bad input exits 2 with one line naming file and key."""
+
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from demo.cli import main
+from demo.config import ConfigError
+from demo.scenario import Scenario, load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    return path
+
+
+def _check(capsys, path):
+    status = main(["check", str(path)])
+    err = capsys.readouterr().err.strip()
+    return status, err
+
+
+def test_repository_scenario_loads():
+    scenario = load_scenario(REPO / "scenarios" / "panda_hold.yaml")
+    assert scenario.rates.physics_steps_per_control == 1
+    assert scenario.rates.control_steps_per_monitor == 50
+    assert scenario.camera is not None and scenario.camera.width == 96
+
+
+def test_unknown_key_names_the_key_and_lists_valid_ones(tmp_path, capsys):
+    path = _write(tmp_path, "controller:\n  stifness: [1, 2, 3, 4, 5, 6]\n")
+    status, err = _check(capsys, path)
+    assert status == 2
+    assert len(err.splitlines()) == 1
+    assert f"{path}: controller.stifness: unknown key" in err
+    assert "stiffness" in err and "damping_ratio" in err
+
+
+def test_wrong_type_names_the_expected_type(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "episodes: ten\n"))
+    assert status == 2
+    assert "episodes: expected an integer, got a string" in err
+
+
+def test_wrong_length_is_rejected(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "controller:\n  stiffness: [1, 2, 3]\n"))
+    assert status == 2
+    assert "controller.stiffness: expected 6 values, got 3" in err
+
+
+def test_out_of_range_names_the_bound(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "camera:\n  fov_deg: 200\n"))
+    assert status == 2
+    assert "camera.fov_deg: expected a value <= 150, got 200.0" in err
+
+
+def test_negative_rate_is_rejected(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "rates:\n  monitor_hz: -5\n"))
+    assert status == 2
+    assert "rates.monitor_hz: expected a value > 0" in err
+
+
+def test_bad_rate_ratio_is_rejected(tmp_path, capsys):
+    path = _write(tmp_path, "rates:\n  physics_hz: 1000\n  control_hz: 300\n")
+    status, err = _check(capsys, path)
+    assert status == 2
+    assert "rates: control_hz=300 must divide physics_hz=1000 a whole number of times" in err
+
+
+def test_monitor_faster_than_control_is_rejected(tmp_path, capsys):
+    path = _write(tmp_path, "rates:\n  control_hz: 500\n  monitor_hz: 1000\n")
+    status, err = _check(capsys, path)
+    assert status == 2
+    assert "monitor_hz=1000 must divide control_hz=500" in err
+
+
+def test_missing_file(tmp_path, capsys):
+    status, err = _check(capsys, tmp_path / "nope.yaml")
+    assert status == 2
+    assert "nope.yaml: file not found" in err
+
+
+def test_malformed_yaml_names_the_line(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "world:\n  gui: [true\n"))
+    assert status == 2
+    assert "not valid YAML" in err and "line" in err
+
+
+def test_top_level_must_be_a_mapping(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "- 1\n- 2\n"))
+    assert status == 2
+    assert "expected a mapping at top level, got a list" in err
+
+
+def test_booleans_are_not_numbers(tmp_path):
+    with pytest.raises(ConfigError, match="world.gravity: expected a number, got a boolean"):
+        load_scenario(_write(tmp_path, "world:\n  gravity: true\n"))
+
+
+def test_configs_are_frozen_and_varied_with_replace():
+    scenario = Scenario()
+    with pytest.raises(AttributeError):
+        scenario.seed = 3  # type: ignore[misc]
+    assert replace(scenario, seed=3).seed == 3 and scenario.seed == 0
+
+
+def test_console_exit_status_and_single_line(tmp_path):
+    path = _write(tmp_path, "robot:\n  torque_rate_limit: 0\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "demo", "check", str(path)], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if "build time" not in line]
+    assert lines == [
+        f"moe-demo: error: {path}: robot.torque_rate_limit: expected a value > 0, got 0.0"
+    ]

@@ -1,0 +1,102 @@
+"""Cartesian impedance control of the simulated Panda, with physical tolerances."""
+
+import numpy as np
+import pytest
+
+from demo.controller_checks import compliance, make_sim, static_hold, track_minimum_jerk
+from robots.config import ControllerConfig, RatesConfig
+from robots.impedance import orientation_error
+
+
+def test_static_hold_within_1mm_and_10mrad_for_5s():
+    sim = make_sim()
+    # Start away from the setpoint so holding is not trivially satisfied by doing nothing.
+    result = static_hold(sim, duration=5.0)
+    assert result.max_position_error < 1e-3
+    assert result.max_orientation_error < 0.01
+
+
+def test_holds_a_displaced_setpoint_after_settling():
+    sim = make_sim()
+    p0, q0 = sim.tcp_pose()
+    sim.command(p0 + np.array((0.0, 0.0, 0.05)), q0)
+    for _ in range(1500):
+        sim.step()
+    p, _ = sim.tcp_pose()
+    assert np.linalg.norm(p - (p0 + np.array((0.0, 0.0, 0.05)))) < 1e-3
+
+
+def test_tracks_minimum_jerk_move_of_30cm_in_1_5s():
+    result = track_minimum_jerk(make_sim(), displacement=(0.0, 0.3, 0.0), duration=1.5)
+    assert result.rms_error <= 5e-3
+    assert result.max_error <= 10e-3
+    assert result.final_error <= 1e-3
+
+
+def test_compliance_displacement_is_force_over_stiffness_and_returns():
+    result = compliance(make_sim(), force=20.0)
+    assert result.displacement == pytest.approx(result.expected, rel=0.15)
+    assert result.residual_after_release < 2e-3
+
+
+def test_stiffer_gains_halve_the_displacement():
+    soft = compliance(make_sim(ControllerConfig(stiffness=(1000.0,) * 3 + (100.0,) * 3)))
+    stiff = compliance(make_sim(ControllerConfig(stiffness=(2000.0,) * 3 + (100.0,) * 3)))
+    assert stiff.displacement == pytest.approx(soft.displacement / 2, rel=0.1)
+
+
+def test_control_slower_than_physics_still_tracks():
+    sim = make_sim(rates=RatesConfig(physics_hz=1000.0, control_hz=500.0, monitor_hz=20.0))
+    result = track_minimum_jerk(sim)
+    assert result.rms_error <= 5e-3
+
+
+def test_torque_limits_are_enforced():
+    sim = make_sim()
+    p0, q0 = sim.tcp_pose()
+    sim.command(p0 + np.array((0.5, 0.5, 0.5)), q0)  # a huge error asks for huge torques
+    for _ in range(50):
+        sim.step()
+        assert np.all(np.abs(sim.last_torque) <= np.asarray(sim.panda.torque_limits) + 1e-9)
+
+
+def test_torque_rate_limit_bounds_the_change_per_step():
+    sim = make_sim()
+    p0, q0 = sim.tcp_pose()
+    previous = sim.last_torque.copy()
+    sim.command(p0 + np.array((0.2, 0.0, 0.0)), q0)
+    limit = sim.panda.config.torque_rate_limit * sim.control_period
+    for _ in range(20):
+        sim.step()
+        assert np.all(np.abs(sim.last_torque - previous) <= limit + 1e-9)
+        previous = sim.last_torque.copy()
+
+
+def test_orientation_error_is_the_rotation_vector():
+    half = np.pi / 8
+    q_d = np.array((0.0, 0.0, np.sin(half), np.cos(half)))  # 45 deg about z
+    q = np.array((0.0, 0.0, 0.0, 1.0))
+    np.testing.assert_allclose(orientation_error(q_d, q), (0.0, 0.0, np.pi / 4), atol=1e-12)
+    # The double cover: -q_d is the same attitude and gives the same (short) error.
+    np.testing.assert_allclose(orientation_error(-q_d, q), (0.0, 0.0, np.pi / 4), atol=1e-12)
+
+
+def test_rotation_setpoint_is_reached():
+    sim = make_sim()
+    p0, q0 = sim.tcp_pose()
+    half = 0.2
+    q_turn = np.array((0.0, 0.0, np.sin(half), np.cos(half)))
+    x1, y1, z1, w1 = q_turn
+    x2, y2, z2, w2 = q0
+    q_d = np.array(
+        (
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        )
+    )
+    sim.command(p0, q_d)
+    for _ in range(2000):
+        sim.step()
+    assert np.linalg.norm(orientation_error(q_d, sim.tcp_pose()[1])) < 0.01
