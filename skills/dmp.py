@@ -72,7 +72,7 @@ def _check_positive(x: Any, name: str, allow_zero: bool = False) -> float:
     return x
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Demonstration:
     """One demonstrated motion: ``times`` (T,) s, ``positions`` (T, 3) m, ``quaternions`` (T, 4).
 
@@ -453,7 +453,7 @@ class CartesianDMP:
     @property
     def progress(self) -> float:
         """``min(1, ln(s) / ln(s_end))`` in [0, 1], monotone in time; 1 after ``tau`` nominal s."""
-        return float(min(1.0, -np.log(self.s) / self.alpha_s))
+        return float(min(1.0, -math.log(max(self.s, 1e-300)) / self.alpha_s))
 
     @property
     def done(self) -> bool:
