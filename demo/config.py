@@ -108,6 +108,10 @@ def _join(key: str, sub: str | int) -> str:
 
 def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     origin = typing.get_origin(tp)
+    if origin is typing.Annotated:
+        # Annotated[Base, registry]: the mapping's ``type`` key picks the dataclass to build.
+        registry = typing.get_args(tp)[1]
+        return _convert_registered(registry, value, source, key)
     if dataclasses.is_dataclass(tp):
         return _convert_dataclass(tp, value, source, key)
     if origin is typing.Literal:
@@ -170,6 +174,18 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     raise TypeError(f"unsupported config type {tp!r} at {key}")
 
 
+def _convert_registered(registry: Mapping[str, type], value: Any, source: str, key: str) -> Any:
+    if not isinstance(value, dict):
+        raise ConfigError(source, key, f"expected a mapping with a type key, got {_kind(value)}")
+    valid = ", ".join(sorted(registry))
+    if "type" not in value:
+        raise ConfigError(source, _join(key, "type"), f"missing required key; one of: {valid}")
+    name = value["type"]
+    if not isinstance(name, str) or name not in registry:
+        raise ConfigError(source, _join(key, "type"), f"unknown type {name!r}; valid: {valid}")
+    return _convert(registry[name], value, source, key)
+
+
 def _check_bounds(meta: Mapping[str, Any], value: Any, source: str, key: str) -> None:
     if "length" in meta and isinstance(value, tuple) and len(value) != meta["length"]:
         raise ConfigError(source, key, f"expected {meta['length']} values, got {len(value)}")
@@ -198,7 +214,7 @@ def _convert_dataclass(cls: Any, value: Any, source: str, key: str) -> Any:
             _join(key, str(unknown[0])),
             f"unknown key; valid keys are: {', '.join(sorted(fields))}",
         )
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     kwargs = {}
     for name, f in fields.items():
         sub = _join(key, name)

@@ -128,3 +128,39 @@ class CameraConfig:
     rate_hz: float = field(default=10.0, metadata=_positive("frames per second"))
     near: float = field(default=0.05, metadata=_positive("m"))
     far: float = field(default=4.0, metadata=_positive("m"))
+
+
+Sampled = float | tuple[float, float]
+"""A parameter given as a value or as a ``[low, high]`` range sampled uniformly per episode."""
+
+
+def sample(value: Sampled, rng: np.random.Generator) -> float:
+    """Draw a :data:`Sampled` parameter with the episode's generator."""
+    if isinstance(value, tuple):
+        low, high = value
+        if high < low:
+            raise ValueError(f"range [{low}, {high}] has high < low")
+        return float(rng.uniform(low, high))
+    return float(value)
+
+
+@dataclass(frozen=True)
+class RandomisationConfig:
+    """Per-episode variation, so that no expert can memorise one scene (all sampled uniformly)."""
+
+    object_position: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m, +- range of object x and y"}
+    )
+    object_yaw_deg: float = field(default=0.0, metadata={"min": 0.0, "max": 180.0})
+    fill_level: Sampled = field(
+        default=0.8, metadata={"min": 0.0, "max": 1.0, "doc": "bottle fill fraction (pouring)"}
+    )
+    friction: Sampled = field(default=0.8, metadata={"min": 0.0, "max": 5.0})
+    wrench_noise: Sampled = field(default=0.0, metadata={"min": 0.0, "doc": "N, force std"})
+    camera_jitter: float = field(default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m"})
+    colour_jitter: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "RGB +- per object"}
+    )
+    light_jitter: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "light direction +-"}
+    )

@@ -1,0 +1,137 @@
+"""The base of every task world: a Panda in a world, objects, an anomaly, ground truth, harm.
+
+Callbacks run in a fixed order (as in dm_control's tasks):
+
+1. ``__init__``: build the world, the arm and :meth:`TaskWorld.build_scene` (subclass) with
+   the episode's generator; randomisation is sampled here and only here.
+2. every physics step: :meth:`TaskWorld.after_physics_step` (liquid, ground-truth bookkeeping).
+3. every monitor tick, before the monitor runs: :meth:`TaskWorld.on_tick` with the running
+   skill and its progress (timed anomalies such as a push at 40 % of a skill start here).
+4. the end: :meth:`TaskWorld.harm`, :meth:`TaskWorld.success`.
+
+Ground truth (:meth:`TaskWorld.ground_truth`) comes from simulator state only, never from a
+detector. ``self.robot`` is what skills and the monitor see (the ``skills.robot.Robot``
+protocol); its ``object_pose`` names are listed by each world.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from robots.config import (
+    CameraConfig,
+    ControllerConfig,
+    RandomisationConfig,
+    RatesConfig,
+    RobotConfig,
+    SensorsConfig,
+    WorldConfig,
+    sample,
+)
+from robots.sim_robot import PandaSim
+from robots.world import World
+
+
+class TaskWorld:
+    """A task scene around a simulated Panda. Subclasses build objects and define harm.
+
+    Args:
+        config: The world-type specific configuration (a registered dataclass).
+        rng: The episode's generator; everything random in the episode is drawn from it.
+        anomaly: The anomaly configuration (a registered dataclass) or None for nominal.
+        randomisation: What varies between episodes.
+        world, rates, robot, controller, sensors, camera: The simulation set-up.
+    """
+
+    def __init__(
+        self,
+        config: Any,
+        rng: np.random.Generator,
+        anomaly: Any | None = None,
+        randomisation: RandomisationConfig | None = None,
+        world: WorldConfig | None = None,
+        rates: RatesConfig | None = None,
+        robot: RobotConfig | None = None,
+        controller: ControllerConfig | None = None,
+        sensors: SensorsConfig | None = None,
+        camera: CameraConfig | None = None,
+    ):
+        from dataclasses import replace
+
+        self.config = config
+        self.rng = rng
+        self.anomaly = anomaly
+        self.randomisation = randomisation or RandomisationConfig()
+        r = self.randomisation
+        sensors = sensors or SensorsConfig()
+        noise = sample(r.wrench_noise, rng)
+        if noise > 0.0:
+            sensors = replace(sensors, force_noise_std=max(sensors.force_noise_std, noise))
+        self.world = World(world, rates)
+        eye_offset = rng.uniform(-r.camera_jitter, r.camera_jitter, 3) if r.camera_jitter else None
+        self.robot = PandaSim(
+            self.world,
+            robot or self.default_robot_config(),
+            controller,
+            sensors,
+            camera,
+            rng=rng,
+            camera_eye_offset=eye_offset,
+        )
+        if self.robot.camera is not None and r.light_jitter > 0.0:
+            light = np.array(self.robot.camera.light_direction)
+            light = light + rng.uniform(-r.light_jitter, r.light_jitter, 3)
+            self.robot.camera.light_direction = tuple(light.tolist())
+        self.build_scene()
+        self.robot.add_step_hook(self.after_physics_step)
+        self.robot.hold_current_pose()
+
+    # --- to be provided by each world -----------------------------------------------------
+    def default_robot_config(self) -> RobotConfig:
+        """The arm this task uses when the scenario does not say (e.g. another tool)."""
+        return RobotConfig()
+
+    def build_scene(self) -> None:
+        """Create objects (register them in ``self.robot.objects``), sample randomisation."""
+
+    def after_physics_step(self, t: float) -> None:
+        """Called after every physics step with the sim time (s)."""
+
+    def on_tick(self, skill: str, progress: float) -> None:
+        """Called every monitor tick with the running skill id and its progress in [0, 1]."""
+
+    def ground_truth(self) -> bool:
+        """True while the episode is anomalous, from simulator state (see each injector)."""
+        return False
+
+    def harm(self) -> dict[str, float]:
+        """What went wrong physically, e.g. ``{"spilled": 12}`` or ``{"peak_force": 80.0}``."""
+        return {}
+
+    def harmed(self) -> bool:
+        """True if the episode caused harm (a spill, a force past the damage limit)."""
+        return False
+
+    def success(self) -> bool:
+        """True if the task reached its goal (e.g. >= 90 % poured and no spill; box held)."""
+        return False
+
+    def log_values(self) -> dict[str, float]:
+        """Scalars recorded every monitor tick in the episode log (finite floats)."""
+        return {}
+
+    # --- shared ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.world.time
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> TaskWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
