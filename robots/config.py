@@ -64,7 +64,14 @@ class RatesConfig:
 class RobotConfig:
     """The arm: URDF, posture and actuator limits."""
 
-    urdf: str = field(default="franka_panda/panda.urdf", metadata={"doc": "pybullet_data path"})
+    urdf: str = field(
+        default="franka_panda/panda.urdf",
+        metadata={"doc": "absolute, or relative to robots/assets or pybullet_data"},
+    )
+    tcp_link: str = field(default="panda_grasptarget", metadata={"doc": "link of the TCP"})
+    sensor_joint: str = field(
+        default="panda_hand_joint", metadata={"doc": "fixed joint carrying the wrist F/T sensor"}
+    )
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_q: tuple[float, ...] = field(default=PANDA_READY_Q, metadata={"length": 7})
     finger_width: float = field(default=0.04, metadata={"min": 0.0, "max": 0.08, "doc": "m"})

@@ -20,6 +20,8 @@ import pybullet_data
 import pytorch_kinematics as pk
 import torch
 
+from robots.panda import resolve_urdf
+
 PANDA_Q_LOWER = np.array((-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973))
 PANDA_Q_UPPER = np.array((2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973))
 
@@ -51,7 +53,9 @@ class PandaKinematics:
     """
 
     def __init__(self, urdf: str = "franka_panda/panda.urdf", tcp_link: str = "panda_grasptarget"):
-        path = urdf if os.path.isabs(urdf) else os.path.join(pybullet_data.getDataPath(), urdf)
+        path = resolve_urdf(urdf)
+        if not os.path.isabs(path):
+            path = os.path.join(pybullet_data.getDataPath(), path)
         with open(path, "rb") as f:
             text = f.read()
         # The URDF parser reports tags it ignores (collision materials, contact) on stdout and

@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pybullet as pb
 
 from robots.config import RobotConfig
 
 ARM_DOF = 7
+ASSETS = Path(__file__).resolve().parent / "assets"
+
+
+def resolve_urdf(path: str) -> str:
+    """An absolute path, else one under ``robots/assets``, else a ``pybullet_data`` path."""
+    if os.path.isabs(path):
+        return path
+    local = ASSETS / path
+    return str(local) if local.exists() else path
 
 
 class Panda:
@@ -20,21 +32,14 @@ class Panda:
     Args:
         client: PyBullet client id.
         config: URDF, initial posture and actuator limits.
-        tcp_link_name: Link whose frame is the TCP.
-        sensor_joint_name: Fixed joint that carries the wrist force/torque sensor.
     """
 
-    def __init__(
-        self,
-        client: int,
-        config: RobotConfig | None = None,
-        tcp_link_name: str = "panda_grasptarget",
-        sensor_joint_name: str = "panda_hand_joint",
-    ):
+    def __init__(self, client: int, config: RobotConfig | None = None):
         self.client = client
         self.config = config or RobotConfig()
+        tcp_link_name, sensor_joint_name = self.config.tcp_link, self.config.sensor_joint
         self.body_id = pb.loadURDF(
-            self.config.urdf,
+            resolve_urdf(self.config.urdf),
             self.config.base_position,
             useFixedBase=True,
             flags=pb.URDF_USE_INERTIA_FROM_FILE,

@@ -1,0 +1,61 @@
+"""Task files (``scenarios/tasks/*.yaml``): the world type with its settings and the skills."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+from demo.config import ConfigError, load
+from robots.registry import WORLD_CONFIGS
+from robots.worlds import load_all as _load_worlds
+from skills.library import SkillDefinition
+
+_load_worlds()
+
+TASKS_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "tasks"
+
+
+@dataclass(frozen=True)
+class TaskDefinition:
+    """A task: the world it runs in and its skills, in execution order."""
+
+    name: str
+    world: Annotated[object, WORLD_CONFIGS] = field(metadata={"doc": "world type and settings"})
+    skills: tuple[SkillDefinition, ...] = field(metadata={"doc": "skills in execution order"})
+
+    def __post_init__(self) -> None:
+        ids = [s.id for s in self.skills]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"skill ids must be unique, got {ids}")
+        if not ids:
+            raise ValueError("a task needs at least one skill")
+
+    def skill(self, skill_id: str) -> SkillDefinition:
+        for s in self.skills:
+            if s.id == skill_id:
+                return s
+        raise KeyError(f"task {self.name!r} has no skill {skill_id!r}; skills: "
+                       f"{[s.id for s in self.skills]}")
+
+
+def task_path(name_or_path: str, relative_to: Path | None = None) -> Path:
+    """``pouring`` -> ``scenarios/tasks/pouring.yaml``; a path is taken as it is (relative to
+    the scenario file that names it, if given)."""
+    if name_or_path.endswith((".yaml", ".yml")):
+        path = Path(name_or_path)
+        if not path.is_absolute() and relative_to is not None:
+            candidate = relative_to.parent / path
+            if candidate.exists():
+                return candidate
+        return path
+    return TASKS_DIR / f"{name_or_path}.yaml"
+
+
+def load_task(name_or_path: str, relative_to: Path | None = None) -> TaskDefinition:
+    """Load and validate a task file by name or path."""
+    path = task_path(name_or_path, relative_to)
+    if not path.exists():
+        known = sorted(p.stem for p in TASKS_DIR.glob("*.yaml"))
+        raise ConfigError(str(path), "", f"no such task file; known tasks: {', '.join(known)}")
+    return load(TaskDefinition, path)
