@@ -1,0 +1,281 @@
+"""The task executor: runs skills on a robot with the monitor in the loop.
+
+Order of work (fixed):
+
+    every control step   DMP setpoint -> robot.command -> robot.step
+    every monitor tick   pre-tick hooks (the world: timed anomalies) -> features, frame if the
+                         camera is due -> monitor.step -> post-tick hooks (recorders)
+                         -> supervisor, if the decision is an anomaly
+    on a reaction        the supervisor's motion replaces the DMP; ticks go on; after the motion
+                         and ``hold_time`` the episode ends as ``halted``
+
+The DMP is integrated every ``skill_period`` (100 Hz by default: its Python integration costs
+more than the whole controller); between updates the setpoint is extrapolated with the DMP's
+twist, so the controller still gets a smooth setpoint every control step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+
+from detectors.contracts import Decision, Observation
+from skills.dmp import CartesianDMP
+from skills.features import compute_features
+from skills.library import SkillDefinition
+from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply
+from skills.robot import Robot
+from skills.supervisor import Motion, NonePolicy, Policy, SupervisorConfig
+
+Status = Literal["success", "halted", "timeout", "diverged"]
+Phase = Literal["skill", "reaction", "settle"]
+
+
+class MonitorLike(Protocol):
+    """What the executor needs of :class:`detectors.Monitor`."""
+
+    def reset(self, skill: str) -> None: ...
+
+    def step(self, observation: Observation) -> Decision: ...
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One monitor tick, as hooks see it."""
+
+    index: int
+    t: float
+    skill: str
+    progress: float
+    phase: Phase
+    observation: Observation
+    decision: Decision | None
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Why an episode ended."""
+
+    status: Status
+    reason: str
+    skill: str
+    t: float
+    decision: Decision | None = None
+    reaction_t: float | None = None  # s, when the supervisor started acting
+
+
+PreTickHook = Callable[[str, float], None]
+PostTickHook = Callable[[Tick], None]
+
+
+@dataclass
+class ExecutorSettings:
+    """Timing of the executor (s); the monitor period must be a multiple of the control period."""
+
+    monitor_period: float = 0.05
+    camera_period: float | None = 0.1
+    skill_period: float = 0.01
+    settle_time: float = 1.0
+    hooks_pre: list[PreTickHook] = field(default_factory=list)
+    hooks_post: list[PostTickHook] = field(default_factory=list)
+
+
+class TaskExecutor:
+    """Runs a sequence of DMP skills under impedance control, monitored every tick.
+
+    Args:
+        robot: Anything that follows :class:`skills.robot.Robot`.
+        skills: Skill definitions, in execution order.
+        dmps: A fitted DMP per skill id (learned in the skill's object frame).
+        monitor: The anomaly monitor, or None to run unmonitored.
+        policy: The supervisor policy (``none`` if None).
+        supervisor: Its settings (``hold_time``).
+        settings: Rates, settle time and hooks.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        skills: Sequence[SkillDefinition],
+        dmps: Mapping[str, CartesianDMP],
+        monitor: MonitorLike | None = None,
+        policy: Policy | None = None,
+        supervisor: SupervisorConfig | None = None,
+        settings: ExecutorSettings | None = None,
+    ):
+        missing = [s.id for s in skills if s.id not in dmps]
+        if missing:
+            raise ValueError(f"no DMP for skills {missing}; train them first")
+        self.robot = robot
+        self.skills = list(skills)
+        self.dmps = dmps
+        self.monitor = monitor
+        self.supervisor = supervisor or SupervisorConfig()
+        self.policy = policy or NonePolicy(self.supervisor)
+        self.settings = settings or ExecutorSettings()
+        dt = robot.control_period
+        self.steps_per_tick = _whole_ratio(self.settings.monitor_period, dt, "monitor period")
+        self.steps_per_skill_update = max(1, round(self.settings.skill_period / dt))
+        self._tick_index = 0
+        self._next_frame_t = 0.0
+        self._steps = 0
+
+    # ------------------------------------------------------------------------------ running
+    def run(self) -> Outcome:
+        """Execute every skill, then settle; return how the episode ended."""
+        for skill in self.skills:
+            outcome = self._run_skill(skill)
+            if outcome is not None:
+                return outcome
+        last = self.skills[-1]
+        outcome = self._hold(last, 1.0, self.settings.settle_time, "settle")
+        if outcome is not None:
+            return outcome
+        return Outcome("success", "all skills finished", last.id, self.robot.time())
+
+    def _run_skill(self, skill: SkillDefinition) -> Outcome | None:
+        robot, dmp = self.robot, self.dmps[skill.id]
+        robot.set_gains(np.asarray(skill.stiffness))
+        if self.monitor is not None:
+            self.monitor.reset(skill.id)
+        start = robot.tcp_pose()
+        dmp.reset(start_pose=start, object_pose=robot.object_pose(skill.object))
+        q_ref = skill.keyframes[0].quaternion()
+        timeout = skill.timeout_factor * dmp.tau
+        t0 = robot.time()
+        p_d, q_d = start
+        v_d, w_d = np.zeros(3), np.zeros(3)
+        since_update = self.steps_per_skill_update  # update on the first step
+        dt_update = self.steps_per_skill_update * robot.control_period
+        while True:
+            if since_update >= self.steps_per_skill_update:
+                p, q = robot.tcp_pose()
+                error = np.concatenate((p_d - p, quat_error(q_d, q)))
+                p_d, q_d, v_d, w_d, _ = dmp.step(dt_update, tracking_error=error)
+                since_update = 0
+            # Extrapolate between DMP updates with its twist (first order).
+            lead = since_update * robot.control_period
+            q_cmd = quat_multiply(quat_from_rotvec(w_d * lead), q_d) if lead else q_d
+            robot.command(p_d + v_d * lead, q_cmd, np.concatenate((v_d, w_d)))
+            robot.step()
+            since_update += 1
+            self._steps += 1
+            diverged = self._check_finite(skill)
+            if diverged is not None:
+                return diverged
+            if self._steps % self.steps_per_tick == 0:
+                reaction = self._tick(skill, dmp.progress, "skill", q_ref)
+                if reaction is not None:
+                    return reaction
+            if dmp.done and since_update >= self.steps_per_skill_update:
+                return None
+            if robot.time() - t0 > timeout:
+                return Outcome(
+                    "timeout",
+                    f"skill {skill.id!r} did not converge in {timeout:.1f} s",
+                    skill.id,
+                    robot.time(),
+                )
+
+    def _hold(
+        self, skill: SkillDefinition, progress: float, duration: float, phase: Phase
+    ) -> Outcome | None:
+        """Hold the present setpoint for ``duration`` s, ticking the monitor."""
+        robot = self.robot
+        q_ref = skill.keyframes[0].quaternion()
+        p, q = robot.tcp_pose()
+        robot.command(p, q)
+        for _ in range(round(duration / robot.control_period)):
+            robot.step()
+            self._steps += 1
+            diverged = self._check_finite(skill)
+            if diverged is not None:
+                return diverged
+            if self._steps % self.steps_per_tick == 0:
+                reaction = self._tick(skill, progress, phase, q_ref)
+                if reaction is not None:
+                    return reaction
+        return None
+
+    def _tick(
+        self, skill: SkillDefinition, progress: float, phase: Phase, q_ref: np.ndarray
+    ) -> Outcome | None:
+        robot, settings = self.robot, self.settings
+        t = robot.time()
+        for hook in settings.hooks_pre:
+            hook(skill.id, progress)
+        frame = None
+        if settings.camera_period is not None and t + 1e-9 >= self._next_frame_t:
+            frame = robot.render()
+            self._next_frame_t = t + settings.camera_period
+        observation = Observation(
+            t=t,
+            skill=skill.id,
+            description=skill.description,
+            progress=float(progress),
+            features=compute_features(robot, skill.features_frame, q_ref, progress),
+            frame=frame,
+        )
+        decision = self.monitor.step(observation) if self.monitor is not None else None
+        tick = Tick(self._tick_index, t, skill.id, float(progress), phase, observation, decision)
+        self._tick_index += 1
+        for hook in settings.hooks_post:
+            hook(tick)
+        if phase == "skill" or phase == "settle":
+            if decision is not None and decision.anomaly:
+                motion = self.policy.react(robot, skill)
+                if motion is not None:
+                    return self._react(skill, progress, motion, decision, q_ref)
+        return None
+
+    def _react(
+        self,
+        skill: SkillDefinition,
+        progress: float,
+        motion: Motion,
+        decision: Decision,
+        q_ref: np.ndarray,
+    ) -> Outcome:
+        robot = self.robot
+        t_react = robot.time()
+        finished = False
+        while not finished:
+            p, q, v, w, finished = motion.step()
+            robot.command(p, q, np.concatenate((v, w)))
+            robot.step()
+            self._steps += 1
+            diverged = self._check_finite(skill)
+            if diverged is not None:
+                return diverged
+            if self._steps % self.steps_per_tick == 0:
+                self._tick(skill, progress, "reaction", q_ref)
+        outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
+        if outcome is not None:
+            return outcome
+        return Outcome(
+            "halted",
+            f"{self.policy.name} on an anomaly flagged by {decision.expert}",
+            skill.id,
+            robot.time(),
+            decision,
+            t_react,
+        )
+
+    def _check_finite(self, skill: SkillDefinition) -> Outcome | None:
+        p, q = self.robot.tcp_pose()
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))) or np.abs(p).max() > 10.0:
+            return Outcome(
+                "diverged", "non-finite or runaway TCP state", skill.id, self.robot.time()
+            )
+        return None
+
+
+def _whole_ratio(period: float, dt: float, name: str) -> int:
+    ratio = period / dt
+    if ratio < 1 - 1e-9 or not math.isclose(ratio, round(ratio), abs_tol=1e-6):
+        raise ValueError(f"{name} {period} s must be a whole multiple of the control period {dt} s")
+    return round(ratio)

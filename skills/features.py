@@ -1,0 +1,43 @@
+"""Low-level features handed to the monitor every tick, from the robot protocol only.
+
+Feature groups (SI units):
+
+* ``pos_rel`` (3,): TCP position in the skill's feature frame (e.g. the glass), m.
+* ``rot_rel`` (3,): rotation vector (rad) of the TCP orientation in the feature frame,
+  relative to the skill's reference orientation ``q_ref`` (its first keyframe):
+  ``2 log(q_ref^-1 q_rel)``. Measured from the reference, the angles stay far from pi, where
+  a rotation vector would flip.
+* ``force`` (3,): external force on the tool, base frame, N.
+* ``torque`` (3,): external torque on the tool, base frame, Nm.
+* ``progress`` (1,): skill progress in [0, 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skills.quaternion import pose_in_frame, quat_conjugate, quat_multiply, quat_to_rotvec
+from skills.robot import Robot
+
+FEATURE_SIZES = {"pos_rel": 3, "rot_rel": 3, "force": 3, "torque": 3, "progress": 1}
+
+
+def compute_features(
+    robot: Robot,
+    frame: str,
+    reference_orientation: np.ndarray,
+    progress: float,
+) -> dict[str, np.ndarray]:
+    """All feature groups at this instant (see the module docstring)."""
+    p, q = robot.tcp_pose()
+    p_obj, q_obj = robot.object_pose(frame)
+    p_rel, q_rel = pose_in_frame(p, q, p_obj, q_obj)
+    rot_rel = quat_to_rotvec(quat_multiply(quat_conjugate(reference_orientation), q_rel))
+    wrench = robot.wrench()
+    return {
+        "pos_rel": p_rel,
+        "rot_rel": rot_rel,
+        "force": wrench[:3].copy(),
+        "torque": wrench[3:].copy(),
+        "progress": np.array((progress,)),
+    }

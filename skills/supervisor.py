@@ -1,0 +1,125 @@
+"""The supervisor: what the robot does when the monitor confirms an anomaly.
+
+Policies (the scenario's ``supervisor.type``):
+
+* ``none``: log the decision, keep going (open loop; how the open-loop twin runs).
+* ``halt``: a jerk-limited stop from the current state (ruckig's velocity interface, to zero
+  velocity), then hold the reached pose with the impedance controller.
+* ``retreat``: a jerk-limited motion from the current state to the skill's retreat pose (in the
+  skill's object frame; for pouring the bottle upright and lifted off the glass), then hold.
+
+Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
+the *measured* TCP pose and twist, so the reaction starts where the robot is, without a jump.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+
+from skills.library import SkillDefinition
+from skills.motion import Halt, MotionLimits, MoveTo
+from skills.quaternion import pose_compose
+from skills.robot import Robot
+
+PolicyName = Literal["none", "halt", "retreat"]
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """The scenario's ``supervisor:`` section."""
+
+    type: PolicyName = field(default="none", metadata={"doc": "none | halt | retreat"})
+    limits: MotionLimits = field(default_factory=MotionLimits)
+    hold_time: float = field(
+        default=1.0, metadata={"min": 0.0, "doc": "s held after the reaction, before the end"}
+    )
+
+
+class Motion(Protocol):
+    """A reaction trajectory stepped once per control period."""
+
+    def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]: ...
+
+
+class Policy(Protocol):
+    name: str
+
+    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
+        """The motion to run now, or None to keep executing the skill."""
+        ...
+
+
+def _measured_state(robot: Robot) -> dict[str, np.ndarray]:
+    p, q = robot.tcp_pose()
+    twist = robot.tcp_twist()
+    return {
+        "position": p,
+        "quaternion": q,
+        "linear_velocity": twist[:3],
+        "angular_velocity": twist[3:],
+    }
+
+
+class NonePolicy:
+    """Open loop: decisions are logged, nothing is done."""
+
+    name = "none"
+
+    def __init__(self, config: SupervisorConfig):
+        self.config = config
+
+    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
+        return None
+
+
+class HaltPolicy:
+    """Stop with bounded acceleration and jerk, then hold."""
+
+    name = "halt"
+
+    def __init__(self, config: SupervisorConfig):
+        self.config = config
+
+    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
+        return Halt(**_measured_state(robot), limits=self.config.limits, dt=robot.control_period)
+
+
+class RetreatPolicy:
+    """Move to the skill's retreat pose (object frame); halt if the skill defines none."""
+
+    name = "retreat"
+
+    def __init__(self, config: SupervisorConfig):
+        self.config = config
+
+    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
+        state = _measured_state(robot)
+        if skill.retreat is None:
+            return Halt(**state, limits=self.config.limits, dt=robot.control_period)
+        p_obj, q_obj = robot.object_pose(skill.object)
+        target_p, target_q = pose_compose(
+            p_obj, q_obj, np.asarray(skill.retreat.position), skill.retreat.quaternion()
+        )
+        return MoveTo(
+            **state,
+            target_position=target_p,
+            target_quaternion=target_q,
+            limits=self.config.limits,
+            dt=robot.control_period,
+        )
+
+
+POLICIES: dict[str, type] = {"none": NonePolicy, "halt": HaltPolicy, "retreat": RetreatPolicy}
+
+
+def make_policy(config: SupervisorConfig) -> Policy:
+    """The policy named by ``config.type``."""
+    try:
+        return POLICIES[config.type](config)
+    except KeyError:
+        raise ValueError(
+            f"unknown supervisor policy {config.type!r}; valid: {', '.join(sorted(POLICIES))}"
+        ) from None

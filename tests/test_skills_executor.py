@@ -1,0 +1,189 @@
+"""Task executor and supervisor on the fake robot (no simulator)."""
+
+import numpy as np
+import pytest
+
+from detectors.contracts import Decision, ExpertOutput
+from skills.dmp import CartesianDMP, Demonstration
+from skills.executor import ExecutorSettings, TaskExecutor
+from skills.fake_robot import FakeRobot
+from skills.keyframes import ReferenceMotion
+from skills.library import ExpectedState, Keyframe, RelativePose, SkillDefinition
+from skills.motion import MotionLimits
+from skills.supervisor import SupervisorConfig, make_policy
+
+OBJECT = (np.array((0.5, 0.1, 0.0)), np.array((0.0, 0.0, 0.0, 1.0)))
+START = (np.array((0.45, 0.0, 0.4)), np.array((1.0, 0.0, 0.0, 0.0)))
+
+SKILL = SkillDefinition(
+    id="reach",
+    description="move the tool above the object",
+    object="target",
+    keyframes=(Keyframe(t=1.0, position=(0.0, 0.0, 0.2)),),
+    expected_states=(ExpectedState(0.0, 1.0, ("pre",)),),
+    retreat=RelativePose(position=(0.0, -0.1, 0.35)),
+)
+
+
+def _fitted_dmp(skill=SKILL):
+    motion = ReferenceMotion.from_keyframes(
+        START, [(k.t, np.array(k.position), k.quaternion()) for k in skill.keyframes], OBJECT
+    )
+    times = np.arange(0.0, motion.duration + 1e-9, 0.01)
+    samples = [motion.sample(t) for t in times]
+    demo = Demonstration(
+        times, np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
+    )
+    return CartesianDMP(max_substep=0.01).fit([demo], object_poses=[OBJECT])
+
+
+class ScriptedMonitor:
+    """Flags an anomaly from time ``t_alarm`` on (a stand-in for detectors.Monitor)."""
+
+    def __init__(self, t_alarm=np.inf):
+        self.t_alarm = t_alarm
+        self.resets, self.observations = [], []
+
+    def reset(self, skill):
+        self.resets.append(skill)
+
+    def step(self, obs):
+        self.observations.append(obs)
+        alarm = obs.t >= self.t_alarm
+        out = ExpertOutput(alarm, 0.9)
+        return Decision(alarm, alarm, 0.9, "scripted", {"scripted": out})
+
+
+def _robot():
+    return FakeRobot(position=START[0], orientation=START[1], objects={"target": OBJECT})
+
+
+def _executor(robot, monitor, policy="none", **settings):
+    config = SupervisorConfig(type=policy, hold_time=0.2)
+    return TaskExecutor(
+        robot,
+        [SKILL],
+        {"reach": _fitted_dmp()},
+        monitor,
+        make_policy(config),
+        config,
+        ExecutorSettings(**settings),
+    )
+
+
+def test_runs_the_skill_to_its_goal_and_ticks_at_the_monitor_rate():
+    robot, monitor = _robot(), ScriptedMonitor()
+    outcome = _executor(robot, monitor, settle_time=0.5).run()
+    assert outcome.status == "success"
+    goal = OBJECT[0] + np.array((0.0, 0.0, 0.2))
+    assert np.linalg.norm(robot.tcp_pose()[0] - goal) < 2e-3
+    times = np.array([o.t for o in monitor.observations])
+    np.testing.assert_allclose(np.diff(times), 0.05, atol=1e-9)
+    assert monitor.resets == ["reach"]
+    progress = [o.progress for o in monitor.observations]
+    assert progress == sorted(progress) and progress[-1] == 1.0
+
+
+def test_frames_arrive_only_when_the_camera_is_due():
+    robot, monitor = _robot(), ScriptedMonitor()
+    _executor(robot, monitor, camera_period=0.2).run()
+    with_frame = [o.t for o in monitor.observations if o.frame is not None]
+    np.testing.assert_allclose(np.diff(with_frame), 0.2, atol=1e-9)
+    assert robot.renders == len(with_frame)
+
+
+def test_features_have_physical_meaning():
+    robot, monitor = _robot(), ScriptedMonitor()
+    _executor(robot, monitor).run()
+    last = monitor.observations[-1].features
+    np.testing.assert_allclose(last["pos_rel"], (0.0, 0.0, 0.2), atol=2e-3)
+    np.testing.assert_allclose(last["rot_rel"], 0.0, atol=1e-2)
+    assert last["force"].shape == (3,) and last["progress"].shape == (1,)
+
+
+def test_open_loop_policy_logs_but_does_not_stop():
+    robot, monitor = _robot(), ScriptedMonitor(t_alarm=0.3)
+    assert _executor(robot, monitor, policy="none").run().status == "success"
+
+
+def test_halt_stops_within_limits_and_ends_halted():
+    robot, monitor = _robot(), ScriptedMonitor(t_alarm=0.45)
+    outcome = _executor(robot, monitor, policy="halt").run()
+    assert outcome.status == "halted"
+    assert outcome.reaction_t == pytest.approx(0.45, abs=0.051)
+    assert np.linalg.norm(robot.tcp_twist()[:3]) < 1e-3
+    # It stopped short of the goal: the motion was really interrupted.
+    assert robot.tcp_pose()[0][2] > 0.2 + 0.01
+
+
+def test_halt_from_0_3_m_s_respects_acceleration_and_jerk_limits():
+    limits = MotionLimits(max_linear_acceleration=2.0, max_linear_jerk=20.0)
+    robot = FakeRobot(control_period=0.001)
+    robot.v = np.array((0.3, 0.0, 0.0))
+    policy = make_policy(SupervisorConfig(type="halt", limits=limits))
+    motion = policy.react(robot, SKILL)
+    velocities = []
+    finished = False
+    while not finished:
+        _, _, v, _, finished = motion.step()
+        velocities.append(v[0])
+    v = np.array(velocities)
+    acc = np.diff(v) / 0.001
+    jerk = np.diff(acc) / 0.001
+    assert abs(v[-1]) < 1e-9
+    assert np.abs(acc).max() <= 2.0 * 1.001
+    assert np.abs(jerk).max() <= 20.0 * 1.001
+
+
+def test_retreat_goes_to_the_retreat_pose_in_the_object_frame():
+    robot, monitor = _robot(), ScriptedMonitor(t_alarm=0.5)
+    outcome = _executor(robot, monitor, policy="retreat").run()
+    assert outcome.status == "halted"
+    target = OBJECT[0] + np.array((0.0, -0.1, 0.35))
+    assert np.linalg.norm(robot.tcp_pose()[0] - target) < 5e-3
+
+
+def test_phase_stopping_slows_progress_while_held():
+    def wall(t, x):  # a stiff wall 5 cm below the start holds the robot back
+        return np.array((0.0, 0.0, 20000.0 * max(0.0, 0.35 - x[2])))
+
+    free, held = ScriptedMonitor(), ScriptedMonitor()
+    _executor(_robot(), free).run()
+    robot = FakeRobot(
+        position=START[0], orientation=START[1], objects={"target": OBJECT}, force_field=wall
+    )
+    config = SupervisorConfig(hold_time=0.2)
+    skill = SkillDefinition(**{**SKILL.__dict__, "timeout_factor": 1.5})
+    outcome = TaskExecutor(
+        robot, [skill], {"reach": _fitted_dmp()}, held, make_policy(config), config
+    ).run()
+    assert outcome.status == "timeout"
+    p_free = [o.progress for o in free.observations if o.t <= 1.0][-1]
+    p_held = [o.progress for o in held.observations if o.t <= 1.0][-1]
+    assert p_held < 0.7 * p_free
+
+
+def test_diverged_state_ends_the_episode():
+    def explode(t, x):
+        return np.array((np.nan if t > 0.2 else 0.0, 0.0, 0.0))
+
+    robot = FakeRobot(
+        position=START[0], orientation=START[1], objects={"target": OBJECT}, force_field=explode
+    )
+    outcome = TaskExecutor(robot, [SKILL], {"reach": _fitted_dmp()}, ScriptedMonitor()).run()
+    assert outcome.status == "diverged"
+
+
+def test_missing_dmp_is_a_clear_error():
+    with pytest.raises(ValueError, match="no DMP for skills"):
+        TaskExecutor(_robot(), [SKILL], {})
+
+
+def test_monitor_period_must_be_a_multiple_of_the_control_period():
+    with pytest.raises(ValueError, match="whole multiple of the control period"):
+        TaskExecutor(
+            _robot(),
+            [SKILL],
+            {"reach": _fitted_dmp()},
+            settings=ExecutorSettings(monitor_period=0.0015),
+        )
