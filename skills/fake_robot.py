@@ -17,28 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply
+
 ForceField = Callable[[float, np.ndarray], np.ndarray]
-
-
-def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        (
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        )
-    )
-
-
-def _rotation_error(q_d: np.ndarray, q: np.ndarray) -> np.ndarray:
-    err = _quat_multiply(q_d, q * np.array((-1.0, -1.0, -1.0, 1.0)))
-    if err[3] < 0:
-        err = -err
-    s = np.linalg.norm(err[:3])
-    return 2.0 * err[:3] if s < 1e-12 else 2.0 * np.arctan2(s, err[3]) * err[:3] / s
 
 
 class FakeRobot:
@@ -134,16 +115,12 @@ class FakeRobot:
             else np.asarray(self.force_field(self.t, self.x), float)
         )
         force = k[:3] * (x_d - self.x) + d[:3] * (twist_d[:3] - self.v) + self._f_ext
-        torque = k[3:] * _rotation_error(q_d, self.q) + d[3:] * (twist_d[3:] - self.w)
+        torque = k[3:] * quat_error(q_d, self.q) + d[3:] * (twist_d[3:] - self.w)
         self.v = self.v + self._dt * force / self.mass
         self.w = self.w + self._dt * torque / self.inertia
         self.x = self.x + self._dt * self.v
-        angle = np.linalg.norm(self.w) * self._dt
-        if angle > 0:
-            axis = self.w / np.linalg.norm(self.w)
-            dq = np.concatenate((np.sin(angle / 2) * axis, (np.cos(angle / 2),)))
-            self.q = _quat_multiply(dq, self.q)
-            self.q /= np.linalg.norm(self.q)
+        self.q = quat_multiply(quat_from_rotvec(self.w * self._dt), self.q)
+        self.q /= np.linalg.norm(self.q)
         self.t += self._dt
         self.steps += 1
 
