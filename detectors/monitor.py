@@ -1,0 +1,130 @@
+"""The Monitor: experts -> fusion rule -> majority filter, one call per monitor tick.
+
+Any task executor can drive it::
+
+    monitor = Monitor({"vlm": vlm_expert, "gmr": gmr_expert})
+    monitor.reset("pour")
+    decision = monitor.step(Observation(t, "pour", description, progress, features, frame))
+
+An expert is anything with a ``name``, ``reset(skill)`` and ``step(obs) -> ExpertOutput``
+(:class:`Expert`), so a third expert plugs in without changing this module. ``reset(skill)``
+starts a skill execution: every expert forgets its held state and the majority filter empties,
+since the paper evaluates and filters each skill execution on its own.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from detectors.contracts import Decision, ExpertOutput, Observation
+from detectors.filters import MajorityFilter
+from detectors.fusion import get_fusion
+from detectors.vlm import check_frame
+
+_PROGRESS_TOL = 1e-6
+
+
+@runtime_checkable
+class Expert(Protocol):
+    """What the Monitor needs from an expert."""
+
+    name: str
+
+    def reset(self, skill: str) -> None:
+        """Start monitoring ``skill``; raise ValueError if the expert does not know it."""
+
+    def step(self, obs: Observation) -> ExpertOutput:
+        """Judge one tick; abstain (:meth:`ExpertOutput.abstain`) without input."""
+
+
+def default_tie_order(names: Sequence[str]) -> tuple[str, ...]:
+    """The paper's tie rule generalised: "vlm" first, then the others in the given order."""
+    return tuple(sorted(names, key=lambda n: n != "vlm"))
+
+
+class Monitor:
+    """Mixture-of-experts anomaly monitor.
+
+    Args:
+        experts: Experts by name (the names appear in decisions and set the tie order).
+        fusion: Name of a registered fusion rule ("winner_takes_all", "weighted").
+        window: Majority-filter window in ticks (the paper: 8).
+        tie_order: Expert names in tie-break priority; default: "vlm" first, then the rest in
+            mapping order (the paper's ``C_VLM >= C_GMM`` rule).
+        frame_shape: If given, every frame must have exactly this (H, W, 3) shape.
+    """
+
+    def __init__(
+        self,
+        experts: Mapping[str, Expert],
+        fusion: str = "winner_takes_all",
+        window: int = 8,
+        tie_order: Sequence[str] | None = None,
+        frame_shape: tuple[int, int, int] | None = None,
+    ) -> None:
+        if not experts:
+            raise ValueError("Monitor needs at least one expert")
+        for name, ex in experts.items():
+            if not isinstance(ex, Expert):
+                raise ValueError(
+                    f"expert {name!r} ({type(ex).__name__}) lacks name/reset(skill)/step(obs)"
+                )
+        self.experts = dict(experts)
+        self.fusion_name = fusion
+        self._fuse = get_fusion(fusion)
+        order = default_tie_order(list(self.experts)) if tie_order is None else tuple(tie_order)
+        if sorted(order) != sorted(self.experts):
+            raise ValueError(
+                f"tie_order {list(order)} must name every expert exactly once: "
+                f"{sorted(self.experts)}"
+            )
+        self.tie_order = order
+        self.filter = MajorityFilter(window)
+        self.frame_shape = None if frame_shape is None else tuple(frame_shape)
+        self.skill: str | None = None
+
+    def reset(self, skill: str) -> None:
+        """Start a skill execution (ValueError if an expert does not know ``skill``)."""
+        for ex in self.experts.values():
+            ex.reset(skill)
+        self.filter.reset()
+        self.skill = skill
+
+    def step(self, obs: Observation) -> Decision:
+        """Fuse the experts' outputs for one tick and filter.
+
+        A skill id different from the last ``reset`` starts that skill (as ``reset`` would).
+
+        Raises:
+            ValueError: NaN/inf or non-numeric features, progress outside [0, 1], a frame that
+                is not (H, W, 3) uint8 (or not ``frame_shape``), an unknown skill.
+        """
+        if obs.skill != self.skill:
+            self.reset(obs.skill)
+        self._validate(obs)
+        outs = {name: ex.step(obs) for name, ex in self.experts.items()}
+        raw, conf, who = self._fuse(outs, self.tie_order)
+        return Decision(
+            anomaly=self.filter(raw),
+            raw=bool(raw),
+            confidence=float(conf),
+            expert=who,
+            experts=outs,
+        )
+
+    def _validate(self, obs: Observation) -> None:
+        p = obs.progress
+        if not (-_PROGRESS_TOL <= p <= 1.0 + _PROGRESS_TOL):  # also False for NaN
+            raise ValueError(f"observation progress must be in [0, 1], got {p}")
+        if not math.isfinite(obs.t):
+            raise ValueError(f"observation time t must be finite, got {obs.t}")
+        for g, v in obs.features.items():
+            a = v if isinstance(v, np.ndarray) else np.asarray(v)
+            if a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+                raise ValueError(f"feature group {g!r} contains NaN, inf or non-numbers: {a}")
+        if obs.frame is not None:
+            check_frame(obs.frame, self.frame_shape)

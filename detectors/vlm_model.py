@@ -1,0 +1,342 @@
+"""A ConditionNET-style vision-language classifier of (frame, skill description).
+
+Following the paper's reference (Sliwowski et al., ConditionNET, 2024), the model maps a camera
+frame ``F`` and a skill description ``a_nl`` to ``O(X = x | F, a_nl)`` over the classes
+{pre, effect, unsatisfied}:
+
+1. Visual tokens: a small convolutional stem (three stride-2 convolutions; no pretrained
+   weights can be downloaded here) turns the ``S x S`` frame into ``(S/8)^2`` patch tokens.
+2. State transformer: a cls token plus the patch tokens, with learned position embeddings.
+3. Text encoder: word-level tokens (:class:`WordTokenizer`) -> embedding -> transformer ->
+   mean over the non-padding words: one text embedding per description.
+4. Condition transformer over [condition cls, text embedding, refined visual tokens], with a
+   learned type embedding per kind of token.
+5. MLP head on the condition cls token -> logits over the classes.
+
+Frames are resized to ``S x S`` with ``cv2.INTER_AREA`` (the aspect ratio is not kept; training
+and inference resize the same way), scaled to [0, 1] and normalised with the per-channel mean and
+standard deviation of the training frames, which are stored with the weights. The default
+``S = 64`` runs in about 1-2 ms per frame at batch 1 on one CPU thread (see ``detectors.bench``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from detectors.io import FormatVersionError
+
+VLM_FORMAT = "moe-demo/vlm"
+VLM_FORMAT_VERSION = 1
+CLASS_NAMES: tuple[str, ...] = ("pre", "effect", "unsatisfied")
+PAD, UNK = "<pad>", "<unk>"
+
+
+class WordTokenizer:
+    """Lower-case word tokenizer with a fixed vocabulary; unknown words map to ``<unk>``.
+
+    Args:
+        vocab: Token list; index 0 must be ``<pad>`` and index 1 ``<unk>``.
+        max_len: Sequences are padded or truncated to this many tokens.
+    """
+
+    _WORD = re.compile(r"[a-z0-9]+")
+
+    def __init__(self, vocab: Sequence[str], max_len: int) -> None:
+        if list(vocab[:2]) != [PAD, UNK]:
+            raise ValueError(f"vocabulary must start with {PAD!r}, {UNK!r}; got {list(vocab[:2])}")
+        self.vocab = list(vocab)
+        self.index = {w: i for i, w in enumerate(self.vocab)}
+        self.max_len = int(max_len)
+
+    @classmethod
+    def build(cls, descriptions: Iterable[str], max_len: int | None = None) -> WordTokenizer:
+        """Vocabulary of every word in ``descriptions`` (e.g. all skill descriptions of a task)."""
+        descriptions = list(descriptions)
+        words = sorted({w for d in descriptions for w in cls.words(d)})
+        longest = max((len(cls.words(d)) for d in descriptions), default=1)
+        return cls([PAD, UNK, *words], max_len=max_len or max(longest, 1))
+
+    @classmethod
+    def words(cls, text: str) -> list[str]:
+        return cls._WORD.findall(text.lower())
+
+    def encode(self, text: str) -> list[int]:
+        """Token ids, padded to ``max_len``; an empty text becomes a single ``<unk>``."""
+        ids = [self.index.get(w, 1) for w in self.words(text)][: self.max_len] or [1]
+        return ids + [0] * (self.max_len - len(ids))
+
+
+def _encoder(d: int, heads: int, layers: int, dropout: float) -> nn.TransformerEncoder:
+    layer = nn.TransformerEncoderLayer(
+        d,
+        heads,
+        dim_feedforward=2 * d,
+        dropout=dropout,
+        activation="gelu",
+        batch_first=True,
+        norm_first=True,
+    )
+    return nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+
+
+class ConditionNet(nn.Module):
+    """The network (see the module docstring).
+
+    Args:
+        vocab_size: Number of tokens (with ``<pad>`` = 0).
+        max_text_len: Token sequence length.
+        n_classes: Number of output classes.
+        img_size: Input side length S in pixels (a multiple of 16).
+        d_model: Token width.
+        n_heads: Attention heads.
+        state_layers: Layers of the state (visual) transformer.
+        text_layers: Layers of the text encoder.
+        cond_layers: Layers of the condition transformer.
+        dropout: Dropout in the transformers.
+    """
+
+    def __init__(
+        self,
+        vocab_size: int,
+        max_text_len: int,
+        n_classes: int = 3,
+        img_size: int = 64,
+        d_model: int = 48,
+        n_heads: int = 4,
+        state_layers: int = 1,
+        text_layers: int = 1,
+        cond_layers: int = 1,
+        dropout: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if img_size % 16:
+            raise ValueError(f"img_size must be a multiple of 8, got {img_size}")
+        d = d_model
+        self.stem = nn.Sequential(
+            nn.Conv2d(3, 16, 3, stride=2, padding=1),
+            nn.BatchNorm2d(16),
+            nn.GELU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1),
+            nn.BatchNorm2d(32),
+            nn.GELU(),
+            nn.Conv2d(32, 64, 3, stride=2, padding=1),
+            nn.BatchNorm2d(64),
+            nn.GELU(),
+            nn.Conv2d(64, d, 2, stride=2),  # 2x2 patches of the S/8 feature map
+        )
+        n_patch = (img_size // 16) ** 2
+        # Patch tokens are layer-normalised and the position embeddings start at a comparable
+        # scale: with a tiny initial position code, "where" is drowned by "what" and training
+        # sits on a long plateau.
+        self.patch_norm = nn.LayerNorm(d)
+        self.vis_pos = nn.Parameter(0.5 * torch.randn(1, n_patch, d))
+        self.state_cls = nn.Parameter(0.02 * torch.randn(1, 1, d))
+        self.state_enc = _encoder(d, n_heads, state_layers, dropout)
+        self.tok_emb = nn.Embedding(vocab_size, d, padding_idx=0)
+        self.txt_pos = nn.Parameter(0.02 * torch.randn(1, max_text_len, d))
+        self.text_enc = _encoder(d, n_heads, text_layers, dropout)
+        self.cond_cls = nn.Parameter(0.02 * torch.randn(1, 1, d))
+        self.type_emb = nn.Parameter(0.02 * torch.randn(3, d))  # cls, text, visual
+        self.cond_enc = _encoder(d, n_heads, cond_layers, dropout)
+        self.out_norm = nn.LayerNorm(d)
+        self.head = nn.Sequential(
+            nn.LayerNorm(2 * d), nn.Linear(2 * d, d), nn.GELU(), nn.Linear(d, n_classes)
+        )
+
+    def encode_text(self, tokens: torch.Tensor) -> torch.Tensor:
+        """(B, L) token ids -> (B, d) text embeddings (mean over non-padding words)."""
+        pad = tokens == 0
+        t = self.text_enc(self.tok_emb(tokens) + self.txt_pos, src_key_padding_mask=pad)
+        keep = (~pad).unsqueeze(-1).to(t.dtype)
+        return (t * keep).sum(1) / keep.sum(1).clamp(min=1.0)
+
+    def forward_with_text(self, images: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) normalised images and (B, d) text embeddings -> (B, C) logits."""
+        v = self.patch_norm(self.stem(images).flatten(2).transpose(1, 2)) + self.vis_pos
+        b = v.shape[0]
+        v = self.state_enc(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
+        seq = torch.cat(
+            [
+                (self.cond_cls + self.type_emb[0]).expand(b, -1, -1),
+                (text + self.type_emb[1]).unsqueeze(1),
+                v + self.type_emb[2],
+            ],
+            dim=1,
+        )
+        out = self.cond_enc(seq)
+        # Beside the condition cls token, the head sees a multiplicative text-state term: it
+        # makes "does the scene match *this* description" a first-order feature, which the
+        # additive attention path only learns slowly on small datasets.
+        bilinear = self.out_norm(out[:, 2]) * self.out_norm(text)
+        return self.head(torch.cat([out[:, 0], bilinear], dim=-1))
+
+    def forward(self, images: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        """(B, 3, S, S) normalised images and (B, L) token ids -> (B, C) logits."""
+        return self.forward_with_text(images, self.encode_text(tokens))
+
+
+def resize_frames(frames: np.ndarray, size: int) -> np.ndarray:
+    """(N, H, W, 3) or (H, W, 3) uint8 -> same layout at ``size x size`` (cv2.INTER_AREA)."""
+    single = frames.ndim == 3
+    batch = frames[None] if single else frames
+    if batch.shape[1:3] != (size, size):
+        batch = np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in batch])
+    return batch[0] if single else batch
+
+
+class VLMModel:
+    """Trained network plus everything needed to use it: vocabulary, normalisation, classes.
+
+    Args:
+        net: The network (put in eval mode).
+        tokenizer: Word tokenizer the network was trained with.
+        img_size: Input side S in pixels.
+        mean: Per-channel mean of the training frames, in [0, 1] (RGB).
+        std: Per-channel standard deviation of the training frames.
+        arch: Keyword arguments that rebuild ``net`` (saved with the weights).
+        class_names: Output classes in logit order.
+        provenance: Free-form record of what made the model (scenario, seed, data, report).
+    """
+
+    def __init__(
+        self,
+        net: ConditionNet,
+        tokenizer: WordTokenizer,
+        img_size: int,
+        mean: Sequence[float],
+        std: Sequence[float],
+        arch: Mapping,
+        class_names: Sequence[str] = CLASS_NAMES,
+        provenance: Mapping | None = None,
+    ) -> None:
+        self.net = net.eval()
+        self.tokenizer = tokenizer
+        self.img_size = int(img_size)
+        self.mean = np.asarray(mean, dtype=np.float32).reshape(3)
+        self.std = np.asarray(std, dtype=np.float32).reshape(3)
+        self.arch = dict(arch)
+        self.class_names = tuple(class_names)
+        self.provenance = dict(provenance or {})
+        self._text_cache: dict[str, torch.Tensor] = {}
+        # Folding the normalisation into one multiply-add on the uint8 frame.
+        self._scale = (1.0 / (255.0 * self.std)).astype(np.float32)
+        self._shift = (-self.mean / self.std).astype(np.float32)
+
+    def to_tensor(self, frames: np.ndarray) -> torch.Tensor:
+        """uint8 (N, H, W, 3) or (H, W, 3) RGB -> normalised float (N, 3, S, S)."""
+        batch = resize_frames(np.asarray(frames), self.img_size)
+        batch = batch[None] if batch.ndim == 3 else batch
+        x = batch.astype(np.float32) * self._scale + self._shift
+        return torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2)))
+
+    def tokens(self, descriptions: Sequence[str]) -> torch.Tensor:
+        return torch.tensor([self.tokenizer.encode(d) for d in descriptions], dtype=torch.long)
+
+    def text_embedding(self, description: str) -> torch.Tensor:
+        """(1, d) embedding of one description, cached (descriptions repeat every tick)."""
+        emb = self._text_cache.get(description)
+        if emb is None:
+            with torch.inference_mode():
+                emb = self.net.encode_text(self.tokens([description]))
+            self._text_cache[description] = emb
+        return emb
+
+    def predict_proba(self, frame: np.ndarray, description: str) -> np.ndarray:
+        """``O(X | F, a_nl)`` for one uint8 (H, W, 3) RGB frame: shape (n_classes,)."""
+        with torch.inference_mode():
+            logits = self.net.forward_with_text(
+                self.to_tensor(frame), self.text_embedding(description)
+            )
+            return torch.softmax(logits, dim=-1)[0].numpy().astype(float)
+
+    def predict_proba_batch(
+        self, frames: np.ndarray, descriptions: Sequence[str], batch_size: int = 256
+    ) -> np.ndarray:
+        """Class probabilities for (N, H, W, 3) frames and N descriptions: shape (N, C)."""
+        out = []
+        with torch.inference_mode():
+            for s in range(0, len(frames), batch_size):
+                x = self.to_tensor(frames[s : s + batch_size])
+                tok = self.tokens(descriptions[s : s + batch_size])
+                out.append(torch.softmax(self.net(x, tok), dim=-1).numpy())
+        return np.concatenate(out).astype(float) if out else np.zeros((0, len(self.class_names)))
+
+    # ------------------------------------------------------------------------------------ I/O
+    def save(self, path: str | Path) -> None:
+        """Write weights, vocabulary, normalisation, classes and provenance (one torch file)."""
+        torch.save(
+            {
+                "format": VLM_FORMAT,
+                "format_version": VLM_FORMAT_VERSION,
+                "arch": self.arch,
+                "state_dict": self.net.state_dict(),
+                "vocab": self.tokenizer.vocab,
+                "max_len": self.tokenizer.max_len,
+                "img_size": self.img_size,
+                "mean": self.mean.tolist(),
+                "std": self.std.tolist(),
+                "class_names": list(self.class_names),
+                "provenance": _plain(self.provenance),
+            },
+            Path(path),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path, rebuild_hint: str = "moe-demo train TASK") -> VLMModel:
+        """Read a file written by :meth:`save`.
+
+        Raises:
+            FormatVersionError: The file is not a VLM file of this format version; the message
+                names ``rebuild_hint``, the command that rebuilds it.
+        """
+        path = Path(path)
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # a pickle of another layout, a truncated file, ...
+            raise FormatVersionError(
+                f"{path}: not readable as VLM weights ({exc}); rebuild with `{rebuild_hint}`"
+            ) from exc
+        if not isinstance(blob, dict) or blob.get("format") != VLM_FORMAT:
+            raise FormatVersionError(
+                f"{path}: not a {VLM_FORMAT} file; rebuild it with `{rebuild_hint}`"
+            )
+        version = blob.get("format_version")
+        if version != VLM_FORMAT_VERSION:
+            raise FormatVersionError(
+                f"{path}: VLM weights of format version {version}, this code reads version "
+                f"{VLM_FORMAT_VERSION}; rebuild them with `{rebuild_hint}`"
+            )
+        net = ConditionNet(**blob["arch"])
+        net.load_state_dict(blob["state_dict"])
+        return cls(
+            net,
+            WordTokenizer(blob["vocab"], blob["max_len"]),
+            img_size=blob["img_size"],
+            mean=blob["mean"],
+            std=blob["std"],
+            arch=blob["arch"],
+            class_names=blob["class_names"],
+            provenance=blob["provenance"],
+        )
+
+
+def _plain(obj: object) -> object:
+    """Reduce to types ``torch.load(weights_only=True)`` accepts (numbers, str, lists, dicts)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    return str(obj)
