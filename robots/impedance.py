@@ -8,8 +8,9 @@ Control law (base frame, per control step)::
 
 ``J`` is the geometric TCP Jacobian, ``Lambda = (J M^-1 J^T)^-1`` the task-space inertia,
 ``N = I - J^T (M^-1 J^T Lambda)^T`` the dynamically consistent null-space projector that keeps
-the posture term from pushing on the TCP (``M^-1 J^T`` and ``Lambda`` are refreshed every
-``inertia_update_steps`` control steps: they change slowly and cost most of the step), and
+the posture term from pushing on the TCP (``J``, ``M^-1 J^T`` and ``Lambda`` are refreshed
+every ``inertia_update_steps`` control steps: at 1 kHz they change by well under 1 % in 5 ms,
+and they cost most of the step; the pose error, twist and g + C dq are fresh every step), and
 ``a_d`` the setpoint's acceleration (finite difference of the commanded twist, when
 feed-forward is on). Damping is ``D_i = 2 zeta sqrt(K_i Lambda_ii)``: critically damped per
 axis for ``zeta = 1``. The orientation error uses quaternions (never Euler-angle differences),
@@ -70,6 +71,7 @@ class CartesianImpedanceController:
         self.q_posture = np.asarray(panda.config.initial_q, dtype=float)
         self._prev_twist_d: np.ndarray | None = None
         self._steps_since_inertia = 0
+        self._jac = np.zeros((6, ARM_DOF))
         self._m_inv_jt = np.zeros((ARM_DOF, 6))
         self._lam = np.eye(6)
         self._critical_damping = np.zeros(6)
@@ -103,15 +105,15 @@ class CartesianImpedanceController:
     ) -> np.ndarray:
         """Arm torques (7,) in Nm for the current state and the Cartesian setpoint."""
         panda = self.panda
-        jac = panda.jacobian(q_all)
         if self._steps_since_inertia % self.config.inertia_update_steps == 0:
+            self._jac = jac = panda.jacobian(q_all)
             self._m_inv_jt = np.linalg.solve(panda.mass_matrix(q_all), jac.T)  # M^-1 J^T
             self._lam = np.linalg.inv(jac @ self._m_inv_jt + 1e-6 * np.eye(6))
             self._critical_damping = (
                 2.0 * self.config.damping_ratio * np.sqrt(self.stiffness * np.diag(self._lam))
             )
         self._steps_since_inertia += 1
-        m_inv_jt, lam = self._m_inv_jt, self._lam
+        jac, m_inv_jt, lam = self._jac, self._m_inv_jt, self._lam
 
         error = np.empty(6)
         error[:3] = pose_d[0] - pose[0]
