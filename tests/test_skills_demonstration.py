@@ -1,0 +1,75 @@
+"""Demonstrations on the fake robot: variability is real, DMPs learned from them generalise."""
+
+import numpy as np
+
+from skills.demonstration import NO_VARIABILITY, Variability, perform_reference
+from skills.dmp import CartesianDMP
+from skills.fake_robot import FakeRobot
+from skills.library import Keyframe, SkillDefinition
+
+OBJECT = (np.array((0.5, 0.0, 0.0)), np.array((0.0, 0.0, 0.0, 1.0)))
+SKILLS = [
+    SkillDefinition(
+        id="above",
+        description="go above",
+        object="target",
+        keyframes=(Keyframe(1.0, (0.0, 0.0, 0.25)),),
+    ),
+    SkillDefinition(
+        id="down",
+        description="go down",
+        object="target",
+        keyframes=(Keyframe(0.6, (0.0, 0.0, 0.15)), Keyframe(1.2, (0.02, 0.0, 0.1))),
+    ),
+]
+
+
+def _robot(obj=OBJECT):
+    return FakeRobot(
+        position=np.array((0.4, 0.0, 0.4)),
+        orientation=np.array((1.0, 0, 0, 0)),
+        objects={"target": obj},
+    )
+
+
+def test_records_every_skill_with_ticks_at_the_monitor_rate():
+    records = perform_reference(
+        _robot(), SKILLS, np.random.default_rng(0), NO_VARIABILITY, settle_time=0.5
+    )
+    assert [r.skill for r in records] == ["above", "down"]
+    assert len(records[0].features["pos_rel"]) == 20  # 1.0 s at 20 Hz
+    assert len(records[1].features["pos_rel"]) == round((1.2 + 0.5) / 0.05)
+    assert records[1].features["progress"][-1, 0] == 1.0
+    np.testing.assert_allclose(records[1].features["pos_rel"][-1], (0.02, 0.0, 0.1), atol=2e-3)
+
+
+def test_variability_changes_timing_and_path_by_bounded_amounts():
+    a = perform_reference(_robot(), SKILLS, np.random.default_rng(1), Variability())
+    b = perform_reference(_robot(), SKILLS, np.random.default_rng(2), Variability())
+    dur_a, dur_b = a[0].times[-1], b[0].times[-1]
+    assert dur_a != dur_b
+    for d in (dur_a, dur_b):
+        assert 0.85 - 1e-9 <= d <= 1.15 + 0.3 * 1 + 1e-9
+    end_a, end_b = a[0].positions[-1], b[0].positions[-1]
+    assert 0.0 < np.linalg.norm(end_a - end_b) < 0.03
+
+
+def test_same_seed_same_demonstration():
+    a = perform_reference(_robot(), SKILLS, np.random.default_rng(5), Variability())
+    b = perform_reference(_robot(), SKILLS, np.random.default_rng(5), Variability())
+    np.testing.assert_array_equal(a[1].positions, b[1].positions)
+
+
+def test_dmp_from_demonstrations_follows_a_moved_object():
+    rng = np.random.default_rng(3)
+    demos, poses = [], []
+    for _ in range(4):
+        rec = perform_reference(_robot(), SKILLS[:1], rng, Variability())[0]
+        demos.append(rec.demonstration())
+        poses.append(rec.object_pose)
+    dmp = CartesianDMP().fit(demos, object_poses=poses)
+    moved = (OBJECT[0] + np.array((0.05, -0.04, 0.0)), OBJECT[1])
+    dmp.reset(start_pose=(np.array((0.4, 0.0, 0.4)), np.array((1.0, 0, 0, 0))), object_pose=moved)
+    for _ in range(300):
+        p, *_ = dmp.step(0.01)
+    np.testing.assert_allclose(p, moved[0] + np.array((0.0, 0.0, 0.25)), atol=5e-3)
