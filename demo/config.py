@@ -19,6 +19,7 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -66,6 +67,14 @@ def load(cls: type[T], path: str | Path) -> T:
     return from_dict(cls, load_yaml(path), str(path))
 
 
+@dataclass(frozen=True, eq=False)  # eq=False: hashed by identity, as typing.Annotated needs
+class Registered:
+    """``Annotated[object, Registered(registry)]``: a section whose ``type`` key picks the
+    dataclass to build from ``registry`` (a name -> dataclass mapping)."""
+
+    registry: Mapping[str, type]
+
+
 # --- conversion --------------------------------------------------------------------------------
 
 
@@ -110,8 +119,8 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     origin = typing.get_origin(tp)
     if origin is typing.Annotated:
         # Annotated[Base, registry]: the mapping's ``type`` key picks the dataclass to build.
-        registry = typing.get_args(tp)[1]
-        return _convert_registered(registry, value, source, key)
+        marker = typing.get_args(tp)[1]
+        return _convert_registered(marker.registry, value, source, key)
     if dataclasses.is_dataclass(tp):
         return _convert_dataclass(tp, value, source, key)
     if origin is typing.Literal:

@@ -1,39 +1,92 @@
 """The scenario file: every section a frozen dataclass, loaded strictly from YAML.
 
-Sections defined so far: ``world``, ``rates``, ``robot``, ``controller``, ``sensors``,
-``camera``; later layers add ``task``, ``anomaly``, ``monitor`` and ``supervisor``. Every field
+Sections: ``task`` (a task name or file), ``world``, ``rates``, ``robot``, ``controller``,
+``sensors``, ``camera``, ``randomisation``, ``anomaly`` (``type:`` picks the injector),
+``monitor``, ``supervisor``, plus ``name``, ``episodes``, ``seed`` and ``models``. Every field
 is documented in ``scenarios/README.md``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 
-from demo.config import load
+from demo.config import Registered, load
 from robots.config import (
     CameraConfig,
     ControllerConfig,
+    RandomisationConfig,
     RatesConfig,
     RobotConfig,
     SensorsConfig,
     WorldConfig,
 )
+from robots.registry import ANOMALIES
+from robots.worlds import load_all as _load_worlds
+from skills.supervisor import SupervisorConfig
+
+_load_worlds()  # every world registers its anomaly types
+
+ExpertName = Literal["gmr", "vlm"]
+FusionName = Literal["winner_takes_all", "weighted"]
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """The mixture-of-experts monitor: which experts, how they are fused and filtered."""
+
+    experts: tuple[ExpertName, ...] = field(default=("gmr", "vlm"), metadata={"doc": "experts"})
+    fusion: FusionName = "winner_takes_all"
+    alpha: float = field(default=5.0, metadata={"min": 0.0, "doc": "GMR confidence scale"})
+    window: int = field(default=8, metadata={"min": 1, "max": 200, "doc": "majority filter"})
+    tie_order: tuple[ExpertName, ...] = field(
+        default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}
+    )
+
+    def __post_init__(self) -> None:
+        if not self.experts:
+            raise ValueError("experts: name at least one expert (gmr, vlm)")
+        if len(set(self.experts)) != len(self.experts):
+            raise ValueError(f"experts: each expert once, got {list(self.experts)}")
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One runnable scenario: the simulated setup, how many episodes, and the seed."""
+    """One runnable scenario: the simulated setup, the anomaly, the monitor and the reaction."""
 
     name: str = field(default="scenario", metadata={"doc": "shown in tables and logs"})
+    task: str = field(default="", metadata={"doc": "task name (scenarios/tasks/NAME.yaml) or path"})
     episodes: int = field(default=1, metadata={"min": 1, "max": 100000})
     seed: int = field(default=0, metadata={"min": 0})
+    models: str = field(default="", metadata={"doc": "model directory; default models/TASK"})
     world: WorldConfig = field(default_factory=WorldConfig)
     rates: RatesConfig = field(default_factory=RatesConfig)
-    robot: RobotConfig = field(default_factory=RobotConfig)
+    robot: RobotConfig | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
-    camera: CameraConfig | None = None
+    camera: CameraConfig | None = field(default_factory=CameraConfig)
+    randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
+    anomaly: Annotated[object, Registered(ANOMALIES)] | None = None
+    monitor: MonitorSettings = field(default_factory=MonitorSettings)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+
+    def __post_init__(self) -> None:
+        if self.camera is not None:
+            ratio = self.rates.monitor_hz / self.camera.rate_hz
+            if ratio < 1 - 1e-9 or not math.isclose(ratio, round(ratio), abs_tol=1e-6):
+                raise ValueError(
+                    f"camera.rate_hz={self.camera.rate_hz:g} must divide "
+                    f"rates.monitor_hz={self.rates.monitor_hz:g} a whole number of times "
+                    "(frames arrive on monitor ticks)"
+                )
+        if "vlm" in self.monitor.experts and self.camera is None:
+            raise ValueError("monitor.experts includes vlm but the scenario has no camera section")
+
+    @property
+    def anomaly_type(self) -> str:
+        return "none" if self.anomaly is None else str(self.anomaly.type)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated
 
-from demo.config import ConfigError, load
+from demo.config import ConfigError, Registered, load
 from robots.registry import WORLD_CONFIGS
 from robots.worlds import load_all as _load_worlds
 from skills.library import SkillDefinition
@@ -21,7 +21,9 @@ class TaskDefinition:
     """A task: the world it runs in and its skills, in execution order."""
 
     name: str
-    world: Annotated[object, WORLD_CONFIGS] = field(metadata={"doc": "world type and settings"})
+    world: Annotated[object, Registered(WORLD_CONFIGS)] = field(
+        metadata={"doc": "world type and settings"}
+    )
     skills: tuple[SkillDefinition, ...] = field(metadata={"doc": "skills in execution order"})
 
     def __post_init__(self) -> None:
@@ -35,8 +37,9 @@ class TaskDefinition:
         for s in self.skills:
             if s.id == skill_id:
                 return s
-        raise KeyError(f"task {self.name!r} has no skill {skill_id!r}; skills: "
-                       f"{[s.id for s in self.skills]}")
+        raise KeyError(
+            f"task {self.name!r} has no skill {skill_id!r}; skills: {[s.id for s in self.skills]}"
+        )
 
 
 def task_path(name_or_path: str, relative_to: Path | None = None) -> Path:
