@@ -118,6 +118,14 @@ class TaskWorld:
         """True if the task reached its goal (e.g. >= 90 % poured and no spill; box held)."""
         return False
 
+    def vlm_label(self, skill: str, progress: float) -> str:
+        """The scene's action state for the VLM's training labels, from simulator state only:
+
+        ``pre`` (the skill's effect is not reached yet and nothing went wrong), ``effect`` (its
+        effect is reached), ``unsatisfied`` (a condition is violated: a spill, a missed box).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not label frames for the VLM")
+
     def log_values(self) -> dict[str, float]:
         """Scalars recorded every monitor tick in the episode log (finite floats)."""
         return {}
