@@ -1,0 +1,183 @@
+"""GMR: oracle against the gmr package, thresholds, eqs. 4-5, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from detectors import GMRExpert, GMRSpec, Observation, fit_gmr
+from detectors.gmr import GMRModel
+from detectors.gmr_expert import gmr_confidence, paper_sigma
+
+
+def _random_model(rng, k, di, outs):
+    do = sum(outs.values())
+    d = di + do
+    a = rng.normal(size=(k, d, d))
+    cov = a @ np.swapaxes(a, 1, 2) + 0.5 * np.eye(d)
+    means, pri = rng.normal(size=(k, d)), rng.dirichlet(np.ones(k))
+    spec = GMRSpec(inputs=("x",), outputs={m: (m,) for m in outs}, n_components=k)
+    return GMRModel.from_gmm(spec, {"x": di, **outs}, pri, means, cov), (pri, means, cov)
+
+
+@pytest.mark.parametrize(
+    "k,di,outs", [(10, 6, {"f": 3}), (3, 4, {"f": 3, "d": 2}), (4, 2, {"f": 5})]
+)
+def test_conditional_matches_gmr_package(k, di, outs):
+    gmr = pytest.importorskip("gmr")
+    rng = np.random.default_rng(k + di)
+    model, (pri, means, cov) = _random_model(rng, k, di, outs)
+    ref = gmr.GMM(k, pri, means, cov)
+    do = sum(outs.values())
+    for _ in range(5):
+        x, xo = rng.normal(size=di), rng.normal(size=do)
+        mvn = ref.condition(np.arange(di), x).to_mvn()
+        mean, c, _ = model.condition(x[None])
+        np.testing.assert_allclose(mean[0], mvn.mean, atol=1e-9)
+        np.testing.assert_allclose(c[0], mvn.covariance, atol=1e-9)
+        # Fast single step: per-modality Mahalanobis with the modality's block.
+        start, ref_d = 0, []
+        for n in outs.values():
+            s = slice(start, start + n)
+            start += n
+            e = xo[s] - mvn.mean[s]
+            ref_d.append(math.sqrt(e @ np.linalg.solve(mvn.covariance[s, s], e)))
+        np.testing.assert_allclose(model.step(x, xo).d_m, ref_d, atol=1e-9)
+
+
+def _demos(rng, n_eps=3, t=200, noise=0.05):
+    eps = []
+    for _ in range(n_eps):
+        s = np.linspace(0, 1, t)[:, None]
+        pos = np.hstack([s, np.sin(3 * s), np.cos(2 * s)]) + rng.normal(0, 0.01, (t, 3))
+        force = np.hstack([5 * s, -2 * s**2, np.ones_like(s)]) + rng.normal(0, noise, (t, 3))
+        eps.append({"pos": pos, "force": force})
+    return eps
+
+
+SPEC = GMRSpec(inputs=("pos",), outputs={"force": ("force",)}, n_components=4)
+
+
+def test_d_max_is_largest_training_distance_of_assigned_samples():
+    rng = np.random.default_rng(0)
+    demos = _demos(rng)
+    model = fit_gmr(demos, SPEC, seed=0)
+    x = np.vstack([e["pos"] for e in demos])
+    y = np.vstack([e["force"] for e in demos])
+    d, k = model.distances(x, y)
+    for c in range(4):
+        if (k == c).any():
+            assert model.d_max_[c, 0] == pytest.approx(d[k == c, 0].max())
+    # Every training sample is within its component's threshold: epsilon <= 1.
+    assert (d[:, 0] / model.d_max_[k, 0] <= 1 + 1e-12).all()
+
+
+def test_empty_component_falls_back_to_global_max():
+    rng = np.random.default_rng(1)
+    model, _ = _random_model(rng, 3, 2, {"f": 1})
+    x = rng.normal(size=(50, 3))
+    model.calibrate(x[:, :2], x[:, 2:])
+    d, k = model.distances(x[:, :2], x[:, 2:])
+    for c in range(3):
+        if c in model.empty_components_:
+            assert model.d_max_[c, 0] == pytest.approx(d[:, 0].max())
+
+
+def test_fit_is_seeded():
+    demos = _demos(np.random.default_rng(2))
+    a, b = fit_gmr(demos, SPEC, seed=3), fit_gmr(demos, SPEC, seed=3)
+    np.testing.assert_array_equal(a.means_, b.means_)
+
+
+def test_paper_sigma_and_confidence_by_hand():
+    assert paper_sigma(0.0) == 0.5
+    assert paper_sigma(math.log(3)) == pytest.approx(0.25)  # 1 / (1 + 3)
+    assert paper_sigma(-1000.0) == 1.0 and paper_sigma(1000.0) == 0.0
+    # epsilon = 2, alpha = ln 3: anomaly, C = sigma(-ln 3) = 1 / (1 + 1/3) = 0.75.
+    assert gmr_confidence(2.0, math.log(3)) == (True, pytest.approx(0.75))
+    # epsilon = 0, alpha = ln 3: normal, C = sigma(-ln 3) = 0.75.
+    assert gmr_confidence(0.0, math.log(3)) == (False, pytest.approx(0.75))
+    assert gmr_confidence(1.0, 5.0) == (False, 0.5)  # the threshold itself is normal
+
+
+LN3 = math.log(3)
+
+
+def _expert(alpha=LN3):
+    return GMRExpert.fit({"push": _demos(np.random.default_rng(4))}, {"push": SPEC}, alpha=alpha)
+
+
+def _obs(pos, force, skill="push"):
+    return Observation(0.0, skill, "push", 0.5, {"pos": pos, "force": force})
+
+
+def test_expert_flags_force_deviation_and_reports_details():
+    ex = _expert()
+    s = 0.5
+    pos = np.array([s, np.sin(3 * s), np.cos(2 * s)])
+    good = ex.step(_obs(pos, np.array([2.5, -0.5, 1.0])))
+    bad = ex.step(_obs(pos, np.array([2.5 + 3.0, -0.5, 1.0])))  # +3 N on x
+    assert not good.anomaly and bad.anomaly
+    eps = bad.details["force/epsilon"]
+    assert eps == pytest.approx(bad.details["force/D_M"] / bad.details["force/D_max"])
+    assert bad.confidence == pytest.approx(gmr_confidence(eps, ex.alpha)[1])
+    assert 0 <= bad.details["k"] < 4
+
+
+def test_any_modality_rule_and_confidence_choice():
+    rng = np.random.default_rng(5)
+    spec = GMRSpec(inputs=("pos",), outputs={"force": ("force",), "dist": ("d",)}, n_components=2)
+    demos = []
+    for _ in range(3):
+        s = np.linspace(0, 1, 150)[:, None]
+        demos.append(
+            {
+                "pos": s + rng.normal(0, 0.01, s.shape),
+                "force": 2 * s + rng.normal(0, 0.05, s.shape),
+                "d": -s + rng.normal(0, 0.05, s.shape),
+            }
+        )
+    ex = GMRExpert.fit({"a": demos}, {"a": spec}, alpha=2.0)
+    out = ex.step(
+        Observation(
+            0,
+            "a",
+            "",
+            0.5,
+            {"pos": np.array([0.5]), "force": np.array([1.0]), "d": np.array([5.0])},
+        )
+    )
+    assert out.anomaly  # only the distance modality is off
+    assert out.details["dist/epsilon"] > 1 >= out.details["force/epsilon"]
+    assert out.confidence == pytest.approx(out.details["dist/confidence"])
+    ok = ex.step(
+        Observation(
+            0,
+            "a",
+            "",
+            0.5,
+            {"pos": np.array([0.5]), "force": np.array([1.0]), "d": np.array([-0.5])},
+        )
+    )
+    assert not ok.anomaly
+    assert ok.confidence == pytest.approx(
+        max(ok.details["force/confidence"], ok.details["dist/confidence"])
+    )
+
+
+def test_bad_input():
+    ex = _expert()
+    pos, f = np.zeros(3), np.zeros(3)
+    assert ex.step(Observation(0, "push", "", 0.0, {"pos": pos})).confidence == 0.0  # abstain
+    with pytest.raises(ValueError, match=r"'force'.*expected shape \(3,\), got \(2,\)"):
+        ex.step(_obs(pos, np.zeros(2)))
+    with pytest.raises(ValueError, match="'pos' contains NaN"):
+        ex.step(_obs(np.array([0.0, np.nan, 0.0]), f))
+    with pytest.raises(ValueError, match=r"unknown skill 'pour'; known skills: \['push'\]"):
+        ex.step(_obs(pos, f, skill="pour"))
+    with pytest.raises(ValueError, match="unknown skill"):
+        ex.reset("pour")
+    with pytest.raises(ValueError, match="alpha"):
+        GMRExpert(ex.models, alpha=-1.0)
+    with pytest.raises(ValueError, match="feature group 'force' missing"):
+        fit_gmr([{"pos": np.zeros((10, 3))}], SPEC)

@@ -1,0 +1,184 @@
+"""VLM expert eqs. 6-7, expected-state tables, hold/abstain, model I/O, synthetic learning."""
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from detectors import (
+    CLASS_NAMES,
+    ExpectedStates,
+    FormatVersionError,
+    GMRExpert,
+    GMRSpec,
+    Monitor,
+    Observation,
+    VLMExpert,
+    VLMModel,
+    VLMTrainConfig,
+    load_gmr_expert,
+    save_gmr_expert,
+    train_vlm,
+)
+from detectors.bench import random_vlm
+from detectors.vlm import vlm_decision
+
+G = ExpectedStates.from_table(
+    [(0.0, 0.4, {"pre"}), (0.4, 0.6, {"pre", "effect"}), (0.6, 1.0, {"effect"})]
+)
+
+
+def test_expected_states_lookup_and_validation():
+    assert G(0.0) == {"pre"} and G(0.4) == {"pre", "effect"} and G(1.0) == {"effect"}
+    with pytest.raises(ValueError, match="contiguous"):
+        ExpectedStates.from_table([(0, 0.5, {"pre"}), (0.6, 1, {"effect"})])
+    with pytest.raises(ValueError, match="cover"):
+        ExpectedStates.from_table([(0, 0.5, {"pre"})])
+    with pytest.raises(ValueError, match="subset"):
+        ExpectedStates.from_table([(0, 1, {"done"})])
+
+
+def test_eqs_6_7_by_hand():
+    p = [0.5, 0.3, 0.2]  # pre, effect, unsatisfied
+    assert vlm_decision(p, G(0.1), CLASS_NAMES) == (False, 0.5)  # eq. 6, |g| = 1
+    assert vlm_decision(p, G(0.5), CLASS_NAMES) == (False, 0.25)  # eq. 6, |g| = 2
+    a, c = vlm_decision(p, G(0.9), CLASS_NAMES)  # argmax pre not in {effect}: eq. 7
+    assert a and c == pytest.approx(0.5 + 0.2)
+    a, c = vlm_decision([0.1, 0.2, 0.7], G(0.5), CLASS_NAMES)
+    assert a and c == pytest.approx(0.7)
+
+
+class FakeModel:
+    class_names = CLASS_NAMES
+
+    def __init__(self):
+        self.probs = np.array([0.5, 0.3, 0.2])
+        self.calls = 0
+
+    def predict_proba(self, frame, description):
+        self.calls += 1
+        return self.probs
+
+
+def test_vlm_expert_abstains_then_holds_and_reset_clears():
+    model = FakeModel()
+    ex = VLMExpert(model, {"pour": G})
+    ex.reset("pour")
+    frame = np.zeros((8, 8, 3), np.uint8)
+    o = lambda f, s: Observation(0.0, "pour", "pour", s, {}, f)  # noqa: E731
+    assert ex.step(o(None, 0.1)).confidence == 0.0
+    first = ex.step(o(frame, 0.9))  # pre at the end of the skill -> anomaly
+    assert first.anomaly and first.confidence == pytest.approx(0.7)
+    assert first.details["p_pre"] == 0.5
+    assert ex.step(o(None, 0.95)) is first and model.calls == 1
+    ex.reset("pour")
+    assert ex.step(o(None, 0.95)).confidence == 0.0
+    with pytest.raises(ValueError, match=r"unknown skill 'grasp'; known skills: \['pour'\]"):
+        ex.reset("grasp")
+    with pytest.raises(ValueError, match="uint8"):
+        ex.step(o(frame.astype(float), 0.5))
+
+
+def test_monitor_wta_with_vlm_first_on_ties():
+    class Const:
+        name = "gmr"
+
+        def reset(self, skill):
+            pass
+
+        def step(self, obs):
+            from detectors import ExpertOutput
+
+            return ExpertOutput(True, 0.5)
+
+    model = FakeModel()
+    mon = Monitor({"gmr": Const(), "vlm": VLMExpert(model, {"pour": G})})
+    assert mon.tie_order == ("vlm", "gmr")
+    mon.reset("pour")
+    d = mon.step(Observation(0.0, "pour", "pour", 0.1, {}, np.zeros((8, 8, 3), np.uint8)))
+    assert d.expert == "vlm" and not d.raw  # 0.5 vs 0.5: the VLM wins the tie
+
+
+def test_vlm_save_load_roundtrip_and_format_version(tmp_path):
+    model = random_vlm()
+    frame = np.random.default_rng(0).integers(0, 256, (48, 80, 3), dtype=np.uint8)  # resized
+    p = model.predict_proba(frame, "pour the juice into the glass")
+    assert p.shape == (3,) and p.sum() == pytest.approx(1.0)
+    path = tmp_path / "vlm.pt"
+    model.save(path)
+    again = VLMModel.load(path)
+    np.testing.assert_allclose(
+        again.predict_proba(frame, "pour the juice into the glass"), p, atol=1e-6
+    )
+    blob = torch.load(path, weights_only=True)
+    blob["format_version"] = 0
+    torch.save(blob, path)
+    with pytest.raises(FormatVersionError, match="version 0.*moe-demo train pouring"):
+        VLMModel.load(path, rebuild_hint="moe-demo train pouring")
+
+
+def test_gmr_save_load_roundtrip_and_format_version(tmp_path):
+    rng = np.random.default_rng(0)
+    demos = [{"p": rng.normal(size=(60, 2)), "f": rng.normal(size=(60, 3))} for _ in range(2)]
+    spec = GMRSpec(inputs=("p",), outputs={"force": ("f",)}, n_components=2)
+    ex = GMRExpert.fit({"s": demos}, {"s": spec}, alpha=1.5)
+    path = tmp_path / "gmr.npz"
+    save_gmr_expert(ex, path, provenance={"seed": 3})
+    again = load_gmr_expert(path)
+    o = Observation(0, "s", "", 0.5, {"p": np.ones(2), "f": np.ones(3)})
+    assert again.step(o) == ex.step(o) and again.provenance == {"seed": 3}
+    data = dict(np.load(path))
+    data["meta"] = np.array(str(data["meta"]).replace('"format_version": 1', '"format_version": 9'))
+    with open(path, "wb") as fh:
+        np.savez(fh, **data)
+    with pytest.raises(FormatVersionError, match="version 9.*moe-demo train TASK"):
+        load_gmr_expert(path)
+
+
+COLOURS = {"red": (220, 40, 40), "green": (40, 200, 60), "blue": (50, 80, 230)}
+
+
+def synthetic_frames(seed, n_eps, per_ep=6, size=64):
+    """Caption names a ball colour. pre: that ball in the left half; effect: in the right half;
+    unsatisfied: the ball has another colour. A grey square is a distractor, and the background
+    colour changes per episode. The class needs both the caption and the image."""
+    rng = np.random.default_rng(seed)
+    frames, caps, labels, eps = [], [], [], []
+    names = list(COLOURS)
+    for e in range(n_eps):
+        bg = rng.integers(150, 230, size=3)
+        target = names[rng.integers(3)]
+        for _ in range(per_ep):
+            kind = int(rng.integers(3))
+            colour = target if kind != 2 else [c for c in names if c != target][rng.integers(2)]
+            right = kind == 1 or (kind == 2 and bool(rng.integers(2)))
+            img = np.empty((size, size, 3), np.uint8)
+            img[:] = bg
+            sx, sy = rng.integers(4, size - 14, size=2)
+            cv2.rectangle(img, (int(sx), int(sy)), (int(sx) + 10, int(sy) + 10), (90, 90, 90), -1)
+            cx = rng.integers(size // 2 + 6, size - 6) if right else rng.integers(6, size // 2 - 6)
+            cv2.circle(img, (int(cx), int(rng.integers(6, size - 6))), 5, COLOURS[colour], -1)
+            frames.append(img)
+            caps.append(f"move the {target} ball to the right")
+            labels.append(kind)
+            eps.append(e)
+    return np.stack(frames), caps, np.array(labels), np.array(eps)
+
+
+def test_vlm_learns_synthetic_frames():
+    # 32 x 32 input (2 x 2 visual tokens) reaches >= 95 % within ~35 s on two cores; the
+    # default 64 x 64 model needs ~12 epochs of a larger set (~25 s more) on the same task.
+    frames, caps, labels, eps = synthetic_frames(0, 200)
+    cfg = VLMTrainConfig(
+        img_size=32, epochs=30, patience=30, lr=3e-3, seed=0, progress=False, time_limit_s=55
+    )
+    model, report = train_vlm(frames, caps, labels, eps, cfg, provenance={"data": "synthetic"})
+    assert report["time_s"] < 60
+    assert report["val_acc"] >= 0.95, report["history"]
+    # Held out by episode: no validation episode was trained on.
+    assert report["n_val"] == 6 * len(report["val_episodes"])
+    # A fresh set of frames from another seed, through the public predict path.
+    f2, c2, l2, _ = synthetic_frames(1, 20)
+    acc = (model.predict_proba_batch(f2, c2).argmax(1) == l2).mean()
+    assert acc >= 0.95
+    assert model.provenance["data"] == "synthetic"
