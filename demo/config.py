@@ -15,6 +15,7 @@ No raw dict travels past the loader; variants are made with ``dataclasses.replac
 
 from __future__ import annotations
 
+import copyreg
 import dataclasses
 import types
 import typing
@@ -26,6 +27,14 @@ from typing import Any, TypeVar
 import yaml
 
 T = TypeVar("T")
+
+
+# Loaded mappings are read-only views; let them cross process boundaries (suite workers).
+def _read_only(items: dict) -> types.MappingProxyType:
+    return types.MappingProxyType(items)
+
+
+copyreg.pickle(types.MappingProxyType, lambda m: (_read_only, (dict(m),)))
 
 
 class ConfigError(ValueError):

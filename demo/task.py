@@ -9,11 +9,36 @@ from typing import Annotated
 from demo.config import ConfigError, Registered, load
 from robots.registry import WORLD_CONFIGS
 from robots.worlds import load_all as _load_worlds
+from skills.demonstration import Variability
 from skills.library import SkillDefinition
 
 _load_worlds()
 
 TASKS_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "tasks"
+
+
+@dataclass(frozen=True)
+class VLMDataSettings:
+    """The teleoperation-style VLM dataset: DMP executions over the task's scenarios."""
+
+    nominal_episodes: int = field(default=16, metadata={"min": 1})
+    episodes_per_scenario: int = field(default=8, metadata={"min": 0, "doc": "per anomaly"})
+    camera_hz: float = field(default=5.0, metadata={"min": 0.1, "doc": "frames per second"})
+    epochs: int = field(default=40, metadata={"min": 1})
+    time_limit_s: float = field(default=300.0, metadata={"min": 1.0, "doc": "training wall time"})
+
+
+@dataclass(frozen=True)
+class TrainingSettings:
+    """How ``moe-demo train`` builds the task's models (the paper's demonstration counts)."""
+
+    kinesthetic_demos: int = field(default=4, metadata={"min": 1, "max": 100})
+    autonomous_runs: int = field(default=0, metadata={"min": 0, "max": 100})
+    seed: int = field(
+        default=1_000_000, metadata={"min": 0, "doc": "training stream, disjoint from scenarios"}
+    )
+    variability: Variability = field(default_factory=Variability)
+    vlm: VLMDataSettings = field(default_factory=VLMDataSettings)
 
 
 @dataclass(frozen=True)
@@ -25,6 +50,7 @@ class TaskDefinition:
         metadata={"doc": "world type and settings"}
     )
     skills: tuple[SkillDefinition, ...] = field(metadata={"doc": "skills in execution order"})
+    training: TrainingSettings = field(default_factory=TrainingSettings)
 
     def __post_init__(self) -> None:
         ids = [s.id for s in self.skills]

@@ -1,0 +1,292 @@
+"""``moe-demo train TASK``: demonstrations -> DMPs and GMR; executions -> VLM dataset -> VLM.
+
+1. Kinesthetic demonstrations (the paper's counts, the task file's ``training`` section): the
+   scripted reference motion performed with human-like variability in the nominal world.
+   DMPs per skill are learned from them; their monitor features train the GMR expert.
+2. Autonomous runs (box grasping: 3): the learned DMPs executed nominally, their features added
+   to the GMR data (the paper's 3 kinesthetic + 3 autonomous).
+3. A teleoperation-style dataset for the VLM: DMP executions across the task's scenarios
+   (nominal and every anomaly) under randomisation, camera frames labelled
+   {pre, effect, unsatisfied} from simulator state (:meth:`TaskWorld.vlm_label`), split into
+   training and validation by episode.
+4. The VLM is trained; every model is written with its provenance.
+
+Seeds: training episodes draw from ``default_rng([training.seed, stage, ...])``; scenarios used
+for evaluation draw from ``default_rng([scenario.seed, episode])``, a different stream.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from demo.episode import build_world
+from demo.models import models_dir, save_dmps
+from demo.scenario import Scenario, load_scenario
+from demo.task import TaskDefinition, load_task
+from detectors import CLASS_NAMES, GMRExpert, GMRSpec, VLMTrainConfig, save_gmr_expert, train_vlm
+from skills.demonstration import perform_reference
+from skills.dmp import CartesianDMP
+from skills.executor import ExecutorSettings, TaskExecutor, Tick
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+DMP_SUBSTEP = 0.005  # s: 0.2 mm RMS against 1 ms substeps, at half the cost
+
+
+def task_scenarios(task: str) -> list[Path]:
+    """The task's scenario files, nominal first."""
+    paths = sorted((SCENARIOS_DIR / task).glob("*.yaml"))
+    return sorted(paths, key=lambda p: p.stem != "nominal")
+
+
+def nominal_scenario(task: str) -> Scenario:
+    path = SCENARIOS_DIR / task / "nominal.yaml"
+    return load_scenario(path) if path.exists() else Scenario(name=f"{task}_nominal", task=task)
+
+
+# --- stage 1 and 2: demonstrations ------------------------------------------------------------
+
+
+def _demonstrate(args: tuple) -> dict:
+    scenario, task, seed = args
+    rng = np.random.default_rng(seed)
+    world = build_world(replace(scenario, anomaly=None), task, rng)
+    try:
+        records = perform_reference(
+            world.robot,
+            task.skills,
+            rng,
+            task.training.variability,
+            monitor_period=1.0 / scenario.rates.monitor_hz,
+            on_tick=[lambda skill, progress, _features: world.on_tick(skill, progress)],
+        )
+        ok = world.success()
+    finally:
+        world.close()
+    return {"records": records, "success": ok}
+
+
+def _autonomous(args: tuple) -> dict:
+    scenario, task, dmps, seed = args
+    rng = np.random.default_rng(seed)
+    world = build_world(replace(scenario, anomaly=None), task, rng)
+    features: dict[str, dict[str, list]] = {}
+
+    def keep(tick: Tick) -> None:
+        if tick.phase == "skill":
+            per = features.setdefault(tick.skill, {})
+            for name, value in tick.observation.features.items():
+                per.setdefault(name, []).append(value)
+
+    try:
+        settings = ExecutorSettings(
+            1.0 / scenario.rates.monitor_hz, None, hooks_pre=[world.on_tick], hooks_post=[keep]
+        )
+        outcome = TaskExecutor(world.robot, task.skills, dmps, settings=settings).run()
+        ok = world.success() and outcome.status == "success"
+    finally:
+        world.close()
+    return {
+        "features": {s: {k: np.asarray(v) for k, v in f.items()} for s, f in features.items()},
+        "success": ok,
+    }
+
+
+def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDMP]:
+    """One DMP per skill from every demonstration of it (learned in its object frame)."""
+    dmps = {}
+    for i, skill in enumerate(task.skills):
+        demos = [rec[i].demonstration() for rec in records]
+        poses = [rec[i].object_pose for rec in records]
+        dmps[skill.id] = CartesianDMP(max_substep=DMP_SUBSTEP).fit(demos, object_poses=poses)
+    return dmps
+
+
+def fit_gmr(
+    task: TaskDefinition, episodes: dict[str, list[dict]], alpha: float, seed: int
+) -> GMRExpert:
+    specs = {
+        s.id: GMRSpec(
+            inputs=s.gmr.inputs,
+            outputs=dict(s.gmr.outputs),
+            n_components=s.gmr.n_components,
+            reg_covar=s.gmr.reg_covar,
+        )
+        for s in task.skills
+        if s.gmr is not None
+    }
+    return GMRExpert.fit({k: episodes[k] for k in specs}, specs, alpha=alpha, seed=seed)
+
+
+# --- stage 3: the VLM dataset -------------------------------------------------------------------
+
+
+def _vlm_episode(args: tuple) -> dict:
+    scenario, task, dmps, seed, camera_hz = args
+    rng = np.random.default_rng(seed)
+    world = build_world(scenario, task, rng)
+    frames, labels, texts = [], [], []
+    descriptions = {s.id: s.description for s in task.skills}
+
+    def keep(tick: Tick) -> None:
+        if tick.observation.frame is not None:
+            frames.append(tick.observation.frame)
+            labels.append(CLASS_NAMES.index(world.vlm_label(tick.skill, tick.progress)))
+            texts.append(descriptions[tick.skill])
+
+    try:
+        settings = ExecutorSettings(
+            1.0 / scenario.rates.monitor_hz,
+            1.0 / camera_hz,
+            hooks_pre=[world.on_tick],
+            hooks_post=[keep],
+        )
+        TaskExecutor(world.robot, task.skills, dmps, settings=settings).run()
+    finally:
+        world.close()
+    return {"frames": np.asarray(frames, np.uint8), "labels": np.asarray(labels), "texts": texts}
+
+
+def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) -> list:
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep")
+    out = []
+    if workers <= 1:
+        for job in jobs:
+            out.append(fn(job))
+            bar.update()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for res in pool.imap(fn, jobs):
+                out.append(res)
+                bar.update()
+    bar.close()
+    return out
+
+
+@dataclass
+class TrainingReport:
+    directory: Path
+    provenance: dict
+
+
+def train_task(
+    task_name: str,
+    workers: int = 2,
+    progress: bool = True,
+    out_dir: Path | None = None,
+    vlm: bool = True,
+    log: Callable[[str], None] = print,
+) -> TrainingReport:
+    """Run the whole training pipeline of a task and write its models."""
+    t_start = time.perf_counter()
+    task = load_task(task_name)
+    plan = task.training
+    scenario = nominal_scenario(task_name)
+    directory = out_dir or models_dir(task_name, scenario.models)
+    directory.mkdir(parents=True, exist_ok=True)
+
+    jobs = [(scenario, task, (plan.seed, 0, i)) for i in range(plan.kinesthetic_demos)]
+    demos = _map(_demonstrate, jobs, workers, "demonstrations", progress)
+    records = [d["records"] for d in demos]
+    dmps = fit_dmps(task, records)
+    gmr_data: dict[str, list[dict]] = {s.id: [] for s in task.skills}
+    for rec in records:
+        for i, skill in enumerate(task.skills):
+            gmr_data[skill.id].append(rec[i].features)
+    jobs = [(scenario, task, dmps, (plan.seed, 1, i)) for i in range(plan.autonomous_runs)]
+    autonomous = _map(_autonomous, jobs, workers, "autonomous runs", progress)
+    for run in autonomous:
+        for skill, feats in run["features"].items():
+            gmr_data[skill].append(feats)
+    gmr = fit_gmr(task, gmr_data, alpha=scenario.monitor.alpha, seed=plan.seed)
+    provenance = {
+        "task": task_name,
+        "seed": plan.seed,
+        "kinesthetic_demos": plan.kinesthetic_demos,
+        "demos_successful": int(sum(d["success"] for d in demos)),
+        "autonomous_runs": plan.autonomous_runs,
+        "autonomous_successful": int(sum(r["success"] for r in autonomous)),
+        "gmr_samples": {
+            s: int(sum(len(next(iter(e.values()))) for e in eps)) for s, eps in gmr_data.items()
+        },
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+    save_dmps(directory / "dmps.json", dmps, provenance)
+    save_gmr_expert(gmr, directory / "gmr.npz", provenance)
+    log(
+        f"DMPs and GMR from {plan.kinesthetic_demos} demonstrations "
+        f"+ {plan.autonomous_runs} autonomous runs -> {directory}"
+    )
+
+    if vlm:
+        provenance["vlm"] = _train_vlm_stage(task, dmps, workers, progress, directory, log)
+    provenance["wall_seconds"] = round(time.perf_counter() - t_start, 1)
+    (directory / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
+    return TrainingReport(directory, provenance)
+
+
+def _train_vlm_stage(
+    task: TaskDefinition,
+    dmps: dict,
+    workers: int,
+    progress: bool,
+    directory: Path,
+    log: Callable[[str], None],
+) -> dict:
+    import torch
+
+    plan = task.training.vlm
+    jobs = []
+    counts = {}
+    for index, path in enumerate(task_scenarios(task.name)):
+        scenario = replace(
+            load_scenario(path), supervisor=replace(load_scenario(path).supervisor, type="none")
+        )
+        n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
+        counts[path.stem] = n
+        jobs += [
+            (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz)
+            for i in range(n)
+        ]
+    episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
+    frames = np.concatenate([e["frames"] for e in episodes])
+    labels = np.concatenate([e["labels"] for e in episodes])
+    texts = [t for e in episodes for t in e["texts"]]
+    episode_ids = np.concatenate([np.full(len(e["labels"]), i) for i, e in enumerate(episodes)])
+    label_counts = {c: int((labels == i).sum()) for i, c in enumerate(CLASS_NAMES)}
+    log(f"VLM dataset: {len(labels)} frames from {len(episodes)} episodes {label_counts}")
+    torch.set_num_threads(max(1, workers))
+    config = VLMTrainConfig(
+        epochs=plan.epochs,
+        time_limit_s=plan.time_limit_s,
+        seed=task.training.seed % (2**31),
+        progress=progress,
+    )
+    provenance = {
+        "episodes": counts,
+        "frames": int(len(labels)),
+        "labels": label_counts,
+        "camera_hz": plan.camera_hz,
+    }
+    model, report = train_vlm(
+        frames,
+        texts,
+        labels,
+        episode_ids,
+        config,
+        vocab_descriptions=[s.description for s in task.skills],
+        provenance={"task": task.name, **provenance},
+    )
+    model.save(directory / "vlm.pt")
+    summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc")}
+    log(f"VLM: held-out accuracy {report['val_acc']:.3f} (best epoch {report['best_epoch']})")
+    return {**provenance, **summary}
