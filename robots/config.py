@@ -75,6 +75,13 @@ class RobotConfig:
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_q: tuple[float, ...] = field(default=PANDA_READY_Q, metadata={"length": 7})
     finger_width: float = field(default=0.04, metadata={"min": 0.0, "max": 0.08, "doc": "m"})
+    passive_joints: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "doc": "non-arm joints left passive (motors off, reset to 0) instead of held as "
+            "fingers, e.g. spring-loaded slides whose forces the task world applies"
+        },
+    )
     torque_limits: tuple[float, ...] = field(
         default=PANDA_TORQUE_LIMITS, metadata={"length": 7, "min": 0.0, "doc": "Nm"}
     )

@@ -54,7 +54,12 @@ class Panda:
             if info[2] != pb.JOINT_FIXED:
                 self.dof_joints.append(j)
         self.arm_joints = self.dof_joints[:ARM_DOF]
-        self.finger_joints = self.dof_joints[ARM_DOF:]
+        unknown = set(self.config.passive_joints) - set(names)
+        if unknown:
+            raise ValueError(f"{self.config.urdf} has no passive joint(s) {sorted(unknown)}")
+        passive = {names[n] for n in self.config.passive_joints}
+        self.passive_joints = [j for j in self.dof_joints[ARM_DOF:] if j in passive]
+        self.finger_joints = [j for j in self.dof_joints[ARM_DOF:] if j not in passive]
         try:
             self.tcp_link = names[tcp_link_name]
             self.sensor_joint = names[sensor_joint_name]
@@ -76,7 +81,8 @@ class Panda:
         self.max_torque_step = self.config.torque_rate_limit * dt
 
     def reset(self, q: np.ndarray) -> None:
-        """Teleport the arm to ``q`` (7,) at rest, fingers at the configured width."""
+        """Teleport the arm to ``q`` (7,) at rest, fingers at the configured width, passive
+        joints at 0 with their motors off."""
         c = self.client
         half_width = self.config.finger_width / 2.0
         for j, qj in zip(self.arm_joints, q, strict=True):
@@ -91,6 +97,17 @@ class Panda:
             forces=[0.0] * ARM_DOF,
             physicsClientId=c,
         )
+        for j in self.passive_joints:
+            pb.resetJointState(self.body_id, j, 0.0, 0.0, physicsClientId=c)
+        if self.passive_joints:
+            # Passive joints: no motor at all; the task world applies their forces.
+            pb.setJointMotorControlArray(
+                self.body_id,
+                self.passive_joints,
+                pb.VELOCITY_CONTROL,
+                forces=[0.0] * len(self.passive_joints),
+                physicsClientId=c,
+            )
         if self.finger_joints:
             pb.setJointMotorControlArray(
                 self.body_id,

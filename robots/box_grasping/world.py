@@ -1,0 +1,303 @@
+"""The box-grasping world: a box with a rim on its side wall and the passive spring gripper.
+
+Mechanics (frames: base ``W``; box ``B`` at the box body's centre, its lip wall facing the robot
+at ``x_B = -hx``; gripper ``G``, see :mod:`robots.box_grasping.gripper`):
+
+* Springs: each slide joint ``i`` (position ``q_i`` >= 0 pushed up into the housing, m) gets
+  ``F_i = -k (q_i - q0) - c dq_i`` every physics step by joint torque control, with
+  ``q0 = -preload / k`` (the spring is preloaded against the extended stop). Slide reactions
+  pass through ``gripper_mount_joint``, so the wrist sensor reads them.
+* Contact: the sum of the normal contact forces of all box-robot contact points,
+  ``f = sum_j n_j N_j`` (N, on the robot, base frame); ``contact_force = |f|``; its peak over
+  the episode is the harm measure.
+* Lock (modelled as a latch): the real lock's pin and spring catch are not simulated. When the
+  gripper is vertical within ``lock_angle_deg`` in ``B``, the hook tip (the TCP) lies under the
+  lip (``x_B`` in ``[-hx - lip_depth + 5 mm, -hx + 1 mm]``, ``z_B`` from 10 mm below to 2 mm above
+  the lip's underside, ``|y_B| <= lip_width / 2 - hook half width``) and both slides are
+  compressed by at least ``lock_min_compression``, a fixed constraint between the gripper body and
+  the box is created at their current relative pose; it is never released.
+* Held: latched and the box lifted at least ``held_lift`` above its start height.
+
+Objects: ``box`` (true pose) and ``box_target`` (the planning frame; equal to ``box`` unless the
+``box_missed`` anomaly displaced the box).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+
+from robots.box_grasping import gripper as G
+from robots.box_grasping.anomalies import make_injector
+from robots.box_grasping.config import BoxGraspingConfig
+from robots.config import RobotConfig, sample
+from robots.task_world import TaskWorld
+
+BOX_COLOUR = np.array((0.25, 0.45, 0.75))
+LIP_COLOUR = np.array((0.15, 0.3, 0.55))
+
+
+def _rot(quat: Any) -> np.ndarray:
+    return np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
+class BoxGraspingWorld(TaskWorld):
+    """Box grasping with the passive spring gripper (see the module docstring for mechanics)."""
+
+    config: BoxGraspingConfig
+
+    def __init__(self, config: BoxGraspingConfig | None = None, rng=None, **kwargs: Any):
+        robot = kwargs.get("robot")
+        if robot is not None and robot.urdf.endswith(G.ASSET_NAME):
+            # The committed asset references pybullet_data's meshes; load a resolved copy.
+            from dataclasses import replace
+
+            kwargs["robot"] = replace(robot, urdf=G.materialise_urdf())
+        rng = rng if rng is not None else np.random.default_rng(0)
+        super().__init__(config or BoxGraspingConfig(), rng, **kwargs)
+
+    def default_robot_config(self) -> RobotConfig:
+        return RobotConfig(
+            urdf=G.materialise_urdf(),
+            tcp_link=G.TCP_LINK,
+            sensor_joint=G.SENSOR_JOINT,
+            passive_joints=G.SLIDE_JOINTS,
+        )
+
+    # --- scene ----------------------------------------------------------------------------
+    def build_scene(self) -> None:
+        cfg, r, rng = self.config, self.randomisation, self.rng
+        c = self.world.client
+        self.client = c
+        panda = self.robot.panda
+        self.body = panda.body_id
+        names = {
+            pb.getJointInfo(self.body, j, physicsClientId=c)[1].decode(): j
+            for j in range(pb.getNumJoints(self.body, physicsClientId=c))
+        }
+        self.slide_joints = [names[n] for n in G.SLIDE_JOINTS]
+        self.gripper_link = names[G.SENSOR_JOINT]
+        self.tcp_link = panda.tcp_link
+        hx, hy, hz = (s / 2.0 for s in cfg.box_size)
+        self.half = np.array((hx, hy, hz))
+        self.lip_top = hz
+        self.lip_bottom = hz - cfg.lip_thickness
+
+        # Randomisation, in a fixed order so that a seed fixes the episode.
+        xy = np.asarray(cfg.box_position, float)
+        if r.object_position > 0.0:
+            xy = xy + rng.uniform(-r.object_position, r.object_position, 2)
+        yaw = np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)) if r.object_yaw_deg else 0.0
+        friction = sample(r.friction, rng)
+        jitter = rng.uniform(-r.colour_jitter, r.colour_jitter, 3) if r.colour_jitter else np.zeros(3)
+        self.injector = make_injector(self.anomaly, rng)
+
+        top = self.world.config.table_height
+        quat = pb.getQuaternionFromEuler((0.0, 0.0, yaw))
+        target_pos = np.array((xy[0], xy[1], top + hz))
+        rot = _rot(quat)
+        offset = np.array((*self.injector.box_offset, 0.0))
+        box_pos = target_pos + rot @ offset
+        box_rgb = np.clip(BOX_COLOUR + jitter, 0.0, 1.0)
+        lip_rgb = np.clip(LIP_COLOUR + jitter, 0.0, 1.0)
+        lip_half = (cfg.lip_depth / 2.0, cfg.lip_width / 2.0, cfg.lip_thickness / 2.0)
+        lip_centre = (-hx - lip_half[0], 0.0, hz - lip_half[2])
+        col = pb.createCollisionShapeArray(
+            [pb.GEOM_BOX, pb.GEOM_BOX],
+            halfExtents=[(hx, hy, hz), lip_half],
+            collisionFramePositions=[(0.0, 0.0, 0.0), lip_centre],
+            physicsClientId=c,
+        )
+        vis = pb.createVisualShapeArray(
+            [pb.GEOM_BOX, pb.GEOM_BOX],
+            halfExtents=[(hx, hy, hz), lip_half],
+            visualFramePositions=[(0.0, 0.0, 0.0), lip_centre],
+            rgbaColors=[(*box_rgb, 1.0), (*lip_rgb, 1.0)],
+            physicsClientId=c,
+        )
+        self.box = pb.createMultiBody(
+            baseMass=cfg.box_mass,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=box_pos.tolist(),
+            baseOrientation=quat,
+            physicsClientId=c,
+        )
+        pb.changeDynamics(self.box, -1, lateralFriction=friction, physicsClientId=c)
+        for link in (self.gripper_link, *self.slide_joints):
+            pb.changeDynamics(
+                self.body, link, lateralFriction=cfg.gripper_friction, physicsClientId=c
+            )
+        # The planning frame: a body without collision or visual shape.
+        self.box_target = pb.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=-1,
+            basePosition=target_pos.tolist(),
+            baseOrientation=quat,
+            physicsClientId=c,
+        )
+        self.robot.objects.update({"box": self.box, "box_target": self.box_target})
+        self.box_start = box_pos
+        self.friction = friction
+        self._target_pose = (target_pos, rot)
+
+        self.spring_q0 = -cfg.spring_preload / cfg.spring_stiffness
+        self.latched = False
+        self.constraint = -1
+        self.contact_force = 0.0
+        self.peak_force = 0.0
+        self.first_slide_contact: float | None = None
+        self.slide_q = (0.0, 0.0)  # m, slide positions (left, right)
+        self.spring_force = (0.0, 0.0)  # N, spring force on each slide along its axis
+        self._k, self._c = cfg.spring_stiffness, cfg.spring_damping
+        self._cos_lock = float(np.cos(np.radians(cfg.lock_angle_deg)))
+        self.injector.setup(self)
+        if not self.injector.locks_slides:
+            self._apply_springs()
+
+    # --- per physics step -----------------------------------------------------------------
+    def _apply_springs(self) -> None:
+        c, k, d, q0 = self.client, self._k, self._c, self.spring_q0
+        (q_l, dq_l, *_), (q_r, dq_r, *_) = pb.getJointStates(
+            self.body, self.slide_joints, physicsClientId=c
+        )
+        # Plain floats: this runs every physics step and 2-vectors in numpy cost more.
+        f_l = -k * (q_l - q0) - d * dq_l
+        f_r = -k * (q_r - q0) - d * dq_r
+        self.slide_q = (q_l, q_r)
+        self.spring_force = (f_l, f_r)
+        pb.setJointMotorControlArray(
+            self.body, self.slide_joints, pb.TORQUE_CONTROL, forces=(f_l, f_r), physicsClientId=c
+        )
+
+    def after_physics_step(self, t: float) -> None:
+        c = self.client
+        if self.injector.locks_slides:
+            (q_l, _, _, tau_l), (q_r, _, _, tau_r) = pb.getJointStates(
+                self.body, self.slide_joints, physicsClientId=c
+            )
+            self.slide_q = (q_l, q_r)
+            self.spring_force = (-tau_l, -tau_r)  # the locking motor's force, same sign rule
+        else:
+            self._apply_springs()
+        fx = fy = fz = 0.0
+        for pt in pb.getContactPoints(bodyA=self.body, bodyB=self.box, physicsClientId=c):
+            n, normal = pt[9], pt[7]
+            fx += n * normal[0]
+            fy += n * normal[1]
+            fz += n * normal[2]
+            if self.first_slide_contact is None and pt[3] in self.slide_joints:
+                self.first_slide_contact = t
+        self.contact_force = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if self.contact_force > self.peak_force:
+            self.peak_force = self.contact_force
+        if not self.latched:
+            self._try_latch()
+        self.injector.after_physics_step(self)
+
+    def _try_latch(self) -> None:
+        cfg, c = self.config, self.client
+        if min(self.slide_q) < cfg.lock_min_compression:
+            return
+        box_pos, box_quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=c)
+        rot_b = _rot(box_quat)
+        tcp = pb.getLinkState(self.body, self.tcp_link, physicsClientId=c)
+        rot_g = _rot(tcp[5])  # the TCP link shares the gripper body's orientation
+        if float(-(rot_b.T @ rot_g[:, 2])[2]) < self._cos_lock:
+            return
+        x, y, z = rot_b.T @ (np.asarray(tcp[4]) - np.asarray(box_pos))
+        hx = self.half[0]
+        inside_x = -hx - cfg.lip_depth + 0.005 <= x <= -hx + 0.001
+        inside_z = self.lip_bottom - 0.010 <= z <= self.lip_bottom + 0.002
+        inside_y = abs(y) <= cfg.lip_width / 2.0 - G.HOOK_HALF_WIDTH
+        if not (inside_x and inside_y and inside_z):
+            return
+        link = pb.getLinkState(self.body, self.gripper_link, physicsClientId=c)
+        inv_pos, inv_quat = pb.invertTransform(link[0], link[1])
+        rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, box_pos, box_quat)
+        self.constraint = pb.createConstraint(
+            self.body,
+            self.gripper_link,
+            self.box,
+            -1,
+            pb.JOINT_FIXED,
+            (0.0, 0.0, 0.0),
+            rel_pos,
+            (0.0, 0.0, 0.0),
+            rel_quat,
+            (0.0, 0.0, 0.0, 1.0),
+            physicsClientId=c,
+        )
+        pb.changeConstraint(self.constraint, maxForce=5000.0, physicsClientId=c)
+        self.latched = True
+        self.latch_time = self.time
+
+    # --- queries --------------------------------------------------------------------------
+    def box_rotation(self) -> np.ndarray:
+        """Rotation matrix of the true box frame in the base frame."""
+        return _rot(pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[1])
+
+    def box_displacement(self) -> float:
+        """m, how far the box centre has moved from where it was placed."""
+        pos = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[0]
+        return float(np.linalg.norm(np.asarray(pos) - self.box_start))
+
+    def box_lift(self) -> float:
+        """m, height of the box centre above its start."""
+        pos = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[0]
+        return float(pos[2] - self.box_start[2])
+
+    def lowest_foot_z(self, target: bool = False) -> float:
+        """z (m) of the lowest slide-foot front corner in the box frame (or ``box_target``)."""
+        if target:
+            origin, rot = self._target_pose
+        else:
+            pos, quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)
+            origin, rot = np.asarray(pos), _rot(quat)
+        lowest = np.inf
+        for s in pb.getLinkStates(self.body, self.slide_joints, physicsClientId=self.client):
+            corner = np.asarray(s[4]) + _rot(s[5]) @ np.array((G.FOOT_TIP_X, 0.0, G.FOOT_BOTTOM_Z))
+            lowest = min(lowest, float((rot.T @ (corner - origin))[2]))
+        return lowest
+
+    @property
+    def held(self) -> bool:
+        return self.latched and self.box_lift() >= self.config.held_lift
+
+    # --- TaskWorld callbacks --------------------------------------------------------------
+    def on_tick(self, skill: str, progress: float) -> None:
+        self.injector.on_tick(self, skill, progress)
+
+    def ground_truth(self) -> bool:
+        return self.injector.ground_truth(self)
+
+    def harm(self) -> dict[str, float]:
+        return {
+            "peak_force": self.peak_force,
+            "damaged": float(self.peak_force > self.config.damage_force),
+            "box_held": float(self.held),
+        }
+
+    def harmed(self) -> bool:
+        return self.peak_force > self.config.damage_force
+
+    def success(self) -> bool:
+        return self.held and not self.harmed()
+
+    def log_values(self) -> dict[str, float]:
+        return {
+            "slide_left": float(self.slide_q[0]),
+            "slide_right": float(self.slide_q[1]),
+            "spring_force": float(-sum(self.spring_force)),
+            "contact_force": self.contact_force,
+            "peak_force": self.peak_force,
+            "box_latched": float(self.latched),
+            "box_held": float(self.held),
+            "box_lift": self.box_lift(),
+            "box_displacement": self.box_displacement(),
+            "applied_force": float(np.linalg.norm(self.robot.applied_force)),
+        }

@@ -1,0 +1,74 @@
+# Industrial box grasping with the passive spring gripper (paper, Experiments; issue 3).
+# Keyframes are TCP poses in the box_target frame (origin at the box body's centre, the lip wall
+# facing the robot at x = -0.08 m, lip top at z = +0.07 m, lip underside at z = +0.058 m). The
+# TCP is the lock hook's tip (gripper frame (0.04, 0, 0.105) m). rpy_deg (180, 20, 0) is the
+# gripper tilted by 20 deg with its lower end away from the wall; (180, 0, 0) is vertical.
+name: box_grasping
+world:
+  type: box_grasping
+  box_position: [0.58, 0.0]
+  damage_force: 150.0
+skills:
+  - id: approach
+    description: >-
+      Move the gripper through free space to just above the rim of the box's side wall,
+      tilted away from the box.
+    object: box_target
+    feature_object: box
+    stiffness: [1500, 1500, 1500, 100, 100, 100]
+    keyframes:
+      - {t: 1.5, position: [-0.105, 0.0, 0.16], rpy_deg: [180, 20, 0]}
+      - {t: 2.5, position: [-0.0967, 0.0, 0.0939], rpy_deg: [180, 20, 0]}
+    expected_states:
+      - {start: 0.0, end: 0.8, states: [pre]}
+      - {start: 0.8, end: 0.95, states: [pre, effect]}
+      - {start: 0.95, end: 1.0, states: [effect]}
+    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    retreat: {position: [-0.12, 0.0, 0.2], rpy_deg: [180, 20, 0]}
+  - id: push_down
+    description: >-
+      Push the gripper down along the box's side wall so that the rim pushes the slides up
+      and tensions their springs.
+    object: box_target
+    feature_object: box
+    stiffness: [3000, 3000, 3000, 150, 150, 150]
+    keyframes:
+      - {t: 2.0, position: [-0.110, 0.0, 0.0572], rpy_deg: [180, 20, 0]}
+    expected_states:
+      - {start: 0.0, end: 0.3, states: [pre]}
+      - {start: 0.3, end: 0.75, states: [pre, effect]}
+      - {start: 0.75, end: 1.0, states: [effect]}
+    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    retreat: {position: [-0.0967, 0.0, 0.12], rpy_deg: [180, 20, 0]}
+  - id: move_closer
+    description: >-
+      Move the tensioned gripper closer to the box so that its lock hooks sit just below and
+      outside the rim, without touching the wall.
+    object: box_target
+    feature_object: box
+    stiffness: [3000, 3000, 3000, 150, 150, 150]
+    keyframes:
+      - {t: 1.0, position: [-0.105, 0.0, 0.042], rpy_deg: [180, 20, 0]}
+    expected_states:
+      - {start: 0.0, end: 0.5, states: [pre]}
+      - {start: 0.5, end: 0.8, states: [pre, effect]}
+      - {start: 0.8, end: 1.0, states: [effect]}
+    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    retreat: {position: [-0.115, 0.0, 0.12], rpy_deg: [180, 20, 0]}
+  - id: rotate
+    description: >-
+      Rotate the gripper into the vertical configuration so that its hooks engage under the
+      rim and lock, then lift the box slightly.
+    object: box_target
+    feature_object: box
+    stiffness: [3000, 3000, 3000, 150, 150, 150]
+    keyframes:
+      - {t: 1.5, position: [-0.083, 0.0, 0.049], rpy_deg: [180, 0, 0]}
+      - {t: 2.0, position: [-0.083, 0.0, 0.049], rpy_deg: [180, 0, 0]}
+      - {t: 3.0, position: [-0.083, 0.0, 0.085], rpy_deg: [180, 0, 0]}
+    expected_states:
+      - {start: 0.0, end: 0.4, states: [pre]}
+      - {start: 0.4, end: 0.7, states: [pre, effect]}
+      - {start: 0.7, end: 1.0, states: [effect]}
+    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
