@@ -1,27 +1,161 @@
 """The ``moe-demo`` command line.
 
-Exit status: 0 on success, 2 on bad input (a malformed scenario, a missing file), with one
-line on stderr naming the file, the key and what was expected.
+Exit status: 0 on success, 2 on bad input (a malformed scenario, a missing file or model), with
+one line on stderr naming the file, the key and what was expected (or the command to run).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
 
 from demo.config import ConfigError
+from demo.errors import UserError
 
 EXIT_BAD_INPUT = 2
+POLICIES = ("none", "halt", "retreat")
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from demo.scenario import load_scenario
+    from demo.task import load_task
 
     for path in args.scenarios:
         scenario = load_scenario(path)
+        if scenario.task:
+            load_task(scenario.task, relative_to=Path(path))
         print(f"{path}: ok ({scenario.name}, {scenario.episodes} episodes, seed {scenario.seed})")
+    return 0
+
+
+def _load_for_run(path: str, args: argparse.Namespace):
+    from demo.models import load_models, models_dir
+    from demo.scenario import load_scenario
+    from demo.task import load_task
+
+    scenario = load_scenario(path)
+    if not scenario.task:
+        raise ConfigError(path, "task", "missing: name the task (e.g. pouring) to run it")
+    if getattr(args, "seed", None) is not None:
+        scenario = replace(scenario, seed=args.seed)
+    if getattr(args, "gui", False):
+        scenario = replace(scenario, world=replace(scenario.world, gui=True))
+    task = load_task(scenario.task, relative_to=Path(path))
+    models = load_models(
+        task.name,
+        models_dir(task.name, scenario.models),
+        need_gmr="gmr" in scenario.monitor.experts,
+        need_vlm="vlm" in scenario.monitor.experts,
+    )
+    return scenario, task, models
+
+
+def _print_summary(summary: dict, log_dir: Path | None) -> None:
+    from demo.report import prevention_table
+
+    print(prevention_table([summary]))
+    print(
+        f"task success {summary['task_success_rate']:.0%}, spilled open loop "
+        f"{summary['spilled_open']:.0f} / closed loop {summary['spilled_closed']:.0f} particles, "
+        f"{summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
+    )
+    if log_dir is not None:
+        print(f"episode logs: {log_dir}/")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from demo.runner import run_scenario
+
+    scenario, task, models = _load_for_run(args.scenario, args)
+    episodes = args.episodes or scenario.episodes
+    out = Path(args.out) / scenario.name
+    summary, pairs, frames = run_scenario(
+        scenario,
+        task,
+        models,
+        episodes,
+        args.policy,
+        out,
+        video_episode=0 if args.video else None,
+    )
+    if args.video:
+        import numpy as np
+
+        from demo.video import write_video
+
+        log = dict(np.load(pairs[0].closed.log)) if pairs[0].closed.log else {}
+        fps = scenario.camera.rate_hz if scenario.camera else 10.0
+        write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_summary(summary, out)
+        if args.video:
+            print(f"video: {args.video}")
+    return 0
+
+
+def _cmd_suite(args: argparse.Namespace) -> int:
+    from demo.report import prevention_table
+    from demo.suite import done_keys, plan_jobs, read_results, run_jobs, suite_table
+
+    paths = args.paths or sorted(
+        str(p) for p in Path("scenarios").glob("*/*.yaml") if p.parent.name != "tasks"
+    )
+    results = Path(args.results)
+    if results.exists() and not args.resume:
+        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    jobs = plan_jobs(paths, args.episodes, args.policy, str(Path(args.out) / "logs"))
+    done = done_keys(results) if args.resume else set()
+    todo = [j for j in jobs if j.key not in done]
+    print(
+        f"{len(todo)} of {len(jobs)} episodes to run ({len(jobs) - len(todo)} already in "
+        f"{results}), {args.workers} workers",
+        file=sys.stderr,
+    )
+    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
+        pass
+    table = suite_table(
+        [
+            r
+            for r in read_results(results)
+            if r.get("scenario_path") in {j.scenario_path for j in jobs}
+        ]
+    )
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(prevention_table(table))
+        print(f"results: {results}")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from demo.training import train_task
+
+    report = train_task(
+        args.task,
+        workers=args.workers,
+        progress=not args.quiet,
+        out_dir=Path(args.out) if args.out else None,
+        vlm=not args.no_vlm,
+    )
+    print(f"models written to {report.directory} in {report.provenance['wall_seconds']:.0f} s")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from demo.plots import plot_episode
+
+    path = Path(args.episode)
+    if not path.is_file():
+        raise UserError(f"{path}: no such episode log (moe-demo run writes them under out/)")
+    print(plot_episode(path, Path(args.out) if args.out else None))
     return 0
 
 
@@ -29,7 +163,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from demo.controller_checks import bench_control
 
     if args.what != "control":
-        raise ConfigError("moe-demo bench", args.what, "unknown benchmark; valid: control")
+        raise UserError(f"unknown benchmark {args.what!r}; valid: control")
     figures = bench_control(steps=args.steps)
     if args.json:
         print(json.dumps(figures))
@@ -73,6 +207,43 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("scenarios", nargs="+", help="scenario YAML files")
     check.set_defaults(func=_cmd_check)
 
+    run = sub.add_parser("run", help="run a scenario closed loop against its open-loop twin")
+    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
+    run.add_argument("--seed", type=int, help="override the scenario's seed")
+    run.add_argument("--policy", choices=POLICIES, help="override the supervisor policy")
+    run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    run.add_argument("--video", metavar="PATH", help="MP4 of episode 0's closed loop")
+    run.add_argument("--out", default="out", help="directory for episode logs (default out)")
+    run.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    run.set_defaults(func=_cmd_run)
+
+    suite = sub.add_parser("suite", help="many scenarios in parallel, results as JSON lines")
+    suite.add_argument("paths", nargs="*", help="scenario files (default: all)")
+    suite.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    suite.add_argument("--episodes", type=int, help="episodes per scenario")
+    suite.add_argument("--policy", choices=POLICIES, help="override the supervisor policy")
+    suite.add_argument("--results", default="out/suite.jsonl", help="JSON-lines results file")
+    suite.add_argument("--resume", action="store_true", help="skip episodes already done")
+    suite.add_argument("--backend", choices=("local", "ray"), default="local")
+    suite.add_argument("--out", default="out", help="directory for episode logs")
+    suite.add_argument("--json", action="store_true", help="print the table as JSON")
+    suite.add_argument("--quiet", action="store_true", help="no progress bar")
+    suite.set_defaults(func=_cmd_suite)
+
+    train = sub.add_parser("train", help="train a task's DMPs, GMR and VLM from simulation")
+    train.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
+    train.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    train.add_argument("--out", help="model directory (default models/TASK)")
+    train.add_argument("--no-vlm", action="store_true", help="only DMPs and GMR")
+    train.add_argument("--quiet", action="store_true", help="no progress bars")
+    train.set_defaults(func=_cmd_train)
+
+    plot = sub.add_parser("plot", help="Fig. 3-style picture of an episode log")
+    plot.add_argument("episode", help="episode log (.npz)")
+    plot.add_argument("--out", help="PNG path (default: beside the log)")
+    plot.set_defaults(func=_cmd_plot)
+
     bench = sub.add_parser("bench", help="performance figures, measured side by side")
     bench.add_argument("what", nargs="?", default="control", help="benchmark (control)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -85,11 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from detectors.io import FormatVersionError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ConfigError as err:
+    except (ConfigError, UserError, FormatVersionError) as err:
         print(f"moe-demo: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -1,0 +1,165 @@
+"""``moe-demo suite``: many scenarios and episodes in parallel, one JSON line per finished pair.
+
+Each job is one episode of one scenario (closed loop + open-loop twin), run in a worker process.
+The parent appends every finished job to the results file at once and flushes it, so an
+interrupted suite loses nothing; ``--resume`` skips the (scenario, episode, seed, policy) keys
+already in the file. A job that raises is recorded with ``status: crashed`` and the error, and
+the suite goes on; a diverged simulation is recorded as ``diverged`` by the executor.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from demo.models import load_models, models_dir
+from demo.runner import run_pair, summarize
+from demo.scenario import load_scenario
+from demo.task import load_task
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario_path: str
+    episode: int
+    policy: str | None
+    log_dir: str | None
+
+    @property
+    def key(self) -> tuple:
+        """What identifies a finished job in the results file (for ``--resume``)."""
+        return (self.scenario_path, self.episode, self.policy)
+
+
+def _worker_init() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # one core per worker: the pool is the parallelism
+
+
+_CACHE: dict = {}
+
+
+def _load(path: str):
+    """Scenario, task and models, cached per worker process (models load once)."""
+    if path not in _CACHE:
+        scenario = load_scenario(path)
+        task = load_task(scenario.task, relative_to=Path(path))
+        models = load_models(
+            task.name,
+            models_dir(task.name, scenario.models),
+            need_gmr="gmr" in scenario.monitor.experts,
+            need_vlm="vlm" in scenario.monitor.experts,
+        )
+        _CACHE[path] = (scenario, task, models)
+    return _CACHE[path]
+
+
+def run_job(job: Job) -> dict:
+    """Run one pair; never raises (a crash becomes a record)."""
+    t0 = time.perf_counter()
+    try:
+        scenario, task, models = _load(job.scenario_path)
+        log_dir = Path(job.log_dir) if job.log_dir else None
+        pair, _ = run_pair(scenario, task, models, job.episode, job.policy, log_dir)
+        record = pair.to_json()
+    except Exception as err:  # noqa: BLE001 - the suite records any failure and goes on
+        record = {
+            "scenario": Path(job.scenario_path).stem,
+            "episode": job.episode,
+            "status": "crashed",
+            "error": f"{type(err).__name__}: {err}",
+            "traceback": traceback.format_exc(limit=5),
+        }
+    record["scenario_path"] = job.scenario_path
+    record["requested_policy"] = job.policy
+    record["job_wall_seconds"] = time.perf_counter() - t0
+    return record
+
+
+def done_keys(results: Path) -> set[tuple]:
+    """Keys of the jobs already recorded (crashed ones are retried on resume)."""
+    keys = set()
+    if results.exists():
+        for line in results.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a line cut by an interruption
+            if rec.get("status") != "crashed":
+                keys.add((rec["scenario_path"], rec["episode"], rec.get("requested_policy")))
+    return keys
+
+
+def read_results(results: Path) -> list[dict]:
+    out = []
+    for line in results.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out
+
+
+def plan_jobs(
+    paths: Sequence[str], episodes: int | None, policy: str | None, log_dir: str | None
+) -> list[Job]:
+    jobs = []
+    for path in paths:
+        scenario = load_scenario(path)  # validates every file before anything runs
+        n = episodes or scenario.episodes
+        jobs += [Job(str(path), e, policy, log_dir) for e in range(n)]
+    return jobs
+
+
+def run_jobs(
+    jobs: Sequence[Job], results: Path, workers: int, progress: bool = True, backend: str = "local"
+) -> Iterator[dict]:
+    """Run jobs, append each finished record to ``results``, yield it."""
+    results.parent.mkdir(parents=True, exist_ok=True)
+    runner = _local_map if backend == "local" else _backend(backend)
+    with (
+        results.open("a") as fh,
+        tqdm(total=len(jobs), disable=not progress, unit="ep", desc="suite") as bar,
+    ):
+        for record in runner(jobs, workers):
+            fh.write(json.dumps(record, default=str) + "\n")
+            fh.flush()
+            bar.update()
+            yield record
+
+
+def _local_map(jobs: Sequence[Job], workers: int) -> Iterator[dict]:
+    if workers <= 1:
+        _worker_init()
+        for job in jobs:
+            yield run_job(job)
+        return
+    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+        yield from pool.imap_unordered(run_job, jobs)
+
+
+def _backend(name: str) -> Callable:
+    if name == "ray":
+        from demo.ray_backend import ray_map
+
+        return ray_map
+    raise ValueError(f"unknown backend {name!r}; valid: local, ray")
+
+
+def suite_table(records: list[dict]) -> list[dict]:
+    """One summary per scenario (the suite's table)."""
+    by_scenario: dict[str, list[dict]] = {}
+    for rec in records:
+        by_scenario.setdefault(rec["scenario"], []).append(rec)
+    return [
+        summarize(name, recs) | {"crashed": sum(r.get("status") == "crashed" for r in recs)}
+        for name, recs in sorted(by_scenario.items())
+    ]
