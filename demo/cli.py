@@ -149,6 +149,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from demo.evaluation import evaluate, format_table
+
+    result = evaluate(args.task, workers=args.workers, progress=not args.quiet)
+    print(json.dumps(result) if args.json else format_table(result))
+    return 0
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from demo.plots import plot_episode
 
@@ -238,6 +246,13 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-vlm", action="store_true", help="only DMPs and GMR")
     train.add_argument("--quiet", action="store_true", help="no progress bars")
     train.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("eval", help="the paper's Table I on a held-out evaluation set")
+    ev.add_argument("task", help="task name")
+    ev.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(func=_cmd_eval)
 
     plot = sub.add_parser("plot", help="Fig. 3-style picture of an episode log")
     plot.add_argument("episode", help="episode log (.npz)")

@@ -1,0 +1,236 @@
+"""``moe-demo eval TASK``: the paper's Table I on a held-out evaluation set.
+
+The evaluation set runs the task's scenarios open loop (policy ``none``) with seeds of their
+own (``default_rng([EVAL_SEED, scenario index, episode])``: disjoint from the training stream
+and from the scenarios' seeds). Every method is scored after the 8-tick majority filter (reset
+at each skill, as in the monitor): GMR alone, VLM alone, the MoE (winner takes all, paper eq. 8)
+and the confidence-weighted vote. The weighted rule is recomputed offline from the logged expert
+outputs, which do not depend on the fusion rule in open loop.
+
+Scores: frame-wise accuracy, precision, recall, F1, segmental F1@50 and the detection delay
+(first filtered alarm minus the first ground-truth anomaly tick, negative when early; misses
+counted beside it), over all monitor ticks of the evaluation set, as percentages.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from demo.episode import run_episode
+from demo.models import load_models, models_dir
+from demo.scenario import load_scenario
+from demo.task import load_task
+from demo.training import task_scenarios
+from detectors import ExpertOutput, get_fusion, majority_filter, metrics
+
+EVAL_SEED = 7_000_000
+
+# The paper's Table I (Willibald, Sliwowski, Lee), for printing beside ours.
+PAPER_TABLE = {
+    "box_grasping": {
+        "moe": {"acc": 88.1, "pre": 96.6, "rec": 82.6, "f1": 88.3, "f1_50": 86.4, "delay_s": 0.47},
+        "gmr": {"acc": 88.8, "pre": 100.0, "rec": 81.7, "f1": 87.4, "f1_50": 78.9, "delay_s": 1.20},
+        "vlm": {"acc": 79.8, "pre": 95.9, "rec": 73.2, "f1": 81.6, "f1_50": 75.0, "delay_s": 1.23},
+    },
+    "pouring": {
+        "moe": {"acc": 88.7, "pre": 88.7, "rec": 88.1, "f1": 87.2, "f1_50": 84.7, "delay_s": -0.3},
+        "gmr": {"acc": 84.5, "pre": 86.9, "rec": 81.0, "f1": 83.3, "f1_50": 76.7, "delay_s": -0.4},
+        "vlm": {"acc": 75.8, "pre": 88.0, "rec": 67.2, "f1": 70.2, "f1_50": 69.3, "delay_s": 0.4},
+    },
+}
+
+# Episodes per scenario of the evaluation set (the paper: pouring 27 failed executions over
+# four anomaly types; box grasping 47 successful and 35 unsuccessful skill executions).
+EVAL_EPISODES = {
+    "pouring": {
+        "nominal": 10,
+        "overshoot": 7,
+        "dripping": 7,
+        "perturbation": 7,
+        "empty_bottle": 6,
+        "glass_moved": 0,
+    },
+    "box_grasping": {
+        "nominal": 9,
+        "box_missed": 6,
+        "slides_locked": 6,
+        "push_free_space": 6,
+        "pull_tensioning": 6,
+    },
+}
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    scenario_path: str
+    scenario_index: int
+    episode: int
+
+
+def _run(job: EvalJob) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    scenario = load_scenario(job.scenario_path)
+    scenario = replace(scenario, seed=EVAL_SEED + job.scenario_index)
+    task = load_task(scenario.task, relative_to=Path(job.scenario_path))
+    models = load_models(task.name, models_dir(task.name, scenario.models))
+    result, arrays, _ = run_episode(scenario, task, models, job.episode, policy="none")
+    keep = {k: v for k, v in arrays.items() if not k.startswith("feature/")}
+    return {
+        "anomaly": scenario.anomaly_type,
+        "window": scenario.monitor.window,
+        "dt": 1.0 / scenario.rates.monitor_hz,
+        "arrays": keep,
+        "tie_order": [n for n in scenario.monitor.tie_order],
+    }
+
+
+def _filtered(raw: np.ndarray, skill: np.ndarray, window: int) -> np.ndarray:
+    out = np.zeros_like(raw)
+    starts = np.flatnonzero(np.diff(skill, prepend=np.nan) != 0)
+    for a, b in zip(starts, list(starts[1:]) + [len(raw)], strict=True):
+        out[a:b] = majority_filter(raw[a:b], window)
+    return out
+
+
+def method_predictions(run: dict) -> dict[str, np.ndarray]:
+    """Filtered predictions of gmr, vlm, moe (as logged) and the weighted vote (recomputed)."""
+    a, window = run["arrays"], run["window"]
+    skill = a["skill"]
+    preds = {}
+    for name in ("gmr", "vlm"):
+        raw = np.nan_to_num(a[f"{name}/anomaly"]) > 0.5
+        preds[name] = _filtered(raw, skill, window)
+    preds["moe"] = a["moe/anomaly"] > 0.5
+    weighted = get_fusion("weighted")
+    raw_w = np.zeros(len(skill), bool)
+    for i in range(len(skill)):
+        outs = {
+            name: ExpertOutput(
+                bool(np.nan_to_num(a[f"{name}/anomaly"][i]) > 0.5),
+                float(np.nan_to_num(a[f"{name}/confidence"][i])),
+            )
+            for name in ("vlm", "gmr")
+        }
+        raw_w[i] = weighted(outs, run["tie_order"])[0]
+    preds["weighted"] = _filtered(raw_w, skill, window)
+    return preds
+
+
+def score(runs: list[dict]) -> list[dict]:
+    """One row per method: percentages, mean delay (s) and misses."""
+    rows = []
+    truths = [r["arrays"]["ground_truth"] > 0.5 for r in runs]
+    preds = [method_predictions(r) for r in runs]
+    dt = runs[0]["dt"]
+    for method in ("moe", "gmr", "vlm", "weighted"):
+        p = [pr[method] for pr in preds]
+        fs = metrics.frame_scores(truths, p)
+        delay = metrics.detection_delay(truths, p, dt)
+        mean = delay["mean_s"]
+        rows.append(
+            {
+                "method": method,
+                "acc": 100 * fs["acc"],
+                "pre": 100 * fs["pre"],
+                "rec": 100 * fs["rec"],
+                "f1": 100 * fs["f1"],
+                "f1_50": 100 * metrics.segmental_f1(truths, p, 0.5),
+                "delay_s": None if mean is None or np.isnan(mean) else float(mean),
+                "missed": int(delay["missed"]),
+            }
+        )
+    return rows
+
+
+def evaluate(
+    task_name: str, workers: int = 2, progress: bool = True, episodes: dict[str, int] | None = None
+) -> dict:
+    """Build the evaluation set, run it open loop, score every method overall and per anomaly."""
+    task = load_task(task_name)
+    plan = episodes or EVAL_EPISODES.get(task_name, {})
+    jobs = []
+    for index, path in enumerate(task_scenarios(task_name)):
+        n = plan.get(path.stem, 5)
+        jobs += [EvalJob(str(path), index, e) for e in range(n)]
+    bar = tqdm(total=len(jobs), desc=f"eval {task_name}", unit="ep", disable=not progress)
+    runs = []
+    if workers <= 1:
+        for job in jobs:
+            runs.append(_run(job))
+            bar.update()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for run in pool.imap(_run, jobs):
+                runs.append(run)
+                bar.update()
+    bar.close()
+    per_anomaly = {}
+    for anomaly in sorted({r["anomaly"] for r in runs}):
+        subset = [r for r in runs if r["anomaly"] == anomaly]
+        per_anomaly[anomaly] = {"episodes": len(subset), "rows": score(subset)}
+    skills_total = sum(len(np.unique(r["arrays"]["skill"])) for r in runs)
+    skills_failed = sum(
+        len(np.unique(r["arrays"]["skill"][r["arrays"]["ground_truth"] > 0.5])) for r in runs
+    )
+    return {
+        "task": task.name,
+        "episodes": len(runs),
+        "episodes_per_scenario": {k: v for k, v in plan.items() if v},
+        "skill_executions": {
+            "successful": skills_total - skills_failed,
+            "unsuccessful": skills_failed,
+        },
+        "rows": score(runs),
+        "per_anomaly": per_anomaly,
+        "paper": PAPER_TABLE.get(task.name, {}),
+    }
+
+
+def format_table(result: dict) -> str:
+    from demo.report import fmt, table
+
+    paper = result.get("paper", {})
+    rows = []
+    names = {"moe": "MoE", "gmr": "GMR", "vlm": "VLM (CondNET)", "weighted": "weighted vote"}
+    for row in result["rows"]:
+        ref = paper.get(row["method"], {})
+        rows.append(
+            [names[row["method"]]]
+            + [
+                f"{fmt(row[k], 1)}" + (f" ({fmt(ref[k], 1)})" if k in ref else "")
+                for k in ("acc", "pre", "rec", "f1", "f1_50")
+            ]
+            + [
+                f"{fmt(row['delay_s'])}" + (f" ({fmt(ref['delay_s'])})" if ref else ""),
+                row["missed"],
+            ]
+        )
+    header = ["method", "Acc", "Pre", "Rec", "F1", "F1@50", "Del s", "missed"]
+    se = result["skill_executions"]
+    lines = [
+        f"{result['task']}: {result['episodes']} open-loop episodes "
+        f"({se['successful']} successful, {se['unsuccessful']} unsuccessful skill "
+        f"executions); ours (paper)",
+        table(rows, header),
+        "",
+        "per anomaly type (F1 / delay s):",
+    ]
+    per_rows = []
+    for anomaly, block in result["per_anomaly"].items():
+        by = {r["method"]: r for r in block["rows"]}
+        per_rows.append(
+            [anomaly, block["episodes"]]
+            + [
+                f"{fmt(by[m]['f1'], 1)} / {fmt(by[m]['delay_s'])}"
+                for m in ("moe", "gmr", "vlm", "weighted")
+            ]
+        )
+    lines.append(table(per_rows, ["anomaly", "episodes", "MoE", "GMR", "VLM", "weighted"]))
+    return "\n".join(lines)
