@@ -46,8 +46,23 @@ class ConfigError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping from ``path`` with ``yaml.safe_load``."""
+def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``override`` on top of ``base``, mappings merged key by key (lists are replaced)."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """Read a YAML mapping from ``path`` with ``yaml.safe_load``.
+
+    A top-level ``extends: OTHER.yaml`` (relative to this file) loads that file first and
+    applies this one on top of it, mapping by mapping; ``anomaly: null`` removes a section.
+    """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(str(path), "", "file not found (check the path)")
@@ -63,6 +78,16 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", f"expected a mapping at top level, got {_kind(data)}")
+    parent = data.pop("extends", None)
+    if parent is not None:
+        if not isinstance(parent, str):
+            raise ConfigError(str(path), "extends", f"expected a file name, got {_kind(parent)}")
+        parent_path = (path.parent / parent).resolve()
+        if parent_path in _seen or parent_path == path.resolve():
+            raise ConfigError(str(path), "extends", f"{parent} extends itself (a cycle)")
+        if not parent_path.is_file():
+            raise ConfigError(str(path), "extends", f"no such file {parent_path}")
+        data = _merge(load_yaml(parent_path, (*_seen, path.resolve())), data)
     return data
 
 

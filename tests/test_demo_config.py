@@ -120,3 +120,22 @@ def test_console_exit_status_and_single_line(tmp_path):
     assert lines == [
         f"moe-demo: error: {path}: robot.torque_rate_limit: expected a value > 0, got 0.0"
     ]
+
+
+def test_extends_merges_sections_and_overrides(tmp_path):
+    (tmp_path / "base.yaml").write_text(
+        "name: base\nseed: 3\ncontroller:\n  damping_ratio: 0.7\n  nullspace_stiffness: 5\n"
+    )
+    child = tmp_path / "child.yaml"
+    child.write_text("extends: base.yaml\nname: child\ncontroller:\n  damping_ratio: 1.2\n")
+    scenario = load_scenario(child)
+    assert scenario.name == "child" and scenario.seed == 3
+    assert scenario.controller.damping_ratio == 1.2
+    assert scenario.controller.nullspace_stiffness == 5.0
+
+
+def test_extends_cycle_is_an_error(tmp_path, capsys):
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    status, err = _check(capsys, tmp_path / "a.yaml")
+    assert status == 2 and "extends" in err and "cycle" in err
