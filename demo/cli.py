@@ -168,16 +168,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from demo.controller_checks import bench_control
+    from demo.bench import print_bench, run_bench
 
-    if args.what != "control":
-        raise UserError(f"unknown benchmark {args.what!r}; valid: control")
-    figures = bench_control(steps=args.steps)
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        for name, value in figures.items():
-            print(f"{name:>24}: {value:,.3f}")
+    if args.what not in ("all", "control"):
+        raise UserError(f"unknown benchmark {args.what!r}; valid: all, control")
+    print_bench(run_bench(args.what, args.scenario, args.suite_episodes), args.json)
     return 0
 
 
@@ -260,9 +255,16 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_cmd_plot)
 
     bench = sub.add_parser("bench", help="performance figures, measured side by side")
-    bench.add_argument("what", nargs="?", default="control", help="benchmark (control)")
+    bench.add_argument("what", nargs="?", default="all", help="all (default) or control")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
-    bench.add_argument("--steps", type=int, default=5000, help="physics steps per measurement")
+    bench.add_argument(
+        "--scenario",
+        default="scenarios/pouring/nominal.yaml",
+        help="scenario for the closed-loop and suite figures",
+    )
+    bench.add_argument(
+        "--suite-episodes", type=int, default=4, help="episodes per suite-throughput measurement"
+    )
     bench.set_defaults(func=_cmd_bench)
 
     demo = sub.add_parser("demo", help="the end-to-end demonstration")

@@ -1,0 +1,119 @@
+"""``moe-demo bench``: performance figures measured side by side in one run, as ratios.
+
+Everything that is compared is measured in the same process, alternately where it matters, so
+the ratios hold on a shared, noisy machine even when the absolute numbers move.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from demo.controller_checks import bench_control
+
+
+def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
+    """Sim seconds per wall second of an episode with the full monitor, and without one."""
+    from demo.episode import build_world, episode_rng, run_episode
+    from demo.models import load_models, models_dir
+    from demo.scenario import load_scenario
+    from demo.task import load_task
+    from skills.executor import ExecutorSettings, TaskExecutor
+
+    scenario = load_scenario(scenario_path)
+    task = load_task(scenario.task, relative_to=scenario_path)
+    models = load_models(task.name, models_dir(task.name, scenario.models))
+    with_monitor, without = [], []
+    for episode in range(episodes):
+        t = time.perf_counter()
+        result, _, _ = run_episode(scenario, task, models, episode, policy="none")
+        with_monitor.append(result.sim_seconds / (time.perf_counter() - t))
+        world = build_world(scenario, task, episode_rng(scenario, episode))
+        try:
+            settings = ExecutorSettings(
+                1.0 / scenario.rates.monitor_hz, None, hooks_pre=[world.on_tick]
+            )
+            t = time.perf_counter()
+            TaskExecutor(world.robot, task.skills, models.dmps, settings=settings).run()
+            without.append(world.time / (time.perf_counter() - t))
+        finally:
+            world.close()
+    rtf, bare = max(with_monitor), max(without)
+    return {"closed_loop_rtf": rtf, "no_monitor_rtf": bare, "monitor_overhead_ratio": bare / rtf}
+
+
+def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
+    from demo.suite import plan_jobs, run_jobs
+
+    out = {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            jobs = plan_jobs([str(scenario_path)], episodes, "none", None)
+            t = time.perf_counter()
+            for _ in run_jobs(jobs, Path(tmp) / "r.jsonl", workers, progress=False):
+                pass
+            out[f"suite_episodes_per_min_{workers}"] = len(jobs) / (time.perf_counter() - t) * 60
+    out["suite_speedup_2_workers"] = (
+        out["suite_episodes_per_min_2"] / out["suite_episodes_per_min_1"]
+    )
+    return out
+
+
+def run_bench(
+    what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
+) -> dict:
+    """The figures of ``what`` (``control`` or ``all``)."""
+    control = bench_control()
+    if what == "control":
+        return control
+    from detectors import bench as dbench
+
+    gmr = dbench.bench_gmr_vs_package(10, 6, 3)
+    vlm = dbench.bench_vlm((64, 64), threads=1)
+    monitor = dbench.bench_monitor((64, 64), threads=1)
+    grid = dbench.bench_gmr_grid()
+    figures = {
+        "gmr_step_us": gmr["ours_us"],
+        "gmr_package_step_us": gmr["gmr_package_us"],
+        "gmr_speedup_vs_gmr_package": gmr.get("speedup"),
+        "gmr_max_abs_diff": gmr["max_abs_diff"],
+        "vlm_ms_per_frame": vlm["ms_per_frame"],
+        "monitor_step_us": monitor["step_no_frame_us"],
+        "monitor_step_with_frame_us": monitor["step_with_frame_us"],
+        **{k: v for k, v in control.items() if k != "ratio"},
+        "controlled_vs_physics_ratio": control["ratio"],
+        "gmr_scaling": [
+            {"K": int(k.split(",")[0][2:]), "dim": int(k.split("=")[2]), "step_us": v}
+            for k, v in grid.items()
+        ],
+    }
+    path = Path(scenario)
+    if path.exists():
+        from demo.scenario import load_scenario
+
+        camera = load_scenario(path).camera
+        if camera is not None:
+            figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 / camera.rate_hz)
+        figures.update(_closed_loop(path))
+        figures.update(_suite_throughput(path, suite_episodes))
+    figures["cpu_count"] = os.cpu_count()
+    return figures
+
+
+def print_bench(figures: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(figures))
+        return
+    for name, value in figures.items():
+        if name == "gmr_scaling":
+            print(
+                "  GMR step (us) by K x dim: "
+                + ", ".join(f"{r['K']}x{r['dim']}={r['step_us']:.0f}" for r in value)
+            )
+        elif isinstance(value, float):
+            print(f"  {name:>30}: {value:,.3f}")
+        else:
+            print(f"  {name:>30}: {value}")
