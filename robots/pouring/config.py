@@ -1,0 +1,160 @@
+"""Configuration of the pouring world and its anomaly injectors (frozen, loaded from YAML).
+
+Lengths in m, masses in kg, volumes in ml where a name says ``_ml``. Anomaly parameters are
+:data:`robots.config.Sampled`: a value or a ``[low, high]`` range drawn once per episode.
+Each injector's docstring defines its ground truth; the evaluation depends on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from robots.config import Sampled
+from robots.registry import register_anomaly
+
+RGB = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class PouringConfig:
+    """The pouring scene: glass, bottle, juice and the liquid model's settings."""
+
+    type: Literal["pouring"] = "pouring"
+    glass_position: tuple[float, float] = field(
+        default=(0.5, 0.0), metadata={"doc": "m, nominal glass base centre x, y (base frame)"}
+    )
+    glass_inner_radius: float = field(default=0.04, metadata={"min": 0.02, "max": 0.1})
+    glass_height: float = field(default=0.10, metadata={"min": 0.04, "max": 0.25})
+    glass_wall: float = field(default=0.004, metadata={"min": 0.001, "max": 0.02})
+    bottle_body_radius: float = field(default=0.032, metadata={"min": 0.015, "max": 0.06})
+    bottle_body_height: float = field(default=0.13, metadata={"min": 0.05, "max": 0.3})
+    bottle_neck_radius: float = field(default=0.013, metadata={"min": 0.006, "max": 0.03})
+    bottle_neck_height: float = field(default=0.06, metadata={"min": 0.02, "max": 0.15})
+    bottle_wall: float = field(default=0.003, metadata={"min": 0.001, "max": 0.005})
+    grasp_below_lip: float = field(
+        default=0.03, metadata={"min": 0.0, "max": 0.3, "doc": "m, grasp point (TCP) on the neck"}
+    )
+    bottle_mass: float = field(default=0.25, metadata={"min": 0.01, "max": 2.0, "doc": "kg"})
+    liquid_density: float = field(
+        default=1040.0, metadata={"min": 500.0, "max": 2000.0, "doc": "kg/m^3 (orange juice)"}
+    )
+    discharge_coefficient: float = field(
+        default=0.35, metadata={"min": 0.01, "max": 1.0, "doc": "C_d of the spout weir law"}
+    )
+    particle_volume_ml: float = field(
+        default=0.5, metadata={"min": 0.01, "max": 10.0, "doc": "liquid carried per particle"}
+    )
+    particle_radius: float = field(default=0.002, metadata={"min": 0.0, "max": 0.02, "doc": "m"})
+    liquid_hz: float = field(
+        default=250.0, metadata={"min": 10.0, "max": 10000.0, "doc": "liquid update rate"}
+    )
+    start_position: tuple[float, float, float] = field(
+        default=(0.42, -0.2, 0.36), metadata={"doc": "m, TCP at the start, bottle upright"}
+    )
+    juice_rgb: RGB = (1.0, 0.55, 0.05)
+    glass_rgb: RGB = (0.75, 0.85, 0.9)
+    bottle_rgb: RGB = (0.3, 0.55, 0.35)
+    stream_markers: int = field(default=24, metadata={"min": 0, "max": 200})
+    puddle_markers: int = field(default=16, metadata={"min": 0, "max": 200})
+
+
+# --- anomaly injectors -------------------------------------------------------------------------
+
+
+@register_anomaly("overshoot")
+@dataclass(frozen=True)
+class Overshoot:
+    """The pour target lies beyond the glass rim, so the stream misses the glass.
+
+    ``pour_target`` (the frame the robot plans its pour in) is the glass pose shifted
+    horizontally by ``distance`` along ``direction_deg`` (glass frame; 90 = +y, the direction
+    the stream pours). The glass itself stays where it is.
+
+    Ground truth: anomalous from the first spilled particle on (then for the rest of the
+    episode). The offset pose is visible before liquid flows, so a detector may flag it early
+    (negative delay).
+    """
+
+    type: Literal["overshoot"] = "overshoot"
+    distance: Sampled = field(default=(0.07, 0.1), metadata={"min": 0.0, "max": 0.5, "doc": "m"})
+    direction_deg: Sampled = field(default=(75.0, 105.0), metadata={"doc": "glass frame yaw"})
+
+
+@register_anomaly("dripping")
+@dataclass(frozen=True)
+class Dripping:
+    """In the final pour phase part of the flow runs down the outside of the bottle and drips.
+
+    From ``start_progress`` of skill ``skill`` on, ``fraction`` of the outflow clings to the
+    bottle as an outside film (still part of the bottle's mass, so the wrist force stays as in a
+    nominal pour) that drips at the rate ``V_film / drain_time`` from the lowest point of the
+    bottle's outside: the lip while it points down, the bottom edge once the bottle is tilted
+    back, which is outside the glass.
+
+    Ground truth: anomalous from the first spilled particle on.
+    """
+
+    type: Literal["dripping"] = "dripping"
+    skill: str = "pour"
+    start_progress: Sampled = field(default=(0.62, 0.7), metadata={"min": 0.0, "max": 1.0})
+    fraction: Sampled = field(default=(0.5, 0.8), metadata={"min": 0.0, "max": 1.0})
+    drain_time: Sampled = field(default=(1.5, 2.5), metadata={"min": 0.01, "doc": "s"})
+
+
+@register_anomaly("perturbation")
+@dataclass(frozen=True)
+class Perturbation:
+    """A person pushes the arm: a horizontal force on the TCP during a skill.
+
+    ``pushes`` pushes of ``force`` N for ``duration`` s each (ramped by 0.05 s), the first when
+    skill ``skill`` reaches ``progress``, the second ``gap`` of progress later; each push in a
+    horizontal direction ``direction_deg`` (base frame yaw) drawn per push.
+
+    Ground truth: anomalous while a push's force acts (``ExternalForce.active``); after a push
+    has begun, any spilled particle makes the rest of the episode anomalous.
+    """
+
+    type: Literal["perturbation"] = "perturbation"
+    skill: str = "pour"
+    progress: Sampled = field(default=(0.2, 0.55), metadata={"min": 0.0, "max": 1.0})
+    force: Sampled = field(default=(15.0, 40.0), metadata={"min": 0.0, "max": 200.0, "doc": "N"})
+    duration: Sampled = field(default=(0.3, 1.0), metadata={"min": 0.01, "max": 10.0, "doc": "s"})
+    direction_deg: Sampled = field(default=(-180.0, 180.0))
+    pushes: int = field(default=1, metadata={"min": 1, "max": 2})
+    gap: Sampled = field(default=(0.2, 0.3), metadata={"min": 0.0, "max": 1.0})
+
+
+@register_anomaly("empty_bottle")
+@dataclass(frozen=True)
+class EmptyBottle:
+    """The bottle holds only ``residual_ml`` of juice instead of its sampled fill.
+
+    Ground truth: anomalous from the start of the episode (the bottle is grasped at t = 0).
+    """
+
+    type: Literal["empty_bottle"] = "empty_bottle"
+    residual_ml: Sampled = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
+
+
+@register_anomaly("glass_moved")
+@dataclass(frozen=True)
+class GlassMoved:
+    """A person slides the glass away during the pour (environment-driven, visible).
+
+    When skill ``skill`` reaches ``progress``, the glass slides ``distance`` along
+    ``direction_deg`` (base frame yaw; 0 = +x, away from the robot) over ``duration`` s with a
+    minimum-jerk profile; ``pour_target`` stays where the glass was.
+
+    Ground truth: anomalous from the physics step the glass starts moving on.
+    """
+
+    type: Literal["glass_moved"] = "glass_moved"
+    skill: str = "pour"
+    progress: Sampled = field(default=(0.3, 0.45), metadata={"min": 0.0, "max": 1.0})
+    distance: Sampled = field(default=(0.1, 0.14), metadata={"min": 0.0, "max": 0.5, "doc": "m"})
+    direction_deg: Sampled = field(default=(-30.0, 30.0))
+    duration: Sampled = field(default=(0.6, 1.0), metadata={"min": 0.05, "max": 10.0, "doc": "s"})
+
+
+ANOMALY_TYPES = (Overshoot, Dripping, Perturbation, EmptyBottle, GlassMoved)

@@ -1,0 +1,188 @@
+"""PyBullet bodies of the pouring scene: the glass, the bottle, and pools of visual-only markers.
+
+The liquid itself is never a dynamic body (resting spheres cost a torque-controlled loop ~20x):
+the stream, the juice in the glass and the puddle are visual shapes whose poses are written only
+when the camera renders (:class:`LiquidVisuals`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from robots.pouring.liquid import BottleGeometry, GlassGeometry
+
+PARKED = (0.0, 0.0, -5.0)  # m, below the floor: where unused markers wait, out of view
+GLASS_SEGMENTS = 14  # + 2 bottom plates: createVisualShapeArray crashes beyond 16 shapes
+
+
+def create_glass(
+    client: int,
+    glass: GlassGeometry,
+    position: np.ndarray,
+    rgba: tuple[float, float, float, float],
+    friction: float,
+) -> int:
+    """A static open-top glass: a ring of box segments on a disc; its frame at the base centre."""
+    n = GLASS_SEGMENTS
+    r_mid = glass.inner_radius + glass.wall / 2.0
+    # Chord of each segment slightly longer than the arc so that the ring has no gaps.
+    half_len = r_mid * np.tan(np.pi / n) + glass.wall / 2.0
+    wall_h = glass.height - glass.bottom
+    shapes, positions, orientations, extents = [], [], [], []
+    for k in range(n):
+        a = 2.0 * np.pi * k / n
+        positions.append((r_mid * np.cos(a), r_mid * np.sin(a), glass.bottom + wall_h / 2.0))
+        orientations.append(pb.getQuaternionFromEuler((0.0, 0.0, a)))
+        extents.append((glass.wall / 2.0, half_len, wall_h / 2.0))
+        shapes.append(pb.GEOM_BOX)
+    # The bottom: two squares at 0 and 45 deg make an octagon inside the ring.
+    half_side = glass.inner_radius * np.cos(np.pi / 8) + glass.wall / 2.0
+    for a in (0.0, np.pi / 4):
+        positions.append((0.0, 0.0, glass.bottom / 2.0))
+        orientations.append(pb.getQuaternionFromEuler((0.0, 0.0, a)))
+        extents.append((half_side, half_side, glass.bottom / 2.0))
+        shapes.append(pb.GEOM_BOX)
+    col = pb.createCollisionShapeArray(
+        shapes,
+        halfExtents=extents,
+        collisionFramePositions=positions,
+        collisionFrameOrientations=orientations,
+        physicsClientId=client,
+    )
+    vis = pb.createVisualShapeArray(
+        shapes,
+        halfExtents=extents,
+        visualFramePositions=positions,
+        visualFrameOrientations=orientations,
+        rgbaColors=[rgba] * len(shapes),
+        physicsClientId=client,
+    )
+    body = pb.createMultiBody(0.0, col, vis, position.tolist(), physicsClientId=client)
+    pb.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=client)
+    return body
+
+
+def create_bottle(
+    client: int,
+    bottle: BottleGeometry,
+    grasp_height: float,
+    mass: float,
+    rgba: tuple[float, float, float, float],
+    friction: float,
+) -> int:
+    """A bottle body whose frame (and lumped centre of mass) is the grasp point on its axis.
+
+    The body and neck cylinders sit at ``-grasp_height`` and above along the frame's z axis, so
+    the outside bottom is at ``z = -grasp_height`` and the lip at ``lip_height - grasp_height``.
+    """
+    z_body = bottle.body_height / 2.0 - grasp_height
+    z_neck = bottle.body_height + bottle.neck_height / 2.0 - grasp_height
+    kw = {
+        "radii": [bottle.body_radius, bottle.neck_radius],
+        "lengths": [bottle.body_height, bottle.neck_height],
+        "physicsClientId": client,
+    }
+    col = pb.createCollisionShapeArray(
+        [pb.GEOM_CYLINDER, pb.GEOM_CYLINDER],
+        collisionFramePositions=[(0, 0, z_body), (0, 0, z_neck)],
+        **kw,
+    )
+    vis = pb.createVisualShapeArray(
+        [pb.GEOM_CYLINDER, pb.GEOM_CYLINDER],
+        visualFramePositions=[(0, 0, z_body), (0, 0, z_neck)],
+        rgbaColors=[rgba, rgba],
+        **kw,
+    )
+    body = pb.createMultiBody(mass, col, vis, PARKED, physicsClientId=client)
+    pb.changeDynamics(
+        body,
+        -1,
+        lateralFriction=friction,
+        linearDamping=0.0,
+        angularDamping=0.0,
+        physicsClientId=client,
+    )
+    return body
+
+
+def _visual_body(client: int, shape: int) -> int:
+    return pb.createMultiBody(0.0, -1, shape, PARKED, physicsClientId=client)
+
+
+class LiquidVisuals:
+    """Visual-only markers for the stream, the juice in the glass and the spilled juice.
+
+    Args:
+        client: PyBullet client id.
+        glass: Glass geometry (the juice column's radius and height).
+        rgba: Juice colour.
+        stream_markers: Spheres showing particles in flight (subsampled if more fly).
+        puddle_markers: Flat discs on the table at spill points (the first ones are kept).
+        table_z: Table top height (m).
+    """
+
+    def __init__(
+        self,
+        client: int,
+        glass: GlassGeometry,
+        rgba: tuple[float, float, float, float],
+        stream_markers: int,
+        puddle_markers: int,
+        table_z: float,
+    ):
+        self.client = client
+        self.glass = glass
+        self.table_z = table_z
+        sphere = pb.createVisualShape(
+            pb.GEOM_SPHERE, radius=0.005, rgbaColor=rgba, physicsClientId=client
+        )
+        self.stream = [_visual_body(client, sphere) for _ in range(stream_markers)]
+        disc = pb.createVisualShape(
+            pb.GEOM_CYLINDER, radius=0.014, length=0.002, rgbaColor=rgba, physicsClientId=client
+        )
+        self.puddle = [_visual_body(client, disc) for _ in range(puddle_markers)]
+        # The juice column is as tall as the glass; it is lowered so that only the liquid's
+        # height shows above the glass bottom, the rest hides inside the (opaque) table.
+        column = pb.createVisualShape(
+            pb.GEOM_CYLINDER,
+            radius=glass.inner_radius * 0.97,
+            length=glass.height,
+            rgbaColor=rgba,
+            physicsClientId=client,
+        )
+        self.column = _visual_body(client, column)
+        self._shown_stream = 0
+        self._shown_puddle = 0
+
+    def update(
+        self,
+        in_flight: np.ndarray,
+        glass_base: np.ndarray,
+        glass_volume: float,
+        spill_points: list[np.ndarray],
+    ) -> None:
+        """Write marker poses from the liquid state (call only before a camera frame)."""
+        c, ident = self.client, (0.0, 0.0, 0.0, 1.0)
+        n = len(self.stream)
+        if len(in_flight) > n:
+            in_flight = in_flight[np.linspace(0, len(in_flight) - 1, n).astype(int)]
+        for i, body in enumerate(self.stream):
+            if i < len(in_flight):
+                pb.resetBasePositionAndOrientation(body, in_flight[i].tolist(), ident, c)
+            elif i < self._shown_stream:
+                pb.resetBasePositionAndOrientation(body, PARKED, ident, c)
+        self._shown_stream = min(len(in_flight), n)
+        for i in range(self._shown_puddle, min(len(spill_points), len(self.puddle))):
+            x, y = spill_points[i][:2]
+            pb.resetBasePositionAndOrientation(
+                self.puddle[i], (float(x), float(y), self.table_z + 0.001), ident, c
+            )
+        self._shown_puddle = min(len(spill_points), len(self.puddle))
+        g = self.glass
+        if glass_volume > 0.0:
+            top = glass_base[2] + g.level(glass_volume)
+            centre = (float(glass_base[0]), float(glass_base[1]), top - g.height / 2.0)
+        else:
+            centre = PARKED
+        pb.resetBasePositionAndOrientation(self.column, centre, ident, c)

@@ -1,0 +1,429 @@
+"""The pouring world: a Panda holding a bottle of juice by its neck above a glass on the table.
+
+Grasp: the hand is horizontal and points back towards the robot (TCP z = -x of the base) with
+the bottle's axis along TCP x; tilting about the hand axis (the Panda's last joint) pours. The
+pour frame ``pour_target`` has the glass frame's orientation; in it, tilt ``phi`` is a rotation
+about -x, turning the spout towards +y. Liquid: see :mod:`robots.pouring.liquid`.
+
+Object names for ``robot.object_pose``: ``glass`` (true glass base centre), ``pour_target``
+(the frame the robot plans its pour in: the glass pose, offset by ``overshoot``), ``bottle``
+(the grasp point on the bottle's axis, z along the axis towards the spout).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from robots.config import RobotConfig, sample
+from robots.disturbance import ExternalForce
+from robots.pouring.config import (
+    Dripping,
+    EmptyBottle,
+    GlassMoved,
+    Overshoot,
+    Perturbation,
+    PouringConfig,
+)
+from robots.pouring.liquid import BottleGeometry, BottleLiquid, GlassGeometry, Particles
+from robots.pouring.scene import LiquidVisuals, create_bottle, create_glass
+from robots.task_world import TaskWorld
+
+# TCP orientation holding the bottle upright: TCP x = up (bottle axis), y = +y, z = -x.
+UPRIGHT_QUAT = np.array((0.0, -np.sqrt(0.5), 0.0, np.sqrt(0.5)))
+BOTTLE_IN_TCP_QUAT = pb.getQuaternionFromEuler((0.0, np.pi / 2.0, 0.0))  # bottle z = TCP x
+# IK seed: elbow up, hand turned back; the solution becomes the null-space posture.
+START_REST_Q = (0.0, 0.6, 0.0, -1.5, 0.0, 0.6, -1.5)
+PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+ML = 1e-6  # m^3 per ml
+
+
+def _jitter(rgb: tuple[float, ...], amount: float, rng: np.random.Generator) -> tuple:
+    c = np.clip(np.asarray(rgb) + rng.uniform(-amount, amount, 3), 0.0, 1.0)
+    return (*c.tolist(), 1.0)
+
+
+def _min_jerk(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return 10 * u**3 - 15 * u**4 + 6 * u**5
+
+
+class PouringWorld(TaskWorld):
+    """Juice pouring with a liquid model, randomisation, five anomaly injectors and ground truth.
+
+    Randomised per episode (from ``randomisation``): glass x, y (+- ``object_position``), fill
+    level (fraction of the bottle's capacity), friction, colours (+- ``colour_jitter``), plus
+    camera, light and wrench noise in :class:`robots.task_world.TaskWorld`.
+    """
+
+    config: PouringConfig
+
+    def default_robot_config(self) -> RobotConfig:
+        return RobotConfig(initial_q=START_REST_Q, finger_width=0.026)
+
+    # --- scene ----------------------------------------------------------------------------
+    def build_scene(self) -> None:
+        cfg, rng, r = self.config, self.rng, self.randomisation
+        c = self.world.client
+        self.table_z = self.world.config.table_height
+        self.gravity = self.world.config.gravity
+        self.bottle_geometry = BottleGeometry(
+            cfg.bottle_body_radius,
+            cfg.bottle_body_height,
+            cfg.bottle_neck_radius,
+            cfg.bottle_neck_height,
+            cfg.bottle_wall,
+        )
+        self.glass_geometry = GlassGeometry(
+            cfg.glass_inner_radius, cfg.glass_height, cfg.glass_wall
+        )
+        self.liquid = BottleLiquid(self.bottle_geometry, cfg.discharge_coefficient, self.gravity)
+        # Draw order is fixed: it is what makes an episode reproducible from its generator.
+        offset = rng.uniform(-r.object_position, r.object_position, 2)
+        fill = sample(r.fill_level, rng)
+        friction = sample(r.friction, rng)
+        juice = _jitter(cfg.juice_rgb, r.colour_jitter * 0.3, rng)
+        glass_rgba = _jitter(cfg.glass_rgb, r.colour_jitter, rng)
+        bottle_rgba = _jitter(cfg.bottle_rgb, r.colour_jitter, rng)
+        self._liquid_rng = np.random.default_rng(rng.integers(2**63))
+        self.glass_home = np.array((*(np.asarray(cfg.glass_position) + offset), self.table_z))
+        self.glass_base = self.glass_home.copy()
+
+        self.initial_ml = fill * self.liquid.capacity / ML
+        self._setup_anomaly(rng)
+        self.volume = self.initial_ml * ML  # m^3 in the bottle
+        self.initial_volume = self.volume
+
+        self._reset_arm()
+        self.glass_id = create_glass(c, self.glass_geometry, self.glass_home, glass_rgba, friction)
+        self.grasp_height = self.bottle_geometry.lip_height - cfg.grasp_below_lip
+        self.bottle_id = create_bottle(
+            c, self.bottle_geometry, self.grasp_height, self._bottle_mass(), bottle_rgba, friction
+        )
+        self._attach_bottle()
+        target = self.glass_home + self._target_offset
+        self.target_id = pb.createMultiBody(0.0, -1, -1, target.tolist(), physicsClientId=c)
+        self.robot.objects.update(
+            {"glass": self.glass_id, "pour_target": self.target_id, "bottle": self.bottle_id}
+        )
+        self.visuals = LiquidVisuals(
+            c, self.glass_geometry, juice, cfg.stream_markers, cfg.puddle_markers, self.table_z
+        )
+        # Liquid state.
+        self.particles = Particles(radius=cfg.particle_radius)
+        self.particle_volume = cfg.particle_volume_ml * ML
+        self.glass_volume = 0.0
+        self.film = 0.0  # m^3 clinging outside the bottle (dripping)
+        self._stream_acc = 0.0
+        self._drip_acc = 0.0
+        self.poured_volume = 0.0
+        self.spilled_count = 0
+        self.spilled_volume = 0.0
+        self.spill_points: list[np.ndarray] = []
+        self.first_spill_time: float | None = None
+        self.flow_rate = 0.0
+        self.tilt = 0.0
+        self._mass_set = self._bottle_mass()
+        self._liquid_every = max(1, round(self.world.rates.physics_hz / cfg.liquid_hz))
+        self._liquid_dt = self._liquid_every / self.world.rates.physics_hz
+        self._steps = 0
+        self.skill, self.progress = "", 0.0
+        if self.robot.camera is not None:
+            render = self.robot.render
+
+            def render_with_liquid() -> np.ndarray:
+                self.before_render()
+                return render()
+
+            self.robot.render = render_with_liquid  # type: ignore[method-assign]
+
+    def _reset_arm(self) -> None:
+        """Put the arm at the start pose (bottle upright) by IK; that posture is the null space's."""
+        panda = self.robot.panda
+        c, body = self.world.client, panda.body_id
+        target = list(self.config.start_position)
+        lower = [*PANDA_LOWER, 0.0, 0.0]
+        upper = [*PANDA_UPPER, 0.04, 0.04]
+        ranges = [u - lo for u, lo in zip(upper, lower, strict=True)]
+        rest = [*START_REST_Q, 0.013, 0.013]
+        panda.reset(np.asarray(START_REST_Q))
+        q = START_REST_Q
+        for _ in range(10):
+            q = pb.calculateInverseKinematics(
+                body,
+                panda.tcp_link,
+                target,
+                UPRIGHT_QUAT.tolist(),
+                lowerLimits=lower,
+                upperLimits=upper,
+                jointRanges=ranges,
+                restPoses=rest,
+                maxNumIterations=200,
+                residualThreshold=1e-8,
+                physicsClientId=c,
+            )
+            panda.reset(np.asarray(q[:7]))
+        q_start = np.clip(np.asarray(q[:7]), PANDA_LOWER, PANDA_UPPER)
+        panda.reset(q_start)
+        self.robot.controller.q_posture = q_start.copy()
+        half = self.config.bottle_neck_radius
+        for j in panda.finger_joints:
+            pb.resetJointState(body, j, half, 0.0, physicsClientId=c)
+        pb.setJointMotorControlArray(
+            body,
+            panda.finger_joints,
+            pb.POSITION_CONTROL,
+            targetPositions=[half] * len(panda.finger_joints),
+            forces=[40.0] * len(panda.finger_joints),
+            physicsClientId=c,
+        )
+
+    def _attach_bottle(self) -> None:
+        """Fix the bottle to the TCP link (collisions with the arm and hand filtered)."""
+        c, panda = self.world.client, self.robot.panda
+        tcp_pos, tcp_quat = self.robot.tcp_pose()
+        pos, quat = pb.multiplyTransforms(tcp_pos, tcp_quat, (0, 0, 0), BOTTLE_IN_TCP_QUAT)
+        pb.resetBasePositionAndOrientation(self.bottle_id, pos, quat, physicsClientId=c)
+        # The bottle collides with nothing: its contact pairs cost ~40 us a physics step
+        # (a third of the step) and the reference motion keeps it clear of the glass.
+        pb.setCollisionFilterGroupMask(self.bottle_id, -1, 0, 0, physicsClientId=c)
+        # Constraint frames are relative to the parent link's centre-of-mass frame.
+        state = pb.getLinkState(panda.body_id, panda.tcp_link, physicsClientId=c)
+        inv_pos, inv_quat = pb.invertTransform(state[0], state[1])
+        rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, pos, quat)
+        cid = pb.createConstraint(
+            panda.body_id,
+            panda.tcp_link,
+            self.bottle_id,
+            -1,
+            pb.JOINT_FIXED,
+            (0, 0, 0),
+            rel_pos,
+            (0, 0, 0),
+            rel_quat,
+            (0, 0, 0, 1),
+            physicsClientId=c,
+        )
+        pb.changeConstraint(cid, maxForce=2000.0, physicsClientId=c)
+        self.constraint_id = cid
+
+    def _setup_anomaly(self, rng: np.random.Generator) -> None:
+        a = self.anomaly
+        self._target_offset = np.zeros(3)
+        self.pushes: list[tuple[float, float, float, float]] = []  # progress, N, s, yaw
+        self._pushes_started = 0
+        self.push_start_time: float | None = None
+        self.drip_start: float | None = None
+        self.drip_fraction = self.drip_tau = 0.0
+        self.dripping = False
+        self.move: tuple[float, float, float, float] | None = None  # progress, m, yaw, s
+        self.move_start_time: float | None = None
+        if isinstance(a, Overshoot):
+            d, yaw = sample(a.distance, rng), np.radians(sample(a.direction_deg, rng))
+            self._target_offset = np.array((d * np.cos(yaw), d * np.sin(yaw), 0.0))
+        elif isinstance(a, Dripping):
+            self.drip_start = sample(a.start_progress, rng)
+            self.drip_fraction = sample(a.fraction, rng)
+            self.drip_tau = sample(a.drain_time, rng)
+        elif isinstance(a, Perturbation):
+            p = sample(a.progress, rng)
+            for _ in range(a.pushes):
+                self.pushes.append(
+                    (
+                        p,
+                        sample(a.force, rng),
+                        sample(a.duration, rng),
+                        np.radians(sample(a.direction_deg, rng)),
+                    )
+                )
+                p += sample(a.gap, rng)
+        elif isinstance(a, EmptyBottle):
+            self.initial_ml = min(sample(a.residual_ml, rng), self.initial_ml)
+        elif isinstance(a, GlassMoved):
+            self.move = (
+                sample(a.progress, rng),
+                sample(a.distance, rng),
+                np.radians(sample(a.direction_deg, rng)),
+                sample(a.duration, rng),
+            )
+
+    # --- per step / tick ------------------------------------------------------------------
+    def _bottle_mass(self) -> float:
+        volume = getattr(self, "volume", 0.0)
+        held = volume + getattr(self, "film", 0.0) + getattr(self, "_stream_acc", 0.0)
+        held += getattr(self, "_drip_acc", 0.0)
+        return self.config.bottle_mass + self.config.liquid_density * held
+
+    def on_tick(self, skill: str, progress: float) -> None:
+        self.skill, self.progress = skill, progress
+        a, t = self.anomaly, self.time
+        if isinstance(a, Perturbation) and skill == a.skill:
+            while self._pushes_started < len(self.pushes):
+                p, force, duration, yaw = self.pushes[self._pushes_started]
+                if progress < p:
+                    break
+                f = (force * np.cos(yaw), force * np.sin(yaw), 0.0)
+                self.robot.disturbances.append(ExternalForce(t, duration, f))
+                self.push_start_time = self.push_start_time if self._pushes_started else t
+                self._pushes_started += 1
+        elif isinstance(a, Dripping) and skill == a.skill and progress >= self.drip_start:
+            self.dripping = True
+        elif (
+            isinstance(a, GlassMoved)
+            and skill == a.skill
+            and self.move_start_time is None
+            and progress >= self.move[0]
+        ):
+            self.move_start_time = t
+
+    def after_physics_step(self, t: float) -> None:
+        self._steps += 1
+        if self._steps % self._liquid_every:
+            return
+        self._move_glass(t)
+        self._liquid_step(self._liquid_dt, t)
+
+    def _move_glass(self, t: float) -> None:
+        if self.move_start_time is None or t < self.move_start_time:
+            return
+        _, dist, yaw, duration = self.move
+        s = _min_jerk((t - self.move_start_time) / duration)
+        base = self.glass_home + s * dist * np.array((np.cos(yaw), np.sin(yaw), 0.0))
+        if np.any(base != self.glass_base):
+            self.glass_base = base
+            pb.resetBasePositionAndOrientation(
+                self.glass_id, base.tolist(), (0, 0, 0, 1), physicsClientId=self.world.client
+            )
+
+    def _liquid_step(self, dt: float, t: float) -> None:
+        c, cfg = self.world.client, self.config
+        pos, quat = pb.getBasePositionAndOrientation(self.bottle_id, physicsClientId=c)
+        lin, ang = pb.getBaseVelocity(self.bottle_id, physicsClientId=c)
+        pos, lin, ang = np.asarray(pos), np.asarray(lin), np.asarray(ang)
+        axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
+        self.tilt = float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+        down = np.array((0.0, 0.0, -1.0)) + axis[2] * axis  # -up projected on the lip plane
+        norm = np.linalg.norm(down)
+        down = down / norm if norm > 1e-9 else np.zeros(3)
+        lip = pos + axis * cfg.grasp_below_lip
+        q, speed = self.liquid.flow(self.tilt, self.volume) if self.volume > 0 else (0.0, 0.0)
+        out = min(q * dt, self.volume)
+        self.volume -= out
+        self.flow_rate = out / dt
+        if self.dripping:
+            self.film += self.drip_fraction * out
+            out *= 1.0 - self.drip_fraction
+        self._stream_acc += out
+        rng = self._liquid_rng
+        if self._stream_acc >= self.particle_volume:
+            spout = lip + down * self.bottle_geometry.inner_neck_radius
+            v_spout = lin + np.cross(ang, spout - pos)
+            while self._stream_acc >= self.particle_volume:
+                self._stream_acc -= self.particle_volume
+                p = spout + axis * 0.002 + rng.uniform(-0.002, 0.002, 3)
+                v = v_spout + axis * speed * rng.uniform(0.95, 1.05)
+                self.particles.emit(p, v, self.particle_volume)
+        if self.film > 0.0:
+            drip = self.film * min(1.0, dt / self.drip_tau)
+            self.film -= drip
+            self._drip_acc += drip
+            if self._drip_acc >= self.particle_volume:
+                g = self.bottle_geometry
+                lip_out = lip + down * g.neck_radius
+                bottom = pos - axis * self.grasp_height + down * g.body_radius
+                point = lip_out if lip_out[2] < bottom[2] else bottom
+                v_point = lin + np.cross(ang, point - pos)
+                while self._drip_acc >= self.particle_volume:
+                    self._drip_acc -= self.particle_volume
+                    p = point + np.array((0.0, 0.0, -0.003)) + rng.uniform(-0.001, 0.001, 3)
+                    self.particles.emit(p, v_point.copy(), self.particle_volume)
+        landing = self.particles.step(
+            dt, self.gravity, self.glass_base, self.glass_geometry, self.table_z
+        )
+        self.glass_volume += landing.poured_volume
+        self.poured_volume += landing.poured_volume
+        excess = self.glass_volume - self.glass_geometry.capacity
+        if excess > 0.0:  # overflow runs down the outside of the glass
+            self.glass_volume -= excess
+            self.poured_volume -= excess
+            n = max(1, round(excess / self.particle_volume))
+            foot = self.glass_base + np.array((self.glass_geometry.outer_radius + 0.01, 0, 0))
+            self._record_spill(t, n, excess, np.repeat(foot[None], n, axis=0))
+        if landing.spilled_count:
+            self._record_spill(
+                t, landing.spilled_count, landing.spilled_volume, landing.spill_points
+            )
+        mass = self._bottle_mass()
+        if abs(mass - self._mass_set) > 1e-5:
+            pb.changeDynamics(self.bottle_id, -1, mass=mass, physicsClientId=c)
+            self._mass_set = mass
+
+    def _record_spill(self, t: float, n: int, volume: float, points: np.ndarray) -> None:
+        if self.first_spill_time is None:
+            self.first_spill_time = t
+        self.spilled_count += n
+        self.spilled_volume += volume
+        g = self.glass_geometry
+        for p in points:
+            rel = p[:2] - self.glass_base[:2]
+            rho = float(np.hypot(*rel))
+            if rho < g.outer_radius + 0.012:  # liquid on the rim or wall runs down to the foot
+                rel = rel / max(rho, 1e-9) * (g.outer_radius + 0.012)
+            self.spill_points.append(np.array((*(self.glass_base[:2] + rel), self.table_z)))
+
+    def before_render(self) -> None:
+        """Write the liquid's visual markers (stream, glass level, puddle) for a camera frame."""
+        self.visuals.update(
+            self.particles.positions(), self.glass_base, self.glass_volume, self.spill_points
+        )
+
+    # --- ground truth, harm, logs ---------------------------------------------------------
+    def spilled(self) -> bool:
+        return self.spilled_count > 0
+
+    def ground_truth(self) -> bool:
+        """Anomalous while the injector's definition holds (see each injector's docstring);
+        any spill makes the rest of the episode anomalous, nominal runs included."""
+        if self.spilled():
+            return True
+        a, t = self.anomaly, self.time
+        if isinstance(a, EmptyBottle):
+            return True
+        if isinstance(a, Perturbation):
+            return any(f.active(t) for f in self.robot.disturbances)
+        if isinstance(a, GlassMoved):
+            return self.move_start_time is not None and t >= self.move_start_time
+        return False
+
+    def harm(self) -> dict[str, float]:
+        return {
+            "spilled_particles": float(self.spilled_count),
+            "spilled_ml": self.spilled_volume / ML,
+        }
+
+    def harmed(self) -> bool:
+        return self.spilled()
+
+    def poured_fraction(self) -> float:
+        """Share of the episode's initial liquid that is in the glass."""
+        return self.glass_volume / self.initial_volume if self.initial_volume > 0 else 0.0
+
+    def success(self) -> bool:
+        return self.poured_fraction() >= 0.9 and not self.spilled()
+
+    def log_values(self) -> dict[str, float]:
+        return {
+            "poured_fraction": self.poured_fraction(),
+            "glass_ml": self.glass_volume / ML,
+            "spilled_count": float(self.spilled_count),
+            "spilled_ml": self.spilled_volume / ML,
+            "bottle_ml": self.volume / ML,
+            "film_ml": self.film / ML,
+            "in_flight": float(self.particles.count),
+            "flow_ml_s": self.flow_rate / ML,
+            "tilt_deg": float(np.degrees(self.tilt)),
+            "bottle_mass": self._mass_set,
+            "glass_displacement": float(np.linalg.norm(self.glass_base - self.glass_home)),
+            "applied_force": float(np.linalg.norm(self.robot.applied_force)),
+        }

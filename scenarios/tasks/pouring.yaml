@@ -1,0 +1,61 @@
+# Juice pouring (the paper's household scenario). The robot holds a bottle by its neck with the
+# hand horizontal and pointing back towards the base; tilting about the hand axis pours towards
+# +y. Keyframes are TCP poses in the skill's object frame (pour_target: the glass base centre,
+# axes of the base frame): tilt phi (deg) is rpy_deg [-90, phi - 90, 90]; upright is [0, -90, 0].
+# While liquid flows, positions keep the spout lip (3 cm from the TCP along the bottle axis)
+# 3.5 cm above the rim and 1.5 cm before the glass axis, so the stream's throw lands inside.
+name: pouring
+world:
+  type: pouring
+  glass_position: [0.5, 0.0]
+  glass_inner_radius: 0.04
+  glass_height: 0.10
+  bottle_body_radius: 0.032
+  bottle_body_height: 0.13
+  bottle_neck_radius: 0.013
+  bottle_neck_height: 0.06
+  grasp_below_lip: 0.03
+  bottle_mass: 0.25
+  discharge_coefficient: 0.35
+  particle_volume_ml: 0.5
+  start_position: [0.42, -0.2, 0.36]
+skills:
+  - id: approach
+    description: bring the bottle above the glass, upright
+    object: pour_target
+    feature_object: glass
+    keyframes:
+      - {t: 3.0, position: [0.0, -0.07, 0.33], rpy_deg: [0, -90, 0]}
+    expected_states:
+      - {start: 0.0, end: 0.8, states: [pre]}
+      - {start: 0.8, end: 1.0, states: [pre, effect]}
+    gmr:
+      inputs: [progress]
+      outputs: {distance: [pos_rel], force: [force]}
+      n_components: 10
+    stiffness: [1500, 1500, 1500, 100, 100, 100]
+    retreat: {position: [0.0, -0.12, 0.33], rpy_deg: [0, -90, 0]}
+  - id: pour
+    description: pour the juice from the bottle into the glass
+    object: pour_target
+    feature_object: glass
+    keyframes:
+      - {t: 2.0, position: [0.000, -0.046, 0.185], rpy_deg: [-90, -30, 90]}  # tilt 60 deg
+      - {t: 3.5, position: [0.000, -0.045, 0.136], rpy_deg: [-90, -8, 90]}  # tilt 82 deg
+      - {t: 6.0, position: [0.000, -0.045, 0.138], rpy_deg: [-90, 5, 90]}  # tilt 95 deg
+      - {t: 9.0, position: [0.000, -0.044, 0.143], rpy_deg: [-90, 15, 90]}  # tilt 105 deg
+      - {t: 11.5, position: [0.000, -0.041, 0.149], rpy_deg: [-90, 28, 90]}  # tilt 118 deg
+      - {t: 13.5, position: [0.000, -0.036, 0.156], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
+      - {t: 14.5, position: [0.000, -0.036, 0.156], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
+      - {t: 16.5, position: [0.000, -0.058, 0.180], rpy_deg: [-90, -20, 90]}  # tilt 70 deg
+      - {t: 18.0, position: [0.0, -0.07, 0.33], rpy_deg: [0, -90, 0]}  # upright, lifted
+    expected_states:
+      - {start: 0.0, end: 0.3, states: [pre]}
+      - {start: 0.3, end: 0.8, states: [pre, effect]}
+      - {start: 0.8, end: 1.0, states: [effect]}
+    gmr:
+      inputs: [rot_rel]
+      outputs: {distance: [pos_rel], force: [force]}
+      n_components: 10
+    stiffness: [1500, 1500, 1500, 100, 100, 100]
+    retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
