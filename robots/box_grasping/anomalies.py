@@ -103,8 +103,9 @@ class _Push(Injector):
     """A person's push or pull on the TCP link, started at a chosen progress of a skill.
 
     Ground truth: anomalous while the force acts (``start <= t < start + duration``), and from
-    then on if it did damage or lost the box while acting: the contact force passed the damage
-    limit, or the (not yet latched) box was shifted by more than 1 cm.
+    then on if, while it acted, it did damage or lost the box: the contact force passed the
+    damage limit, the (not yet latched) box was shifted by more than 1 cm, or the slides, in
+    contact with the box when the force began, lost that contact (the springs' tension is lost).
     """
 
     def __init__(self, config: PushFreeSpaceConfig | PullTensioningConfig, rng):
@@ -115,6 +116,7 @@ class _Push(Injector):
         self.direction = self._direction(rng)
         self.push: ExternalForce | None = None
         self.persistent = False
+        self.contact_at_start: bool | None = None
 
     def _direction(self, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
@@ -129,10 +131,14 @@ class _Push(Injector):
             world.robot.disturbances.append(self.push)
 
     def after_physics_step(self, world: BoxGraspingWorld) -> None:
-        if self.push is not None and not self.persistent and self.push.active(world.time):
-            damaged = world.contact_force > world.config.damage_force
-            shifted = not world.latched and world.box_displacement() > 0.01
-            self.persistent = damaged or shifted
+        if self.push is None or self.persistent or not self.push.active(world.time):
+            return
+        if self.contact_at_start is None:
+            self.contact_at_start = world.slide_contact
+        damaged = world.contact_force > world.config.damage_force
+        shifted = not world.latched and world.box_displacement() > 0.01
+        lost = self.contact_at_start and not world.slide_contact and not world.latched
+        self.persistent = damaged or shifted or lost
 
     def ground_truth(self, world: BoxGraspingWorld) -> bool:
         if self.push is None:

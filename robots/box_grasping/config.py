@@ -29,7 +29,7 @@ class BoxGraspingConfig:
     box_size: tuple[float, float, float] = field(
         default=(0.16, 0.24, 0.14), metadata={"min": 0.02, "doc": "m, full x, y, z of the body"}
     )
-    box_mass: float = field(default=1.0, metadata={"min": 0.0, "exclusive_min": True, "doc": "kg"})
+    box_mass: float = field(default=2.0, metadata={"min": 0.0, "exclusive_min": True, "doc": "kg"})
     lip_depth: float = field(
         default=0.02, metadata={"min": 0.005, "doc": "m, how far the rim sticks out of the wall"}
     )

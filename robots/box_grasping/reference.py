@@ -30,6 +30,7 @@ class ReferenceRun:
     ground_truth: list[bool] = field(default_factory=list)
     wrench: list[np.ndarray] = field(default_factory=list)  # (6,) N, Nm, base frame
     tcp_position: list[np.ndarray] = field(default_factory=list)  # (3,) m, base frame
+    tcp_quaternion: list[np.ndarray] = field(default_factory=list)  # (4,) xyzw, base frame
     values: dict[str, list[float]] = field(default_factory=dict)
     success: bool = False
     harm: dict[str, float] = field(default_factory=dict)
@@ -50,6 +51,7 @@ class ReferenceRun:
             "ground_truth": np.asarray(self.ground_truth),
             "wrench": np.asarray(self.wrench),
             "tcp_position": np.asarray(self.tcp_position),
+            "tcp_quaternion": np.asarray(self.tcp_quaternion),
         }
         out.update({k: np.asarray(v) for k, v in self.values.items()})
         return out
@@ -78,15 +80,18 @@ def run_reference(
         run.progress.append(progress)
         run.ground_truth.append(bool(world.ground_truth()))
         run.wrench.append(robot.wrench())
-        run.tcp_position.append(robot.tcp_pose()[0])
+        pos, quat = robot.tcp_pose()
+        run.tcp_position.append(pos)
+        run.tcp_quaternion.append(quat)
         for k, v in world.log_values().items():
             run.values.setdefault(k, []).append(float(v))
 
     for skill in skills:
         robot.set_gains(np.asarray(skill.stiffness, float))
+        keyframes = [(k.t, np.asarray(k.position, float), k.quaternion()) for k in skill.keyframes]
         motion = ReferenceMotion.from_keyframes(
             start=robot.tcp_pose(),
-            keyframes=[(k.t, np.asarray(k.position, float), k.quaternion()) for k in skill.keyframes],
+            keyframes=keyframes,
             object_pose=robot.object_pose(skill.object),
         )
         steps = int(round(motion.duration / dt))

@@ -90,9 +90,13 @@ class BoxGraspingWorld(TaskWorld):
         xy = np.asarray(cfg.box_position, float)
         if r.object_position > 0.0:
             xy = xy + rng.uniform(-r.object_position, r.object_position, 2)
-        yaw = np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)) if r.object_yaw_deg else 0.0
+        yaw = 0.0
+        if r.object_yaw_deg > 0.0:
+            yaw = float(np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)))
         friction = sample(r.friction, rng)
-        jitter = rng.uniform(-r.colour_jitter, r.colour_jitter, 3) if r.colour_jitter else np.zeros(3)
+        jitter = np.zeros(3)
+        if r.colour_jitter > 0.0:
+            jitter = rng.uniform(-r.colour_jitter, r.colour_jitter, 3)
         self.injector = make_injector(self.anomaly, rng)
 
         top = self.world.config.table_height
@@ -150,7 +154,8 @@ class BoxGraspingWorld(TaskWorld):
         self.constraint = -1
         self.contact_force = 0.0
         self.peak_force = 0.0
-        self.first_slide_contact: float | None = None
+        self.first_slide_contact: float | None = None  # s, first slide-box contact
+        self.slide_contact = False  # a slide touches the box in the last physics step
         self.slide_q = (0.0, 0.0)  # m, slide positions (left, right)
         self.spring_force = (0.0, 0.0)  # N, spring force on each slide along its axis
         self._k, self._c = cfg.spring_stiffness, cfg.spring_damping
@@ -181,17 +186,21 @@ class BoxGraspingWorld(TaskWorld):
                 self.body, self.slide_joints, physicsClientId=c
             )
             self.slide_q = (q_l, q_r)
-            self.spring_force = (-tau_l, -tau_r)  # the locking motor's force, same sign rule
+            self.spring_force = (tau_l, tau_r)  # the locking motor's force along the axis
         else:
             self._apply_springs()
         fx = fy = fz = 0.0
+        slide_contact = False
         for pt in pb.getContactPoints(bodyA=self.body, bodyB=self.box, physicsClientId=c):
             n, normal = pt[9], pt[7]
             fx += n * normal[0]
             fy += n * normal[1]
             fz += n * normal[2]
-            if self.first_slide_contact is None and pt[3] in self.slide_joints:
-                self.first_slide_contact = t
+            if pt[3] in self.slide_joints:  # link index == its parent joint's index
+                slide_contact = True
+        self.slide_contact = slide_contact
+        if slide_contact and self.first_slide_contact is None:
+            self.first_slide_contact = t
         self.contact_force = math.sqrt(fx * fx + fy * fy + fz * fz)
         if self.contact_force > self.peak_force:
             self.peak_force = self.contact_force
