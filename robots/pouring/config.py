@@ -22,7 +22,7 @@ class PouringConfig:
 
     type: Literal["pouring"] = "pouring"
     glass_position: tuple[float, float] = field(
-        default=(0.5, 0.0), metadata={"doc": "m, nominal glass base centre x, y (base frame)"}
+        default=(0.38, 0.0), metadata={"doc": "m, nominal glass base centre x, y (base frame)"}
     )
     glass_inner_radius: float = field(default=0.04, metadata={"min": 0.02, "max": 0.1})
     glass_height: float = field(default=0.10, metadata={"min": 0.04, "max": 0.25})
@@ -50,7 +50,7 @@ class PouringConfig:
         default=250.0, metadata={"min": 10.0, "max": 10000.0, "doc": "liquid update rate"}
     )
     start_position: tuple[float, float, float] = field(
-        default=(0.42, -0.2, 0.36), metadata={"doc": "m, TCP at the start, bottle upright"}
+        default=(0.36, -0.2, 0.36), metadata={"doc": "m, TCP at the start, bottle upright"}
     )
     juice_rgb: RGB = (1.0, 0.55, 0.05)
     glass_rgb: RGB = (0.75, 0.85, 0.9)
@@ -97,9 +97,9 @@ class Dripping:
 
     type: Literal["dripping"] = "dripping"
     skill: str = "pour"
-    start_progress: Sampled = field(default=(0.62, 0.7), metadata={"min": 0.0, "max": 1.0})
+    start_progress: Sampled = field(default=(0.45, 0.55), metadata={"min": 0.0, "max": 1.0})
     fraction: Sampled = field(default=(0.5, 0.8), metadata={"min": 0.0, "max": 1.0})
-    drain_time: Sampled = field(default=(1.5, 2.5), metadata={"min": 0.01, "doc": "s"})
+    drain_time: Sampled = field(default=(3.0, 5.0), metadata={"min": 0.01, "doc": "s"})
 
 
 @register_anomaly("perturbation")

@@ -7,7 +7,7 @@
 name: pouring
 world:
   type: pouring
-  glass_position: [0.5, 0.0]
+  glass_position: [0.38, 0.0]
   glass_inner_radius: 0.04
   glass_height: 0.10
   bottle_body_radius: 0.032
@@ -18,7 +18,7 @@ world:
   bottle_mass: 0.25
   discharge_coefficient: 0.35
   particle_volume_ml: 0.5
-  start_position: [0.42, -0.2, 0.36]
+  start_position: [0.36, -0.2, 0.36]
 skills:
   - id: approach
     description: bring the bottle above the glass, upright
