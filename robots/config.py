@@ -127,6 +127,11 @@ class SensorsConfig:
     lowpass_hz: float = field(
         default=0.0, metadata={"min": 0.0, "doc": "cut-off of the wrench filter; 0 = off"}
     )
+    rate_hz: float = field(
+        default=250.0,
+        metadata={"min": 0.0, "exclusive_min": True,
+                  "doc": "sample rate of the filtered sensor (when lowpass_hz > 0)"},
+    )
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ calling the registered per-physics-step hooks (a liquid model, ground-truth book
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -53,15 +54,21 @@ class PandaSim:
         self.controller = CartesianImpedanceController(
             self.panda, controller or ControllerConfig(), self.control_period
         )
+        sensors = sensors or SensorsConfig()
+        # The filtered sensor is sampled every few control steps (250 Hz by default): plenty
+        # for a tens-of-Hz low-pass, and each reading costs as much as the physics step.
+        self._sensor_every = max(1, round(self.rates.control_hz / sensors.rate_hz))
         self.sensor = WristSensor(
-            self.panda, sensors or SensorsConfig(), world.config.gravity, self.control_period, rng
+            self.panda, sensors, world.config.gravity, self._sensor_every * self.control_period,
+            rng,
         )
         self.camera = Camera(world.client, camera, eye_offset=camera_eye_offset) if camera else None
         self.objects: dict[str, int] = {}
         self.disturbances: list[ExternalForce] = []
         self.applied_force = np.zeros(3)  # N, the disturbance acting now (ground truth)
         self._hooks: list[StepHook] = []
-        self._sample_wrench_every_step = (sensors or SensorsConfig()).lowpass_hz > 0.0
+        self._filtered_sensor = sensors.lowpass_hz > 0.0
+        self._control_steps = 0
         self._wrench: np.ndarray | None = None
         pos, quat = self.tcp_pose()
         self._setpoint = (pos, quat, np.zeros(6))
@@ -110,8 +117,11 @@ class PandaSim:
                 f"setpoint needs position (3,) and quaternion xyzw (4,), got "
                 f"{position.shape} and {orientation.shape}"
             )
-        norm = np.linalg.norm(orientation)
-        if not np.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not np.all(np.isfinite(position)):
+        x, y, z, w = orientation.tolist()
+        norm = math.sqrt(x * x + y * y + z * z + w * w)  # runs every control step: no numpy
+        if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not math.isfinite(
+            float(position.sum())
+        ):
             raise ValueError(f"setpoint must be finite with a unit quaternion, got {orientation}")
         twist = np.zeros(6) if twist is None else np.asarray(twist, float)
         self._setpoint = (position, orientation / norm, twist)
@@ -134,7 +144,12 @@ class PandaSim:
             self.world.step()
             for hook in self._hooks:
                 hook(self.world.time)
-        self._wrench = self.sensor.read() if self._sample_wrench_every_step else None
+        self._control_steps += 1
+        if self._filtered_sensor:
+            if self._control_steps % self._sensor_every == 0:
+                self._wrench = self.sensor.read()
+        else:
+            self._wrench = None
 
     def render(self) -> np.ndarray:
         if self.camera is None:

@@ -57,6 +57,7 @@ class WristSensor:
         )
         self.payload_mass = 0.0
         self.payload_com_hand = np.zeros(3)
+        self._update_tool_com()
         if config.lowpass_hz > 0.0:
             rc = 1.0 / (2.0 * np.pi * config.lowpass_hz)
             self._alpha = sample_period / (rc + sample_period)
@@ -70,37 +71,52 @@ class WristSensor:
             raise ValueError(f"payload mass must be a finite value >= 0 kg, got {mass}")
         self.payload_mass = float(mass)
         self.payload_com_hand = np.zeros(3) if com_hand is None else np.asarray(com_hand, float)
+        self._update_tool_com()
 
-    def raw_base(self) -> np.ndarray:
-        """Uncompensated reaction wrench of the flange on the hand (6,), base frame."""
-        c, body = self.panda.client, self.panda.body_id
-        reading = np.asarray(pb.getJointState(body, self.hand_link, physicsClientId=c)[2])
-        frame = pb.getLinkState(body, self.hand_link, computeForwardKinematics=1, physicsClientId=c)
-        rot = np.asarray(pb.getMatrixFromQuaternion(frame[5])).reshape(3, 3)
-        return np.concatenate((rot @ reading[:3], rot @ reading[3:]))
+    def _update_tool_com(self) -> None:
+        """Mass and centre of mass (hand frame) of the hand, fingers and payload.
 
-    def _tool_com_offset(self) -> tuple[np.ndarray, float]:
-        """Centre of mass of hand + fingers + payload relative to the hand origin, base frame."""
+        Computed once, at the present finger and slide positions: those move by millimetres,
+        which changes the compensated torque by well under 1 mNm.
+        """
         c, body = self.panda.client, self.panda.body_id
         states = pb.getLinkStates(
             body, self._tool_links, computeForwardKinematics=1, physicsClientId=c
         )
-        hand_origin = np.asarray(states[0][4])
+        origin = np.asarray(states[0][4])
         rot = np.asarray(pb.getMatrixFromQuaternion(states[0][5])).reshape(3, 3)
-        weighted = np.zeros(3)
-        for j, s in zip(self._tool_links, states, strict=True):
+        weighted = self.payload_mass * self.payload_com_hand
+        for j, st in zip(self._tool_links, states, strict=True):
             m = pb.getDynamicsInfo(body, j, physicsClientId=c)[0]
-            weighted += m * (np.asarray(s[0]) - hand_origin)
-        weighted += self.payload_mass * (rot @ self.payload_com_hand)
-        mass = self._tool_mass + self.payload_mass
-        return weighted / max(mass, 1e-12), mass
+            weighted = weighted + m * (rot.T @ (np.asarray(st[0]) - origin))
+        self.tool_mass = self._tool_mass + self.payload_mass
+        self._com_hand = weighted / max(self.tool_mass, 1e-12)
+
+    def _hand_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor reading (6,) in the hand frame and the hand's rotation (3, 3) in base."""
+        c, body = self.panda.client, self.panda.body_id
+        reading = np.asarray(pb.getJointState(body, self.hand_link, physicsClientId=c)[2])
+        frame = pb.getLinkState(body, self.hand_link, computeForwardKinematics=1,
+                                physicsClientId=c)
+        return reading, np.asarray(pb.getMatrixFromQuaternion(frame[5])).reshape(3, 3)
+
+    def raw_base(self) -> np.ndarray:
+        """Uncompensated reaction wrench of the flange on the hand (6,), base frame."""
+        reading, rot = self._hand_frame()
+        return np.concatenate((rot @ reading[:3], rot @ reading[3:]))
 
     def read(self) -> np.ndarray:
         """The external wrench on the tool (6,): force N, torque Nm about the hand origin, base."""
-        raw = self.raw_base()
-        r_com, mass = self._tool_com_offset()
-        weight = mass * self.gravity
-        wrench = np.concatenate((-raw[:3] - weight, -raw[3:] - np.cross(r_com, weight)))
+        reading, rot = self._hand_frame()
+        r = rot @ self._com_hand  # tool centre of mass from the sensor origin, base frame
+        w = self.tool_mass * self.gravity[2]  # weight along base z (negative: down)
+        wrench = np.empty(6)
+        wrench[:3] = -(rot @ reading[:3])
+        wrench[2] -= w
+        wrench[3:] = -(rot @ reading[3:])
+        # r x (0, 0, w) = (r_y w, -r_x w, 0), written out: np.cross costs ~15 us on 3-vectors
+        wrench[3] -= r[1] * w
+        wrench[4] += r[0] * w
         if self.config.force_noise_std > 0.0 or self.config.torque_noise_std > 0.0:
             std = np.repeat((self.config.force_noise_std, self.config.torque_noise_std), 3)
             wrench = wrench + self.rng.normal(0.0, 1.0, 6) * std

@@ -119,9 +119,10 @@ def perform_reference(
         n_steps = round((motion.duration + hold) / dt)
         times, positions, quats = [], [], []
         ticks: dict[str, list[np.ndarray]] = {}
+        setpoints = motion.sample_many(np.arange(n_steps + 1) * dt)
         for i in range(n_steps + 1):
             t = i * dt
-            p_d, q_d, twist = motion.sample(t)
+            p_d, q_d, twist = setpoints[0][i], setpoints[1][i], setpoints[2][i]
             if i % steps_per_sample == 0 and t <= motion.duration + 1e-9:
                 p, q = robot.tcp_pose()
                 times.append(t)

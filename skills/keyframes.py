@@ -91,6 +91,27 @@ class ReferenceMotion:
             points.append(Waypoint(t * time_scale, p, q))
         return cls(points)
 
+    def sample_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` at many times at once (same equations, vectorised): positions (n, 3),
+        quaternions (n, 4), twists (n, 6). Sampling step by step costs more than the physics."""
+        pts = self.waypoints
+        knots = np.array([w.t for w in pts])
+        t = np.clip(np.asarray(times, float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(knots, t, side="right"), 1, len(pts) - 1)
+        pa = np.array([w.position for w in pts])
+        qa = np.array([w.quaternion for w in pts])
+        span = knots[i] - knots[i - 1]
+        u = np.clip((t - knots[i - 1]) / span, 0.0, 1.0)
+        h = 10 * u**3 - 15 * u**4 + 6 * u**5
+        dh = (30 * u**2 - 60 * u**3 + 30 * u**4) / span
+        rotvec = quat_error(qa[i], qa[i - 1])
+        position = pa[i - 1] + (pa[i] - pa[i - 1]) * h[:, None]
+        quaternion = quat_multiply(quat_from_rotvec(rotvec * h[:, None]), qa[i - 1])
+        twist = np.concatenate(((pa[i] - pa[i - 1]) * dh[:, None], rotvec * dh[:, None]), axis=1)
+        end = np.asarray(times) >= self.duration
+        position[end], quaternion[end], twist[end] = pa[-1], qa[-1], 0.0
+        return position, quaternion, twist
+
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose and twist at time ``t`` (s): position (3,), quaternion (4,), twist (6,)."""
         pts = self.waypoints

@@ -73,3 +73,19 @@ def test_dmp_from_demonstrations_follows_a_moved_object():
     for _ in range(300):
         p, *_ = dmp.step(0.01)
     np.testing.assert_allclose(p, moved[0] + np.array((0.0, 0.0, 0.25)), atol=5e-3)
+
+
+def test_batched_sampling_equals_step_by_step():
+    from skills.keyframes import ReferenceMotion
+
+    keys = [(k.t, np.array(k.position), k.quaternion()) for k in SKILLS[1].keyframes]
+    motion = ReferenceMotion.from_keyframes(
+        (np.array((0.4, 0.0, 0.4)), np.array((1.0, 0, 0, 0))), keys, OBJECT
+    )
+    times = np.linspace(0.0, motion.duration + 0.2, 57)
+    p, q, tw = motion.sample_many(times)
+    for i, t in enumerate(times):
+        p1, q1, tw1 = motion.sample(t)
+        np.testing.assert_allclose(p[i], p1, atol=1e-12)
+        np.testing.assert_allclose(q[i], q1, atol=1e-12)
+        np.testing.assert_allclose(tw[i], tw1, atol=1e-12)

@@ -1,0 +1,35 @@
+# Nominal pouring: the base every pouring scenario extends. Every field: scenarios/README.md.
+name: pouring_nominal
+task: pouring
+episodes: 20
+seed: 100
+rates:
+  physics_hz: 1000
+  control_hz: 1000
+  monitor_hz: 20
+camera:
+  eye: [0.95, 0.3, 0.5]
+  target: [0.38, 0.0, 0.1]
+  fov_deg: 40
+  width: 80
+  height: 80
+  rate_hz: 10
+sensors:
+  lowpass_hz: 30
+randomisation:
+  object_position: 0.03
+  fill_level: [0.7, 0.9]
+  friction: [0.6, 1.0]
+  wrench_noise: [0.05, 0.3]
+  camera_jitter: 0.01
+  colour_jitter: 0.1
+  light_jitter: 0.2
+monitor:
+  experts: [gmr, vlm]
+  fusion: winner_takes_all
+  alpha: 5.0
+  window: 8
+  tie_order: [vlm, gmr]
+supervisor:
+  type: retreat
+  hold_time: 1.0
