@@ -1,0 +1,34 @@
+# Nominal box grasping with the passive spring gripper: the base every box scenario extends.
+name: box_grasping_nominal
+task: box_grasping
+episodes: 20
+seed: 1100
+rates:
+  physics_hz: 1000
+  control_hz: 1000
+  monitor_hz: 20
+camera:
+  eye: [0.45, 0.55, 0.32]
+  target: [0.5, 0.0, 0.14]
+  fov_deg: 50
+  width: 80
+  height: 80
+  rate_hz: 10
+sensors:
+  lowpass_hz: 30
+randomisation:
+  object_position: 0.01
+  friction: [0.4, 0.7]
+  wrench_noise: [0.05, 0.3]
+  camera_jitter: 0.01
+  colour_jitter: 0.1
+  light_jitter: 0.2
+monitor:
+  experts: [gmr, vlm]
+  fusion: winner_takes_all
+  alpha: 5.0
+  window: 8
+  tie_order: [vlm, gmr]
+supervisor:
+  type: retreat
+  hold_time: 1.0
