@@ -177,6 +177,44 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    """Pouring nominal + overshoot, closed loop vs open-loop twins; table, plot and video."""
+    import numpy as np
+
+    from demo.plots import plot_episode
+    from demo.report import prevention_table
+    from demo.runner import run_pair
+    from demo.suite import plan_jobs, run_jobs, suite_table
+    from demo.video import write_video
+
+    out = Path(args.out)
+    paths = ["scenarios/pouring/nominal.yaml", "scenarios/pouring/overshoot.yaml"]
+    results = out / "demo.jsonl"
+    results.unlink(missing_ok=True)
+    jobs = plan_jobs(paths, args.episodes, None, str(out / "logs"))
+    print(
+        f"Pouring, closed loop (monitor + retreat) against open-loop twins: "
+        f"{len(jobs)} episodes on {args.workers} workers",
+        file=sys.stderr,
+    )
+    records = list(run_jobs(jobs, results, args.workers, progress=True))
+    print(prevention_table(suite_table(records)))
+    scenario, task, models = _load_for_run(paths[1], args)
+    pair, frames = run_pair(scenario, task, models, 0, None, out / "logs", keep_frames=True)
+    figure = plot_episode(Path(pair.closed.log), out / "overshoot_closed_loop.png")
+    plot_episode(Path(pair.open.log), out / "overshoot_open_loop.png")
+    log = dict(np.load(pair.closed.log))
+    video = write_video(
+        out / "overshoot_closed_loop.mp4",
+        frames,
+        log,
+        [s.id for s in task.skills],
+        scenario.camera.rate_hz,
+    )
+    print(f"results: {results}\nplot: {figure}\nvideo: {video}")
+    return 0
+
+
+def _cmd_controller(args: argparse.Namespace) -> int:
     from demo.controller_checks import compliance, make_sim, static_hold, track_minimum_jerk
 
     print("Panda under Cartesian impedance control (PyBullet, 1 kHz physics and control)")
@@ -267,8 +305,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.set_defaults(func=_cmd_bench)
 
-    demo = sub.add_parser("demo", help="the end-to-end demonstration")
+    demo = sub.add_parser("demo", help="the end-to-end demonstration (make demo)")
+    demo.add_argument("--episodes", type=int, default=4, help="episodes per scenario")
+    demo.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    demo.add_argument("--out", default="out", help="output directory")
     demo.set_defaults(func=_cmd_demo)
+
+    controller = sub.add_parser("controller", help="figures of the impedance controller")
+    controller.set_defaults(func=_cmd_controller)
     return parser
 
 
