@@ -12,6 +12,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+import pybullet as pb
 import pytest
 
 SEEDS = list(range(5))
@@ -107,7 +108,9 @@ def _all_default_runs():
 
 # --- hit criteria (each returns True if the episode shows the effect and its ground truth) ----
 def nominal_ok(r: dict) -> bool:
-    return bool(r["success"]) and r["peak_force"] < r["damage_force"] and not r["ground_truth"].any()
+    return (
+        bool(r["success"]) and r["peak_force"] < r["damage_force"] and not r["ground_truth"].any()
+    )
 
 
 def missed_ok(r: dict) -> bool:
@@ -172,8 +175,6 @@ def test_springs_compress_on_the_rim_and_the_wrist_reads_the_spring_force():
         end = np.flatnonzero(r["skill"] == "push_down")[-1]  # pressed, nearly at rest
         assert min(r["slide_left"][end], r["slide_right"][end]) > 0.015  # m compressed
         # Slide axis: -z of the gripper (the TCP link shares its orientation), base frame.
-        import pybullet as pb
-
         rot = np.asarray(pb.getMatrixFromQuaternion(r["tcp_quaternion"][end])).reshape(3, 3)
         along_slides = float(r["wrench"][end, :3] @ -rot[:, 2])
         spring = r["spring_force"][end]
@@ -209,7 +210,9 @@ def test_logged_values_are_finite():
 
 # --- 20-seed statistics (slow) ---------------------------------------------------------------
 @pytest.mark.slow
-def test_twenty_seeds_nominal_and_every_injector():
+def test_twenty_seeds_nominal_and_every_injector(request):
+    if "slow" not in (request.config.getoption("markexpr") or ""):
+        pytest.skip("20-seed statistics (~4 min on 2 cores): run with -m slow")
     _warm(list(SKILLS), SLOW_SEEDS)
     nominal = runs("nominal", SLOW_SEEDS)
     nominal_peak = max(r["peak_force"] for r in nominal)
@@ -221,5 +224,4 @@ def test_twenty_seeds_nominal_and_every_injector():
         "pull_tensioning": sum(push_ok(r) for r in runs("pull_tensioning", SLOW_SEEDS)),
     }
     assert counts["nominal"] == 20, counts
-    for name, hits in counts.items():
-        assert hits >= 18, counts
+    assert min(counts.values()) >= 18, counts
