@@ -85,7 +85,8 @@ def run_pair(
 
 
 def _spilled(result: dict) -> float:
-    return float(result["harm"].get("spilled", 0.0))
+    """Spilled liquid (particles) of a pouring run; 0 for tasks that cannot spill."""
+    return float(result["harm"].get("spilled_particles", 0.0))
 
 
 def summarize(scenario: str, pairs: Iterable[dict], wall_seconds: float | None = None) -> dict:

@@ -38,6 +38,11 @@ class TrainingSettings:
         default=1_000_000, metadata={"min": 0, "doc": "training stream, disjoint from scenarios"}
     )
     variability: Variability = field(default_factory=Variability)
+    dmp_basis: int = field(default=30, metadata={"min": 2, "max": 500, "doc": "basis functions"})
+    phase_stop_gain: float = field(
+        default=20.0,
+        metadata={"min": 0.0, "doc": "1/m: a tracking error of 1/gain halves the phase rate"},
+    )
     vlm: VLMDataSettings = field(default_factory=VLMDataSettings)
 
 

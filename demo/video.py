@@ -38,7 +38,7 @@ def write_video(
             lines = [
                 f"t {value('t'):5.2f}s  {skill}  progress {value('progress'):.2f}",
                 f"C gmr {value('gmr/confidence'):.2f}  vlm {value('vlm/confidence'):.2f}  "
-                f"spilled {value('world/spilled'):.0f}",
+                f"spilled {value('world/spilled_count'):.0f}",
             ]
             for i, text in enumerate(lines):
                 cv2.putText(

@@ -47,6 +47,10 @@ class GMRSpec:
         reg_covar: Added to the covariance diagonals during EM (sklearn's ``reg_covar``), in the
             squared units of the features.
         max_iter: EM iterations.
+        noise: Per feature group, the standard deviation (its units) below which no component
+            may be certain: ``noise[g]^2`` is added to the diagonal of every component's
+            covariance after EM. With a handful of demonstrations EM makes components far
+            tighter than the sensors are repeatable; the floor keeps thresholds honest.
     """
 
     inputs: tuple[str, ...]
@@ -54,10 +58,12 @@ class GMRSpec:
     n_components: int
     reg_covar: float = 1e-6
     max_iter: int = 200
+    noise: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inputs", tuple(self.inputs))
         object.__setattr__(self, "outputs", {m: tuple(g) for m, g in dict(self.outputs).items()})
+        object.__setattr__(self, "noise", {g: float(v) for g, v in dict(self.noise).items()})
         if not self.inputs:
             raise ValueError("GMRSpec.inputs: need at least one input feature group")
         if not self.outputs or any(not g for g in self.outputs.values()):
@@ -87,6 +93,7 @@ class GMRSpec:
             "n_components": int(self.n_components),
             "reg_covar": float(self.reg_covar),
             "max_iter": int(self.max_iter),
+            "noise": dict(self.noise),
         }
 
     @staticmethod
@@ -98,6 +105,7 @@ class GMRSpec:
             n_components=int(d["n_components"]),
             reg_covar=float(d["reg_covar"]),
             max_iter=int(d.get("max_iter", 200)),
+            noise=dict(d.get("noise", {})),
         )
 
 
@@ -512,6 +520,18 @@ def fit_gmr(episodes: Sequence[Mapping[str, np.ndarray]], spec: GMRSpec, seed: i
         max_iter=spec.max_iter,
         random_state=seed,
     ).fit(data)
-    model = GMRModel.from_gmm(spec, dims, gm.weights_, gm.means_, gm.covariances_)
+    covariances = gm.covariances_.copy()
+    if spec.noise:
+        unknown = sorted(set(spec.noise) - set(dims))
+        if unknown:
+            raise ValueError(f"GMRSpec.noise names groups {unknown} that are not features")
+        floor = np.concatenate(
+            [
+                np.full(dims[g], spec.noise.get(g, 0.0) ** 2)
+                for g in spec.inputs + spec.output_groups
+            ]
+        )
+        covariances += np.diag(floor)[None]
+    model = GMRModel.from_gmm(spec, dims, gm.weights_, gm.means_, covariances)
     di = model.d_in
     return model.calibrate(data[:, :di], data[:, di:])

@@ -69,6 +69,10 @@ class GMRFeatures:
     )
     n_components: int = field(default=10, metadata={"min": 1, "max": 50})
     reg_covar: float = field(default=1e-6, metadata={"min": 0.0, "exclusive_min": True})
+    noise: Mapping[str, float] = field(
+        default_factory=dict,
+        metadata={"doc": "per group, the std (m, rad, N) no component may be below"},
+    )
 
 
 @dataclass(frozen=True)

@@ -181,3 +181,23 @@ def test_bad_input():
         GMRExpert(ex.models, alpha=-1.0)
     with pytest.raises(ValueError, match="feature group 'force' missing"):
         fit_gmr([{"pos": np.zeros((10, 3))}], SPEC)
+
+
+def test_noise_floor_bounds_how_certain_a_component_may_be():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 1.0, (400, 1))
+    episodes = [{"x": x, "y": 2.0 * x + rng.normal(0.0, 1e-4, (400, 1))}]
+    tight = fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, n_components=2), seed=0)
+    floored = fit_gmr(
+        episodes, GMRSpec(("x",), {"y": ("y",)}, n_components=2, noise={"y": 0.1}), seed=0
+    )
+    x_in, y_out = np.array([0.5]), np.array([1.0 + 0.3])  # 0.3 off the line y = 2x
+    assert tight.step(x_in, y_out).d_m[0] > 100.0
+    # Conditional std ~ the 0.1 floor (plus the input's share): a 0.3 deviation is ~3 sigma.
+    assert 2.0 < floored.step(x_in, y_out).d_m[0] < 3.1
+
+
+def test_noise_floor_of_an_unknown_group_is_an_error():
+    episodes = [{"x": np.zeros((20, 1)) + np.arange(20)[:, None], "y": np.ones((20, 1))}]
+    with pytest.raises(ValueError, match="noise names groups"):
+        fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, 1, noise={"force": 1.0}))
