@@ -157,6 +157,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from demo.schema import schema_markdown
+
+    print(schema_markdown(), end="")
+    return 0
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from demo.plots import plot_episode
 
@@ -286,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
+
+    schema = sub.add_parser("schema", help="print the scenario/task file reference (Markdown)")
+    schema.set_defaults(func=_cmd_schema)
 
     plot = sub.add_parser("plot", help="Fig. 3-style picture of an episode log")
     plot.add_argument("episode", help="episode log (.npz)")

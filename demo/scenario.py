@@ -58,17 +58,23 @@ class Scenario:
 
     name: str = field(default="scenario", metadata={"doc": "shown in tables and logs"})
     task: str = field(default="", metadata={"doc": "task name (scenarios/tasks/NAME.yaml) or path"})
-    episodes: int = field(default=1, metadata={"min": 1, "max": 100000})
-    seed: int = field(default=0, metadata={"min": 0})
+    episodes: int = field(default=1, metadata={"min": 1, "max": 100000, "doc": "episodes per run"})
+    seed: int = field(
+        default=0, metadata={"min": 0, "doc": "episode i draws from default_rng([seed, i])"}
+    )
     models: str = field(default="", metadata={"doc": "model directory; default models/TASK"})
-    world: WorldConfig = field(default_factory=WorldConfig)
-    rates: RatesConfig = field(default_factory=RatesConfig)
-    robot: RobotConfig | None = None
+    world: WorldConfig = field(default_factory=WorldConfig, metadata={"doc": "physics engine"})
+    rates: RatesConfig = field(default_factory=RatesConfig, metadata={"doc": "loop rates"})
+    robot: RobotConfig | None = field(
+        default=None, metadata={"doc": "the arm; default: the task world's own"}
+    )
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     camera: CameraConfig | None = field(default_factory=CameraConfig)
     randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
-    anomaly: Annotated[object, Registered(ANOMALIES)] | None = None
+    anomaly: Annotated[object, Registered(ANOMALIES)] | None = field(
+        default=None, metadata={"doc": "injected anomaly (type: ...); null = nominal"}
+    )
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
 

@@ -106,8 +106,11 @@ def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDM
     for i, skill in enumerate(task.skills):
         demos = [rec[i].demonstration() for rec in records]
         poses = [rec[i].object_pose for rec in records]
-        dmp = CartesianDMP(n_basis=task.training.dmp_basis, alpha_err=task.training.phase_stop_gain,
-                           max_substep=DMP_SUBSTEP)
+        dmp = CartesianDMP(
+            n_basis=task.training.dmp_basis,
+            alpha_err=task.training.phase_stop_gain,
+            max_substep=DMP_SUBSTEP,
+        )
         dmps[skill.id] = dmp.fit(demos, object_poses=poses)
     return dmps
 

@@ -129,8 +129,11 @@ class SensorsConfig:
     )
     rate_hz: float = field(
         default=250.0,
-        metadata={"min": 0.0, "exclusive_min": True,
-                  "doc": "sample rate of the filtered sensor (when lowpass_hz > 0)"},
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "sample rate of the filtered sensor (when lowpass_hz > 0)",
+        },
     )
 
 

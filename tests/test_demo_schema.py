@@ -1,0 +1,33 @@
+"""Every key the loaders accept is documented in scenarios/README.md, and every file loads."""
+
+from pathlib import Path
+
+import pytest
+
+from demo.scenario import load_scenario
+from demo.schema import all_field_names, schema_markdown
+from demo.task import load_task
+
+REPO = Path(__file__).resolve().parents[1]
+README = (REPO / "scenarios" / "README.md").read_text()
+
+
+def test_the_reference_in_the_readme_is_current():
+    assert schema_markdown() in README, "regenerate it with `moe-demo schema`"
+
+
+def test_every_field_is_documented():
+    missing = sorted(name for name in all_field_names() if f"`{name}`" not in README)
+    assert not missing
+
+
+SCENARIOS = sorted(p for p in (REPO / "scenarios").glob("*/*.yaml") if p.parent.name != "tasks")
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_every_scenario_file_loads_with_its_task(path):
+    scenario = load_scenario(path)
+    task = load_task(scenario.task, relative_to=path)
+    assert scenario.name.startswith(task.name)
+    if scenario.anomaly is not None:
+        assert scenario.anomaly.type == path.stem
