@@ -20,14 +20,14 @@ def ray_map(jobs: Sequence, workers: int) -> Iterator[dict]:
         raise UserError(
             "the ray backend needs Ray: pip install '.[ray]' (or use --backend local)"
         ) from None
-    from demo.suite import run_job
+    from demo.suite import run_job_single_threaded
 
     if not ray.is_initialized():
         if os.environ.get("RAY_ADDRESS"):
             ray.init(address=os.environ["RAY_ADDRESS"], log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1)(run_job)
+    remote = ray.remote(num_cpus=1)(run_job_single_threaded)
     pending = [remote.remote(job) for job in jobs]
     while pending:
         done, pending = ray.wait(pending, num_returns=1)

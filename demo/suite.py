@@ -84,6 +84,12 @@ def run_job(job: Job) -> dict:
     return record
 
 
+def run_job_single_threaded(job: Job) -> dict:
+    """:func:`run_job` with torch on one thread (for executors that are not our pool)."""
+    _worker_init()
+    return run_job(job)
+
+
 def done_keys(results: Path) -> set[tuple]:
     """Keys of the jobs already recorded (crashed ones are retried on resume)."""
     keys = set()
