@@ -11,7 +11,6 @@ import json
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 
 from demo.config import ConfigError
@@ -34,25 +33,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _load_for_run(path: str, args: argparse.Namespace):
-    from demo.models import load_models, models_dir
-    from demo.scenario import load_scenario
-    from demo.task import load_task
+    from demo.runner import load_run_inputs
 
-    scenario = load_scenario(path)
-    if not scenario.task:
-        raise ConfigError(path, "task", "missing: name the task (e.g. pouring) to run it")
-    if getattr(args, "seed", None) is not None:
-        scenario = replace(scenario, seed=args.seed)
-    if getattr(args, "gui", False):
-        scenario = replace(scenario, world=replace(scenario.world, gui=True))
-    task = load_task(scenario.task, relative_to=Path(path))
-    models = load_models(
-        task.name,
-        models_dir(task.name, scenario.models),
-        need_gmr="gmr" in scenario.monitor.experts,
-        need_vlm="vlm" in scenario.monitor.experts,
-    )
-    return scenario, task, models
+    return load_run_inputs(path, getattr(args, "seed", None), getattr(args, "gui", False))
 
 
 def _print_summary(summary: dict, log_dir: Path | None) -> None:

@@ -14,15 +14,14 @@ counted beside it), over all monitor ticks of the evaluation set, as percentages
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from demo.episode import run_episode
 from demo.models import load_models, models_dir
+from demo.parallel import parallel_map
 from demo.scenario import load_scenario
 from demo.task import load_task
 from demo.training import task_scenarios
@@ -73,9 +72,6 @@ class EvalJob:
 
 
 def _run(job: EvalJob) -> dict:
-    import torch
-
-    torch.set_num_threads(1)
     scenario = load_scenario(job.scenario_path)
     scenario = replace(scenario, seed=EVAL_SEED + job.scenario_index)
     task = load_task(scenario.task, relative_to=Path(job.scenario_path))
@@ -159,18 +155,7 @@ def evaluate(
     for index, path in enumerate(task_scenarios(task_name)):
         n = plan.get(path.stem, 5)
         jobs += [EvalJob(str(path), index, e) for e in range(n)]
-    bar = tqdm(total=len(jobs), desc=f"eval {task_name}", unit="ep", disable=not progress)
-    runs = []
-    if workers <= 1:
-        for job in jobs:
-            runs.append(_run(job))
-            bar.update()
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for run in pool.imap(_run, jobs):
-                runs.append(run)
-                bar.update()
-    bar.close()
+    runs = list(parallel_map(_run, jobs, workers, f"eval {task_name}", progress))
     per_anomaly = {}
     for anomaly in sorted({r["anomaly"] for r in runs}):
         subset = [r for r in runs if r["anomaly"] == anomaly]

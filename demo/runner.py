@@ -84,6 +84,34 @@ def run_pair(
     return EpisodePair(closed, open_), frames
 
 
+def load_run_inputs(
+    path: str | Path, seed: int | None = None, gui: bool = False
+) -> tuple[Scenario, TaskDefinition, TaskModels]:
+    """A scenario file with its task and the task's trained models (what a run needs)."""
+    from dataclasses import replace
+
+    from demo.config import ConfigError
+    from demo.models import load_models, models_dir
+    from demo.scenario import load_scenario
+    from demo.task import load_task
+
+    scenario = load_scenario(path)
+    if not scenario.task:
+        raise ConfigError(str(path), "task", "missing: name the task (e.g. pouring) to run it")
+    if seed is not None:
+        scenario = replace(scenario, seed=seed)
+    if gui:
+        scenario = replace(scenario, world=replace(scenario.world, gui=True))
+    task = load_task(scenario.task, relative_to=Path(path))
+    models = load_models(
+        task.name,
+        models_dir(task.name, scenario.models),
+        need_gmr="gmr" in scenario.monitor.experts,
+        need_vlm="vlm" in scenario.monitor.experts,
+    )
+    return scenario, task, models
+
+
 def _spilled(result: dict) -> float:
     """Spilled liquid (particles) of a pouring run; 0 for tasks that cannot spill."""
     return float(result["harm"].get("spilled_particles", 0.0))

@@ -10,19 +10,15 @@ the suite goes on; a diverged simulation is recorded as ``diverged`` by the exec
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
-from demo.models import load_models, models_dir
-from demo.runner import run_pair, summarize
+from demo.parallel import parallel_map, single_threaded
+from demo.runner import load_run_inputs, run_pair, summarize
 from demo.scenario import load_scenario
-from demo.task import load_task
 
 
 @dataclass(frozen=True)
@@ -38,27 +34,13 @@ class Job:
         return (self.scenario_path, self.episode, self.policy)
 
 
-def _worker_init() -> None:
-    import torch
-
-    torch.set_num_threads(1)  # one core per worker: the pool is the parallelism
-
-
 _CACHE: dict = {}
 
 
 def _load(path: str):
     """Scenario, task and models, cached per worker process (models load once)."""
     if path not in _CACHE:
-        scenario = load_scenario(path)
-        task = load_task(scenario.task, relative_to=Path(path))
-        models = load_models(
-            task.name,
-            models_dir(task.name, scenario.models),
-            need_gmr="gmr" in scenario.monitor.experts,
-            need_vlm="vlm" in scenario.monitor.experts,
-        )
-        _CACHE[path] = (scenario, task, models)
+        _CACHE[path] = load_run_inputs(path)
     return _CACHE[path]
 
 
@@ -86,7 +68,7 @@ def run_job(job: Job) -> dict:
 
 def run_job_single_threaded(job: Job) -> dict:
     """:func:`run_job` with torch on one thread (for executors that are not our pool)."""
-    _worker_init()
+    single_threaded()
     return run_job(job)
 
 
@@ -130,26 +112,15 @@ def run_jobs(
 ) -> Iterator[dict]:
     """Run jobs, append each finished record to ``results``, yield it."""
     results.parent.mkdir(parents=True, exist_ok=True)
-    runner = _local_map if backend == "local" else _backend(backend)
-    with (
-        results.open("a") as fh,
-        tqdm(total=len(jobs), disable=not progress, unit="ep", desc="suite") as bar,
-    ):
-        for record in runner(jobs, workers):
+    if backend == "local":
+        records = parallel_map(run_job, jobs, workers, "suite", progress, ordered=False)
+    else:
+        records = _backend(backend)(jobs, workers)
+    with results.open("a") as fh:
+        for record in records:
             fh.write(json.dumps(record, default=str) + "\n")
             fh.flush()
-            bar.update()
             yield record
-
-
-def _local_map(jobs: Sequence[Job], workers: int) -> Iterator[dict]:
-    if workers <= 1:
-        _worker_init()
-        for job in jobs:
-            yield run_job(job)
-        return
-    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
-        yield from pool.imap_unordered(run_job, jobs)
 
 
 def _backend(name: str) -> Callable:

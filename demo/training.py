@@ -18,7 +18,6 @@ for evaluation draw from ``default_rng([scenario.seed, episode])``, a different 
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import platform
 import time
 from collections.abc import Callable, Sequence
@@ -26,10 +25,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from demo.episode import build_world
 from demo.models import models_dir, save_dmps
+from demo.parallel import parallel_map
 from demo.scenario import Scenario, load_scenario
 from demo.task import TaskDefinition, load_task
 from detectors import CLASS_NAMES, GMRExpert, GMRSpec, VLMTrainConfig, save_gmr_expert, train_vlm
@@ -161,19 +160,7 @@ def _vlm_episode(args: tuple) -> dict:
 
 
 def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) -> list:
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, unit="ep")
-    out = []
-    if workers <= 1:
-        for job in jobs:
-            out.append(fn(job))
-            bar.update()
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for res in pool.imap(fn, jobs):
-                out.append(res)
-                bar.update()
-    bar.close()
-    return out
+    return list(parallel_map(fn, jobs, workers, desc, progress))
 
 
 @dataclass

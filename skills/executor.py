@@ -161,16 +161,10 @@ class TaskExecutor:
             lead = since_update * robot.control_period
             q_cmd = quat_multiply(quat_from_rotvec(w_d * lead), q_d) if lead else q_d
             robot.command(p_d + v_d * lead, q_cmd, np.concatenate((v_d, w_d)))
-            robot.step()
             since_update += 1
-            self._steps += 1
-            diverged = self._check_finite(skill)
-            if diverged is not None:
-                return diverged
-            if self._steps % self.steps_per_tick == 0:
-                reaction = self._tick(skill, dmp.progress, "skill", q_ref)
-                if reaction is not None:
-                    return reaction
+            outcome = self._advance(skill, dmp.progress, "skill", q_ref)
+            if outcome is not None:
+                return outcome
             if dmp.done and since_update >= self.steps_per_skill_update:
                 return None
             if robot.time() - t0 > timeout:
@@ -190,15 +184,9 @@ class TaskExecutor:
         p, q = robot.tcp_pose()
         robot.command(p, q)
         for _ in range(round(duration / robot.control_period)):
-            robot.step()
-            self._steps += 1
-            diverged = self._check_finite(skill)
-            if diverged is not None:
-                return diverged
-            if self._steps % self.steps_per_tick == 0:
-                reaction = self._tick(skill, progress, phase, q_ref)
-                if reaction is not None:
-                    return reaction
+            outcome = self._advance(skill, progress, phase, q_ref)
+            if outcome is not None:
+                return outcome
         return None
 
     def _tick(
@@ -246,13 +234,9 @@ class TaskExecutor:
         while not finished:
             p, q, v, w, finished = motion.step()
             robot.command(p, q, np.concatenate((v, w)))
-            robot.step()
-            self._steps += 1
-            diverged = self._check_finite(skill)
-            if diverged is not None:
-                return diverged
-            if self._steps % self.steps_per_tick == 0:
-                self._tick(skill, progress, "reaction", q_ref)
+            outcome = self._advance(skill, progress, "reaction", q_ref)
+            if outcome is not None:  # only divergence: no reaction starts while reacting
+                return outcome
         outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
         if outcome is not None:
             return outcome
@@ -264,6 +248,22 @@ class TaskExecutor:
             decision,
             t_react,
         )
+
+    def _advance(
+        self, skill: SkillDefinition, progress: float, phase: Phase, q_ref: np.ndarray
+    ) -> Outcome | None:
+        """One control step under the present setpoint, then a monitor tick when one is due.
+
+        Returns the outcome that ends the episode (diverged, or a reaction's end), else None.
+        """
+        self.robot.step()
+        self._steps += 1
+        diverged = self._check_finite(skill)
+        if diverged is not None:
+            return diverged
+        if self._steps % self.steps_per_tick == 0:
+            return self._tick(skill, progress, phase, q_ref)
+        return None
 
     def _check_finite(self, skill: SkillDefinition) -> Outcome | None:
         p, q = self.robot.tcp_pose()
