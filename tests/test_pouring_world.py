@@ -40,7 +40,7 @@ ANOMALIES = {
 G = 9.81
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def episode(anomaly: str, seed: int) -> dict:
     task = load_task("pouring")
     world = PouringWorld(

@@ -139,7 +139,7 @@ class PouringWorld(TaskWorld):
             self.robot.render = render_with_liquid  # type: ignore[method-assign]
 
     def _reset_arm(self) -> None:
-        """Put the arm at the start pose (bottle upright) by IK; it becomes the null-space posture."""
+        """Put the arm at the start pose (bottle upright) by IK; it is the null-space posture."""
         panda = self.robot.panda
         c, body = self.world.client, panda.body_id
         target = list(self.config.start_position)
