@@ -1,8 +1,10 @@
 """Box grasping in simulation: nominal success, the four anomalies, springs, determinism.
 
-Episodes run the task YAML's scripted reference motion (``robots.box_grasping.run_reference``)
-in worker processes (2 at a time), once per (condition, seed), shared by the tests of this
-module. The default run uses 5 seeds; ``-m slow`` adds the 20-seed statistics.
+Episodes run the task YAML's scripted reference motion (``skills.demonstration.perform_reference``
+without variability) in worker processes (2 at a time), once per (condition, seed), shared by the
+tests of this module and of ``test_box_grasping_labels``. Each monitor tick logs a row (time,
+skill, progress, ground truth, VLM label, wrench, TCP pose and the world's ``log_values``). The
+default run uses 5 seeds; ``-m slow`` adds the 20-seed statistics.
 """
 
 from __future__ import annotations
@@ -35,22 +37,41 @@ SKILLS = {
 
 
 def episode(condition: str, seed: int) -> dict:
-    """One episode's log as plain arrays (runs in a worker process)."""
+    """One episode's per-tick log and final state as plain arrays (runs in a worker process)."""
     from dataclasses import replace
 
     from demo.task import load_task
-    from robots.box_grasping import BoxGraspingWorld, run_reference
+    from robots.box_grasping import BoxGraspingWorld
     from robots.config import RandomisationConfig
     from robots.registry import ANOMALIES
+    from skills.demonstration import perform_reference
 
     task = load_task("box_grasping")
     anomaly = None
     if condition in ANOMALIES:
         anomaly = ANOMALIES[condition]()
     randomisation = replace(RandomisationConfig(), **RANDOMISATION)
-    world = BoxGraspingWorld(
-        task.world, np.random.default_rng(seed), anomaly=anomaly, randomisation=randomisation
-    )
+    rng = np.random.default_rng(seed)
+    world = BoxGraspingWorld(task.world, rng, anomaly=anomaly, randomisation=randomisation)
+    rows: list[dict] = []
+
+    def record(skill: str, progress: float, _features: dict) -> None:
+        world.on_tick(skill, progress)
+        position, quaternion = world.robot.tcp_pose()
+        rows.append(
+            {
+                "t": world.time,
+                "skill": skill,
+                "progress": progress,
+                "ground_truth": world.ground_truth(),
+                "label": world.vlm_label(skill, progress),
+                "wrench": world.robot.wrench(),
+                "tcp_position": position,
+                "tcp_quaternion": quaternion,
+                **world.log_values(),
+            }
+        )
+
     try:
         skills = list(task.skills)
         n = SKILLS[condition]
@@ -58,10 +79,16 @@ def episode(condition: str, seed: int) -> dict:
             skills = [skills[0], skills[3]]  # rotate straight after the approach
         elif n is not None:
             skills = skills[:n]
-        run = run_reference(world, skills, settle=0.2 if n is None else 0.0)
-        out = run.as_arrays()
-        out["skill"] = np.asarray(run.skill)
-        out["success"] = run.success
+        perform_reference(
+            world.robot,
+            skills,
+            rng,
+            monitor_period=1.0 / world.world.rates.monitor_hz,
+            settle_time=0.2 if n is None else 0.0,
+            on_tick=[record],
+        )
+        out = {k: np.asarray([row[k] for row in rows]) for k in rows[0]}
+        out["success"] = world.success()
         out["held"] = world.held
         out["latched"] = world.latched
         out["peak_force"] = world.peak_force

@@ -13,6 +13,7 @@ Registers the world type ``box_grasping`` (:class:`BoxGraspingConfig`,
   ``peak_force`` (N, box-robot normal contact force), ``box_latched``, ``box_held`` (0/1),
   ``box_lift``, ``box_displacement`` (m), ``applied_force`` (N, a person's push now).
 * Harm: ``peak_force`` against ``damage_force``; success: box held and no damage.
+* VLM training labels (:meth:`BoxGraspingWorld.vlm_label`): per skill from simulator state.
 """
 
 from robots.box_grasping.config import (
@@ -22,7 +23,6 @@ from robots.box_grasping.config import (
     PushFreeSpaceConfig,
     SlidesLockedConfig,
 )
-from robots.box_grasping.reference import ReferenceRun, run_reference
 from robots.box_grasping.world import BoxGraspingWorld
 from robots.registry import register_world
 
@@ -34,7 +34,5 @@ __all__ = [
     "BoxMissedConfig",
     "PullTensioningConfig",
     "PushFreeSpaceConfig",
-    "ReferenceRun",
     "SlidesLockedConfig",
-    "run_reference",
 ]

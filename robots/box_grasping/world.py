@@ -20,6 +20,9 @@ at ``x_B = -hx``; gripper ``G``, see :mod:`robots.box_grasping.gripper`):
 
 Objects: ``box`` (true pose) and ``box_target`` (the planning frame; equal to ``box`` unless the
 ``box_missed`` anomaly displaced the box).
+
+VLM labels (:meth:`BoxGraspingWorld.vlm_label`) are defined from the true box and gripper state
+only; the rules are listed there.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from robots.task_world import TaskWorld
 
 BOX_COLOUR = np.array((0.25, 0.45, 0.75))
 LIP_COLOUR = np.array((0.15, 0.3, 0.55))
+LABEL_BELOW_RIM = 0.003  # m: feet this far below the rim's top without touching it passed it
 
 
 def _rot(quat: Any) -> np.ndarray:
@@ -159,6 +163,8 @@ class BoxGraspingWorld(TaskWorld):
         self.slide_q = (0.0, 0.0)  # m, slide positions (left, right)
         self.spring_force = (0.0, 0.0)  # N, spring force on each slide along its axis
         self._k, self._c = cfg.spring_stiffness, cfg.spring_damping
+        self.tensioned = False  # both slides were compressed >= lock_min_compression (VLM label)
+        self.off_wall = False  # the feet left the rim or passed it (VLM label, sticky)
         self._cos_lock = float(np.cos(np.radians(cfg.lock_angle_deg)))
         self.injector.setup(self)
         if not self.injector.locks_slides:
@@ -250,6 +256,11 @@ class BoxGraspingWorld(TaskWorld):
         """Rotation matrix of the true box frame in the base frame."""
         return _rot(pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[1])
 
+    def _in_box_frame(self, point: np.ndarray) -> np.ndarray:
+        """A base-frame point (m) in the true box frame."""
+        pos, quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)
+        return _rot(quat).T @ (np.asarray(point) - np.asarray(pos))
+
     def box_displacement(self) -> float:
         """m, how far the box centre has moved from where it was placed."""
         pos = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[0]
@@ -280,6 +291,69 @@ class BoxGraspingWorld(TaskWorld):
     # --- TaskWorld callbacks --------------------------------------------------------------
     def on_tick(self, skill: str, progress: float) -> None:
         self.injector.on_tick(self, skill, progress)
+        self._update_label_state()
+
+    def _update_label_state(self) -> None:
+        """The sticky facts :meth:`vlm_label` needs, updated every monitor tick."""
+        if self.latched or self.off_wall:
+            return
+        if min(self.slide_q) >= self.config.lock_min_compression:
+            self.tensioned = True
+        if not self.slide_contact and (
+            self.tensioned or self.lowest_foot_z() < self.lip_top - LABEL_BELOW_RIM
+        ):
+            self.off_wall = True
+
+    def vlm_label(self, skill: str, progress: float) -> str:
+        """The action state of the scene for the VLM's training labels (true box frame ``B``).
+
+        ``unsatisfied`` first, if a condition is violated and visible, in any skill:
+
+        * pushed: a person's force of at least 5 N acts on the gripper (it is deflected from
+          its path by force / stiffness, 1-3 cm in free space);
+        * knocked: the box, not latched, stands more than 1 cm from where it was placed;
+        * off the wall (sticky, updated every monitor tick in :meth:`on_tick`, until the lock
+          latches): no slide touches the box while either its feet are more than 3 mm below the
+          rim's top (they passed the rim beside it: ``box_missed``, or slid off it after a pull)
+          or the springs had been tensioned before (a pull lifted the gripper off the rim).
+
+        Otherwise ``effect`` if the skill's effect is reached, else ``pre``:
+
+        * ``approach``: the lowest slide-foot corner is at most 3 cm above the rim's top (and
+          not more than 3 mm below it). Only the height is judged: a box standing elsewhere than
+          planned shows when the feet should meet the rim (off the wall, in ``push_down``).
+        * ``push_down``: both slides are pushed in by at least ``lock_min_compression`` (the
+          springs are tensioned). Locked slides that do not move never get there: ``pre``.
+        * ``move_closer``: springs tensioned as above, and the hook tip (TCP) is at least 3 mm
+          below the rim's underside and outside the rim (``x_B <= -hx - lip_depth``).
+        * ``rotate``: the lock has latched (the gripper vertical, its hook under the rim); it
+          stays ``effect`` during the lift.
+        """
+        if float(np.linalg.norm(self.robot.applied_force)) >= 5.0:
+            return "unsatisfied"
+        if not self.latched and (self.off_wall or self.box_displacement() > 0.01):
+            return "unsatisfied"
+        cfg = self.config
+        if skill == "approach":
+            above = self.lowest_foot_z() - self.lip_top
+            reached = -LABEL_BELOW_RIM <= above <= 0.03
+        elif skill == "push_down":
+            reached = min(self.slide_q) >= cfg.lock_min_compression
+        elif skill == "move_closer":
+            x, _, z = self._in_box_frame(self.robot.tcp_pose()[0])
+            reached = (
+                min(self.slide_q) >= cfg.lock_min_compression
+                and z <= self.lip_bottom - 0.003
+                and x <= -self.half[0] - cfg.lip_depth
+            )
+        elif skill == "rotate":
+            reached = self.latched
+        else:
+            raise ValueError(
+                f"no VLM label rule for skill {skill!r}; "
+                "valid: approach, push_down, move_closer, rotate"
+            )
+        return "effect" if reached else "pre"
 
     def ground_truth(self) -> bool:
         return self.injector.ground_truth(self)

@@ -66,9 +66,11 @@ skills:
       - {t: 1.5, position: [-0.083, 0.0, 0.049], rpy_deg: [180, 0, 0]}
       - {t: 2.0, position: [-0.083, 0.0, 0.049], rpy_deg: [180, 0, 0]}
       - {t: 3.0, position: [-0.083, 0.0, 0.085], rpy_deg: [180, 0, 0]}
+    # The effect is the lock latching (the world's vlm_label), at about 0.4 of the skill when
+    # the gripper is vertical within lock_angle_deg; the lift follows.
     expected_states:
-      - {start: 0.0, end: 0.4, states: [pre]}
-      - {start: 0.4, end: 0.7, states: [pre, effect]}
-      - {start: 0.7, end: 1.0, states: [effect]}
+      - {start: 0.0, end: 0.3, states: [pre]}
+      - {start: 0.3, end: 0.6, states: [pre, effect]}
+      - {start: 0.6, end: 1.0, states: [effect]}
     gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
     retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
