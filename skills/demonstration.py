@@ -8,9 +8,9 @@ human-like variability drawn from the episode's generator:
   minimum-jerk segments make the offsets smooth;
 * pauses: with probability ``pause_probability`` per keyframe, a hold of ``U(0, pause_max)`` s.
 
-While the robot moves, the TCP trajectory is sampled for DMP learning and the monitor's feature
-groups are recorded every monitor tick, with progress defined as for the DMP (elapsed time over
-the skill's duration).
+While the robot moves, the equilibrium (commanded) trajectory is sampled for DMP learning and
+the monitor's feature groups are recorded every monitor tick, with progress defined as for the
+DMP (elapsed time over the skill's duration).
 """
 
 from __future__ import annotations
@@ -49,9 +49,10 @@ class SkillRecord:
     Attributes:
         skill: Skill id.
         object_pose: Pose (base frame) of the skill's object frame when it started.
-        times: Sample times (s from the skill start) of the TCP trajectory.
-        positions: TCP positions (T, 3), base frame, m.
-        quaternions: TCP orientations (T, 4), xyzw.
+        times: Sample times (s from the skill start) of the trajectory.
+        positions: Equilibrium TCP positions (T, 3), base frame, m (measured pose plus the
+            stiffness-scaled contact force: what the demonstrator's motion commands).
+        quaternions: Equilibrium TCP orientations (T, 4), xyzw.
         features: Feature groups per monitor tick, ``{group: (N, d)}``.
     """
 
@@ -124,10 +125,12 @@ def perform_reference(
             t = i * dt
             p_d, q_d, twist = setpoints[0][i], setpoints[1][i], setpoints[2][i]
             if i % steps_per_sample == 0 and t <= motion.duration + 1e-9:
-                p, q = robot.tcp_pose()
+                # The equilibrium pose, not the measured one: in contact the springs hold the
+                # TCP short of it, and a DMP learned from the measured path would replay short
+                # again (kinesthetic teaching records x + K^-1 f_ext, the same pose).
                 times.append(t)
-                positions.append(p)
-                quats.append(q)
+                positions.append(p_d)
+                quats.append(q_d)
             if i == n_steps:
                 break
             robot.command(p_d, q_d, twist)
