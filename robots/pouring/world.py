@@ -396,6 +396,34 @@ class PouringWorld(TaskWorld):
             return self.move_start_time is not None and t >= self.move_start_time
         return False
 
+    # Thresholds of the VLM's action-state labels (what a camera can tell apart).
+    LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass axis ...
+    LABEL_ABOVE_RIM = 0.10  # m: ... and this high above the rim: "above the glass"
+    LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
+    LABEL_GLASS_MOVED = 0.02  # m: the glass visibly displaced
+
+    def vlm_label(self, skill: str, progress: float) -> str:
+        """Action state for the VLM's training labels, from simulator state only.
+
+        * ``unsatisfied``: juice was spilled (any particle outside the glass) or the glass was
+          pushed more than 2 cm from where it stood: a condition of pouring is violated.
+        * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
+          axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
+          the bottle beside the glass: still ``pre``.
+        * ``pour``: ``effect`` once the glass holds at least 100 ml, else ``pre``; an empty
+          bottle never gets there.
+        """
+        displaced = float(np.linalg.norm(self.glass_base - self.glass_home))
+        if self.spilled() or displaced > self.LABEL_GLASS_MOVED:
+            return "unsatisfied"
+        if skill == "approach":
+            tcp, _ = self.robot.tcp_pose()
+            horizontal = float(np.linalg.norm(tcp[:2] - self.glass_base[:2]))
+            rim = self.glass_base[2] + self.glass_geometry.height
+            above = horizontal < self.LABEL_ABOVE_GLASS and tcp[2] > rim + self.LABEL_ABOVE_RIM
+            return "effect" if above else "pre"
+        return "effect" if self.glass_volume / ML >= self.LABEL_POURED_ML else "pre"
+
     def harm(self) -> dict[str, float]:
         return {
             "spilled_particles": float(self.spilled_count),

@@ -5,7 +5,7 @@ episodes: 20
 seed: 100
 rates:
   physics_hz: 1000
-  control_hz: 1000
+  control_hz: 500   # 4.2x faster than real time (1 kHz control: 3x)
   monitor_hz: 20
 camera:
   eye: [0.95, 0.3, 0.5]

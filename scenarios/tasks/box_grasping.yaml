@@ -23,7 +23,11 @@ skills:
       - {start: 0.0, end: 0.8, states: [pre]}
       - {start: 0.8, end: 0.95, states: [pre, effect]}
       - {start: 0.95, end: 1.0, states: [effect]}
-    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    gmr:
+      inputs: [pos_rel, rot_rel]
+      outputs: {force: [force]}
+      n_components: 2
+      noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
     retreat: {position: [-0.12, 0.0, 0.2], rpy_deg: [180, 20, 0]}
   - id: push_down
     description: >-
@@ -38,7 +42,11 @@ skills:
       - {start: 0.0, end: 0.3, states: [pre]}
       - {start: 0.3, end: 0.75, states: [pre, effect]}
       - {start: 0.75, end: 1.0, states: [effect]}
-    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    gmr:
+      inputs: [pos_rel, rot_rel]
+      outputs: {force: [force]}
+      n_components: 2
+      noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
     retreat: {position: [-0.0967, 0.0, 0.12], rpy_deg: [180, 20, 0]}
   - id: move_closer
     description: >-
@@ -53,7 +61,11 @@ skills:
       - {start: 0.0, end: 0.5, states: [pre]}
       - {start: 0.5, end: 0.8, states: [pre, effect]}
       - {start: 0.8, end: 1.0, states: [effect]}
-    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    gmr:
+      inputs: [pos_rel, rot_rel]
+      outputs: {force: [force]}
+      n_components: 2
+      noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
     retreat: {position: [-0.115, 0.0, 0.12], rpy_deg: [180, 20, 0]}
   - id: rotate
     description: >-
@@ -72,5 +84,18 @@ skills:
       - {start: 0.0, end: 0.3, states: [pre]}
       - {start: 0.3, end: 0.6, states: [pre, effect]}
       - {start: 0.6, end: 1.0, states: [effect]}
-    gmr: {inputs: [pos_rel, rot_rel], outputs: {force: [force]}, n_components: 2}
+    gmr:
+      inputs: [pos_rel, rot_rel]
+      outputs: {force: [force]}
+      n_components: 2
+      noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
     retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
+training:
+  kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
+  autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
+  vlm:
+    nominal_episodes: 12
+    episodes_per_scenario: 6
+    camera_hz: 5
+    epochs: 40
+    time_limit_s: 240

@@ -27,12 +27,15 @@ skills:
     keyframes:
       - {t: 3.0, position: [0.0, -0.07, 0.33], rpy_deg: [0, -90, 0]}
     expected_states:
-      - {start: 0.0, end: 0.8, states: [pre]}
-      - {start: 0.8, end: 1.0, states: [pre, effect]}
+      - {start: 0.0, end: 0.5, states: [pre]}
+      - {start: 0.5, end: 0.9, states: [pre, effect]}
+      - {start: 0.9, end: 1.0, states: [effect]}
     gmr:
       inputs: [progress]
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
+      # The glass stands +-3 cm apart between episodes: the start of the approach varies.
+      noise: {progress: 0.01, pos_rel: 0.02, force: 0.5}
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.12, 0.33], rpy_deg: [0, -90, 0]}
   - id: pour
@@ -57,5 +60,15 @@ skills:
       inputs: [rot_rel]
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
+      noise: {rot_rel: 0.02, pos_rel: 0.01, force: 0.5}
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
+training:
+  kinesthetic_demos: 4   # the paper: 4 kinesthetic demonstrations for the GMR
+  autonomous_runs: 0
+  vlm:
+    nominal_episodes: 10
+    episodes_per_scenario: 6
+    camera_hz: 5
+    epochs: 40
+    time_limit_s: 240
