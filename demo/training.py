@@ -163,6 +163,35 @@ def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) 
     return list(parallel_map(fn, jobs, workers, desc, progress))
 
 
+def _successful(
+    fn: Callable,
+    prefix: list,
+    count: int,
+    seed: int,
+    stage: int,
+    workers: int,
+    desc: str,
+    progress: bool,
+) -> list[dict]:
+    """``count`` successful runs of ``fn`` (the GMR learns what success looks like): seeds
+    ``(seed, stage, i)`` for i = 0, 1, ... until enough succeeded (at most 3x ``count``)."""
+    done: list[dict] = []
+    attempt = 0
+    while len(done) < count and attempt < 3 * count:
+        batch = list(range(attempt, attempt + (count - len(done))))
+        jobs = [(*prefix[0], (seed, stage, i)) for i in batch]
+        for i, result in zip(batch, _map(fn, jobs, workers, desc, progress), strict=True):
+            if result["success"]:
+                done.append({**result, "attempt": i})
+        attempt = batch[-1] + 1
+    if len(done) < count:
+        raise RuntimeError(
+            f"{desc}: only {len(done)} of {count} runs succeeded in "
+            f"{attempt} attempts; check the task's keyframes"
+        )
+    return done[:count]
+
+
 @dataclass
 class TrainingReport:
     directory: Path
@@ -185,16 +214,32 @@ def train_task(
     directory = out_dir or models_dir(task_name, scenario.models)
     directory.mkdir(parents=True, exist_ok=True)
 
-    jobs = [(scenario, task, (plan.seed, 0, i)) for i in range(plan.kinesthetic_demos)]
-    demos = _map(_demonstrate, jobs, workers, "demonstrations", progress)
+    demos = _successful(
+        _demonstrate,
+        [(scenario, task)],
+        plan.kinesthetic_demos,
+        plan.seed,
+        0,
+        workers,
+        "demonstrations",
+        progress,
+    )
     records = [d["records"] for d in demos]
     dmps = fit_dmps(task, records)
     gmr_data: dict[str, list[dict]] = {s.id: [] for s in task.skills}
     for rec in records:
         for i, skill in enumerate(task.skills):
             gmr_data[skill.id].append(rec[i].features)
-    jobs = [(scenario, task, dmps, (plan.seed, 1, i)) for i in range(plan.autonomous_runs)]
-    autonomous = _map(_autonomous, jobs, workers, "autonomous runs", progress)
+    autonomous = _successful(
+        _autonomous,
+        [(scenario, task, dmps)],
+        plan.autonomous_runs,
+        plan.seed,
+        1,
+        workers,
+        "autonomous runs",
+        progress,
+    )
     for run in autonomous:
         for skill, feats in run["features"].items():
             gmr_data[skill].append(feats)
@@ -203,9 +248,9 @@ def train_task(
         "task": task_name,
         "seed": plan.seed,
         "kinesthetic_demos": plan.kinesthetic_demos,
-        "demos_successful": int(sum(d["success"] for d in demos)),
+        "demo_attempts": int(max((d["attempt"] for d in demos), default=-1) + 1),
         "autonomous_runs": plan.autonomous_runs,
-        "autonomous_successful": int(sum(r["success"] for r in autonomous)),
+        "autonomous_attempts": int(max((r["attempt"] for r in autonomous), default=-1) + 1),
         "gmr_samples": {
             s: int(sum(len(next(iter(e.values()))) for e in eps)) for s, eps in gmr_data.items()
         },
