@@ -7,7 +7,7 @@ name: box_grasping
 world:
   type: box_grasping
   box_position: [0.58, 0.0]
-  damage_force: 150.0
+  damage_force: 80.0   # N: nominal grasps peak at 23-42 N, locked slides at 105-130 N
 skills:
   - id: approach
     description: >-
