@@ -67,6 +67,7 @@ class PandaSim:
         self.disturbances: list[ExternalForce] = []
         self.applied_force = np.zeros(3)  # N, the disturbance acting now (ground truth)
         self._hooks: list[StepHook] = []
+        self._render_hooks: list[Callable[[], None]] = []
         self._filtered_sensor = sensors.lowpass_hz > 0.0
         self._control_steps = 0
         self._wrench: np.ndarray | None = None
@@ -154,12 +155,18 @@ class PandaSim:
     def render(self) -> np.ndarray:
         if self.camera is None:
             raise RuntimeError("this scene has no camera; add a camera section to the scenario")
+        for hook in self._render_hooks:
+            hook()
         return self.camera.render()
 
     # --- beyond the protocol --------------------------------------------------------------
     def add_step_hook(self, hook: StepHook) -> None:
         """Call ``hook(t)`` after every physics step (t in s)."""
         self._hooks.append(hook)
+
+    def add_render_hook(self, hook: Callable[[], None]) -> None:
+        """Call ``hook()`` before every frame (e.g. to move visual-only markers into place)."""
+        self._render_hooks.append(hook)
 
     def hold_current_pose(self) -> None:
         """Command the present TCP pose at rest (e.g. after a reset)."""

@@ -129,14 +129,7 @@ class PouringWorld(TaskWorld):
         self._liquid_dt = self._liquid_every / self.world.rates.physics_hz
         self._steps = 0
         self.skill, self.progress = "", 0.0
-        if self.robot.camera is not None:
-            render = self.robot.render
-
-            def render_with_liquid() -> np.ndarray:
-                self.before_render()
-                return render()
-
-            self.robot.render = render_with_liquid  # type: ignore[method-assign]
+        self.robot.add_render_hook(self.before_render)
 
     def _reset_arm(self) -> None:
         """Put the arm at the start pose (bottle upright) by IK; it is the null-space posture."""
