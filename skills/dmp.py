@@ -164,6 +164,12 @@ class CartesianDMP:
 
     each demonstration with its own ``tau`` (its duration) and goal (its last sample).
 
+    Beyond the demonstrated phase (``s < s_end``, i.e. progress 1) the forcing term is zero:
+    the weights were fitted on ``s`` in ``[s_end, 1]`` only, and for a long skill whose demos
+    still move near the end they are large (``f`` scales with ``tau^2``); extrapolating
+    ``s f(s)`` there pushed the setpoint 0.3 m off the goal for seconds. With ``f = 0`` the
+    system settles on ``g`` as a critically damped spring from where the demonstration ended.
+
     Progress (what expected VLM states are written against)::
 
         progress = min(1, ln(s) / ln(s_end)) = min(1, -ln(s) / alpha_s)
@@ -223,6 +229,11 @@ class CartesianDMP:
         spacing = -np.diff(self.centers)
         self.widths = 1.0 / np.append(spacing, spacing[-1]) ** 2
         self._state: dict[str, Any] | None = None
+
+    @property
+    def s_end(self) -> float:
+        """Phase at the end of the demonstrated motion, ``exp(-alpha_s)``."""
+        return float(np.exp(-self.alpha_s))
 
     # ----------------------------------------------------------------------------- basis, fit
     def basis(self, s: np.ndarray) -> np.ndarray:
@@ -397,7 +408,7 @@ class CartesianDMP:
         decay = np.exp(-self.alpha_s * h / (tau * (1.0 + self.alpha_err * e)))
         y, z, q, eta, s = _integrate(
             self.alpha_z, self.beta_z, self.centers, self.widths, self.weights_,
-            g, q_g, y, z, q, eta, s, h / tau, float(decay), n_sub,
+            g, q_g, y, z, q, eta, s, h / tau, float(decay), n_sub, self.s_end,
         )  # fmt: skip
         st.update(y=y, z=z, q=q, eta=eta, s=s, t=st["t"] + dt)
         return self._output()
@@ -457,16 +468,22 @@ class CartesianDMP:
 
     @property
     def done(self) -> bool:
-        """Progress is 1 and pose and scaled velocities are within the goal tolerances."""
+        """Progress is 1, the pose is within the goal tolerances (m, rad) and the velocities
+        within the same numbers per second (m/s, rad/s).
+
+        Velocities are ``z / tau`` and ``eta / tau``: bounding the scaled ``z`` itself would
+        ask a slow skill (large ``tau``) to be far stiller than a quick one.
+        """
         if self._state is None or self.progress < 1.0:
             return False
         st = self._state
         g, q_g = st["goal"]
+        tau = st["tau"]
         return bool(
             np.linalg.norm(g - st["y"]) <= self.goal_tolerance
-            and np.linalg.norm(st["z"]) <= self.goal_tolerance
+            and np.linalg.norm(st["z"]) / tau <= self.goal_tolerance
             and np.linalg.norm(quat_error(q_g, st["q"])) <= self.rotation_tolerance
-            and np.linalg.norm(st["eta"]) <= self.rotation_tolerance
+            and np.linalg.norm(st["eta"]) / tau <= self.rotation_tolerance
         )
 
     def goal_pose(self) -> Pose:
@@ -563,6 +580,7 @@ def _integrate(
     k: float,
     decay: float,
     n_sub: int,
+    s_end: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """``n_sub`` semi-implicit Euler substeps of ``h = k tau`` (velocities first, then poses).
 
@@ -575,9 +593,13 @@ def _integrate(
     zx, zy, zz = z.tolist()
     qx, qy, qz, qw = q.tolist()
     ex, ey, ez = eta.tolist()
+    no_force = [0.0] * 6
     for _ in range(n_sub):
-        psi = np.exp(-widths * (s - centers) ** 2)
-        f = ((s / max(float(psi.sum()), 1e-300)) * psi @ weights).tolist()
+        if s >= s_end:
+            psi = np.exp(-widths * (s - centers) ** 2)
+            f = ((s / max(float(psi.sum()), 1e-300)) * psi @ weights).tolist()
+        else:  # beyond the demonstrated phase: no forcing (see CartesianDMP)
+            f = no_force
         # orientation error 2 log(q_g * conj(q)), shorter way
         cx = -gqw * qx + qw * gqx - (gqy * qz - gqz * qy)
         cy = -gqw * qy + qw * gqy - (gqz * qx - gqx * qz)

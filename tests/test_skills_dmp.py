@@ -245,3 +245,29 @@ def test_bad_runtime_input_raises(dmp, demo):
         dmp.step(DT, tracking_error=np.nan)
     with pytest.raises(ValueError, match=r"tracking_error must be a scalar"):
         dmp.step(DT, tracking_error=np.zeros(3))
+
+
+def test_long_skill_ending_in_a_fast_move_settles_on_its_goal():
+    """A slow skill (tau 18 s) whose demonstration still moves at its end stays at its goal
+    once its phase is over, and is done soon after tau."""
+    from skills.keyframes import ReferenceMotion
+
+    start = (np.array([0.4, 0.0, 0.2]), np.array([0.0, 0.0, 0.0, 1.0]))
+    keys = [
+        (16.5, np.array([0.4, 0.05, 0.2]), start[1]),
+        (18.0, np.array([0.4, 0.05, 0.35]), start[1]),
+    ]  # 15 cm in the last 1.5 s
+    motion = ReferenceMotion.from_keyframes(start, keys, (np.zeros(3), start[1]))
+    times = np.arange(0.0, motion.duration + 1e-9, 0.01)
+    pos, quat, _ = motion.sample_many(times)
+    dmp = CartesianDMP(max_substep=0.005).fit([Demonstration(times, pos, quat)])
+    dmp.reset(start_pose=start)
+    goal = pos[-1]
+    worst_after_tau, t = 0.0, 0.0
+    while not dmp.done and t < 40.0:
+        p, *_ = dmp.step(0.01)
+        t += 0.01
+        if dmp.progress >= 1.0:
+            worst_after_tau = max(worst_after_tau, float(np.linalg.norm(p - goal)))
+    assert dmp.done and t < motion.duration + 3.0
+    assert worst_after_tau < 5e-3

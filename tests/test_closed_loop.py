@@ -1,0 +1,62 @@
+"""The closed loop end to end with the shipped models: short, seeded, physical outcomes."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demo.runner import load_run_inputs, run_pair
+
+REPO = Path(__file__).resolve().parents[1]
+MODELS = REPO / "models"
+
+needs_models = pytest.mark.skipif(
+    not (MODELS / "pouring" / "vlm.pt").exists()
+    or not (MODELS / "box_grasping" / "vlm.pt").exists(),
+    reason="no trained models (moe-demo train pouring / box_grasping)",
+)
+
+
+@needs_models
+def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path):
+    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/overshoot.yaml")
+    pair, _ = run_pair(scenario, task, models, episode=0, log_dir=tmp_path)
+    twin, closed = pair.open, pair.closed
+    assert twin.harmed and twin.harm["spilled_ml"] > 10.0  # open loop: juice on the table
+    assert twin.first_alarm_t["moe"] is not None
+    assert twin.first_alarm_t["moe"] < twin.gt_onset_t  # negative detection delay
+    assert closed.status == "halted" and closed.policy == "retreat"
+    assert closed.harm["spilled_ml"] == 0.0  # prevented
+    log = dict(np.load(closed.log))
+    assert np.isfinite(log["gmr/confidence"]).all()
+    assert set(log["phase"]) >= {0.0, 1.0}  # a skill phase, then the reaction
+
+
+@needs_models
+def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
+    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/nominal.yaml")
+    pair, _ = run_pair(scenario, task, models, episode=0, policy="none")
+    assert pair.closed.status == "success"
+    assert pair.closed.success and not pair.closed.harmed
+    assert pair.closed.first_alarm_t["moe"] is None
+
+
+@needs_models
+def test_locked_slides_are_stopped_below_the_damage_limit(tmp_path):
+    scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    pair, _ = run_pair(scenario, task, models, episode=0)
+    assert pair.open.harm["peak_force"] > 80.0  # pushing on blocked slides overloads them
+    assert pair.closed.status == "halted"
+    assert pair.closed.harm["peak_force"] < 80.0
+
+
+@needs_models
+def test_same_seed_same_log(tmp_path):
+    scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
+    from demo.episode import run_episode
+
+    a, log_a, _ = run_episode(scenario, task, models, 3, policy="none")
+    b, log_b, _ = run_episode(scenario, task, models, 3, policy="none")
+    assert a.status == b.status
+    for key in log_a:
+        np.testing.assert_array_equal(log_a[key], log_b[key], err_msg=key)
