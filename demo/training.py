@@ -123,6 +123,8 @@ def fit_gmr(
             outputs=dict(s.gmr.outputs),
             n_components=s.gmr.n_components,
             reg_covar=s.gmr.reg_covar,
+            noise=dict(s.gmr.noise),
+            min_threshold=s.gmr.min_threshold,
         )
         for s in task.skills
         if s.gmr is not None
@@ -266,6 +268,10 @@ def train_task(
 
     if vlm:
         provenance["vlm"] = _train_vlm_stage(task, dmps, workers, progress, directory, log)
+    elif (directory / "provenance.json").exists():  # keep the record of the VLM left in place
+        previous = json.loads((directory / "provenance.json").read_text())
+        if "vlm" in previous:
+            provenance["vlm"] = previous["vlm"]
     provenance["wall_seconds"] = round(time.perf_counter() - t_start, 1)
     (directory / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
     return TrainingReport(directory, provenance)

@@ -51,6 +51,9 @@ class GMRSpec:
             may be certain: ``noise[g]^2`` is added to the diagonal of every component's
             covariance after EM. With a handful of demonstrations EM makes components far
             tighter than the sensors are repeatable; the floor keeps thresholds honest.
+        min_threshold: Lower bound on every ``D_max^k`` (the paper's is the largest training
+            distance; 0 keeps exactly that). A few consistent demonstrations give thresholds
+            well below 1 sigma of the floored covariance, which then flag ordinary noise.
     """
 
     inputs: tuple[str, ...]
@@ -59,6 +62,7 @@ class GMRSpec:
     reg_covar: float = 1e-6
     max_iter: int = 200
     noise: Mapping[str, float] = field(default_factory=dict)
+    min_threshold: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inputs", tuple(self.inputs))
@@ -94,6 +98,7 @@ class GMRSpec:
             "reg_covar": float(self.reg_covar),
             "max_iter": int(self.max_iter),
             "noise": dict(self.noise),
+            "min_threshold": float(self.min_threshold),
         }
 
     @staticmethod
@@ -106,6 +111,7 @@ class GMRSpec:
             reg_covar=float(d["reg_covar"]),
             max_iter=int(d.get("max_iter", 200)),
             noise=dict(d.get("noise", {})),
+            min_threshold=float(d.get("min_threshold", 0.0)),
         )
 
 
@@ -440,7 +446,7 @@ class GMRModel:
                 d_max[k] = d_m[sel].max(axis=0)
         empty = tuple(int(k) for k in np.flatnonzero(np.isnan(d_max[:, 0])))
         d_max[list(empty)] = d_m.max(axis=0)
-        self.d_max_ = np.maximum(d_max, _D_MAX_FLOOR)
+        self.d_max_ = np.maximum(d_max, max(_D_MAX_FLOOR, self.spec.min_threshold))
         self.empty_components_ = empty
         return self
 

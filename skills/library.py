@@ -73,6 +73,9 @@ class GMRFeatures:
         default_factory=dict,
         metadata={"doc": "per group, the std (m, rad, N) no component may be below"},
     )
+    min_threshold: float = field(
+        default=0.0, metadata={"min": 0.0, "doc": "lower bound on every D_max (0: the paper's)"}
+    )
 
 
 @dataclass(frozen=True)

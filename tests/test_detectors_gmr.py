@@ -201,3 +201,13 @@ def test_noise_floor_of_an_unknown_group_is_an_error():
     episodes = [{"x": np.zeros((20, 1)) + np.arange(20)[:, None], "y": np.ones((20, 1))}]
     with pytest.raises(ValueError, match="noise names groups"):
         fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, 1, noise={"force": 1.0}))
+
+
+def test_min_threshold_bounds_d_max_from_below():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0.0, 1.0, (300, 1))
+    episodes = [{"x": x, "y": 2.0 * x + rng.normal(0.0, 0.01, (300, 1))}]
+    plain = fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, 2), seed=0)
+    bounded = fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, 2, min_threshold=10.0), seed=0)
+    assert plain.d_max_.max() < 10.0
+    np.testing.assert_allclose(bounded.d_max_, 10.0)

@@ -26,7 +26,7 @@ randomisation:
 monitor:
   experts: [gmr, vlm]
   fusion: winner_takes_all
-  alpha: 5.0
+  alpha: 2.0
   window: 8
   tie_order: [vlm, gmr]
 supervisor:

@@ -18,7 +18,7 @@ sensors:
   lowpass_hz: 30
 randomisation:
   object_position: 0.03
-  fill_level: [0.7, 0.9]
+  fill_level: [0.75, 0.85]
   friction: [0.6, 1.0]
   wrench_noise: [0.05, 0.3]
   camera_jitter: 0.01
@@ -27,7 +27,7 @@ randomisation:
 monitor:
   experts: [gmr, vlm]
   fusion: winner_takes_all
-  alpha: 5.0
+  alpha: 2.0
   window: 8
   tie_order: [vlm, gmr]
 supervisor:

@@ -28,6 +28,7 @@ skills:
       outputs: {force: [force]}
       n_components: 2
       noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
+      min_threshold: 2.5
     retreat: {position: [-0.12, 0.0, 0.2], rpy_deg: [180, 20, 0]}
   - id: push_down
     description: >-
@@ -47,6 +48,7 @@ skills:
       outputs: {force: [force]}
       n_components: 2
       noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
+      min_threshold: 2.5
     retreat: {position: [-0.0967, 0.0, 0.12], rpy_deg: [180, 20, 0]}
   - id: move_closer
     description: >-
@@ -66,6 +68,7 @@ skills:
       outputs: {force: [force]}
       n_components: 2
       noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
+      min_threshold: 2.5
     retreat: {position: [-0.115, 0.0, 0.12], rpy_deg: [180, 20, 0]}
   - id: rotate
     description: >-
@@ -89,6 +92,7 @@ skills:
       outputs: {force: [force]}
       n_components: 2
       noise: {pos_rel: 0.003, rot_rel: 0.02, force: 1.0}
+      min_threshold: 2.5
     retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
 training:
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...

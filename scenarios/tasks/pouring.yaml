@@ -35,7 +35,8 @@ skills:
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
       # The glass stands +-3 cm apart between episodes: the start of the approach varies.
-      noise: {progress: 0.01, pos_rel: 0.02, force: 0.5}
+      noise: {progress: 0.01, pos_rel: 0.035, force: 1.0}
+      min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.12, 0.33], rpy_deg: [0, -90, 0]}
   - id: pour
@@ -60,7 +61,8 @@ skills:
       inputs: [rot_rel]
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
-      noise: {rot_rel: 0.02, pos_rel: 0.01, force: 0.5}
+      noise: {rot_rel: 0.02, pos_rel: 0.015, force: 1.5}
+      min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
 training:
