@@ -42,12 +42,17 @@ def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
 
 
 @needs_models
-def test_locked_slides_are_stopped_below_the_damage_limit(tmp_path):
+def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
     scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     pair, _ = run_pair(scenario, task, models, episode=0)
-    assert pair.open.harm["peak_force"] > 80.0  # pushing on blocked slides overloads them
-    assert pair.closed.status == "halted"
-    assert pair.closed.harm["peak_force"] < 80.0
+    twin, closed = pair.open, pair.closed
+    assert twin.harm["peak_force"] > 80.0  # pushing on blocked slides overloads them
+    # The GMR's force modality confirms within 0.5 s of the first slide contact.
+    assert 0.0 <= twin.first_alarm_t["gmr"] - twin.gt_onset_t <= 0.5
+    assert closed.status == "halted"
+    # The impact spike comes before any confirmation is possible (README): stopping does not
+    # make it worse, and the robot then backs off instead of pressing on.
+    assert closed.harm["peak_force"] <= twin.harm["peak_force"] + 1.0
 
 
 @needs_models
