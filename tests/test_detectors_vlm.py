@@ -166,14 +166,14 @@ def synthetic_frames(seed, n_eps, per_ep=6, size=64):
 
 
 def test_vlm_learns_synthetic_frames():
-    # 32 x 32 input (2 x 2 visual tokens) reaches >= 95 % within ~35 s on two cores; the
-    # default 64 x 64 model needs ~12 epochs of a larger set (~25 s more) on the same task.
+    # 32 x 32 input (2 x 2 visual tokens) reaches >= 95 % in 30 epochs (~35 s on two quiet
+    # cores); the default 64 x 64 model needs ~12 epochs of a larger set on the same task.
+    # Bounded by epochs, not by wall time: a loaded machine must not change the outcome.
     frames, caps, labels, eps = synthetic_frames(0, 200)
     cfg = VLMTrainConfig(
-        img_size=32, epochs=30, patience=30, lr=3e-3, seed=0, progress=False, time_limit_s=55
+        img_size=32, epochs=30, patience=30, lr=3e-3, seed=0, progress=False, time_limit_s=None
     )
     model, report = train_vlm(frames, caps, labels, eps, cfg, provenance={"data": "synthetic"})
-    assert report["time_s"] < 60
     assert report["val_acc"] >= 0.95, report["history"]
     # Held out by episode: no validation episode was trained on.
     assert report["n_val"] == 6 * len(report["val_episodes"])
