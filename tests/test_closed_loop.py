@@ -32,6 +32,7 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     assert set(log["phase"]) >= {0.0, 1.0}  # a skill phase, then the reaction
 
 
+@pytest.mark.slow
 @needs_models
 def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
     scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/nominal.yaml")
@@ -55,6 +56,7 @@ def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
     assert closed.harm["peak_force"] <= twin.harm["peak_force"] + 1.0
 
 
+@pytest.mark.slow  # determinism of the worlds is tested in the fast world tests
 @needs_models
 def test_same_seed_same_log(tmp_path):
     scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
