@@ -12,36 +12,8 @@ import numpy as np
 from robots.task_world import TaskWorld
 from skills.keyframes import ReferenceMotion
 from skills.library import SkillDefinition
-from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply
 
 TickHook = Callable[[TaskWorld, str, float], None]
-
-
-def sample_all(
-    motion: ReferenceMotion, times: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`ReferenceMotion.sample` for many times at once (same equations, batched):
-    positions (n, 3), quaternions (n, 4), twists (n, 6). Sampling per step costs more than
-    the physics."""
-    pts = motion.waypoints
-    t_knots = np.array([w.t for w in pts])
-    t = np.clip(times, 0.0, motion.duration)
-    i = np.clip(np.searchsorted(t_knots, t, side="right"), 1, len(pts) - 1)
-    pa = np.array([w.position for w in pts])
-    qa = np.array([w.quaternion for w in pts])
-    span = t_knots[i] - t_knots[i - 1]
-    u = np.clip((t - t_knots[i - 1]) / span, 0.0, 1.0)
-    h = 10 * u**3 - 15 * u**4 + 6 * u**5
-    dh = 30 * u**2 - 60 * u**3 + 30 * u**4
-    rotvec = quat_error(qa[i], qa[i - 1])
-    pos = pa[i - 1] + (pa[i] - pa[i - 1]) * h[:, None]
-    quat = quat_multiply(quat_from_rotvec(rotvec * h[:, None]), qa[i - 1])
-    twist = np.concatenate(
-        ((pa[i] - pa[i - 1]) * (dh / span)[:, None], rotvec * (dh / span)[:, None]), axis=1
-    )
-    end = times >= motion.duration
-    pos[end], quat[end], twist[end] = pa[-1], qa[-1], 0.0
-    return pos, quat, twist
 
 
 def run_reference(
@@ -80,7 +52,7 @@ def run_reference(
             object_pose=robot.object_pose(skill.object),
         )
         n = int(round(motion.duration / dt))
-        positions, quats, twists = sample_all(motion, np.arange(n) * dt)
+        positions, quats, twists = motion.sample_many(np.arange(n) * dt)
         for i in range(n):
             if steps % per_tick == 0:
                 tick(index, skill.id, min(i * dt / motion.duration, 1.0))
