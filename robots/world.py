@@ -94,3 +94,30 @@ class World:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def weld_to_link(client: int, parent: int, link: int, child: int, max_force: float) -> int:
+    """Fix ``child``'s base to ``parent``'s ``link`` where it is now; returns the constraint.
+
+    PyBullet's constraint frames are relative to the parent link's centre-of-mass frame, so the
+    child's present pose is expressed in that frame. ``max_force`` (N) bounds the weld.
+    """
+    child_pos, child_quat = pb.getBasePositionAndOrientation(child, physicsClientId=client)
+    state = pb.getLinkState(parent, link, physicsClientId=client)
+    inv_pos, inv_quat = pb.invertTransform(state[0], state[1])
+    rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, child_pos, child_quat)
+    constraint = pb.createConstraint(
+        parent,
+        link,
+        child,
+        -1,
+        pb.JOINT_FIXED,
+        (0.0, 0.0, 0.0),
+        rel_pos,
+        (0.0, 0.0, 0.0),
+        rel_quat,
+        (0.0, 0.0, 0.0, 1.0),
+        physicsClientId=client,
+    )
+    pb.changeConstraint(constraint, maxForce=max_force, physicsClientId=client)
+    return constraint

@@ -38,6 +38,7 @@ from robots.box_grasping.anomalies import make_injector
 from robots.box_grasping.config import BoxGraspingConfig
 from robots.config import RobotConfig, sample
 from robots.task_world import TaskWorld
+from robots.world import weld_to_link
 
 BOX_COLOUR = np.array((0.25, 0.45, 0.75))
 LIP_COLOUR = np.array((0.15, 0.3, 0.55))
@@ -231,23 +232,7 @@ class BoxGraspingWorld(TaskWorld):
         inside_y = abs(y) <= cfg.lip_width / 2.0 - G.HOOK_HALF_WIDTH
         if not (inside_x and inside_y and inside_z):
             return
-        link = pb.getLinkState(self.body, self.gripper_link, physicsClientId=c)
-        inv_pos, inv_quat = pb.invertTransform(link[0], link[1])
-        rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, box_pos, box_quat)
-        self.constraint = pb.createConstraint(
-            self.body,
-            self.gripper_link,
-            self.box,
-            -1,
-            pb.JOINT_FIXED,
-            (0.0, 0.0, 0.0),
-            rel_pos,
-            (0.0, 0.0, 0.0),
-            rel_quat,
-            (0.0, 0.0, 0.0, 1.0),
-            physicsClientId=c,
-        )
-        pb.changeConstraint(self.constraint, maxForce=5000.0, physicsClientId=c)
+        self.constraint = weld_to_link(c, self.body, self.gripper_link, self.box, 5000.0)
         self.latched = True
         self.latch_time = self.time
 

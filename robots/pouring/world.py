@@ -28,6 +28,7 @@ from robots.pouring.config import (
 from robots.pouring.liquid import BottleGeometry, BottleLiquid, GlassGeometry, Particles
 from robots.pouring.scene import LiquidVisuals, create_bottle, create_glass
 from robots.task_world import TaskWorld
+from robots.world import weld_to_link
 
 # TCP orientation holding the bottle upright: TCP x = up (bottle axis), y = +y, z = -x.
 UPRIGHT_QUAT = np.array((0.0, -np.sqrt(0.5), 0.0, np.sqrt(0.5)))
@@ -181,24 +182,7 @@ class PouringWorld(TaskWorld):
         # The bottle collides with nothing: its contact pairs cost ~40 us a physics step
         # (a third of the step) and the reference motion keeps it clear of the glass.
         pb.setCollisionFilterGroupMask(self.bottle_id, -1, 0, 0, physicsClientId=c)
-        # Constraint frames are relative to the parent link's centre-of-mass frame.
-        state = pb.getLinkState(panda.body_id, panda.tcp_link, physicsClientId=c)
-        inv_pos, inv_quat = pb.invertTransform(state[0], state[1])
-        rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, pos, quat)
-        cid = pb.createConstraint(
-            panda.body_id,
-            panda.tcp_link,
-            self.bottle_id,
-            -1,
-            pb.JOINT_FIXED,
-            (0, 0, 0),
-            rel_pos,
-            (0, 0, 0),
-            rel_quat,
-            (0, 0, 0, 1),
-            physicsClientId=c,
-        )
-        pb.changeConstraint(cid, maxForce=2000.0, physicsClientId=c)
+        cid = weld_to_link(c, panda.body_id, panda.tcp_link, self.bottle_id, 2000.0)
         self.constraint_id = cid
 
     def _setup_anomaly(self, rng: np.random.Generator) -> None:
