@@ -92,6 +92,7 @@ def episode(condition: str, seed: int) -> dict:
         out["held"] = world.held
         out["latched"] = world.latched
         out["peak_force"] = world.peak_force
+        out["peak_impact_force"] = world.peak_impact_force
         out["damage_force"] = world.config.damage_force
         force = [np.asarray(d.force) for d in world.robot.disturbances]
         out["disturbance"] = force[0] if force else np.zeros(3)
@@ -214,7 +215,7 @@ def test_rotating_too_early_collides_and_does_not_lock():
     nominal_peak = max(r["peak_force"] for r in runs("nominal", SEEDS))
     for r in runs("rotate_early", SEEDS):
         assert not r["latched"]
-        assert r["peak_force"] > 2.0 * nominal_peak  # a collision spike on the rim
+        assert r["peak_impact_force"] > 2.0 * nominal_peak  # a collision spike on the rim
 
 
 def test_same_seed_same_log_different_seed_different_log():
@@ -252,3 +253,30 @@ def test_twenty_seeds_nominal_and_every_injector(request):
     }
     assert counts["nominal"] == 20, counts
     assert min(counts.values()) >= 18, counts
+
+
+def _damage_meter(window_steps: int):
+    """The world's damage bookkeeping alone, fed contact forces by hand (no simulation)."""
+    from collections import deque
+
+    from robots.box_grasping import BoxGraspingWorld
+
+    meter = object.__new__(BoxGraspingWorld)
+    meter.contact_force = meter.sustained_force = meter.peak_force = 0.0
+    meter.peak_impact_force = 0.0
+    meter._force_window, meter._force_window_sum = deque(maxlen=window_steps), 0.0
+    return meter
+
+
+def test_damage_counts_a_sustained_force_not_a_one_step_impact():
+    meter = _damage_meter(window_steps=10)  # 10 ms at 1 kHz
+    for f in [0.0] * 5 + [100.0] + [12.0] * 30:  # a 1 ms, 100 N touch, then a 12 N press
+        meter.contact_force = f
+        meter._update_damage_measures()
+    assert meter.peak_impact_force == 100.0
+    assert meter.peak_force == pytest.approx((100.0 + 9 * 12.0) / 10)  # 20.8 N
+    assert meter.sustained_force == pytest.approx(12.0)
+    for _ in range(10):  # a press that lasts the whole window counts in full
+        meter.contact_force = 90.0
+        meter._update_damage_measures()
+    assert meter.peak_force == pytest.approx(90.0)

@@ -51,9 +51,10 @@ def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
     # The GMR's force modality confirms within 0.5 s of the first slide contact.
     assert 0.0 <= twin.first_alarm_t["gmr"] - twin.gt_onset_t <= 0.5
     assert closed.status == "halted"
-    # The impact spike comes before any confirmation is possible (README): stopping does not
-    # make it worse, and the robot then backs off instead of pressing on.
-    assert closed.harm["peak_force"] <= twin.harm["peak_force"] + 1.0
+    # Retreating before the press builds up keeps the sustained force under the damage limit;
+    # only the first touch's one-millisecond impact (the same in both runs) passes it.
+    assert closed.harm["peak_force"] < 80.0 < twin.harm["peak_force"]
+    assert closed.harm["peak_force"] < 0.5 * twin.harm["peak_force"]
 
 
 @pytest.mark.slow  # determinism of the worlds is tested in the fast world tests

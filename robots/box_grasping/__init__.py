@@ -9,10 +9,12 @@ Registers the world type ``box_grasping`` (:class:`BoxGraspingConfig`,
 * Skills (``scenarios/tasks/box_grasping.yaml``): ``approach``, ``push_down``,
   ``move_closer``, ``rotate`` (the last one ends with a 3 cm lift so that "held" is visible).
 * Log keys (:meth:`BoxGraspingWorld.log_values`): ``slide_left``, ``slide_right`` (m),
-  ``spring_force`` (N, both slides, > 0 pushing the feet out), ``contact_force`` and
-  ``peak_force`` (N, box-robot normal contact force), ``box_latched``, ``box_held`` (0/1),
+  ``spring_force`` (N, both slides, > 0 pushing the feet out), ``contact_force`` (N,
+  box-robot normal contact force), ``sustained_force`` (N, its mean over ``damage_window``),
+  ``peak_force`` (N, the peak of ``sustained_force``), ``box_latched``, ``box_held`` (0/1),
   ``box_lift``, ``box_displacement`` (m), ``applied_force`` (N, a person's push now).
-* Harm: ``peak_force`` against ``damage_force``; success: box held and no damage.
+* Harm: ``peak_force`` (sustained over ``damage_window``) against ``damage_force``; success:
+  box held and no damage.
 * VLM training labels (:meth:`BoxGraspingWorld.vlm_label`): per skill from simulator state.
 """
 

@@ -103,9 +103,10 @@ class _Push(Injector):
     """A person's push or pull on the TCP link, started at a chosen progress of a skill.
 
     Ground truth: anomalous while the force acts (``start <= t < start + duration``), and from
-    then on if, while it acted, it did damage or lost the box: the contact force passed the
-    damage limit, the (not yet latched) box was shifted by more than 1 cm, or the slides, in
-    contact with the box when the force began, lost that contact (the springs' tension is lost).
+    then on if, while it acted, it did damage or lost the box: the sustained contact force
+    passed the damage limit, the (not yet latched) box was shifted by more than 1 cm, or the
+    slides, in contact with the box when the force began, lost that contact (the springs'
+    tension is lost).
     """
 
     def __init__(self, config: PushFreeSpaceConfig | PullTensioningConfig, rng):
@@ -135,7 +136,7 @@ class _Push(Injector):
             return
         if self.contact_at_start is None:
             self.contact_at_start = world.slide_contact
-        damaged = world.contact_force > world.config.damage_force
+        damaged = world.sustained_force > world.config.damage_force
         shifted = not world.latched and world.box_displacement() > 0.01
         lost = self.contact_at_start and not world.slide_contact and not world.latched
         self.persistent = damaged or shifted or lost

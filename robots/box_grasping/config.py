@@ -51,7 +51,19 @@ class BoxGraspingConfig:
     )
     damage_force: float = field(
         default=150.0,
-        metadata={"min": 0.0, "exclusive_min": True, "doc": "N, contact force that damages"},
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "N, sustained contact force that damages (mean over damage_window)",
+        },
+    )
+    damage_window: float = field(
+        default=0.01,
+        metadata={
+            "min": 0.0,
+            "doc": "s, the contact force is averaged over this window before it is compared "
+            "with damage_force; 0 compares single physics steps",
+        },
     )
     held_lift: float = field(
         default=0.01, metadata={"min": 0.0, "doc": "m the box must be lifted to count as held"}

@@ -8,8 +8,13 @@ at ``x_B = -hx``; gripper ``G``, see :mod:`robots.box_grasping.gripper`):
   ``q0 = -preload / k`` (the spring is preloaded against the extended stop). Slide reactions
   pass through ``gripper_mount_joint``, so the wrist sensor reads them.
 * Contact: the sum of the normal contact forces of all box-robot contact points,
-  ``f = sum_j n_j N_j`` (N, on the robot, base frame); ``contact_force = |f|``; its peak over
-  the episode is the harm measure.
+  ``f = sum_j n_j N_j`` (N, on the robot, base frame); ``contact_force = |f|``.
+* Damage: ``sustained_force``, the mean of ``contact_force`` over the last ``damage_window``
+  seconds of physics steps; its peak over the episode (``peak_force``) is the harm measure,
+  compared with ``damage_force``. Why a window: PyBullet reports a contact's normal force as
+  the impulse of one step divided by the step, so a rigid first touch reads ~100 N for one or
+  two milliseconds whatever the load (``peak_impact_force`` keeps that figure). Overload damage
+  comes from a load that lasts, as ISO/TS 15066 separates transient from quasi-static contact.
 * Lock (modelled as a latch): the real lock's pin and spring catch are not simulated. When the
   gripper is vertical within ``lock_angle_deg`` in ``B``, the hook tip (the TCP) lies under the
   lip (``x_B`` in ``[-hx - lip_depth + 5 mm, -hx + 1 mm]``, ``z_B`` from 10 mm below to 2 mm above
@@ -28,6 +33,7 @@ only; the rules are listed there.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -158,7 +164,12 @@ class BoxGraspingWorld(TaskWorld):
         self.latched = False
         self.constraint = -1
         self.contact_force = 0.0
-        self.peak_force = 0.0
+        self.sustained_force = 0.0  # N, mean contact force over damage_window
+        self.peak_force = 0.0  # N, peak of sustained_force (the harm measure)
+        self.peak_impact_force = 0.0  # N, peak of single-step contact_force
+        window_steps = max(1, round(cfg.damage_window * self.world.rates.physics_hz))
+        self._force_window: deque[float] = deque(maxlen=window_steps)
+        self._force_window_sum = 0.0
         self.first_slide_contact: float | None = None  # s, first slide-box contact
         self.slide_contact = False  # a slide touches the box in the last physics step
         self.slide_q = (0.0, 0.0)  # m, slide positions (left, right)
@@ -209,11 +220,23 @@ class BoxGraspingWorld(TaskWorld):
         if slide_contact and self.first_slide_contact is None:
             self.first_slide_contact = t
         self.contact_force = math.sqrt(fx * fx + fy * fy + fz * fz)
-        if self.contact_force > self.peak_force:
-            self.peak_force = self.contact_force
+        self._update_damage_measures()
         if not self.latched:
             self._try_latch()
         self.injector.after_physics_step(self)
+
+    def _update_damage_measures(self) -> None:
+        """Running mean of the contact force over ``damage_window`` (O(1) per step)."""
+        f, window = self.contact_force, self._force_window
+        if len(window) == window.maxlen:
+            self._force_window_sum -= window[0]
+        window.append(f)
+        self._force_window_sum += f
+        if f == 0.0 and window[0] == 0.0:
+            self._force_window_sum = math.fsum(window)  # resync: no round-off drift kept
+        self.sustained_force = max(0.0, self._force_window_sum / window.maxlen)
+        self.peak_force = max(self.peak_force, self.sustained_force)
+        self.peak_impact_force = max(self.peak_impact_force, f)
 
     def _try_latch(self) -> None:
         cfg, c = self.config, self.client
@@ -346,6 +369,7 @@ class BoxGraspingWorld(TaskWorld):
     def harm(self) -> dict[str, float]:
         return {
             "peak_force": self.peak_force,
+            "peak_impact_force": self.peak_impact_force,
             "damaged": float(self.peak_force > self.config.damage_force),
             "box_held": float(self.held),
         }
@@ -362,6 +386,7 @@ class BoxGraspingWorld(TaskWorld):
             "slide_right": float(self.slide_q[1]),
             "spring_force": float(-sum(self.spring_force)),
             "contact_force": self.contact_force,
+            "sustained_force": self.sustained_force,
             "peak_force": self.peak_force,
             "box_latched": float(self.latched),
             "box_held": float(self.held),

@@ -7,7 +7,8 @@ name: box_grasping
 world:
   type: box_grasping
   box_position: [0.58, 0.0]
-  damage_force: 80.0   # N: nominal grasps peak at 23-42 N, locked slides at 105-130 N
+  damage_force: 80.0   # N, contact force sustained over damage_window (10 ms by default):
+                       # nominal grasps press about 25 N, locked slides over 100 N
 skills:
   - id: approach
     description: >-
