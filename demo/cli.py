@@ -44,7 +44,7 @@ def _print_summary(summary: dict, log_dir: Path | None) -> None:
     print(prevention_table([summary]))
     print(
         f"task success {summary['task_success_rate']:.0%}, spilled open loop "
-        f"{summary['spilled_open']:.0f} / closed loop {summary['spilled_closed']:.0f} particles, "
+        f"{summary['spilled_open']:.1f} ml / closed loop {summary['spilled_closed']:.1f} ml, "
         f"{summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
     )
     if log_dir is not None:

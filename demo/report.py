@@ -41,6 +41,10 @@ def prevention_table(summaries: Sequence[dict]) -> str:
                 fmt(d.get("gmr")),
                 fmt(d.get("vlm")),
                 f"{s['missed'].get('moe', 0)}",
+                "-"
+                if not (s["spilled_open"] or s["spilled_closed"])
+                else f"{s['spilled_open']:.0f} / {s['spilled_closed']:.0f}",
+                "-" if not s.get("flow_stop_s") else f"{s['flow_stop_s']['max']:.2f}",
                 s.get("crashed", 0),
             ]
         )
@@ -58,6 +62,8 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "delay GMR s",
             "delay VLM s",
             "missed MoE",
+            "spill ml open / closed",
+            "flow stop s",
             "crashed",
         ],
     )

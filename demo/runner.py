@@ -12,7 +12,9 @@ Definitions (DESIGN.md):
 * ``false_alarms``: pairs whose twin is not anomalous but whose closed-loop supervisor acted;
   rate over the non-anomalous pairs;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
-  ground-truth onset), negative when early; ``missed`` counts anomalous twins never flagged.
+  ground-truth onset), negative when early; ``missed`` counts anomalous twins never flagged;
+* ``flow_stop_s``: pouring only, over closed-loop runs that reacted while the bottle was
+  pouring: the time from the supervisor's decision to the last outflow (mean, max, count).
 """
 
 from __future__ import annotations
@@ -113,8 +115,21 @@ def load_run_inputs(
 
 
 def _spilled(result: dict) -> float:
-    """Spilled liquid (particles) of a pouring run; 0 for tasks that cannot spill."""
-    return float(result["harm"].get("spilled_particles", 0.0))
+    """Spilled liquid (ml) of a pouring run; 0 for tasks that cannot spill."""
+    return float(result["harm"].get("spilled_ml", 0.0))
+
+
+def _flow_stop_s(pairs: list[dict]) -> dict | None:
+    """Decision-to-last-outflow times of the closed runs that reacted during a pour."""
+    stops = []
+    for p in pairs:
+        closed = p["closed"]
+        reaction, flow_end = closed.get("reaction_t"), closed["harm"].get("flow_end_t")
+        if reaction is not None and flow_end is not None and flow_end >= reaction:
+            stops.append(flow_end - reaction)
+    if not stops:
+        return None
+    return {"mean": float(np.mean(stops)), "max": float(np.max(stops)), "n": len(stops)}
 
 
 def summarize(scenario: str, pairs: Iterable[dict], wall_seconds: float | None = None) -> dict:
@@ -160,6 +175,7 @@ def summarize(scenario: str, pairs: Iterable[dict], wall_seconds: float | None =
         "task_success_rate": sum(p["closed"]["success"] for p in pairs) / n if n else None,
         "spilled_open": sum(_spilled(p["open"]) for p in pairs),
         "spilled_closed": sum(_spilled(p["closed"]) for p in pairs),
+        "flow_stop_s": _flow_stop_s(pairs),
         "crashed": sum(p.get("status") in ("crashed", "diverged") for p in pairs),
         "sim_seconds": sum(
             p["closed"]["sim_seconds"]

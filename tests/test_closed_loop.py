@@ -32,6 +32,18 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     assert set(log["phase"]) >= {0.0, 1.0}  # a skill phase, then the reaction
 
 
+@needs_models
+def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
+    # A glass pulled away mid-pour: the reaction comes while the juice is flowing.
+    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/glass_moved.yaml")
+    pair, _ = run_pair(scenario, task, models, episode=0)
+    twin, closed = pair.open, pair.closed
+    assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t
+    # Default motion limits: the bottle is back under its pouring tilt within 0.5 s.
+    assert 0.0 <= closed.harm["flow_end_t"] - closed.reaction_t < 0.5
+    assert closed.harm["spilled_ml"] < 0.5 * twin.harm["spilled_ml"]
+
+
 @pytest.mark.slow
 @needs_models
 def test_nominal_pour_succeeds_without_an_alarm(tmp_path):

@@ -19,7 +19,7 @@ def _run(anomalous, harmed, status="success", onset=None, alarms=None, spilled=0
         "gt_onset_t": onset,
         "first_alarm_t": alarms or {"moe": None, "gmr": None, "vlm": None},
         "false_alarm": False,
-        "harm": {"spilled_particles": spilled},
+        "harm": {"spilled_ml": spilled},
         "success": success,
         "sim_seconds": 10.0,
         "wall_seconds": 2.0,
@@ -64,6 +64,19 @@ def test_prevention_and_false_alarms_are_counted_against_the_twin():
     assert s["missed"]["gmr"] == 1 and s["missed"]["moe"] == 0
     assert s["spilled_open"] == 70 and s["spilled_closed"] == 10
     assert s["task_success_rate"] == 0.75
+
+
+def test_flow_stop_counts_only_reactions_during_a_pour():
+    def reacted(reaction_t, flow_end_t):
+        run = _run(False, False, "halted")
+        run["reaction_t"], run["harm"]["flow_end_t"] = reaction_t, flow_end_t
+        return _pair(run, _run(True, True, onset=5.0))
+
+    pairs = [reacted(4.0, 4.3), reacted(6.0, 6.45), reacted(8.0, 3.0)]  # the last: poured out
+    stop = summarize("s", pairs)["flow_stop_s"]
+    assert stop["n"] == 2
+    assert stop["mean"] == pytest.approx(0.375) and stop["max"] == pytest.approx(0.45)
+    assert summarize("s", [_pair(_run(False, False), _run(False, False))])["flow_stop_s"] is None
 
 
 def test_no_harm_bound_episodes_gives_no_rate():

@@ -124,6 +124,7 @@ class PouringWorld(TaskWorld):
         self.spill_points: list[np.ndarray] = []
         self.first_spill_time: float | None = None
         self.flow_rate = 0.0
+        self.flow_end_t: float | None = None  # s, last liquid step with outflow
         self.tilt = 0.0
         self._mass_set = self._bottle_mass()
         self._liquid_every = max(1, round(self.world.rates.physics_hz / cfg.liquid_hz))
@@ -288,6 +289,8 @@ class PouringWorld(TaskWorld):
         out = min(q * dt, self.volume)
         self.volume -= out
         self.flow_rate = out / dt
+        if out > 0.0:
+            self.flow_end_t = t
         if self.dripping:
             self.film += self.drip_fraction * out
             out *= 1.0 - self.drip_fraction
@@ -405,6 +408,8 @@ class PouringWorld(TaskWorld):
         return {
             "spilled_particles": float(self.spilled_count),
             "spilled_ml": self.spilled_volume / ML,
+            # When the bottle last poured (s): with the reaction time, how fast a stop stopped it.
+            **({} if self.flow_end_t is None else {"flow_end_t": self.flow_end_t}),
         }
 
     def harmed(self) -> bool:

@@ -1,0 +1,63 @@
+"""``moe-demo suite --backend ray`` gives the records the local pool gives.
+
+The Ray test starts a local Ray instance and runs only when the ``ray`` extra is installed
+(``pip install '.[ray]'``); without it, the backend must say how to get it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from demo.errors import UserError
+from demo.suite import Job, done_keys, read_results, run_jobs
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_without_ray_the_backend_names_the_extra(monkeypatch):
+    from demo.ray_backend import ray_map
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(UserError, match=r"pip install '\.\[ray\]'"):
+        next(ray_map([Job("x.yaml", 0, None, None)], workers=1))
+
+
+def _outcome(record: dict) -> tuple:
+    """What must not depend on the backend: the episode and both runs' physical results."""
+    if record["status"] == "crashed":
+        return (record["scenario"], record["episode"], "crashed", record["error"])
+    return (
+        record["scenario"],
+        record["episode"],
+        record["closed"]["status"],
+        round(record["closed"]["sim_seconds"], 6),
+        tuple(sorted(record["closed"]["harm"].items())),
+        tuple(sorted(record["open"]["harm"].items())),
+    )
+
+
+def test_ray_tasks_give_the_local_pool_records_and_resume_the_same(tmp_path):
+    ray = pytest.importorskip("ray")
+    scenario = tmp_path / "box_gmr_only.yaml"  # short and camera-free: GMR only
+    scenario.write_text(
+        f"extends: {REPO / 'scenarios/box_grasping/nominal.yaml'}\n"
+        "name: box_gmr_only\nmonitor:\n  experts: [gmr]\n"
+    )
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("task: box_grasping\nworld:\n  gravity: oops\n")
+    jobs = [Job(str(scenario), e, None, None) for e in (0, 1)] + [Job(str(broken), 0, None, None)]
+
+    local = list(run_jobs(jobs, tmp_path / "local.jsonl", workers=1, progress=False))
+    try:
+        remote = list(run_jobs(jobs, tmp_path / "ray.jsonl", workers=2, backend="ray"))
+    finally:
+        ray.shutdown()
+
+    assert sorted(map(_outcome, remote)) == sorted(map(_outcome, local))
+    assert len(read_results(tmp_path / "ray.jsonl")) == 3  # every record written as it came
+    # Resume: the finished pairs count as done, the crashed job is retried.
+    assert done_keys(tmp_path / "ray.jsonl") == done_keys(tmp_path / "local.jsonl")
+    assert len(done_keys(tmp_path / "ray.jsonl")) == 2
