@@ -17,6 +17,7 @@ from pathlib import Path
 
 from demo.errors import MissingModelsError
 from detectors import GMRExpert, VLMModel, load_gmr_expert
+from detectors.io import check_format
 from skills.dmp import CartesianDMP
 
 REPO = Path(__file__).resolve().parents[1]
@@ -62,12 +63,7 @@ def load_dmps(path: Path, task: str) -> dict[str, CartesianDMP]:
         raise MissingModelsError(
             f"{path}: unreadable DMP file ({err}); rebuild with `{hint}`"
         ) from None
-    if data.get("format") != DMP_FILE_FORMAT or data.get("format_version") != DMP_FILE_VERSION:
-        raise MissingModelsError(
-            f"{path}: DMP file of format {data.get('format')!r} version "
-            f"{data.get('format_version')!r}, this code reads version {DMP_FILE_VERSION}; "
-            f"rebuild with `{hint}`"
-        )
+    check_format(data, DMP_FILE_FORMAT, DMP_FILE_VERSION, path, "DMP file", hint)
     return {skill: CartesianDMP.from_dict(d) for skill, d in data["skills"].items()}
 
 

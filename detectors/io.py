@@ -27,6 +27,25 @@ class FormatVersionError(ValueError):
     """A model file of another format (version) than this code reads."""
 
 
+def check_format(
+    meta: object, fmt: str, version: int, path: str | Path, what: str, rebuild_hint: str
+) -> None:
+    """Raise :class:`FormatVersionError` unless ``meta`` names format ``fmt`` at ``version``.
+
+    Args:
+        meta: The file's header, a mapping with ``format`` and ``format_version``.
+        what: What the file holds, for the message (e.g. "GMR model").
+        rebuild_hint: The command that rebuilds the file, named in the message.
+    """
+    got = meta if isinstance(meta, Mapping) else {}
+    if got.get("format") != fmt or got.get("format_version") != version:
+        raise FormatVersionError(
+            f"{path}: {what} of format {got.get('format')!r} version "
+            f"{got.get('format_version')!r}, this code reads {fmt!r} version {version}; "
+            f"rebuild it with `{rebuild_hint}`"
+        )
+
+
 def save_gmr_expert(expert: GMRExpert, path: str | Path, provenance: Mapping | None = None) -> None:
     """Write every skill model of ``expert`` to one ``.npz`` file."""
     meta = {
@@ -76,12 +95,7 @@ def load_gmr_expert(path: str | Path, rebuild_hint: str = "moe-demo train TASK")
         raise FormatVersionError(
             f"{path}: not a readable {GMR_FORMAT} file ({exc}); rebuild it with `{rebuild_hint}`"
         ) from exc
-    if meta.get("format") != GMR_FORMAT or meta.get("format_version") != GMR_FORMAT_VERSION:
-        raise FormatVersionError(
-            f"{path}: GMR model of format {meta.get('format')!r} version "
-            f"{meta.get('format_version')}, this code reads {GMR_FORMAT!r} version "
-            f"{GMR_FORMAT_VERSION}; rebuild it with `{rebuild_hint}`"
-        )
+    check_format(meta, GMR_FORMAT, GMR_FORMAT_VERSION, path, "GMR model", rebuild_hint)
     models = {}
     for skill, s in meta["skills"].items():
         i = s["index"]

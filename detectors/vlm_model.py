@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from detectors.io import FormatVersionError
+from detectors.io import FormatVersionError, check_format
 
 VLM_FORMAT = "moe-demo/vlm"
 VLM_FORMAT_VERSION = 1
@@ -303,16 +303,7 @@ class VLMModel:
             raise FormatVersionError(
                 f"{path}: not readable as VLM weights ({exc}); rebuild with `{rebuild_hint}`"
             ) from exc
-        if not isinstance(blob, dict) or blob.get("format") != VLM_FORMAT:
-            raise FormatVersionError(
-                f"{path}: not a {VLM_FORMAT} file; rebuild it with `{rebuild_hint}`"
-            )
-        version = blob.get("format_version")
-        if version != VLM_FORMAT_VERSION:
-            raise FormatVersionError(
-                f"{path}: VLM weights of format version {version}, this code reads version "
-                f"{VLM_FORMAT_VERSION}; rebuild them with `{rebuild_hint}`"
-            )
+        check_format(blob, VLM_FORMAT, VLM_FORMAT_VERSION, path, "VLM weights", rebuild_hint)
         net = ConditionNet(**blob["arch"])
         net.load_state_dict(blob["state_dict"])
         return cls(

@@ -1,6 +1,7 @@
 """The closed-loop summary, the suite's bookkeeping and the CLI's errors, without simulation."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -113,6 +114,22 @@ def test_missing_models_exit_2_with_the_command_that_builds_them(tmp_path, capsy
     assert status == 2
     assert len(err.splitlines()) == 1
     assert "moe-demo train pouring" in err and "no trained models" in err
+
+
+def test_models_of_another_format_version_exit_2_with_the_command(tmp_path, capsys):
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "models/pouring", models)
+    dmps = json.loads((models / "dmps.json").read_text())
+    dmps["format_version"] = 99
+    (models / "dmps.json").write_text(json.dumps(dmps))
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(f"task: pouring\nmodels: {models}\n")
+    status = main(["run", str(scenario), "--episodes", "1", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1
+    assert "DMP file" in err and "version 99" in err and "moe-demo train pouring" in err
 
 
 def test_unknown_anomaly_type_lists_the_valid_ones(tmp_path, capsys):
