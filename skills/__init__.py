@@ -13,6 +13,7 @@ from skills.library import (
     GMRFeatures,
     Keyframe,
     RelativePose,
+    RetreatPose,
     SkillDefinition,
 )
 from skills.motion import Halt, MotionError, MotionLimits, MoveTo
@@ -36,6 +37,7 @@ __all__ = [
     "Outcome",
     "ReferenceMotion",
     "RelativePose",
+    "RetreatPose",
     "Robot",
     "SkillDefinition",
     "SupervisorConfig",

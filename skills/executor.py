@@ -12,6 +12,11 @@ Order of work (fixed):
 The DMP is integrated every ``skill_period`` (100 Hz by default: its Python integration costs
 more than the whole controller); between updates the setpoint is extrapolated with the DMP's
 twist, so the controller still gets a smooth setpoint every control step.
+
+Reactions and holds start from the last *commanded* setpoint, not the measured pose: under
+impedance control the measured pose is the setpoint plus the deflection ``K^-1 F_ext``, so
+restarting from it would give way to a person's push by that deflection (and once more at
+every restart).
 """
 
 from __future__ import annotations
@@ -123,6 +128,19 @@ class TaskExecutor:
         self._tick_index = 0
         self._next_frame_t = 0.0
         self._steps = 0
+        self._setpoint: dict[str, np.ndarray] | None = None  # the last command, base frame
+
+    def _command(self, p: np.ndarray, q: np.ndarray, v=None, w=None) -> None:
+        """Send a setpoint (pose, twist) to the robot and remember it."""
+        v = np.zeros(3) if v is None else v
+        w = np.zeros(3) if w is None else w
+        self._setpoint = {
+            "position": p,
+            "quaternion": q,
+            "linear_velocity": v,
+            "angular_velocity": w,
+        }
+        self.robot.command(p, q, np.concatenate((v, w)))
 
     # ------------------------------------------------------------------------------ running
     def run(self) -> Outcome:
@@ -160,7 +178,7 @@ class TaskExecutor:
             # Extrapolate between DMP updates with its twist (first order).
             lead = since_update * robot.control_period
             q_cmd = quat_multiply(quat_from_rotvec(w_d * lead), q_d) if lead else q_d
-            robot.command(p_d + v_d * lead, q_cmd, np.concatenate((v_d, w_d)))
+            self._command(p_d + v_d * lead, q_cmd, v_d, w_d)
             since_update += 1
             outcome = self._advance(skill, dmp.progress, "skill", q_ref)
             if outcome is not None:
@@ -178,11 +196,14 @@ class TaskExecutor:
     def _hold(
         self, skill: SkillDefinition, progress: float, duration: float, phase: Phase
     ) -> Outcome | None:
-        """Hold the present setpoint for ``duration`` s, ticking the monitor."""
+        """Hold the last commanded pose (at rest) for ``duration`` s, ticking the monitor."""
         robot = self.robot
         q_ref = skill.keyframes[0].quaternion()
-        p, q = robot.tcp_pose()
-        robot.command(p, q)
+        if self._setpoint is None:
+            p, q = robot.tcp_pose()
+        else:
+            p, q = self._setpoint["position"], self._setpoint["quaternion"]
+        self._command(p, q)
         for _ in range(round(duration / robot.control_period)):
             outcome = self._advance(skill, progress, phase, q_ref)
             if outcome is not None:
@@ -215,7 +236,7 @@ class TaskExecutor:
             hook(tick)
         if phase == "skill" or phase == "settle":
             if decision is not None and decision.anomaly:
-                motion = self.policy.react(robot, skill)
+                motion = self.policy.react(robot, skill, self._setpoint)
                 if motion is not None:
                     return self._react(skill, progress, motion, decision, q_ref)
         return None
@@ -233,7 +254,7 @@ class TaskExecutor:
         finished = False
         while not finished:
             p, q, v, w, finished = motion.step()
-            robot.command(p, q, np.concatenate((v, w)))
+            self._command(p, q, v, w)
             outcome = self._advance(skill, progress, "reaction", q_ref)
             if outcome is not None:  # only divergence: no reaction starts while reacting
                 return outcome

@@ -7,9 +7,13 @@ Policies (the scenario's ``supervisor.type``):
   velocity), then hold the reached pose with the impedance controller.
 * ``retreat``: a jerk-limited motion from the current state to the skill's retreat pose (in the
   skill's object frame; for pouring the bottle upright and lifted off the glass), then hold.
+  With ``rotate_first`` the motion is two: turn to the retreat orientation with the TCP held
+  where it was, then move to the retreat pose from rest.
 
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
-the *measured* TCP pose and twist, so the reaction starts where the robot is, without a jump.
+the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the
+impedance controller tracks stays continuous and a push on the arm is still resisted; else from
+the measured TCP pose and twist.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ from skills.quaternion import pose_compose
 from skills.robot import Robot
 
 PolicyName = Literal["none", "halt", "retreat"]
+# A TCP setpoint, base frame: position (m), quaternion (xyzw), linear_velocity (m/s),
+# angular_velocity (rad/s); the keyword arguments of the motions' start state.
+Setpoint = dict[str, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -47,12 +54,20 @@ class Motion(Protocol):
 class Policy(Protocol):
     name: str
 
-    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
-        """The motion to run now, or None to keep executing the skill."""
+    def react(
+        self, robot: Robot, skill: SkillDefinition, setpoint: Setpoint | None = None
+    ) -> Motion | None:
+        """The motion to run now, or None to keep executing the skill.
+
+        ``setpoint``: the last commanded pose and twist (the motion's start state); None to
+        start from the measured state.
+        """
         ...
 
 
-def _measured_state(robot: Robot) -> dict[str, np.ndarray]:
+def _start_state(robot: Robot, setpoint: Setpoint | None) -> Setpoint:
+    if setpoint is not None:
+        return dict(setpoint)
     p, q = robot.tcp_pose()
     twist = robot.tcp_twist()
     return {
@@ -71,7 +86,7 @@ class NonePolicy:
     def __init__(self, config: SupervisorConfig):
         self.config = config
 
-    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
+    def react(self, robot: Robot, skill: SkillDefinition, setpoint=None) -> Motion | None:
         return None
 
 
@@ -83,8 +98,53 @@ class HaltPolicy:
     def __init__(self, config: SupervisorConfig):
         self.config = config
 
-    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
-        return Halt(**_measured_state(robot), limits=self.config.limits, dt=robot.control_period)
+    def react(self, robot: Robot, skill: SkillDefinition, setpoint=None) -> Motion | None:
+        state = _start_state(robot, setpoint)
+        return Halt(**state, limits=self.config.limits, dt=robot.control_period)
+
+
+class RotateThenMove:
+    """Turn in place to ``target_quaternion``, then move to the target pose (two :class:`MoveTo`).
+
+    The first motion starts from the measured state and ends at rest at the starting position
+    with the target orientation; the second starts from that rest state, so the joined setpoint
+    is continuous in pose, velocity and acceleration.
+    """
+
+    def __init__(
+        self,
+        state: dict[str, np.ndarray],
+        target_position: np.ndarray,
+        target_quaternion: np.ndarray,
+        limits: MotionLimits,
+        dt: float,
+    ):
+        self._target = (np.asarray(target_position, float), np.asarray(target_quaternion, float))
+        self._limits, self._dt = limits, dt
+        self._motion = MoveTo(
+            **state,
+            target_position=state["position"],
+            target_quaternion=self._target[1],
+            limits=limits,
+            dt=dt,
+        )
+        self.turning = True  # in the first motion
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._motion.pose()
+
+    def twist(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._motion.twist()
+
+    def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        p, q, v, w, finished = self._motion.step()
+        if finished and self.turning:
+            self.turning = False
+            self._motion = MoveTo(
+                p, q, *self._target, limits=self._limits, dt=self._dt
+            )  # from rest: v = w = 0 here
+            finished = False
+        return p, q, v, w, finished
 
 
 class RetreatPolicy:
@@ -95,14 +155,18 @@ class RetreatPolicy:
     def __init__(self, config: SupervisorConfig):
         self.config = config
 
-    def react(self, robot: Robot, skill: SkillDefinition) -> Motion | None:
-        state = _measured_state(robot)
+    def react(self, robot: Robot, skill: SkillDefinition, setpoint=None) -> Motion | None:
+        state = _start_state(robot, setpoint)
         if skill.retreat is None:
             return Halt(**state, limits=self.config.limits, dt=robot.control_period)
         p_obj, q_obj = robot.object_pose(skill.object)
         target_p, target_q = pose_compose(
             p_obj, q_obj, np.asarray(skill.retreat.position), skill.retreat.quaternion()
         )
+        if skill.retreat.rotate_first:
+            return RotateThenMove(
+                state, target_p, target_q, self.config.limits, robot.control_period
+            )
         return MoveTo(
             **state,
             target_position=target_p,

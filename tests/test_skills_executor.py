@@ -8,7 +8,7 @@ from skills.dmp import CartesianDMP, Demonstration
 from skills.executor import ExecutorSettings, TaskExecutor
 from skills.fake_robot import FakeRobot
 from skills.keyframes import ReferenceMotion
-from skills.library import ExpectedState, Keyframe, RelativePose, SkillDefinition
+from skills.library import ExpectedState, Keyframe, RetreatPose, SkillDefinition
 from skills.motion import MotionLimits
 from skills.supervisor import SupervisorConfig, make_policy
 
@@ -21,7 +21,7 @@ SKILL = SkillDefinition(
     object="target",
     keyframes=(Keyframe(t=1.0, position=(0.0, 0.0, 0.2)),),
     expected_states=(ExpectedState(0.0, 1.0, ("pre",)),),
-    retreat=RelativePose(position=(0.0, -0.1, 0.35)),
+    retreat=RetreatPose(position=(0.0, -0.1, 0.35)),
 )
 
 
@@ -111,9 +111,30 @@ def test_halt_stops_within_limits_and_ends_halted():
     outcome = _executor(robot, monitor, policy="halt").run()
     assert outcome.status == "halted"
     assert outcome.reaction_t == pytest.approx(0.45, abs=0.051)
-    assert np.linalg.norm(robot.tcp_twist()[:3]) < 1e-3
+    # At rest (the critically damped TCP settles on the held setpoint during the 0.2 s hold).
+    assert np.linalg.norm(robot.tcp_twist()[:3]) < 2e-3
     # It stopped short of the goal: the motion was really interrupted.
     assert robot.tcp_pose()[0][2] > 0.2 + 0.01
+
+
+def test_a_halt_during_a_push_keeps_resisting_it():
+    # The skill has ended and the setpoint rests on its goal; a person then pushes the TCP
+    # sideways with 15 N and the monitor flags it: the halt must hold the goal, not the
+    # pushed-away pose (which would let the push move the arm twice as far).
+    push, t_push, t_alarm = np.array((0.0, 15.0, 0.0)), 2.0, 2.5
+    robot = FakeRobot(
+        position=START[0],
+        orientation=START[1],
+        objects={"target": OBJECT},
+        force_field=lambda t, x: push if t >= t_push else np.zeros(3),
+    )
+    executor = _executor(robot, ScriptedMonitor(t_alarm=t_alarm), policy="halt", settle_time=2.0)
+    outcome = executor.run()
+    assert outcome.status == "halted" and outcome.reaction_t >= t_alarm
+    goal = OBJECT[0] + np.array(SKILL.keyframes[-1].position)
+    deflection = robot.tcp_pose()[0] - goal
+    # K = 1500 N/m: the arm yields F/K = 10 mm, once.
+    np.testing.assert_allclose(deflection, push / SKILL.stiffness[1], atol=0.5e-3)
 
 
 def test_halt_from_0_3_m_s_respects_acceleration_and_jerk_limits():
