@@ -13,7 +13,6 @@ from skills.library import (
     GMRFeatures,
     Keyframe,
     RelativePose,
-    RetreatPose,
     SkillDefinition,
 )
 from skills.motion import Halt, MotionError, MotionLimits, MoveTo
@@ -37,7 +36,6 @@ __all__ = [
     "Outcome",
     "ReferenceMotion",
     "RelativePose",
-    "RetreatPose",
     "Robot",
     "SkillDefinition",
     "SupervisorConfig",

@@ -45,20 +45,6 @@ class RelativePose:
 
 
 @dataclass(frozen=True)
-class RetreatPose(RelativePose):
-    """The supervisor's retreat target for a skill, and how to get there.
-
-    ``rotate_first``: turn to the target orientation with the TCP held in place, then move.
-    For pouring, tilting the bottle back about the grasp (3 cm from the spout) stops the flow
-    with the spout still over the glass; lifting while it still pours carries the stream off.
-    """
-
-    rotate_first: bool = field(
-        default=False, metadata={"doc": "turn in place to the retreat orientation, then move"}
-    )
-
-
-@dataclass(frozen=True)
 class ExpectedState:
     """The VLM states expected while progress lies in ``[start, end)`` (two in a transition)."""
 
@@ -108,7 +94,7 @@ class SkillDefinition:
     stiffness: tuple[float, ...] = field(
         default=(1500.0, 1500.0, 1500.0, 100.0, 100.0, 100.0), metadata={"length": 6, "min": 0.0}
     )
-    retreat: RetreatPose | None = None
+    retreat: RelativePose | None = None
     timeout_factor: float = field(
         default=2.5, metadata={"min": 1.0, "doc": "timeout = factor x nominal duration"}
     )

@@ -7,8 +7,6 @@ Policies (the scenario's ``supervisor.type``):
   velocity), then hold the reached pose with the impedance controller.
 * ``retreat``: a jerk-limited motion from the current state to the skill's retreat pose (in the
   skill's object frame; for pouring the bottle upright and lifted off the glass), then hold.
-  With ``rotate_first`` the motion is two: turn to the retreat orientation with the TCP held
-  where it was, then move to the retreat pose from rest.
 
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
 the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the
@@ -103,50 +101,6 @@ class HaltPolicy:
         return Halt(**state, limits=self.config.limits, dt=robot.control_period)
 
 
-class RotateThenMove:
-    """Turn in place to ``target_quaternion``, then move to the target pose (two :class:`MoveTo`).
-
-    The first motion starts from the measured state and ends at rest at the starting position
-    with the target orientation; the second starts from that rest state, so the joined setpoint
-    is continuous in pose, velocity and acceleration.
-    """
-
-    def __init__(
-        self,
-        state: dict[str, np.ndarray],
-        target_position: np.ndarray,
-        target_quaternion: np.ndarray,
-        limits: MotionLimits,
-        dt: float,
-    ):
-        self._target = (np.asarray(target_position, float), np.asarray(target_quaternion, float))
-        self._limits, self._dt = limits, dt
-        self._motion = MoveTo(
-            **state,
-            target_position=state["position"],
-            target_quaternion=self._target[1],
-            limits=limits,
-            dt=dt,
-        )
-        self.turning = True  # in the first motion
-
-    def pose(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._motion.pose()
-
-    def twist(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._motion.twist()
-
-    def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-        p, q, v, w, finished = self._motion.step()
-        if finished and self.turning:
-            self.turning = False
-            self._motion = MoveTo(
-                p, q, *self._target, limits=self._limits, dt=self._dt
-            )  # from rest: v = w = 0 here
-            finished = False
-        return p, q, v, w, finished
-
-
 class RetreatPolicy:
     """Move to the skill's retreat pose (object frame); halt if the skill defines none."""
 
@@ -163,10 +117,6 @@ class RetreatPolicy:
         target_p, target_q = pose_compose(
             p_obj, q_obj, np.asarray(skill.retreat.position), skill.retreat.quaternion()
         )
-        if skill.retreat.rotate_first:
-            return RotateThenMove(
-                state, target_p, target_q, self.config.limits, robot.control_period
-            )
         return MoveTo(
             **state,
             target_position=target_p,

@@ -8,7 +8,7 @@ from skills.dmp import CartesianDMP, Demonstration
 from skills.executor import ExecutorSettings, TaskExecutor
 from skills.fake_robot import FakeRobot
 from skills.keyframes import ReferenceMotion
-from skills.library import ExpectedState, Keyframe, RetreatPose, SkillDefinition
+from skills.library import ExpectedState, Keyframe, RelativePose, SkillDefinition
 from skills.motion import MotionLimits
 from skills.supervisor import SupervisorConfig, make_policy
 
@@ -21,7 +21,7 @@ SKILL = SkillDefinition(
     object="target",
     keyframes=(Keyframe(t=1.0, position=(0.0, 0.0, 0.2)),),
     expected_states=(ExpectedState(0.0, 1.0, ("pre",)),),
-    retreat=RetreatPose(position=(0.0, -0.1, 0.35)),
+    retreat=RelativePose(position=(0.0, -0.1, 0.35)),
 )
 
 

@@ -154,28 +154,3 @@ def test_bad_state_raises():
         MoveTo(P0, Q0, P0, np.array([0.0, 0.0, 0.0, 0.5]))
     with pytest.raises(ValueError, match="limits must be a MotionLimits"):
         MoveTo(P0, Q0, P0, Q0, limits={"max_linear_velocity": 1.0})
-
-
-def test_rotate_then_move_turns_in_place_first_then_moves_within_limits():
-    from skills.supervisor import RotateThenMove
-
-    target_q = quat_multiply(quat_from_rotvec([0.0, -1.2, 0.0]), Q0)  # turn 1.6 rad about y
-    target_p = P0 + np.array([0.0, -0.05, 0.15])
-    state = {
-        "position": P0,
-        "quaternion": Q0,
-        "linear_velocity": np.array([0.0, 0.05, 0.0]),  # caught while moving sideways
-        "angular_velocity": np.zeros(3),
-    }
-    motion = RotateThenMove(state, target_p, target_q, LIMITS, DT)
-    p, q, v, w, done, n = run(motion)
-    turned = np.array([np.linalg.norm(quat_error(target_q, qi)) for qi in q]) < 1e-6
-    first_turned = int(np.argmax(turned))
-    # While turning, the TCP stays where it was caught, give or take the braking (5 cm/s under
-    # a 30 m/s^3 jerk limit needs about 2 mm) ...
-    assert np.linalg.norm(p[:first_turned] - P0, axis=1).max() < 3e-3
-    # ... and only then climbs to the target, arriving at rest.
-    assert np.linalg.norm(p[first_turned] - P0) < 1e-6
-    np.testing.assert_allclose(p[-1], target_p, atol=1e-6)
-    assert np.linalg.norm(v[-1]) < 1e-9 and np.linalg.norm(w[-1]) < 1e-9
-    assert_within_limits(p, q, Q0)

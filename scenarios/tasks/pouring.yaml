@@ -64,8 +64,7 @@ skills:
       noise: {rot_rel: 0.02, pos_rel: 0.015, force: 1.5}
       min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
-    # Upright first, over the glass (stops the flow), then lifted off it.
-    retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0], rotate_first: true}
+    retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
 training:
   kinesthetic_demos: 4   # the paper: 4 kinesthetic demonstrations for the GMR
   autonomous_runs: 0
