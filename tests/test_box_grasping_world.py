@@ -264,7 +264,7 @@ def _damage_meter(window_steps: int):
     meter = object.__new__(BoxGraspingWorld)
     meter.contact_force = meter.sustained_force = meter.peak_force = 0.0
     meter.peak_impact_force = 0.0
-    meter._force_window, meter._force_window_sum = deque(maxlen=window_steps), 0.0
+    meter._force_window = deque(maxlen=window_steps)
     return meter
 
 

@@ -169,7 +169,6 @@ class BoxGraspingWorld(TaskWorld):
         self.peak_impact_force = 0.0  # N, peak of single-step contact_force
         window_steps = max(1, round(cfg.damage_window * self.world.rates.physics_hz))
         self._force_window: deque[float] = deque(maxlen=window_steps)
-        self._force_window_sum = 0.0
         self.first_slide_contact: float | None = None  # s, first slide-box contact
         self.slide_contact = False  # a slide touches the box in the last physics step
         self.slide_q = (0.0, 0.0)  # m, slide positions (left, right)
@@ -226,15 +225,11 @@ class BoxGraspingWorld(TaskWorld):
         self.injector.after_physics_step(self)
 
     def _update_damage_measures(self) -> None:
-        """Running mean of the contact force over ``damage_window`` (O(1) per step)."""
+        """Mean contact force over the last ``damage_window`` of physics steps, and the peaks."""
         f, window = self.contact_force, self._force_window
-        if len(window) == window.maxlen:
-            self._force_window_sum -= window[0]
         window.append(f)
-        self._force_window_sum += f
-        if f == 0.0 and window[0] == 0.0:
-            self._force_window_sum = math.fsum(window)  # resync: no round-off drift kept
-        self.sustained_force = max(0.0, self._force_window_sum / window.maxlen)
+        # Summed afresh each step: the window is a few steps long (10 at 10 ms and 1 kHz).
+        self.sustained_force = math.fsum(window) / window.maxlen
         self.peak_force = max(self.peak_force, self.sustained_force)
         self.peak_impact_force = max(self.peak_impact_force, f)
 
