@@ -53,6 +53,7 @@ EVAL_EPISODES = {
         "perturbation": 7,
         "empty_bottle": 6,
         "glass_moved": 0,
+        "glass_moved_mid_pour": 0,
     },
     "box_grasping": {
         "nominal": 9,

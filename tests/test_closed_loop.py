@@ -35,7 +35,8 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
 @needs_models
 def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
     # A glass pulled away mid-pour: the reaction comes while the juice is flowing.
-    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/glass_moved.yaml")
+    path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
+    scenario, task, models = load_run_inputs(path)
     pair, _ = run_pair(scenario, task, models, episode=0)
     twin, closed = pair.open, pair.closed
     assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t

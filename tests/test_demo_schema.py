@@ -30,4 +30,4 @@ def test_every_scenario_file_loads_with_its_task(path):
     task = load_task(scenario.task, relative_to=path)
     assert scenario.name.startswith(task.name)
     if scenario.anomaly is not None:
-        assert scenario.anomaly.type == path.stem
+        assert path.stem.startswith(scenario.anomaly.type)  # a variant: glass_moved_mid_pour

@@ -36,6 +36,8 @@ ANOMALIES = {
     "perturbation": Perturbation(pushes=2),
     "empty_bottle": EmptyBottle(),
     "glass_moved": GlassMoved(),
+    # Slid along +x, into the hand that hangs below the rim on that side.
+    "glass_into_hand": GlassMoved(progress=0.3, direction_deg=0.0),
 }
 G = 9.81
 
@@ -59,6 +61,7 @@ def episode(anomaly: str, seed: int) -> dict:
             "success": world.success(),
             "harm": world.harm(),
             "first_spill": world.first_spill_time,
+            "move_blocked_t": getattr(world, "move_blocked_t", None),
         }
     finally:
         world.close()
@@ -138,6 +141,7 @@ def glass_moved_ok(seed: int) -> bool:
     t_move = column(ep, "t")[np.argmax(moved)]
     return (
         column(ep, "glass_displacement")[-1] > 0.05
+        and ep["move_blocked_t"] is None  # the default slide never meets the robot
         and first_true(ep) <= t_move + 0.06
         and (first_true(ep) < ep["first_spill"])
     )
@@ -153,6 +157,22 @@ CHECKS = {
 
 
 # --- default run -----------------------------------------------------------------------
+
+
+def test_a_glass_slid_into_the_hand_stops_at_it_instead_of_shoving_the_arm():
+    ep, nominal = episode("glass_into_hand", 0), episode("nominal", 0)
+    assert ep["move_blocked_t"] is not None
+    shift = column(ep, "glass_displacement")
+    assert 0.0 < shift[-1] < 0.05  # stopped within a few cm, well short of the 10-14 cm slide
+    # The wrist feels the finger pressed on the rim (tens of N: the glass is static, so the
+    # pour presses on it), not the solver shoving a teleported glass out of the hand, which
+    # displaced the TCP by 4 cm against 1500 N/m.
+    n = min(len(ep["rows"]), len(nominal["rows"]))
+    df = [
+        np.linalg.norm([ep["rows"][i][k] - nominal["rows"][i][k] for k in ("fx", "fy", "fz")])
+        for i in range(n)
+    ]
+    assert max(df) < 50.0
 
 
 @pytest.mark.parametrize("seed", range(5))

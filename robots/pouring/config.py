@@ -140,20 +140,24 @@ class EmptyBottle:
 @register_anomaly("glass_moved")
 @dataclass(frozen=True)
 class GlassMoved:
-    """A person slides the glass away during the pour (environment-driven, visible).
+    """A person slides the glass away (environment-driven, visible).
 
     When skill ``skill`` reaches ``progress``, the glass slides ``distance`` along
-    ``direction_deg`` (base frame yaw; 0 = +x, away from the robot) over ``duration`` s with a
-    minimum-jerk profile; ``pour_target`` stays where the glass was.
+    ``direction_deg`` (base frame yaw; 0 = +x, away from the robot; 90 = +y, the way the stream
+    pours) over ``duration`` s with a minimum-jerk profile; ``pour_target`` stays where the
+    glass was. The defaults move it as the bottle begins to tilt, before juice flows (the pour
+    starts near progress 0.16), sideways: the hand hangs below the rim on the glass's +x side,
+    so a slide along +-x would run into it. A slide stops where the glass would touch the robot
+    (a person does not push a glass through a robot hand).
 
     Ground truth: anomalous from the physics step the glass starts moving on.
     """
 
     type: Literal["glass_moved"] = "glass_moved"
     skill: str = "pour"
-    progress: Sampled = field(default=(0.3, 0.45), metadata={"min": 0.0, "max": 1.0})
+    progress: Sampled = field(default=(0.0, 0.1), metadata={"min": 0.0, "max": 1.0})
     distance: Sampled = field(default=(0.1, 0.14), metadata={"min": 0.0, "max": 0.5, "doc": "m"})
-    direction_deg: Sampled = field(default=(-30.0, 30.0))
+    direction_deg: Sampled = field(default=(60.0, 120.0))
     duration: Sampled = field(default=(0.6, 1.0), metadata={"min": 0.05, "max": 10.0, "doc": "s"})
 
 

@@ -197,6 +197,7 @@ class PouringWorld(TaskWorld):
         self.dripping = False
         self.move: tuple[float, float, float, float] | None = None  # progress, m, yaw, s
         self.move_start_time: float | None = None
+        self.move_blocked_t: float | None = None  # s, when a slide met the robot and stopped
         if isinstance(a, Overshoot):
             d, yaw = sample(a.distance, rng), np.radians(sample(a.direction_deg, rng))
             self._target_offset = np.array((d * np.cos(yaw), d * np.sin(yaw), 0.0))
@@ -266,13 +267,32 @@ class PouringWorld(TaskWorld):
         if self.move_start_time is None or t < self.move_start_time:
             return
         _, dist, yaw, duration = self.move
+        if self.move_blocked_t is not None:
+            return
         s = _min_jerk((t - self.move_start_time) / duration)
         base = self.glass_home + s * dist * np.array((np.cos(yaw), np.sin(yaw), 0.0))
         if np.any(base != self.glass_base):
-            self.glass_base = base
+            c = self.world.client
             pb.resetBasePositionAndOrientation(
-                self.glass_id, base.tolist(), (0, 0, 0, 1), physicsClientId=self.world.client
+                self.glass_id, base.tolist(), (0, 0, 0, 1), physicsClientId=c
             )
+            # The glass is teleported (a static body): left to the solver, a glass moved into
+            # the hand would shove the arm with kilonewtons. Stop the slide where it would cut
+            # into the robot (a finger may rest on the rim: touching alone does not stop it).
+            if self._penetration(self.robot.panda.body_id) > self.MOVE_BLOCK_DEPTH:
+                pb.resetBasePositionAndOrientation(
+                    self.glass_id, self.glass_base.tolist(), (0, 0, 0, 1), physicsClientId=c
+                )
+                self.move_blocked_t = t
+                return
+            self.glass_base = base
+
+    MOVE_BLOCK_DEPTH = 0.002  # m: how far the sliding glass may cut into the robot
+
+    def _penetration(self, body: int) -> float:
+        """Deepest overlap (m, >= 0) of the glass with ``body`` at their present poses."""
+        points = pb.getClosestPoints(self.glass_id, body, 0.0, physicsClientId=self.world.client)
+        return max((-p[8] for p in points), default=0.0)
 
     def _liquid_step(self, dt: float, t: float) -> None:
         c, cfg = self.world.client, self.config

@@ -1,5 +1,5 @@
-# A person slides the glass away during the pour (not in the paper; environment-driven and
-# visible before the spill).
+# A person slides the glass aside as the bottle begins to tilt, before juice flows (not in the
+# paper; environment-driven and visible before the spill, so stopping can prevent it).
 extends: nominal.yaml
 name: pouring_glass_moved
 seed: 600
