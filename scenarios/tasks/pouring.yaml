@@ -70,7 +70,7 @@ training:
   autonomous_runs: 0
   vlm:
     nominal_episodes: 10
-    episodes_per_scenario: 6
+    episodes_per_scenario: 5  # x 6 anomaly scenarios: the 15-minute training budget
     camera_hz: 5
     epochs: 40
     time_limit_s: 240
