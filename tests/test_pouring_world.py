@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import pybullet as pb
 import pytest
 
 from demo.task import load_task
@@ -36,8 +37,8 @@ ANOMALIES = {
     "perturbation": Perturbation(pushes=2),
     "empty_bottle": EmptyBottle(),
     "glass_moved": GlassMoved(),
-    # Slid along +x, into the hand that hangs below the rim on that side.
-    "glass_into_hand": GlassMoved(progress=0.3, direction_deg=0.0),
+    # Slid 35 cm along -x, into the robot's base.
+    "glass_into_robot": GlassMoved(progress=0.3, direction_deg=180.0, distance=0.35, duration=1.5),
 }
 G = 9.81
 
@@ -52,8 +53,16 @@ def episode(anomaly: str, seed: int) -> dict:
         randomisation=RANDOMISATION,
         rates=RATES,
     )
+    touch = [0.0]
+
+    def glass_contact(w: PouringWorld, skill: str, progress: float) -> None:
+        points = pb.getContactPoints(
+            bodyA=w.glass_id, bodyB=w.robot.panda.body_id, physicsClientId=w.world.client
+        )
+        touch[0] = max(touch[0], sum(p[9] for p in points))
+
     try:
-        rows = run_reference(world, task.skills)
+        rows = run_reference(world, task.skills, on_tick=glass_contact)
         return {
             "rows": rows,
             "initial_ml": world.initial_ml,
@@ -62,6 +71,7 @@ def episode(anomaly: str, seed: int) -> dict:
             "harm": world.harm(),
             "first_spill": world.first_spill_time,
             "move_blocked_t": getattr(world, "move_blocked_t", None),
+            "glass_contact_force": touch[0],  # N, largest robot-glass contact, monitor ticks
         }
     finally:
         world.close()
@@ -87,6 +97,7 @@ def nominal_ok(seed: int) -> bool:
     last = ep["rows"][-1]
     return (
         ep["success"]
+        and ep["glass_contact_force"] == 0.0  # the hand never touches the glass
         and last["poured_fraction"] >= 0.9
         and last["spilled_count"] == 0
         and not any(column(ep, "ground_truth"))
@@ -159,20 +170,12 @@ CHECKS = {
 # --- default run -----------------------------------------------------------------------
 
 
-def test_a_glass_slid_into_the_hand_stops_at_it_instead_of_shoving_the_arm():
-    ep, nominal = episode("glass_into_hand", 0), episode("nominal", 0)
+def test_a_glass_slid_into_the_robot_stops_at_it_instead_of_shoving_it():
+    ep = episode("glass_into_robot", 0)
     assert ep["move_blocked_t"] is not None
-    shift = column(ep, "glass_displacement")
-    assert 0.0 < shift[-1] < 0.05  # stopped within a few cm, well short of the 10-14 cm slide
-    # The wrist feels the finger pressed on the rim (tens of N: the glass is static, so the
-    # pour presses on it), not the solver shoving a teleported glass out of the hand, which
-    # displaced the TCP by 4 cm against 1500 N/m.
-    n = min(len(ep["rows"]), len(nominal["rows"]))
-    df = [
-        np.linalg.norm([ep["rows"][i][k] - nominal["rows"][i][k] for k in ("fx", "fy", "fz")])
-        for i in range(n)
-    ]
-    assert max(df) < 50.0
+    # The base stands 38 cm from the glass: the slide stops 26 cm on, the glass touching it.
+    assert 0.2 < column(ep, "glass_displacement")[-1] < 0.3
+    assert ep["glass_contact_force"] < 1.0  # N: stopped at the touch, not driven into it
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -146,9 +146,9 @@ class GlassMoved:
     ``direction_deg`` (base frame yaw; 0 = +x, away from the robot; 90 = +y, the way the stream
     pours) over ``duration`` s with a minimum-jerk profile; ``pour_target`` stays where the
     glass was. The defaults move it as the bottle begins to tilt, before juice flows (the pour
-    starts near progress 0.16), sideways: the hand hangs below the rim on the glass's +x side,
-    so a slide along +-x would run into it. A slide stops where the glass would touch the robot
-    (a person does not push a glass through a robot hand).
+    starts near progress 0.16), sideways (the arm reaches in from -x and the hand hangs just
+    beyond the rim on +x). A slide stops where the glass would cut into the robot (a person
+    does not push a glass through a robot).
 
     Ground truth: anomalous from the physics step the glass starts moving on.
     """

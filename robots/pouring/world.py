@@ -278,7 +278,7 @@ class PouringWorld(TaskWorld):
             )
             # The glass is teleported (a static body): left to the solver, a glass moved into
             # the hand would shove the arm with kilonewtons. Stop the slide where it would cut
-            # into the robot (a finger may rest on the rim: touching alone does not stop it).
+            # into the robot (grazing it does not stop the slide).
             if self._penetration(self.robot.panda.body_id) > self.MOVE_BLOCK_DEPTH:
                 pb.resetBasePositionAndOrientation(
                     self.glass_id, self.glass_base.tolist(), (0, 0, 0, 1), physicsClientId=c

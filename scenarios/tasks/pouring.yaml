@@ -3,7 +3,11 @@
 # +y. Keyframes are TCP poses in the skill's object frame (pour_target: the glass base centre,
 # axes of the base frame): tilt phi (deg) is rpy_deg [-90, phi - 90, 90]; upright is [0, -90, 0].
 # While liquid flows, positions keep the spout lip (3 cm from the TCP along the bottle axis)
-# 3.5 cm above the rim and 1.5 cm before the glass axis, so the stream's throw lands inside.
+# 5.5 cm above the rim and 3 cm before the glass axis, so the stream crosses the rim within
+# 2.5 cm of the axis (inner radius 4 cm). The hand hangs below the rim on the glass's +x side
+# and the lower finger about 3 cm below the TCP: x = +1.2 cm and the height keep both 0.5 cm
+# or more clear of the glass (1.2 cm nearer and 2 cm lower, they pressed 20-25 N on the rim
+# in every pour, which the wrist sensor felt).
 name: pouring
 world:
   type: pouring
@@ -44,14 +48,14 @@ skills:
     object: pour_target
     feature_object: glass
     keyframes:
-      - {t: 2.0, position: [0.000, -0.046, 0.185], rpy_deg: [-90, -30, 90]}  # tilt 60 deg
-      - {t: 3.5, position: [0.000, -0.045, 0.136], rpy_deg: [-90, -8, 90]}  # tilt 82 deg
-      - {t: 6.0, position: [0.000, -0.045, 0.138], rpy_deg: [-90, 5, 90]}  # tilt 95 deg
-      - {t: 9.0, position: [0.000, -0.044, 0.143], rpy_deg: [-90, 15, 90]}  # tilt 105 deg
-      - {t: 11.5, position: [0.000, -0.041, 0.149], rpy_deg: [-90, 28, 90]}  # tilt 118 deg
-      - {t: 13.5, position: [0.000, -0.036, 0.156], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
-      - {t: 14.5, position: [0.000, -0.036, 0.156], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
-      - {t: 16.5, position: [0.000, -0.058, 0.180], rpy_deg: [-90, -20, 90]}  # tilt 70 deg
+      - {t: 2.0, position: [0.012, -0.061, 0.205], rpy_deg: [-90, -30, 90]}  # tilt 60 deg
+      - {t: 3.5, position: [0.012, -0.060, 0.156], rpy_deg: [-90, -8, 90]}  # tilt 82 deg
+      - {t: 6.0, position: [0.012, -0.060, 0.158], rpy_deg: [-90, 5, 90]}  # tilt 95 deg
+      - {t: 9.0, position: [0.012, -0.059, 0.163], rpy_deg: [-90, 15, 90]}  # tilt 105 deg
+      - {t: 11.5, position: [0.012, -0.056, 0.169], rpy_deg: [-90, 28, 90]}  # tilt 118 deg
+      - {t: 13.5, position: [0.012, -0.051, 0.176], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
+      - {t: 14.5, position: [0.012, -0.051, 0.176], rpy_deg: [-90, 45, 90]}  # tilt 135 deg
+      - {t: 16.5, position: [0.012, -0.073, 0.200], rpy_deg: [-90, -20, 90]}  # tilt 70 deg
       - {t: 18.0, position: [0.0, -0.07, 0.33], rpy_deg: [0, -90, 0]}  # upright, lifted
     expected_states:
       - {start: 0.0, end: 0.3, states: [pre]}
