@@ -266,7 +266,9 @@ def train_vlm(
         "val_confusion": None if conf is None else conf.tolist(),
         "history": history,
         "time_s": time.perf_counter() - t0,
-        "config": dataclasses.asdict(cfg),
+        # What shaped the weights; the progress bar did not, so a quiet retrain writes the
+        # same file.
+        "config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "progress"},
     }
     summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc", "val_loss")}
     model = VLMModel(
