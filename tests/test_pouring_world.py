@@ -70,7 +70,7 @@ def episode(anomaly: str, seed: int) -> dict:
             "success": world.success(),
             "harm": world.harm(),
             "first_spill": world.first_spill_time,
-            "move_blocked_t": getattr(world, "move_blocked_t", None),
+            "move_blocked_t": world.move_blocked_t,
             "glass_contact_force": touch[0],  # N, largest robot-glass contact, monitor ticks
         }
     finally:

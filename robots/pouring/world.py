@@ -263,12 +263,14 @@ class PouringWorld(TaskWorld):
         self._move_glass(t)
         self._liquid_step(self._liquid_dt, t)
 
+    MOVE_BLOCK_DEPTH = 0.002  # m: how far the sliding glass may cut into the robot
+
     def _move_glass(self, t: float) -> None:
         if self.move_start_time is None or t < self.move_start_time:
             return
-        _, dist, yaw, duration = self.move
-        if self.move_blocked_t is not None:
+        if self.move_blocked_t is not None:  # stopped at the robot: stays there
             return
+        _, dist, yaw, duration = self.move
         s = _min_jerk((t - self.move_start_time) / duration)
         base = self.glass_home + s * dist * np.array((np.cos(yaw), np.sin(yaw), 0.0))
         if np.any(base != self.glass_base):
@@ -286,8 +288,6 @@ class PouringWorld(TaskWorld):
                 self.move_blocked_t = t
                 return
             self.glass_base = base
-
-    MOVE_BLOCK_DEPTH = 0.002  # m: how far the sliding glass may cut into the robot
 
     def _penetration(self, body: int) -> float:
         """Deepest overlap (m, >= 0) of the glass with ``body`` at their present poses."""
