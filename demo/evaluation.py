@@ -51,6 +51,7 @@ EVAL_EPISODES = {
         "overshoot": 7,
         "dripping": 7,
         "perturbation": 7,
+        "perturbation_impulsive": 0,
         "empty_bottle": 6,
         "glass_moved": 0,
         "glass_moved_mid_pour": 0,

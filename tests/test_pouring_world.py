@@ -54,15 +54,17 @@ def episode(anomaly: str, seed: int) -> dict:
         rates=RATES,
     )
     touch = [0.0]
+    labels: list[tuple[float, str]] = []  # (t, VLM training label) per monitor tick
 
-    def glass_contact(w: PouringWorld, skill: str, progress: float) -> None:
+    def glass_contact_and_label(w: PouringWorld, skill: str, progress: float) -> None:
         points = pb.getContactPoints(
             bodyA=w.glass_id, bodyB=w.robot.panda.body_id, physicsClientId=w.world.client
         )
         touch[0] = max(touch[0], sum(p[9] for p in points))
+        labels.append((w.time, w.vlm_label(skill, progress)))
 
     try:
-        rows = run_reference(world, task.skills, on_tick=glass_contact)
+        rows = run_reference(world, task.skills, on_tick=glass_contact_and_label)
         return {
             "rows": rows,
             "initial_ml": world.initial_ml,
@@ -72,6 +74,7 @@ def episode(anomaly: str, seed: int) -> dict:
             "first_spill": world.first_spill_time,
             "move_blocked_t": world.move_blocked_t,
             "glass_contact_force": touch[0],  # N, largest robot-glass contact, monitor ticks
+            "labels": labels,
         }
     finally:
         world.close()
@@ -187,6 +190,22 @@ def test_nominal_pour_fills_the_glass_without_spilling(seed):
 def test_injector_produces_its_anomaly_and_ground_truth_marks_it(name):
     hits = [CHECKS[name](seed) for seed in range(3)]
     assert all(hits), f"{name}: {hits}"
+
+
+def first_label(ep: dict, label: str) -> float | None:
+    return next((t for t, name in ep["labels"] if name == label), None)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_vlm_labels_an_overshot_pour_unsatisfied_before_it_spills(seed):
+    # The pour's precondition (the mouth over the near side of the opening) is violated once the
+    # bottle tilts over the wrong spot, about 2 s before the first drop falls beside the glass.
+    overshot = episode("overshoot", seed)
+    assert first_label(overshot, "unsatisfied") < overshot["first_spill"] - 1.0
+    # A nominal pour keeps its mouth over the glass: never unsatisfied, "effect" once it fills.
+    nominal = episode("nominal", seed)
+    assert first_label(nominal, "unsatisfied") is None
+    assert first_label(nominal, "effect") is not None
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -107,9 +107,10 @@ class Dripping:
 class Perturbation:
     """A person pushes the arm: a horizontal force on the TCP during a skill.
 
-    ``pushes`` pushes of ``force`` N for ``duration`` s each (ramped by 0.05 s), the first when
-    skill ``skill`` reaches ``progress``, the second ``gap`` of progress later; each push in a
-    horizontal direction ``direction_deg`` (base frame yaw) drawn per push.
+    ``pushes`` pushes of ``force`` N for ``duration`` s each, the first when skill ``skill``
+    reaches ``progress``, the second ``gap`` of progress later; each push in a horizontal
+    direction ``direction_deg`` (base frame yaw) drawn per push. A push's force rises linearly
+    over ``rise_time`` s to its full value (and falls over the same time at its end).
 
     Ground truth: anomalous while a push's force acts (``ExternalForce.active``); after a push
     has begun, any spilled particle makes the rest of the episode anomalous.
@@ -120,6 +121,9 @@ class Perturbation:
     progress: Sampled = field(default=(0.2, 0.55), metadata={"min": 0.0, "max": 1.0})
     force: Sampled = field(default=(15.0, 40.0), metadata={"min": 0.0, "max": 200.0, "doc": "N"})
     duration: Sampled = field(default=(0.3, 1.0), metadata={"min": 0.01, "max": 10.0, "doc": "s"})
+    rise_time: Sampled = field(
+        default=0.05, metadata={"min": 0.0, "max": 5.0, "doc": "s, force ramp at start and end"}
+    )
     direction_deg: Sampled = field(default=(-180.0, 180.0))
     pushes: int = field(default=1, metadata={"min": 1, "max": 2})
     gap: Sampled = field(default=(0.2, 0.3), metadata={"min": 0.0, "max": 1.0})

@@ -189,7 +189,7 @@ class PouringWorld(TaskWorld):
     def _setup_anomaly(self, rng: np.random.Generator) -> None:
         a = self.anomaly
         self._target_offset = np.zeros(3)
-        self.pushes: list[tuple[float, float, float, float]] = []  # progress, N, s, yaw
+        self.pushes: list[tuple[float, float, float, float, float]] = []  # progress, N, s, yaw, s
         self._pushes_started = 0
         self.push_start_time: float | None = None
         self.drip_start: float | None = None
@@ -214,6 +214,7 @@ class PouringWorld(TaskWorld):
                         sample(a.force, rng),
                         sample(a.duration, rng),
                         np.radians(sample(a.direction_deg, rng)),
+                        sample(a.rise_time, rng),
                     )
                 )
                 p += sample(a.gap, rng)
@@ -239,11 +240,11 @@ class PouringWorld(TaskWorld):
         a, t = self.anomaly, self.time
         if isinstance(a, Perturbation) and skill == a.skill:
             while self._pushes_started < len(self.pushes):
-                p, force, duration, yaw = self.pushes[self._pushes_started]
+                p, force, duration, yaw, rise = self.pushes[self._pushes_started]
                 if progress < p:
                     break
                 f = (force * np.cos(yaw), force * np.sin(yaw), 0.0)
-                self.robot.disturbances.append(ExternalForce(t, duration, f))
+                self.robot.disturbances.append(ExternalForce(t, duration, f, ramp=rise))
                 self.push_start_time = self.push_start_time if self._pushes_started else t
                 self._pushes_started += 1
         elif isinstance(a, Dripping) and skill == a.skill and progress >= self.drip_start:
@@ -401,6 +402,43 @@ class PouringWorld(TaskWorld):
     LABEL_ABOVE_RIM = 0.10  # m: ... and this high above the rim: "above the glass"
     LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
     LABEL_GLASS_MOVED = 0.02  # m: the glass visibly displaced
+    # The pour's precondition, checked once the bottle is tilted this far (nominal pours reach
+    # 45 deg about 2 s before the juice flows) ...
+    LABEL_AIM_TILT_DEG = 45.0
+    # ... the bottle's mouth over the near side of the opening: along the pour direction at
+    # most at the glass axis and at least 7 cm before it, at most 4 cm (the inner radius) to
+    # the side. The stream leaves the mouth moving forward and, in the demonstrated pours,
+    # crosses the rim 2.5-6 cm ahead of it, so a mouth past the axis throws it onto the far rim
+    # or beyond. Nominal pours keep the mouth 2.9-5.1 cm before the axis and within 1.5 cm
+    # sideways; an overshot pour target puts it 2-5 cm past the axis.
+    LABEL_AIM_ALONG = (-0.07, 0.0)  # m
+    LABEL_AIM_ACROSS = 0.04  # m
+
+    def mouth_offset(self) -> tuple[float, float]:
+        """Where the bottle's mouth is over the glass (m): ``(along, across)``.
+
+        ``along``: the mouth centre's horizontal offset from the glass axis along the pour
+        direction (the bottle axis projected on the table, positive beyond the axis);
+        ``across``: its distance from that line. Both 0 for an upright bottle over the axis.
+        """
+        c = self.world.client
+        pos, quat = pb.getBasePositionAndOrientation(self.bottle_id, physicsClientId=c)
+        axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
+        mouth = np.asarray(pos) + axis * self.config.grasp_below_lip
+        rel = mouth[:2] - self.glass_base[:2]
+        norm = float(np.linalg.norm(axis[:2]))
+        if norm < 1e-9:  # upright: no pour direction
+            return 0.0, float(np.linalg.norm(rel))
+        forward = axis[:2] / norm
+        return float(rel @ forward), float(abs(rel[0] * forward[1] - rel[1] * forward[0]))
+
+    def aimed_at_glass(self) -> bool:
+        """The pour's precondition: untilted, or the mouth over the near side of the opening."""
+        if np.degrees(self.tilt) < self.LABEL_AIM_TILT_DEG:
+            return True
+        along, across = self.mouth_offset()
+        lo, hi = self.LABEL_AIM_ALONG
+        return lo <= along <= hi and across <= self.LABEL_AIM_ACROSS
 
     def vlm_label(self, skill: str, progress: float) -> str:
         """Action state for the VLM's training labels, from simulator state only.
@@ -410,8 +448,11 @@ class PouringWorld(TaskWorld):
         * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
           axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
           the bottle beside the glass: still ``pre``.
-        * ``pour``: ``effect`` once the glass holds at least 100 ml, else ``pre``; an empty
-          bottle never gets there.
+        * ``pour``: ``unsatisfied`` while the bottle is tilted 45 deg or more and its mouth is
+          not over the near side of the glass opening (:meth:`aimed_at_glass`; an overshot
+          target or a push puts it elsewhere: the pour's precondition is violated before
+          anything spills); else ``effect`` once the glass holds at least 100 ml, else
+          ``pre``. An empty bottle never gets to ``effect``.
         """
         displaced = float(np.linalg.norm(self.glass_base - self.glass_home))
         if self.spilled() or displaced > self.LABEL_GLASS_MOVED:
@@ -422,6 +463,8 @@ class PouringWorld(TaskWorld):
             rim = self.glass_base[2] + self.glass_geometry.height
             above = horizontal < self.LABEL_ABOVE_GLASS and tcp[2] > rim + self.LABEL_ABOVE_RIM
             return "effect" if above else "pre"
+        if not self.aimed_at_glass():
+            return "unsatisfied"
         return "effect" if self.glass_volume / ML >= self.LABEL_POURED_ML else "pre"
 
     def harm(self) -> dict[str, float]:
