@@ -40,8 +40,9 @@ def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
     pair, _ = run_pair(scenario, task, models, episode=0)
     twin, closed = pair.open, pair.closed
     assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t
-    # Default motion limits: the bottle is back under its pouring tilt within 0.5 s.
-    assert 0.0 <= closed.harm["flow_end_t"] - closed.reaction_t < 0.5
+    # The pouring scenarios' motion limits start the un-tilt briskly: the bottle is back under
+    # its pouring tilt within 0.3 s (with the defaults, 6 rad/s^2 and 60 rad/s^3: 0.22-0.32 s).
+    assert 0.0 <= closed.harm["flow_end_t"] - closed.reaction_t < 0.3
     assert closed.harm["spilled_ml"] < 0.5 * twin.harm["spilled_ml"]
 
 
