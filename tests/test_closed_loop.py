@@ -46,6 +46,19 @@ def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
     assert closed.harm["spilled_ml"] < 0.5 * twin.harm["spilled_ml"]
 
 
+@needs_models
+def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevents_the_spill():
+    # Episode 8: a hand's push building up over a few tenths of a second knocks the stream off
+    # the glass open loop; the wrist force confirms it within 0.35 s, before the juice misses.
+    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/perturbation.yaml")
+    pair, _ = run_pair(scenario, task, models, episode=8)
+    twin, closed = pair.open, pair.closed
+    assert twin.harmed and twin.harm["spilled_ml"] > 5.0
+    assert closed.status == "halted" and "gmr" in closed.reason
+    assert 0.0 < closed.reaction_t - twin.gt_onset_t <= 0.35
+    assert closed.harm["spilled_ml"] == 0.0
+
+
 @pytest.mark.slow
 @needs_models
 def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
