@@ -407,10 +407,10 @@ class PouringWorld(TaskWorld):
     LABEL_AIM_TILT_DEG = 45.0
     # ... the bottle's mouth over the near side of the opening: along the pour direction at
     # most at the glass axis and at least 7 cm before it, at most 4 cm (the inner radius) to
-    # the side. The stream leaves the mouth moving forward and, in the demonstrated pours,
-    # crosses the rim 2.5-6 cm ahead of it, so a mouth past the axis throws it onto the far rim
-    # or beyond. Nominal pours keep the mouth 2.9-5.1 cm before the axis and within 1.5 cm
-    # sideways; an overshot pour target puts it 2-5 cm past the axis.
+    # the side. The stream leaves the mouth moving forward, so a mouth past the axis throws it
+    # onto the far half of the opening or beyond the rim. Nominal pours keep the mouth 2.9-5.1
+    # cm before the axis and within 1.5 cm sideways; an overshot pour target puts it 2-5 cm
+    # past the axis (DMP executions, tilt 45 deg and more).
     LABEL_AIM_ALONG = (-0.07, 0.0)  # m
     LABEL_AIM_ACROSS = 0.04  # m
 
