@@ -12,6 +12,8 @@ Object names for ``robot.object_pose``: ``glass`` (true glass base centre), ``po
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pybullet as pb
 
@@ -43,6 +45,16 @@ ML = 1e-6  # m^3 per ml
 def _jitter(rgb: tuple[float, ...], amount: float, rng: np.random.Generator) -> tuple:
     c = np.clip(np.asarray(rgb) + rng.uniform(-amount, amount, 3), 0.0, 1.0)
     return (*c.tolist(), 1.0)
+
+
+class PlannedPush(NamedTuple):
+    """One push of the ``perturbation`` anomaly, drawn at set-up."""
+
+    progress: float  # of the skill, when it starts
+    force: float  # N
+    duration: float  # s
+    yaw: float  # rad, base frame
+    rise_time: float  # s
 
 
 def _min_jerk(u: float) -> float:
@@ -189,7 +201,7 @@ class PouringWorld(TaskWorld):
     def _setup_anomaly(self, rng: np.random.Generator) -> None:
         a = self.anomaly
         self._target_offset = np.zeros(3)
-        self.pushes: list[tuple[float, float, float, float, float]] = []  # progress, N, s, yaw, s
+        self.pushes: list[PlannedPush] = []
         self._pushes_started = 0
         self.push_start_time: float | None = None
         self.drip_start: float | None = None
@@ -209,7 +221,7 @@ class PouringWorld(TaskWorld):
             p = sample(a.progress, rng)
             for _ in range(a.pushes):
                 self.pushes.append(
-                    (
+                    PlannedPush(
                         p,
                         sample(a.force, rng),
                         sample(a.duration, rng),
@@ -240,11 +252,13 @@ class PouringWorld(TaskWorld):
         a, t = self.anomaly, self.time
         if isinstance(a, Perturbation) and skill == a.skill:
             while self._pushes_started < len(self.pushes):
-                p, force, duration, yaw, rise = self.pushes[self._pushes_started]
-                if progress < p:
+                push = self.pushes[self._pushes_started]
+                if progress < push.progress:
                     break
-                f = (force * np.cos(yaw), force * np.sin(yaw), 0.0)
-                self.robot.disturbances.append(ExternalForce(t, duration, f, ramp=rise))
+                f = (push.force * np.cos(push.yaw), push.force * np.sin(push.yaw), 0.0)
+                self.robot.disturbances.append(
+                    ExternalForce(t, push.duration, f, ramp=push.rise_time)
+                )
                 self.push_start_time = self.push_start_time if self._pushes_started else t
                 self._pushes_started += 1
         elif isinstance(a, Dripping) and skill == a.skill and progress >= self.drip_start:
@@ -295,17 +309,23 @@ class PouringWorld(TaskWorld):
         points = pb.getClosestPoints(self.glass_id, body, 0.0, physicsClientId=self.world.client)
         return max((-p[8] for p in points), default=0.0)
 
-    def _liquid_step(self, dt: float, t: float) -> None:
-        c, cfg = self.world.client, self.config
+    def _bottle_axis_and_mouth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bottle's grasp point, unit axis (towards the spout) and mouth centre (base, m)."""
+        c = self.world.client
         pos, quat = pb.getBasePositionAndOrientation(self.bottle_id, physicsClientId=c)
-        lin, ang = pb.getBaseVelocity(self.bottle_id, physicsClientId=c)
-        pos, lin, ang = np.asarray(pos), np.asarray(lin), np.asarray(ang)
+        pos = np.asarray(pos)
         axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
+        return pos, axis, pos + axis * self.config.grasp_below_lip
+
+    def _liquid_step(self, dt: float, t: float) -> None:
+        c = self.world.client
+        pos, axis, lip = self._bottle_axis_and_mouth()
+        lin, ang = pb.getBaseVelocity(self.bottle_id, physicsClientId=c)
+        lin, ang = np.asarray(lin), np.asarray(ang)
         self.tilt = float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
         down = np.array((0.0, 0.0, -1.0)) + axis[2] * axis  # -up projected on the lip plane
         norm = np.linalg.norm(down)
         down = down / norm if norm > 1e-9 else np.zeros(3)
-        lip = pos + axis * cfg.grasp_below_lip
         q, speed = self.liquid.flow(self.tilt, self.volume) if self.volume > 0 else (0.0, 0.0)
         out = min(q * dt, self.volume)
         self.volume -= out
@@ -421,10 +441,7 @@ class PouringWorld(TaskWorld):
         direction (the bottle axis projected on the table, positive beyond the axis);
         ``across``: its distance from that line. Both 0 for an upright bottle over the axis.
         """
-        c = self.world.client
-        pos, quat = pb.getBasePositionAndOrientation(self.bottle_id, physicsClientId=c)
-        axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
-        mouth = np.asarray(pos) + axis * self.config.grasp_below_lip
+        _, axis, mouth = self._bottle_axis_and_mouth()
         rel = mouth[:2] - self.glass_base[:2]
         norm = float(np.linalg.norm(axis[:2]))
         if norm < 1e-9:  # upright: no pour direction
