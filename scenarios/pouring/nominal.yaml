@@ -34,9 +34,9 @@ supervisor:
   type: retreat
   hold_time: 1.0
   # Un-tilting the bottle is what stops the juice, and the first few degrees count: a quicker
-  # start of the rotation stops the flow in 0.17 s instead of 0.26 s (the defaults, 6 rad/s^2 and
-  # 60 rad/s^3, suit contact tasks). Still far inside the Panda's Cartesian limits (2.5 rad/s,
-  # 25 rad/s^2, 12500 rad/s^3).
+  # start of the rotation stops the flow 0.13-0.22 s after the decision instead of 0.22-0.32 s
+  # (20-episode suites, README; the defaults, 6 rad/s^2 and 60 rad/s^3, suit contact tasks).
+  # Still far inside the Panda's Cartesian limits (2.5 rad/s, 25 rad/s^2, 12500 rad/s^3).
   limits:
     max_angular_acceleration: 15.0
     max_angular_jerk: 300.0

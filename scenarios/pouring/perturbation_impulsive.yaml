@@ -1,7 +1,8 @@
 # Two blows on the arm during the pour: 40-80 N reached in 0.05 s, held 0.3-1.0 s. The bottle is
 # knocked off the glass and the juice misses it 0.15-0.3 s after the blow begins, sooner than the
-# 8-tick majority filter (0.2 s) and the retreat (0.17 s to stop the flow) together: the monitor
-# detects it and the retreat cuts the spill, but stopping cannot prevent it.
+# confirmed decision (0.25 s, the 8-tick majority filter) and the retreat (0.15-0.22 s to stop
+# the flow) together: the monitor detects it and the retreat cuts the spill, but stopping cannot
+# prevent it.
 extends: nominal.yaml
 name: pouring_perturbation_impulsive
 seed: 450
