@@ -1,5 +1,6 @@
 # Two blows on the arm during the pour: 40-80 N reached in 0.05 s, held 0.3-1.0 s. The bottle is
-# knocked off the glass and the juice misses it 0.15-0.3 s after the blow begins, sooner than the
+# knocked off the glass and the juice misses it 0.15-0.4 s after the blow begins (to a 50 ms tick,
+# the suite's open-loop logs), sooner than the
 # confirmed decision (0.25 s, the 8-tick majority filter) and the retreat (0.15-0.22 s to stop
 # the flow) together: the monitor detects it and the retreat cuts the spill, but stopping cannot
 # prevent it.
