@@ -25,7 +25,13 @@ class VLMDataSettings:
     episodes_per_scenario: int = field(default=8, metadata={"min": 0, "doc": "per anomaly"})
     camera_hz: float = field(default=5.0, metadata={"min": 0.1, "doc": "frames per second"})
     epochs: int = field(default=40, metadata={"min": 1})
-    time_limit_s: float = field(default=300.0, metadata={"min": 1.0, "doc": "training wall time"})
+    time_limit_s: float = field(
+        default=1800.0,
+        metadata={
+            "min": 1.0,
+            "doc": "s, a guard on the VLM's training time; early stopping should end it first",
+        },
+    )
 
 
 @dataclass(frozen=True)

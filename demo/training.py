@@ -330,6 +330,13 @@ def _train_vlm_stage(
         provenance={"task": task.name, **provenance},
     )
     model.save(directory / "vlm.pt")
-    summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc")}
+    summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc", "stopped_by")}
     log(f"VLM: held-out accuracy {report['val_acc']:.3f} (best epoch {report['best_epoch']})")
+    if report["stopped_by"] == "time_limit":
+        log(
+            f"warning: the VLM's training hit its wall-time limit ({plan.time_limit_s:g} s) "
+            f"after {report['epochs_run']} epochs; on a busier machine a retrain gives other "
+            "weights. Train on an idle machine, or raise training.vlm.time_limit_s in "
+            f"scenarios/tasks/{task.name}.yaml."
+        )
     return {**provenance, **summary}

@@ -49,7 +49,9 @@ class VLMTrainConfig:
         max_shift: Max shift as a fraction of the image side.
         consistency_weight: Weight of the same-episode, same-label consistency term.
         num_threads: torch threads during training (None: leave as is).
-        time_limit_s: Stop after this much wall time (None: no limit).
+        time_limit_s: Stop after this much wall time (None: no limit). A guard against a
+            runaway, not a stopping rule: when it ends training, the weights depend on the
+            machine's load, and the report's ``stopped_by`` says ``"time_limit"``.
         progress: Show a tqdm progress bar.
     """
 
@@ -214,6 +216,7 @@ def train_vlm(
 
             best = (np.inf, -1, copy.deepcopy(net.state_dict()))
             bar = tqdm(range(cfg.epochs), desc="train VLM", disable=not cfg.progress)
+            stopped_by = "epochs"
             for epoch in bar:
                 net.train()
                 perm = tr_idx[torch.randperm(len(tr_idx), generator=gen)]
@@ -246,8 +249,10 @@ def train_vlm(
                 if score < best[0]:
                     best = (score, epoch, copy.deepcopy(net.state_dict()))
                 elif epoch - best[1] >= cfg.patience:
+                    stopped_by = "early_stopping"
                     break
                 if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
+                    stopped_by = "time_limit"
                     break
             bar.close()
             net.load_state_dict(best[2])
@@ -261,6 +266,7 @@ def train_vlm(
         "val_episodes": sorted(np.unique(episode_ids[va]).tolist()),
         "best_epoch": int(best[1]),
         "epochs_run": len(history),
+        "stopped_by": stopped_by,
         "val_loss": float(val_loss),
         "val_acc": float(val_acc),
         "val_confusion": None if conf is None else conf.tolist(),

@@ -175,6 +175,7 @@ def test_vlm_learns_synthetic_frames():
     )
     model, report = train_vlm(frames, caps, labels, eps, cfg, provenance={"data": "synthetic"})
     assert report["val_acc"] >= 0.95, report["history"]
+    assert report["stopped_by"] == "epochs" and report["epochs_run"] == 30
     # Held out by episode: no validation episode was trained on.
     assert report["n_val"] == 6 * len(report["val_episodes"])
     # A fresh set of frames from another seed, through the public predict path.
@@ -182,3 +183,12 @@ def test_vlm_learns_synthetic_frames():
     acc = (model.predict_proba_batch(f2, c2).argmax(1) == l2).mean()
     assert acc >= 0.95
     assert model.provenance["data"] == "synthetic"
+
+
+def test_vlm_training_says_when_its_wall_time_limit_ended_it():
+    # A limit far below one epoch's time: training stops after its first epoch and says why,
+    # since such weights depend on how busy the machine was.
+    frames, caps, labels, eps = synthetic_frames(0, 20)
+    cfg = VLMTrainConfig(img_size=32, epochs=5, seed=0, progress=False, time_limit_s=1e-6)
+    _, report = train_vlm(frames, caps, labels, eps, cfg)
+    assert report["stopped_by"] == "time_limit" and report["epochs_run"] == 1
