@@ -65,7 +65,10 @@ def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
 def run_bench(
     what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
 ) -> dict:
-    """The figures of ``what`` (``control`` or ``all``)."""
+    """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
+    scenario's episodes with and without the monitor) or ``all``."""
+    if what == "closed_loop":
+        return {**_closed_loop(Path(scenario)), "cpu_count": os.cpu_count()}
     control = bench_control()
     if what == "control":
         return control

@@ -160,8 +160,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from demo.bench import print_bench, run_bench
 
-    if args.what not in ("all", "control"):
-        raise UserError(f"unknown benchmark {args.what!r}; valid: all, control")
+    if args.what not in ("all", "control", "closed_loop"):
+        raise UserError(f"unknown benchmark {args.what!r}; valid: all, control, closed_loop")
     print_bench(run_bench(args.what, args.scenario, args.suite_episodes), args.json)
     return 0
 
@@ -286,7 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_cmd_plot)
 
     bench = sub.add_parser("bench", help="performance figures, measured side by side")
-    bench.add_argument("what", nargs="?", default="all", help="all (default) or control")
+    bench.add_argument(
+        "what", nargs="?", default="all", help="all (default), control or closed_loop"
+    )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(
         "--scenario",

@@ -59,7 +59,10 @@ class PandaSim:
         # for a tens-of-Hz low-pass, and each reading costs as much as the physics step.
         self._sensor_every = max(1, round(self.rates.control_hz / sensors.rate_hz))
         self.sensor = WristSensor(
-            self.panda, sensors, world.config.gravity, self._sensor_every * self.control_period,
+            self.panda,
+            sensors,
+            world.config.gravity,
+            self._sensor_every * self.control_period,
             rng,
         )
         self.camera = Camera(world.client, camera, eye_offset=camera_eye_offset) if camera else None
@@ -120,8 +123,10 @@ class PandaSim:
             )
         x, y, z, w = orientation.tolist()
         norm = math.sqrt(x * x + y * y + z * z + w * w)  # runs every control step: no numpy
-        if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not math.isfinite(
-            float(position.sum())
+        if (
+            not math.isfinite(norm)
+            or abs(norm - 1.0) > 1e-3
+            or not math.isfinite(float(position.sum()))
         ):
             raise ValueError(f"setpoint must be finite with a unit quaternion, got {orientation}")
         twist = np.zeros(6) if twist is None else np.asarray(twist, float)

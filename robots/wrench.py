@@ -96,8 +96,7 @@ class WristSensor:
         """The sensor reading (6,) in the hand frame and the hand's rotation (3, 3) in base."""
         c, body = self.panda.client, self.panda.body_id
         reading = np.asarray(pb.getJointState(body, self.hand_link, physicsClientId=c)[2])
-        frame = pb.getLinkState(body, self.hand_link, computeForwardKinematics=1,
-                                physicsClientId=c)
+        frame = pb.getLinkState(body, self.hand_link, computeForwardKinematics=1, physicsClientId=c)
         return reading, np.asarray(pb.getMatrixFromQuaternion(frame[5])).reshape(3, 3)
 
     def raw_base(self) -> np.ndarray:

@@ -34,10 +34,11 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
 
 @needs_models
 def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
-    # A glass pulled away mid-pour: the reaction comes while the juice is flowing.
+    # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
+    # in episode 0 the VLM stops the pour early, before the glass moves; README, Results.)
     path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
     scenario, task, models = load_run_inputs(path)
-    pair, _ = run_pair(scenario, task, models, episode=0)
+    pair, _ = run_pair(scenario, task, models, episode=1)
     twin, closed = pair.open, pair.closed
     assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t
     # The pouring scenarios' motion limits start the un-tilt briskly: the bottle is back under
@@ -49,13 +50,14 @@ def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
 @needs_models
 def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevents_the_spill():
     # Episode 8: a hand's push building up over a few tenths of a second knocks the stream off
-    # the glass open loop; the wrist force confirms it within 0.35 s, before the juice misses.
+    # the glass open loop. The wrist force confirms it within 0.2 s (the 8-tick filter at the
+    # pouring monitor's 50 Hz needs 5 anomalous ticks), before the juice misses.
     scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/perturbation.yaml")
     pair, _ = run_pair(scenario, task, models, episode=8)
     twin, closed = pair.open, pair.closed
     assert twin.harmed and twin.harm["spilled_ml"] > 5.0
     assert closed.status == "halted" and "gmr" in closed.reason
-    assert 0.0 < closed.reaction_t - twin.gt_onset_t <= 0.35
+    assert 0.0 < closed.reaction_t - twin.gt_onset_t <= 0.2
     assert closed.harm["spilled_ml"] == 0.0
 
 

@@ -6,14 +6,19 @@ seed: 100
 rates:
   physics_hz: 1000
   control_hz: 500   # 4.2x faster than real time (1 kHz control: 3x)
-  monitor_hz: 20
+  # 50 Hz: the paper's 8-tick majority filter confirms 0.1 s after an anomaly shows (5 ticks),
+  # not 0.25 s as at 20 Hz. A hand's push takes the stream off the glass 0.35-0.45 s after it
+  # begins, and the un-tilt needs 0.13-0.22 s to stop the flow.
+  monitor_hz: 50
 camera:
   eye: [0.95, 0.3, 0.5]
   target: [0.38, 0.0, 0.1]
   fov_deg: 40
   width: 80
   height: 80
-  rate_hz: 10
+  # 12.5 Hz: a frame's output holds for 4 monitor ticks, so the filter's 5 of 8 needs two
+  # frames to agree. At 10 Hz (5 ticks a frame) one wrong frame would confirm an alarm.
+  rate_hz: 12.5
 sensors:
   lowpass_hz: 30
 randomisation:

@@ -74,9 +74,12 @@ training:
   autonomous_runs: 0
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
-    # pours (a small spill leaves the scene looking nominal); with 20, in none of them.
+    # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
     nominal_episodes: 20
     episodes_per_scenario: 5  # x 7 anomaly scenarios: the 15-minute training budget
     camera_hz: 5
     epochs: 40
-    time_limit_s: 360  # early stopping ends training first, so a retrain gives the same file
+    # A guard only: early stopping ends training (about 20 epochs, 4-5 minutes on an idle
+    # machine), so a retrain gives the same file. A limit that binds makes the weights depend
+    # on the machine's load (training warns then).
+    time_limit_s: 1800
