@@ -62,6 +62,9 @@ def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
     return out
 
 
+BENCHMARKS = ("all", "control", "closed_loop")  # what ``run_bench`` can measure
+
+
 def run_bench(
     what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
 ) -> dict:

@@ -158,10 +158,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from demo.bench import print_bench, run_bench
+    from demo.bench import BENCHMARKS, print_bench, run_bench
 
-    if args.what not in ("all", "control", "closed_loop"):
-        raise UserError(f"unknown benchmark {args.what!r}; valid: all, control, closed_loop")
+    if args.what not in BENCHMARKS:
+        raise UserError(f"unknown benchmark {args.what!r}; valid: {', '.join(BENCHMARKS)}")
     print_bench(run_bench(args.what, args.scenario, args.suite_episodes), args.json)
     return 0
 

@@ -33,7 +33,7 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
 
 
 @needs_models
-def test_retreat_stops_the_flow_within_half_a_second_of_the_decision(tmp_path):
+def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
     # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
     # in episode 0 the VLM stops the pour early, before the glass moves; README, Results.)
     path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
