@@ -26,6 +26,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from robots.config import Sampled
+
 T = TypeVar("T")
 
 
@@ -154,7 +156,7 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     if origin is typing.Annotated:
         # Annotated[Base, registry]: the mapping's ``type`` key picks the dataclass to build.
         marker = typing.get_args(tp)[1]
-        return _convert_registered(marker.registry, value, source, key)
+        return from_registered(marker.registry, value, source, key)
     if dataclasses.is_dataclass(tp):
         return _convert_dataclass(tp, value, source, key)
     if origin is typing.Literal:
@@ -217,7 +219,13 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     raise TypeError(f"unsupported config type {tp!r} at {key}")
 
 
-def _convert_registered(registry: Mapping[str, type], value: Any, source: str, key: str) -> Any:
+def from_registered(
+    registry: Mapping[str, type], value: Any, source: str, key: str, owner: str = ""
+) -> Any:
+    """Build the dataclass that ``value``'s ``type`` key names in ``registry``.
+
+    ``owner`` (e.g. "task pouring") is named in the error when the type is not in the registry.
+    """
     if not isinstance(value, dict):
         raise ConfigError(source, key, f"expected a mapping with a type key, got {_kind(value)}")
     valid = ", ".join(sorted(registry))
@@ -225,7 +233,10 @@ def _convert_registered(registry: Mapping[str, type], value: Any, source: str, k
         raise ConfigError(source, _join(key, "type"), f"missing required key; one of: {valid}")
     name = value["type"]
     if not isinstance(name, str) or name not in registry:
-        raise ConfigError(source, _join(key, "type"), f"unknown type {name!r}; valid: {valid}")
+        where = f" for {owner}" if owner else ""
+        raise ConfigError(
+            source, _join(key, "type"), f"unknown type {name!r}{where}; valid: {valid}"
+        )
     return _convert(registry[name], value, source, key)
 
 
@@ -267,6 +278,10 @@ def _convert_dataclass(cls: Any, value: Any, source: str, key: str) -> Any:
             continue
         converted = _convert(hints[name], value[name], source, sub)
         _check_bounds(f.metadata, converted, source, sub)
+        if hints[name] == Sampled and isinstance(converted, tuple) and converted[1] < converted[0]:
+            raise ConfigError(
+                source, sub, f"expected a range [low, high] with low <= high, got {list(converted)}"
+            )
         kwargs[name] = converted
     try:
         return cls(**kwargs)

@@ -18,7 +18,7 @@ from demo.models import TaskModels
 from demo.scenario import MonitorSettings, Scenario
 from demo.task import TaskDefinition
 from detectors import ExpectedStates, GMRExpert, Monitor, VLMExpert, majority_filter
-from robots.registry import WORLDS, lookup
+from robots.registry import world_type
 from robots.task_world import TaskWorld
 from skills.executor import ExecutorSettings, TaskExecutor, Tick
 from skills.supervisor import make_policy
@@ -34,7 +34,7 @@ def episode_rng(scenario: Scenario, episode: int) -> np.random.Generator:
 
 def build_world(scenario: Scenario, task: TaskDefinition, rng: np.random.Generator) -> TaskWorld:
     """The task's world with the scenario's set-up, randomisation and anomaly."""
-    world_cls = lookup(WORLDS, task.world.type, "world type")
+    world_cls = world_type(task.world.type).world
     return world_cls(
         task.world,
         rng,

@@ -9,11 +9,11 @@ is documented in ``scenarios/README.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Literal
 
-from demo.config import Registered, load
+from demo.config import ConfigError, from_dict, from_registered, load_yaml
 from robots.config import (
     CameraConfig,
     ControllerConfig,
@@ -23,11 +23,8 @@ from robots.config import (
     SensorsConfig,
     WorldConfig,
 )
-from robots.registry import ANOMALIES
-from robots.worlds import load_all as _load_worlds
+from robots.registry import world_type
 from skills.supervisor import SupervisorConfig
-
-_load_worlds()  # every world registers its anomaly types
 
 ExpertName = Literal["gmr", "vlm"]
 FusionName = Literal["winner_takes_all", "weighted"]
@@ -72,8 +69,12 @@ class Scenario:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     camera: CameraConfig | None = field(default_factory=CameraConfig)
     randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
-    anomaly: Annotated[object, Registered(ANOMALIES)] | None = field(
-        default=None, metadata={"doc": "injected anomaly (type: ...); null = nominal"}
+    anomaly: object | None = field(
+        default=None,
+        metadata={
+            "doc": "injected anomaly (type: one of the task world's anomalies); null = nominal",
+            "registered": True,
+        },
     )
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
@@ -96,5 +97,28 @@ class Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario YAML file (raises :class:`demo.config.ConfigError`)."""
-    return load(Scenario, path)
+    """Load and validate a scenario YAML file (raises :class:`demo.config.ConfigError`).
+
+    The ``anomaly`` section is checked against the anomalies of the task's world (a pouring
+    scenario cannot name ``box_missed``), and a ``skill`` it names must be one of the task's.
+    """
+    from demo.task import load_task
+
+    source = str(path)
+    data = load_yaml(path)
+    anomaly = data.pop("anomaly", None)
+    scenario = from_dict(Scenario, data, source)
+    if anomaly is None:
+        return scenario
+    if not scenario.task:
+        raise ConfigError(source, "anomaly", "an anomaly needs a task: add task: (e.g. pouring)")
+    task = load_task(scenario.task, relative_to=Path(path))
+    accepted = world_type(task.world.type).anomalies
+    config = from_registered(accepted, anomaly, source, "anomaly", f"task {task.name}")
+    skill = getattr(config, "skill", None)
+    skills = [s.id for s in task.skills]
+    if skill is not None and skill not in skills:
+        raise ConfigError(
+            source, "anomaly.skill", f"unknown skill {skill!r}; task {task.name} has {skills}"
+        )
+    return replace(scenario, anomaly=config)

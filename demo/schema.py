@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from demo.config import _type_name
 from demo.scenario import MonitorSettings, Scenario
 from demo.task import TaskDefinition
-from robots.registry import ANOMALIES, WORLD_CONFIGS
+from robots.registry import WORLD_CONFIGS, WORLD_TYPES
 
 
 def _default(f: dataclasses.Field) -> str:
@@ -68,8 +68,10 @@ def _section(title: str, cls: type, seen: set) -> Iterator[str]:
     nested = []
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
-        if typing.get_origin(tp) is typing.Annotated or any(
-            typing.get_origin(a) is typing.Annotated for a in typing.get_args(tp)
+        if (
+            f.metadata.get("registered")
+            or typing.get_origin(tp) is typing.Annotated
+            or any(typing.get_origin(a) is typing.Annotated for a in typing.get_args(tp))
         ):
             type_name = "mapping with `type:`"
         else:
@@ -94,11 +96,12 @@ def schema_markdown() -> str:
     lines += list(_section("scenario", Scenario, seen))
     lines += list(_section("monitor", MonitorSettings, seen))
     lines.append(
-        "### `anomaly` types\n\nPick one with `type:`; a value written `[low, high]` is "
-        "drawn uniformly per episode.\n"
+        "### `anomaly` types\n\nPick one of the task world's with `type:`; a value written "
+        "`[low, high]` is drawn uniformly per episode.\n"
     )
-    for name, cls in sorted(ANOMALIES.items()):
-        lines += list(_section(f"anomaly (type: {name})", cls, seen))
+    for world, entry in sorted(WORLD_TYPES.items()):
+        for name, cls in sorted(entry.anomalies.items()):
+            lines += list(_section(f"anomaly (type: {name}, world {world})", cls, seen))
     lines.append("## Task files (`scenarios/tasks/*.yaml`)\n")
     lines += list(_section("task", TaskDefinition, seen))
     for name, cls in sorted(WORLD_CONFIGS.items()):
@@ -124,6 +127,7 @@ def all_field_names() -> set[str]:
                 walk(inner, seen)
 
     seen: set = set()
-    for cls in (Scenario, TaskDefinition, *ANOMALIES.values(), *WORLD_CONFIGS.values()):
+    anomalies = [cls for entry in WORLD_TYPES.values() for cls in entry.anomalies.values()]
+    for cls in (Scenario, TaskDefinition, *anomalies, *WORLD_CONFIGS.values()):
         walk(cls, seen)
     return names

@@ -1,43 +1,60 @@
-"""Registries: a ``type:`` key in YAML picks the class through these dicts.
+"""The registry of task worlds: a ``type:`` key in a task file picks one, with its anomalies.
 
-* :data:`WORLD_CONFIGS` / :data:`WORLDS`: task world configuration dataclass / world class.
-* :data:`ANOMALIES`: anomaly injector configuration dataclass (its ``type`` field names it);
-  the world that owns an anomaly builds its injector.
+Each world package registers itself on import (:mod:`robots.worlds` imports them all) with
+:func:`register_world`: its configuration dataclass (the task file's ``world:`` section), its
+:class:`robots.task_world.TaskWorld` subclass and the anomalies it can inject, as a mapping from
+anomaly configuration dataclass to :class:`robots.anomaly.Injector` class. Anomalies belong to
+their world: a pouring scenario cannot name ``box_missed``.
 
-A new world or anomaly is a new class plus a ``register_*`` call.
+A new world is a package with those classes and one ``register_world`` call.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import dataclass
 
+from robots.anomaly import anomaly_name
+
+
+@dataclass(frozen=True)
+class WorldType:
+    """A registered task world and the anomalies it accepts."""
+
+    name: str
+    config: type
+    world: type
+    injectors: Mapping[type, type]  # anomaly configuration dataclass -> Injector class
+
+    @property
+    def anomalies(self) -> dict[str, type]:
+        """Anomaly ``type:`` name -> configuration dataclass."""
+        return {anomaly_name(cfg): cfg for cfg in self.injectors}
+
+
+WORLD_TYPES: dict[str, WorldType] = {}
+# World ``type:`` name -> configuration dataclass: the task file's ``world:`` section choices.
 WORLD_CONFIGS: dict[str, type] = {}
-WORLDS: dict[str, type] = {}
-ANOMALIES: dict[str, type] = {}
 
 
-def register_world(name: str, config_cls: type, world_cls: type) -> None:
-    if name in WORLDS:
+def register_world(
+    name: str, config_cls: type, world_cls: type, injectors: Mapping[type, type]
+) -> WorldType:
+    """Register world type ``name``; its anomaly names must be unique within it."""
+    if name in WORLD_TYPES:
         raise ValueError(f"world type {name!r} is registered twice")
+    entry = WorldType(name, config_cls, world_cls, dict(injectors))
+    if len(entry.anomalies) != len(injectors):
+        raise ValueError(f"world type {name!r}: two anomalies share a type name")
+    WORLD_TYPES[name] = entry
     WORLD_CONFIGS[name] = config_cls
-    WORLDS[name] = world_cls
+    return entry
 
 
-def register_anomaly(name: str):
-    """Class decorator registering an anomaly configuration dataclass under ``name``."""
-
-    def decorate(cls: type) -> type:
-        if name in ANOMALIES:
-            raise ValueError(f"anomaly type {name!r} is registered twice")
-        ANOMALIES[name] = cls
-        return cls
-
-    return decorate
-
-
-def lookup(registry: dict[str, Any], name: str, kind: str) -> Any:
+def world_type(name: str) -> WorldType:
+    """The registered world ``name`` (ValueError naming the registered ones)."""
     try:
-        return registry[name]
+        return WORLD_TYPES[name]
     except KeyError:
-        valid = ", ".join(sorted(registry)) or "(none registered)"
-        raise ValueError(f"unknown {kind} {name!r}; valid: {valid}") from None
+        valid = ", ".join(sorted(WORLD_TYPES)) or "(none registered)"
+        raise ValueError(f"unknown world type {name!r}; valid: {valid}") from None

@@ -25,10 +25,11 @@ from robots.box_grasping.config import (
     PushFreeSpaceConfig,
     SlidesLockedConfig,
 )
+from robots.box_grasping.anomalies import INJECTORS
 from robots.box_grasping.world import BoxGraspingWorld
 from robots.registry import register_world
 
-register_world("box_grasping", BoxGraspingConfig, BoxGraspingWorld)
+register_world("box_grasping", BoxGraspingConfig, BoxGraspingWorld, INJECTORS)
 
 __all__ = [
     "BoxGraspingConfig",

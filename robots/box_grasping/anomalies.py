@@ -1,8 +1,9 @@
 """Anomaly injectors of the box-grasping world and their ground-truth definitions.
 
-Each injector is built by :class:`robots.box_grasping.world.BoxGraspingWorld` from its
-configuration (:mod:`robots.box_grasping.config`), samples its parameters once with the episode's
-generator, and answers :meth:`Injector.ground_truth` per monitor tick from simulator state only.
+Each injector (:mod:`robots.anomaly`) is built by
+:class:`robots.box_grasping.world.BoxGraspingWorld` from its configuration
+(:mod:`robots.box_grasping.config`), samples its parameters once with the episode's generator,
+and answers :meth:`BoxInjector.ground_truth` from simulator state only.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as pb
 
+from robots.anomaly import Injector
 from robots.box_grasping.config import (
     BoxMissedConfig,
     PullTensioningConfig,
@@ -25,26 +27,19 @@ if TYPE_CHECKING:
     from robots.box_grasping.world import BoxGraspingWorld
 
 
-class Injector:
-    """Base: no effect, never anomalous."""
+class BoxInjector(Injector):
+    """Base of the box-grasping injectors: no effect, never anomalous (the nominal episode).
+
+    The world reads two facts of its injector while it builds the scene: where the true box
+    stands relative to the planning frame, and whether the slides' springs are replaced by a
+    lock.
+    """
 
     box_offset = np.zeros(2)  # m, in the box frame: where the true box stands vs box_target
     locks_slides = False
 
-    def setup(self, world: BoxGraspingWorld) -> None:
-        """After the scene is built."""
 
-    def on_tick(self, world: BoxGraspingWorld, skill: str, progress: float) -> None:
-        """Every monitor tick, before the monitor runs."""
-
-    def after_physics_step(self, world: BoxGraspingWorld) -> None:
-        """Every physics step."""
-
-    def ground_truth(self, world: BoxGraspingWorld) -> bool:
-        return False
-
-
-class BoxMissed(Injector):
+class BoxMissed(BoxInjector):
     """The box stands ``offset`` (box frame, m) away from ``box_target``, where the robot plans.
 
     Ground truth: anomalous from the first physics step at which the lowest slide foot corner,
@@ -58,15 +53,15 @@ class BoxMissed(Injector):
         self.box_offset = np.array((sample(config.offset_x, rng), sample(config.offset_y, rng)))
         self.onset: float | None = None
 
-    def after_physics_step(self, world: BoxGraspingWorld) -> None:
+    def after_physics_step(self, world: BoxGraspingWorld, t: float) -> None:
         if self.onset is None and world.lowest_foot_z(target=True) <= world.lip_top + 1e-3:
-            self.onset = world.time
+            self.onset = t
 
     def ground_truth(self, world: BoxGraspingWorld) -> bool:
         return self.onset is not None
 
 
-class SlidesLocked(Injector):
+class SlidesLocked(BoxInjector):
     """A hardware defect holds both slides at ``position`` (m) with up to ``max_force`` (N).
 
     The lock is on from the episode start (a position motor replaces the springs), but it cannot
@@ -99,7 +94,7 @@ class SlidesLocked(Injector):
         return world.first_slide_contact is not None
 
 
-class _Push(Injector):
+class _Push(BoxInjector):
     """A person's push or pull on the TCP link, started at a chosen progress of a skill.
 
     Ground truth: anomalous while the force acts (``start <= t < start + duration``), and from
@@ -131,8 +126,8 @@ class _Push(Injector):
             self.push = ExternalForce(world.time, self.duration, tuple(force.tolist()))
             world.robot.disturbances.append(self.push)
 
-    def after_physics_step(self, world: BoxGraspingWorld) -> None:
-        if self.push is None or self.persistent or not self.push.active(world.time):
+    def after_physics_step(self, world: BoxGraspingWorld, t: float) -> None:
+        if self.push is None or self.persistent or not self.push.active(t):
             return
         if self.contact_at_start is None:
             self.contact_at_start = world.slide_contact
@@ -179,17 +174,3 @@ INJECTORS = {
     PushFreeSpaceConfig: PushFreeSpace,
     PullTensioningConfig: PullTensioning,
 }
-
-
-def make_injector(config: object | None, rng: np.random.Generator) -> Injector:
-    """The injector for an anomaly configuration (None: nominal)."""
-    if config is None:
-        return Injector()
-    try:
-        cls = INJECTORS[type(config)]
-    except KeyError:
-        names = ", ".join(sorted(c.__name__ for c in INJECTORS))
-        raise ValueError(
-            f"the box-grasping world cannot inject {type(config).__name__}; valid: {names}"
-        ) from None
-    return cls(config, rng)

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from robots.config import Sampled
-from robots.registry import register_anomaly
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,6 @@ class BoxGraspingConfig:
     )
 
 
-@register_anomaly("box_missed")
 @dataclass(frozen=True)
 class BoxMissedConfig:
     """The box stands away from where the robot plans (``box_target``); offsets in ``B``, m."""
@@ -80,7 +78,6 @@ class BoxMissedConfig:
     offset_y: Sampled = field(default=0.0, metadata={"doc": "m"})
 
 
-@register_anomaly("slides_locked")
 @dataclass(frozen=True)
 class SlidesLockedConfig:
     """A hardware defect holds both slides at ``position`` with up to ``max_force``."""
@@ -90,7 +87,6 @@ class SlidesLockedConfig:
     max_force: Sampled = field(default=3000.0, metadata={"min": 0.0, "doc": "N per slide"})
 
 
-@register_anomaly("push_free_space")
 @dataclass(frozen=True)
 class PushFreeSpaceConfig:
     """A person pushes the gripper during the free-space approach (force on the TCP link)."""
@@ -104,7 +100,6 @@ class PushFreeSpaceConfig:
     elevation_deg: Sampled = field(default=(-20.0, 20.0), metadata={"min": -90.0, "max": 90.0})
 
 
-@register_anomaly("pull_tensioning")
 @dataclass(frozen=True)
 class PullTensioningConfig:
     """A person pulls the gripper away from the box while the springs are tensioned.

@@ -40,7 +40,8 @@ import numpy as np
 import pybullet as pb
 
 from robots.box_grasping import gripper as G
-from robots.box_grasping.anomalies import make_injector
+from robots.anomaly import make_injector
+from robots.box_grasping.anomalies import INJECTORS, BoxInjector
 from robots.box_grasping.config import BoxGraspingConfig
 from robots.config import RobotConfig, sample
 from robots.task_world import TaskWorld
@@ -108,7 +109,7 @@ class BoxGraspingWorld(TaskWorld):
         jitter = np.zeros(3)
         if r.colour_jitter > 0.0:
             jitter = rng.uniform(-r.colour_jitter, r.colour_jitter, 3)
-        self.injector = make_injector(self.anomaly, rng)
+        self.injector = make_injector(INJECTORS, self.anomaly, rng, "box-grasping", BoxInjector)
 
         top = self.world.config.table_height
         quat = pb.getQuaternionFromEuler((0.0, 0.0, yaw))
@@ -222,7 +223,7 @@ class BoxGraspingWorld(TaskWorld):
         self._update_damage_measures()
         if not self.latched:
             self._try_latch()
-        self.injector.after_physics_step(self)
+        self.injector.after_physics_step(self, t)
 
     def _update_damage_measures(self) -> None:
         """Mean contact force over the last ``damage_window`` of physics steps, and the peaks."""

@@ -16,7 +16,14 @@ from robots.pouring.liquid import BottleGeometry, BottleLiquid, GlassGeometry, P
 from robots.pouring.world import PouringWorld
 from robots.registry import register_world
 
-register_world("pouring", PouringConfig, PouringWorld)
+from robots.anomaly import Injector  # noqa: E402  (temporary: the world still branches itself)
+
+register_world(
+    "pouring",
+    PouringConfig,
+    PouringWorld,
+    {cls: Injector for cls in (Overshoot, Dripping, Perturbation, EmptyBottle, GlassMoved)},
+)
 
 __all__ = [
     "BottleGeometry",

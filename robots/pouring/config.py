@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from robots.config import Sampled
-from robots.registry import register_anomaly
 
 RGB = tuple[float, float, float]
 
@@ -62,7 +61,6 @@ class PouringConfig:
 # --- anomaly injectors -------------------------------------------------------------------------
 
 
-@register_anomaly("overshoot")
 @dataclass(frozen=True)
 class Overshoot:
     """The pour target lies beyond the glass rim, so the stream misses the glass.
@@ -81,7 +79,6 @@ class Overshoot:
     direction_deg: Sampled = field(default=(75.0, 105.0), metadata={"doc": "glass frame yaw"})
 
 
-@register_anomaly("dripping")
 @dataclass(frozen=True)
 class Dripping:
     """In the final pour phase part of the flow runs down the outside of the bottle and drips.
@@ -102,7 +99,6 @@ class Dripping:
     drain_time: Sampled = field(default=(3.0, 5.0), metadata={"min": 0.01, "doc": "s"})
 
 
-@register_anomaly("perturbation")
 @dataclass(frozen=True)
 class Perturbation:
     """A person pushes the arm: a horizontal force on the TCP during a skill.
@@ -129,7 +125,6 @@ class Perturbation:
     gap: Sampled = field(default=(0.2, 0.3), metadata={"min": 0.0, "max": 1.0})
 
 
-@register_anomaly("empty_bottle")
 @dataclass(frozen=True)
 class EmptyBottle:
     """The bottle holds only ``residual_ml`` of juice instead of its sampled fill.
@@ -141,7 +136,6 @@ class EmptyBottle:
     residual_ml: Sampled = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
 
 
-@register_anomaly("glass_moved")
 @dataclass(frozen=True)
 class GlassMoved:
     """A person slides the glass away (environment-driven, visible).
