@@ -17,30 +17,27 @@ from demo.controller_checks import bench_control
 
 def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
     """Sim seconds per wall second of an episode with the full monitor, and without one."""
-    from demo.episode import build_world, episode_rng, run_episode
-    from demo.models import load_models, models_dir
-    from demo.scenario import load_scenario
-    from demo.task import load_task
-    from skills.executor import ExecutorSettings, TaskExecutor
+    from demo.episode import run_episode
+    from demo.rollout import build_rollout, load_inputs
 
-    scenario = load_scenario(scenario_path)
-    task = load_task(scenario.task, relative_to=scenario_path)
-    models = load_models(task.name, models_dir(task.name, scenario.models))
+    inputs = load_inputs(scenario_path)
     with_monitor, without = [], []
     for episode in range(episodes):
         t = time.perf_counter()
-        result, _, _ = run_episode(scenario, task, models, episode, policy="none")
+        result, _, _ = run_episode(inputs, episode, policy="none")
         with_monitor.append(result.sim_seconds / (time.perf_counter() - t))
-        world = build_world(scenario, task, episode_rng(scenario, episode))
-        try:
-            settings = ExecutorSettings(
-                1.0 / scenario.rates.monitor_hz, None, hooks_pre=[world.on_tick]
-            )
+        with build_rollout(
+            inputs.scenario,
+            inputs.task,
+            inputs.models,
+            episode,
+            policy="none",
+            monitor=False,
+            record=False,
+        ) as rollout:
             t = time.perf_counter()
-            TaskExecutor(world.robot, task.skills, models.dmps, settings=settings).run()
-            without.append(world.time / (time.perf_counter() - t))
-        finally:
-            world.close()
+            rollout.run()
+            without.append(rollout.world.time / (time.perf_counter() - t))
     rtf, bare = max(with_monitor), max(without)
     return {"closed_loop_rtf": rtf, "no_monitor_rtf": bare, "monitor_overhead_ratio": bare / rtf}
 

@@ -17,7 +17,6 @@ from demo.config import ConfigError
 from demo.errors import UserError
 
 EXIT_BAD_INPUT = 2
-POLICIES = ("none", "halt", "retreat")
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -32,35 +31,30 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_for_run(path: str, args: argparse.Namespace):
-    from demo.runner import load_run_inputs
-
-    return load_run_inputs(path, getattr(args, "seed", None), getattr(args, "gui", False))
-
-
 def _print_summary(summary: dict, log_dir: Path | None) -> None:
-    from demo.report import prevention_table
+    from demo.report import harm_text, prevention_table
 
     print(prevention_table([summary]))
+    harm = "; ".join(f"{name} {harm_text(h)}" for name, h in summary["harm"].items())
     print(
-        f"task success {summary['task_success_rate']:.0%}, spilled open loop "
-        f"{summary['spilled_open']:.1f} ml / closed loop {summary['spilled_closed']:.1f} ml, "
-        f"{summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
+        f"task success {summary['task_success_rate']:.0%}"
+        + (f", open loop / closed loop: {harm}" if harm else "")
+        + f", {summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
     )
     if log_dir is not None:
         print(f"episode logs: {log_dir}/")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from demo.rollout import load_inputs
     from demo.runner import run_scenario
 
-    scenario, task, models = _load_for_run(args.scenario, args)
+    inputs = load_inputs(args.scenario, args.seed, args.gui)
+    scenario, task = inputs.scenario, inputs.task
     episodes = args.episodes or scenario.episodes
     out = Path(args.out) / scenario.name
     summary, pairs, frames = run_scenario(
-        scenario,
-        task,
-        models,
+        inputs,
         episodes,
         args.policy,
         out,
@@ -72,7 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from demo.video import write_video
 
         log = dict(np.load(pairs[0].closed.log)) if pairs[0].closed.log else {}
-        fps = scenario.camera.rate_hz if scenario.camera else 10.0
+        fps = scenario.camera.rate_hz if scenario.camera else 10.0  # frames per second
         write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps)
     if args.json:
         print(json.dumps(summary))
@@ -84,8 +78,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
+    from demo.records import read_records
     from demo.report import prevention_table
-    from demo.suite import done_keys, plan_jobs, read_results, run_jobs, suite_table
+    from demo.suite import done_keys, plan_jobs, run_jobs, suite_table
 
     paths = args.paths or sorted(
         str(p) for p in Path("scenarios").glob("*/*.yaml") if p.parent.name != "tasks"
@@ -103,13 +98,8 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     )
     for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
         pass
-    table = suite_table(
-        [
-            r
-            for r in read_results(results)
-            if r.get("scenario_path") in {j.scenario_path for j in jobs}
-        ]
-    )
+    planned = {j.scenario_path for j in jobs}
+    table = suite_table([r for r in read_records(results) if r.scenario_path in planned])
     if args.json:
         print(json.dumps(table))
     else:
@@ -172,6 +162,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     from demo.plots import plot_episode
     from demo.report import prevention_table
+    from demo.rollout import load_inputs
     from demo.runner import run_pair
     from demo.suite import plan_jobs, run_jobs, suite_table
     from demo.video import write_video
@@ -188,8 +179,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     )
     records = list(run_jobs(jobs, results, args.workers, progress=True))
     print(prevention_table(suite_table(records)))
-    scenario, task, models = _load_for_run(paths[1], args)
-    pair, frames = run_pair(scenario, task, models, 0, None, out / "logs", keep_frames=True)
+    inputs = load_inputs(paths[1])
+    scenario, task = inputs.scenario, inputs.task
+    pair, frames = run_pair(inputs, 0, None, out / "logs", keep_frames=True)
     figure = plot_episode(Path(pair.closed.log), out / "overshoot_closed_loop.png")
     plot_episode(Path(pair.open.log), out / "overshoot_open_loop.png")
     log = dict(np.load(pair.closed.log))
@@ -228,6 +220,8 @@ def _cmd_controller(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from skills.supervisor import POLICIES
+
     parser = argparse.ArgumentParser(
         prog="moe-demo",
         description="Closed-loop multimodal anomaly detection on a simulated Franka Panda.",
@@ -242,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario YAML file")
     run.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
     run.add_argument("--seed", type=int, help="override the scenario's seed")
-    run.add_argument("--policy", choices=POLICIES, help="override the supervisor policy")
+    run.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
     run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     run.add_argument("--video", metavar="PATH", help="MP4 of episode 0's closed loop")
     run.add_argument("--out", default="out", help="directory for episode logs (default out)")
@@ -253,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("paths", nargs="*", help="scenario files (default: all)")
     suite.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     suite.add_argument("--episodes", type=int, help="episodes per scenario")
-    suite.add_argument("--policy", choices=POLICIES, help="override the supervisor policy")
+    suite.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
     suite.add_argument("--results", default="out/suite.jsonl", help="JSON-lines results file")
     suite.add_argument("--resume", action="store_true", help="skip episodes already done")
     suite.add_argument("--backend", choices=("local", "ray"), default="local")

@@ -14,18 +14,16 @@ counted beside it), over all monitor ticks of the evaluation set, as percentages
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
-from demo.episode import run_episode
-from demo.models import load_models, models_dir
+from demo.episode import filtered_predictions, run_episode
 from demo.parallel import parallel_map
-from demo.scenario import load_scenario
+from demo.rollout import load_inputs
 from demo.task import load_task
 from demo.training import task_scenarios
-from detectors import ExpertOutput, get_fusion, majority_filter, metrics
+from detectors import ExpertOutput, get_fusion, majority_filter_per_skill, metrics
 
 EVAL_SEED = 7_000_000
 
@@ -74,38 +72,24 @@ class EvalJob:
 
 
 def _run(job: EvalJob) -> dict:
-    scenario = load_scenario(job.scenario_path)
-    scenario = replace(scenario, seed=EVAL_SEED + job.scenario_index)
-    task = load_task(scenario.task, relative_to=Path(job.scenario_path))
-    models = load_models(task.name, models_dir(task.name, scenario.models))
-    result, arrays, _ = run_episode(scenario, task, models, job.episode, policy="none")
+    inputs = load_inputs(job.scenario_path, seed=EVAL_SEED + job.scenario_index)
+    scenario = inputs.scenario
+    _, arrays, _ = run_episode(inputs, job.episode, policy="none")
     keep = {k: v for k, v in arrays.items() if not k.startswith("feature/")}
     return {
         "anomaly": scenario.anomaly_type,
         "window": scenario.monitor.window,
-        "dt": 1.0 / scenario.rates.monitor_hz,
+        "dt": scenario.rates.monitor_period,
         "arrays": keep,
         "tie_order": [n for n in scenario.monitor.tie_order],
     }
-
-
-def _filtered(raw: np.ndarray, skill: np.ndarray, window: int) -> np.ndarray:
-    out = np.zeros_like(raw)
-    starts = np.flatnonzero(np.diff(skill, prepend=np.nan) != 0)
-    for a, b in zip(starts, list(starts[1:]) + [len(raw)], strict=True):
-        out[a:b] = majority_filter(raw[a:b], window)
-    return out
 
 
 def method_predictions(run: dict) -> dict[str, np.ndarray]:
     """Filtered predictions of gmr, vlm, moe (as logged) and the weighted vote (recomputed)."""
     a, window = run["arrays"], run["window"]
     skill = a["skill"]
-    preds = {}
-    for name in ("gmr", "vlm"):
-        raw = np.nan_to_num(a[f"{name}/anomaly"]) > 0.5
-        preds[name] = _filtered(raw, skill, window)
-    preds["moe"] = a["moe/anomaly"] > 0.5
+    preds = filtered_predictions(a, window)
     weighted = get_fusion("weighted")
     raw_w = np.zeros(len(skill), bool)
     for i in range(len(skill)):
@@ -117,7 +101,7 @@ def method_predictions(run: dict) -> dict[str, np.ndarray]:
             for name in ("vlm", "gmr")
         }
         raw_w[i] = weighted(outs, run["tie_order"])[0]
-    preds["weighted"] = _filtered(raw_w, skill, window)
+    preds["weighted"] = majority_filter_per_skill(raw_w, skill, window)
     return preds
 
 

@@ -8,26 +8,26 @@ is set, else starts a local instance with ``workers`` CPUs.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 from demo.errors import UserError
 
 
-def ray_map(jobs: Sequence, workers: int) -> Iterator[dict]:
+def ray_map(fn: Callable[[Any], Any], jobs: Sequence, workers: int) -> Iterator[Any]:
+    """Yield ``fn(job)`` for every job as Ray tasks finish (one CPU each)."""
     try:
         import ray
     except ImportError:
         raise UserError(
             "the ray backend needs Ray: pip install '.[ray]' (or use --backend local)"
         ) from None
-    from demo.suite import run_job_single_threaded
-
     if not ray.is_initialized():
         if os.environ.get("RAY_ADDRESS"):
             ray.init(address=os.environ["RAY_ADDRESS"], log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1)(run_job_single_threaded)
+    remote = ray.remote(num_cpus=1)(fn)
     pending = [remote.remote(job) for job in jobs]
     while pending:
         done, pending = ray.wait(pending, num_returns=1)

@@ -22,12 +22,21 @@ def table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+def harm_text(harm: dict) -> str:
+    """``"5737 / 0 ml"``: a harm figure's open-loop and closed-loop aggregate with its unit."""
+    return f"{harm['open']:.0f} / {harm['closed']:.0f} {harm['unit']}"
+
+
 def prevention_table(summaries: Sequence[dict]) -> str:
-    """The suite's table: one row per scenario."""
+    """The suite's table: one row per scenario. ``harm open / closed`` shows each harm figure
+    its world declares (summed amounts, or peaks), ``stop s`` the longest time from a decision
+    to the hazard's end (pouring: the last outflow)."""
     rows = []
     for s in summaries:
         d = s["detection_delay_s"]
         rate = s["prevention_rate"]
+        harm = [harm_text(h) for h in s["harm"].values() if h["open"] or h["closed"]]
+        stop = s.get("hazard_stop_s")
         rows.append(
             [
                 s["scenario"],
@@ -41,11 +50,9 @@ def prevention_table(summaries: Sequence[dict]) -> str:
                 fmt(d.get("gmr")),
                 fmt(d.get("vlm")),
                 f"{s['missed'].get('moe', 0)}",
-                "-"
-                if not (s["spilled_open"] or s["spilled_closed"])
-                else f"{s['spilled_open']:.0f} / {s['spilled_closed']:.0f}",
-                "-" if not s.get("flow_stop_s") else f"{s['flow_stop_s']['max']:.2f}",
-                s.get("crashed", 0),
+                "; ".join(harm) or "-",
+                "-" if not stop else f"{stop['max']:.2f}",
+                s.get("crashed", 0) + s.get("diverged", 0),
             ]
         )
     return table(
@@ -62,8 +69,8 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "delay GMR s",
             "delay VLM s",
             "missed MoE",
-            "spill ml open / closed",
-            "flow stop s",
+            "harm open / closed",
+            "stop s",
             "crashed",
         ],
     )

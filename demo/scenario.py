@@ -8,12 +8,12 @@ is documented in ``scenarios/README.md``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
 from demo.config import ConfigError, from_dict, from_registered, load_yaml
+from detectors import fusion_names
 from robots.config import (
     CameraConfig,
     ControllerConfig,
@@ -22,12 +22,12 @@ from robots.config import (
     RobotConfig,
     SensorsConfig,
     WorldConfig,
+    check_divides,
 )
 from robots.registry import world_type
 from skills.supervisor import SupervisorConfig
 
 ExpertName = Literal["gmr", "vlm"]
-FusionName = Literal["winner_takes_all", "weighted"]
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,10 @@ class MonitorSettings:
     """The mixture-of-experts monitor: which experts, how they are fused and filtered."""
 
     experts: tuple[ExpertName, ...] = field(default=("gmr", "vlm"), metadata={"doc": "experts"})
-    fusion: FusionName = "winner_takes_all"
+    fusion: str = field(
+        default="winner_takes_all",
+        metadata={"doc": "a registered fusion rule (detectors.fusion_names())"},
+    )
     alpha: float = field(default=5.0, metadata={"min": 0.0, "doc": "GMR confidence scale"})
     window: int = field(default=8, metadata={"min": 1, "max": 200, "doc": "majority filter"})
     tie_order: tuple[ExpertName, ...] = field(
@@ -47,6 +50,10 @@ class MonitorSettings:
             raise ValueError("experts: name at least one expert (gmr, vlm)")
         if len(set(self.experts)) != len(self.experts):
             raise ValueError(f"experts: each expert once, got {list(self.experts)}")
+        if self.fusion not in fusion_names():
+            raise ValueError(
+                f"fusion: unknown rule {self.fusion!r}; registered: {', '.join(fusion_names())}"
+            )
 
 
 @dataclass(frozen=True)
@@ -81,13 +88,13 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.camera is not None:
-            ratio = self.rates.monitor_hz / self.camera.rate_hz
-            if ratio < 1 - 1e-9 or not math.isclose(ratio, round(ratio), abs_tol=1e-6):
-                raise ValueError(
-                    f"camera.rate_hz={self.camera.rate_hz:g} must divide "
-                    f"rates.monitor_hz={self.rates.monitor_hz:g} a whole number of times "
-                    "(frames arrive on monitor ticks)"
-                )
+            check_divides(
+                "camera.rate_hz",
+                self.camera.rate_hz,
+                "rates.monitor_hz",
+                self.rates.monitor_hz,
+                " (frames arrive on monitor ticks)",
+            )
         if "vlm" in self.monitor.experts and self.camera is None:
             raise ValueError("monitor.experts includes vlm but the scenario has no camera section")
 

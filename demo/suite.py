@@ -2,22 +2,23 @@
 
 Each job is one episode of one scenario (closed loop + open-loop twin), run in a worker process.
 The parent appends every finished job to the results file at once and flushes it, so an
-interrupted suite loses nothing; ``--resume`` skips the (scenario, episode, seed, policy) keys
+interrupted suite loses nothing; ``--resume`` skips the (scenario file, episode, policy) keys
 already in the file. A job that raises is recorded with ``status: crashed`` and the error, and
 the suite goes on; a diverged simulation is recorded as ``diverged`` by the executor.
 """
 
 from __future__ import annotations
 
-import json
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from demo.parallel import parallel_map, single_threaded
-from demo.runner import load_run_inputs, run_pair, summarize
+from demo.records import JobRecord, append_record, read_records
+from demo.rollout import RunInputs, load_inputs
+from demo.runner import run_pair, summarize
 from demo.scenario import load_scenario
 
 
@@ -34,39 +35,44 @@ class Job:
         return (self.scenario_path, self.episode, self.policy)
 
 
-_CACHE: dict = {}
+_CACHE: dict[str, RunInputs] = {}
 
 
-def _load(path: str):
+def _load(path: str) -> RunInputs:
     """Scenario, task and models, cached per worker process (models load once)."""
     if path not in _CACHE:
-        _CACHE[path] = load_run_inputs(path)
+        _CACHE[path] = load_inputs(path)
     return _CACHE[path]
 
 
-def run_job(job: Job) -> dict:
+def run_job(job: Job) -> JobRecord:
     """Run one pair; never raises (a crash becomes a record)."""
     t0 = time.perf_counter()
     try:
-        scenario, task, models = _load(job.scenario_path)
+        inputs = _load(job.scenario_path)
         log_dir = Path(job.log_dir) if job.log_dir else None
-        pair, _ = run_pair(scenario, task, models, job.episode, job.policy, log_dir)
-        record = pair.to_json()
+        pair, _ = run_pair(inputs, job.episode, job.policy, log_dir)
+        return JobRecord(
+            inputs.scenario.name,
+            job.scenario_path,
+            job.episode,
+            job.policy,
+            time.perf_counter() - t0,
+            pair=pair,
+        )
     except Exception as err:  # noqa: BLE001 - the suite records any failure and goes on
-        record = {
-            "scenario": Path(job.scenario_path).stem,
-            "episode": job.episode,
-            "status": "crashed",
-            "error": f"{type(err).__name__}: {err}",
-            "traceback": traceback.format_exc(limit=5),
-        }
-    record["scenario_path"] = job.scenario_path
-    record["requested_policy"] = job.policy
-    record["job_wall_seconds"] = time.perf_counter() - t0
-    return record
+        return JobRecord(
+            Path(job.scenario_path).stem,
+            job.scenario_path,
+            job.episode,
+            job.policy,
+            time.perf_counter() - t0,
+            error=f"{type(err).__name__}: {err}",
+            traceback=traceback.format_exc(limit=5),
+        )
 
 
-def run_job_single_threaded(job: Job) -> dict:
+def run_job_single_threaded(job: Job) -> JobRecord:
     """:func:`run_job` with torch on one thread (for executors that are not our pool)."""
     single_threaded()
     return run_job(job)
@@ -74,26 +80,9 @@ def run_job_single_threaded(job: Job) -> dict:
 
 def done_keys(results: Path) -> set[tuple]:
     """Keys of the jobs already recorded (crashed ones are retried on resume)."""
-    keys = set()
-    if results.exists():
-        for line in results.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except ValueError:
-                continue  # a line cut by an interruption
-            if rec.get("status") != "crashed":
-                keys.add((rec["scenario_path"], rec["episode"], rec.get("requested_policy")))
-    return keys
-
-
-def read_results(results: Path) -> list[dict]:
-    out = []
-    for line in results.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            continue
-    return out
+    if not results.exists():
+        return set()
+    return {r.key for r in read_records(results) if not r.crashed}
 
 
 def plan_jobs(
@@ -109,34 +98,29 @@ def plan_jobs(
 
 def run_jobs(
     jobs: Sequence[Job], results: Path, workers: int, progress: bool = True, backend: str = "local"
-) -> Iterator[dict]:
-    """Run jobs, append each finished record to ``results``, yield it."""
+) -> Iterator[JobRecord]:
+    """Run jobs, append each finished record to ``results`` at once, yield it."""
     results.parent.mkdir(parents=True, exist_ok=True)
     if backend == "local":
         records = parallel_map(run_job, jobs, workers, "suite", progress, ordered=False)
-    else:
-        records = _backend(backend)(jobs, workers)
-    with results.open("a") as fh:
-        for record in records:
-            fh.write(json.dumps(record, default=str) + "\n")
-            fh.flush()
-            yield record
-
-
-def _backend(name: str) -> Callable:
-    if name == "ray":
+    elif backend == "ray":
         from demo.ray_backend import ray_map
 
-        return ray_map
-    raise ValueError(f"unknown backend {name!r}; valid: local, ray")
+        records = ray_map(run_job_single_threaded, jobs, workers)
+    else:
+        raise ValueError(f"unknown backend {backend!r}; valid: local, ray")
+    for record in records:
+        append_record(results, record)
+        yield record
 
 
-def suite_table(records: list[dict]) -> list[dict]:
-    """One summary per scenario (the suite's table)."""
-    by_scenario: dict[str, list[dict]] = {}
+def suite_table(records: Sequence[JobRecord]) -> list[dict]:
+    """One summary per scenario (the suite's table); crashed jobs are counted, not summarised."""
+    by_scenario: dict[str, list[JobRecord]] = {}
     for rec in records:
-        by_scenario.setdefault(rec["scenario"], []).append(rec)
-    return [
-        summarize(name, recs) | {"crashed": sum(r.get("status") == "crashed" for r in recs)}
-        for name, recs in sorted(by_scenario.items())
-    ]
+        by_scenario.setdefault(rec.scenario, []).append(rec)
+    rows = []
+    for name, recs in sorted(by_scenario.items()):
+        summary = summarize(name, [r.pair for r in recs if not r.crashed])
+        rows.append(summary | {"crashed": sum(r.crashed for r in recs)})
+    return rows

@@ -26,15 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from demo.episode import build_world
-from demo.models import models_dir, save_dmps
+from demo.models import TaskModels, models_dir, save_dmps
 from demo.parallel import parallel_map
+from demo.rollout import Rollout, build_rollout, build_world
 from demo.scenario import Scenario, load_scenario
 from demo.task import TaskDefinition, load_task
-from detectors import CLASS_NAMES, GMRExpert, GMRSpec, VLMTrainConfig, save_gmr_expert, train_vlm
+from detectors import CLASS_NAMES, GMRExpert, VLMTrainConfig, save_gmr_expert, train_vlm
 from skills.demonstration import perform_reference
 from skills.dmp import CartesianDMP
-from skills.executor import ExecutorSettings, TaskExecutor, Tick
+from skills.executor import Tick
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DMP_SUBSTEP = 0.005  # s: 0.2 mm RMS against 1 ms substeps, at half the cost
@@ -64,7 +64,7 @@ def _demonstrate(args: tuple) -> dict:
             task.skills,
             rng,
             task.training.variability,
-            monitor_period=1.0 / scenario.rates.monitor_hz,
+            control_steps_per_tick=scenario.rates.control_steps_per_monitor,
             on_tick=[lambda skill, progress, _features: world.on_tick(skill, progress)],
         )
         ok = world.success()
@@ -73,10 +73,31 @@ def _demonstrate(args: tuple) -> dict:
     return {"records": records, "success": ok}
 
 
+def _data_rollout(
+    scenario: Scenario,
+    task: TaskDefinition,
+    dmps: dict[str, CartesianDMP],
+    seed: tuple,
+    camera_period: float | None,
+    collect: Callable[[Tick], None],
+) -> Rollout:
+    """An open-loop, unmonitored execution of the learned DMPs on the training stream, with a
+    data collector on every tick (and camera frames every ``camera_period`` s, if given)."""
+    return build_rollout(
+        scenario,
+        task,
+        TaskModels(task.name, dmps),
+        rng=np.random.default_rng(seed),
+        policy="none",
+        monitor=False,
+        record=False,
+        camera_period=camera_period,
+        hooks_post=[collect],
+    )
+
+
 def _autonomous(args: tuple) -> dict:
     scenario, task, dmps, seed = args
-    rng = np.random.default_rng(seed)
-    world = build_world(replace(scenario, anomaly=None), task, rng)
     features: dict[str, dict[str, list]] = {}
 
     def keep(tick: Tick) -> None:
@@ -85,14 +106,9 @@ def _autonomous(args: tuple) -> dict:
             for name, value in tick.observation.features.items():
                 per.setdefault(name, []).append(value)
 
-    try:
-        settings = ExecutorSettings(
-            1.0 / scenario.rates.monitor_hz, None, hooks_pre=[world.on_tick], hooks_post=[keep]
-        )
-        outcome = TaskExecutor(world.robot, task.skills, dmps, settings=settings).run()
-        ok = world.success() and outcome.status == "success"
-    finally:
-        world.close()
+    with _data_rollout(replace(scenario, anomaly=None), task, dmps, seed, None, keep) as rollout:
+        outcome = rollout.run()
+        ok = rollout.world.success() and outcome.status == "success"
     return {
         "features": {s: {k: np.asarray(v) for k, v in f.items()} for s, f in features.items()},
         "success": ok,
@@ -114,21 +130,11 @@ def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDM
     return dmps
 
 
-def fit_gmr(
+def fit_task_gmr(
     task: TaskDefinition, episodes: dict[str, list[dict]], alpha: float, seed: int
 ) -> GMRExpert:
-    specs = {
-        s.id: GMRSpec(
-            inputs=s.gmr.inputs,
-            outputs=dict(s.gmr.outputs),
-            n_components=s.gmr.n_components,
-            reg_covar=s.gmr.reg_covar,
-            noise=dict(s.gmr.noise),
-            min_threshold=s.gmr.min_threshold,
-        )
-        for s in task.skills
-        if s.gmr is not None
-    }
+    """The GMR expert of every skill with a ``gmr`` section, from its episodes' features."""
+    specs = {s.id: s.gmr_spec() for s in task.skills if s.gmr is not None}
     return GMRExpert.fit({k: episodes[k] for k in specs}, specs, alpha=alpha, seed=seed)
 
 
@@ -137,10 +143,9 @@ def fit_gmr(
 
 def _vlm_episode(args: tuple) -> dict:
     scenario, task, dmps, seed, camera_hz = args
-    rng = np.random.default_rng(seed)
-    world = build_world(scenario, task, rng)
     frames, labels, texts = [], [], []
     descriptions = {s.id: s.description for s in task.skills}
+    world = None
 
     def keep(tick: Tick) -> None:
         if tick.observation.frame is not None:
@@ -148,16 +153,9 @@ def _vlm_episode(args: tuple) -> dict:
             labels.append(CLASS_NAMES.index(world.vlm_label(tick.skill, tick.progress)))
             texts.append(descriptions[tick.skill])
 
-    try:
-        settings = ExecutorSettings(
-            1.0 / scenario.rates.monitor_hz,
-            1.0 / camera_hz,
-            hooks_pre=[world.on_tick],
-            hooks_post=[keep],
-        )
-        TaskExecutor(world.robot, task.skills, dmps, settings=settings).run()
-    finally:
-        world.close()
+    with _data_rollout(scenario, task, dmps, seed, 1.0 / camera_hz, keep) as rollout:
+        world = rollout.world
+        rollout.run()
     return {"frames": np.asarray(frames, np.uint8), "labels": np.asarray(labels), "texts": texts}
 
 
@@ -245,7 +243,7 @@ def train_task(
     for run in autonomous:
         for skill, feats in run["features"].items():
             gmr_data[skill].append(feats)
-    gmr = fit_gmr(task, gmr_data, alpha=scenario.monitor.alpha, seed=plan.seed)
+    gmr = fit_task_gmr(task, gmr_data, alpha=scenario.monitor.alpha, seed=plan.seed)
     provenance = {
         "task": task_name,
         "seed": plan.seed,
@@ -291,9 +289,7 @@ def _train_vlm_stage(
     jobs = []
     counts = {}
     for index, path in enumerate(task_scenarios(task.name)):
-        scenario = replace(
-            load_scenario(path), supervisor=replace(load_scenario(path).supervisor, type="none")
-        )
+        scenario = load_scenario(path)
         n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
         counts[path.stem] = n
         jobs += [

@@ -10,7 +10,7 @@ opencv only.
 
 from detectors import metrics
 from detectors.contracts import Decision, ExpertOutput, Observation
-from detectors.filters import MajorityFilter, majority_filter
+from detectors.filters import MajorityFilter, majority_filter, majority_filter_per_skill
 from detectors.fusion import fusion_names, get_fusion, register_fusion
 from detectors.gmr import GMRModel, GMRSpec, fit_gmr
 from detectors.gmr_expert import GMRExpert
@@ -41,6 +41,7 @@ __all__ = [
     "get_fusion",
     "load_gmr_expert",
     "majority_filter",
+    "majority_filter_per_skill",
     "metrics",
     "register_fusion",
     "save_gmr_expert",

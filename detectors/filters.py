@@ -64,3 +64,19 @@ def majority_filter(raw: np.ndarray, window: int = 8) -> np.ndarray:
     idx = np.arange(1, len(r) + 1)
     counts = csum[idx] - csum[np.maximum(idx - window, 0)]
     return counts >= window // 2 + 1
+
+
+def majority_filter_per_skill(raw: np.ndarray, skill: np.ndarray, window: int = 8) -> np.ndarray:
+    """:func:`majority_filter` restarted at every change of ``skill`` (T,), as the
+    :class:`detectors.Monitor` restarts its filter at every skill execution.
+
+    This is how a logged per-tick raw decision (an expert's own, or a fusion rule recomputed
+    offline) is filtered the way the monitor would have filtered it.
+    """
+    raw = np.asarray(raw, dtype=bool)
+    skill = np.asarray(skill)
+    out = np.zeros(len(raw), dtype=bool)
+    starts = np.flatnonzero(np.diff(skill, prepend=np.nan) != 0)
+    for a, b in zip(starts, [*starts[1:], len(raw)], strict=True):
+        out[a:b] = majority_filter(raw[a:b], window)
+    return out

@@ -36,18 +36,6 @@ class Camera:
             config.fov_deg, config.width / config.height, config.near, config.far
         )
         self.light_direction = light_direction
-        self.period = 1.0 / config.rate_hz
-        self._next_due = 0.0
-
-    def due(self, t: float) -> bool:
-        """True once per camera period; call with the current sim time (s)."""
-        if t + 1e-9 >= self._next_due:
-            self._next_due += self.period * max(1, int((t - self._next_due) / self.period) + 1)
-            return True
-        return False
-
-    def reset(self) -> None:
-        self._next_due = 0.0
 
     def render(self) -> np.ndarray:
         """One RGB frame (height, width, 3) uint8."""

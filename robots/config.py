@@ -30,6 +30,19 @@ class WorldConfig:
     table_height: float = field(default=0.0, metadata={"min": -1.0, "max": 1.0, "doc": "m"})
 
 
+def check_divides(slow: str, slow_hz: float, fast: str, fast_hz: float, why: str = "") -> None:
+    """Raise ValueError unless the rate ``slow_hz`` ticks on a whole number of ``fast_hz`` ticks.
+
+    The one check of every pair of loop rates (physics, control, monitor, camera).
+    """
+    ratio = fast_hz / slow_hz
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise ValueError(
+            f"{slow}={slow_hz:g} must divide {fast}={fast_hz:g} a whole number of times "
+            f"(got ratio {ratio:.4g}){why}"
+        )
+
+
 @dataclass(frozen=True)
 class RatesConfig:
     """Loop rates. Each slower loop must run on a whole number of ticks of the faster one."""
@@ -39,17 +52,17 @@ class RatesConfig:
     monitor_hz: float = field(default=20.0, metadata=_positive("monitor tick rate"))
 
     def __post_init__(self) -> None:
-        for slow, fast in (("control_hz", "physics_hz"), ("monitor_hz", "control_hz")):
-            ratio = getattr(self, fast) / getattr(self, slow)
-            if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-                raise ValueError(
-                    f"{slow}={getattr(self, slow):g} must divide {fast}={getattr(self, fast):g} "
-                    f"a whole number of times (got ratio {ratio:.4g})"
-                )
+        check_divides("control_hz", self.control_hz, "physics_hz", self.physics_hz)
+        check_divides("monitor_hz", self.monitor_hz, "control_hz", self.control_hz)
 
     @property
     def physics_dt(self) -> float:
         return 1.0 / self.physics_hz
+
+    @property
+    def monitor_period(self) -> float:
+        """s between monitor ticks (a "time step" of the metrics)."""
+        return 1.0 / self.monitor_hz
 
     @property
     def physics_steps_per_control(self) -> int:
@@ -150,6 +163,11 @@ class CameraConfig:
     rate_hz: float = field(default=10.0, metadata=_positive("frames per second"))
     near: float = field(default=0.05, metadata=_positive("m"))
     far: float = field(default=4.0, metadata=_positive("m"))
+
+    @property
+    def period(self) -> float:
+        """s between frames."""
+        return 1.0 / self.rate_hz
 
 
 Sampled = float | tuple[float, float]

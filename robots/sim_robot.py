@@ -183,6 +183,3 @@ class PandaSim:
     def last_torque(self) -> np.ndarray:
         """Arm torques (7,) Nm sent at the last control step."""
         return self.panda.last_torque
-
-    def joint_positions(self) -> np.ndarray:
-        return self.panda.joint_state()[0][:7]

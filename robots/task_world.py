@@ -16,7 +16,8 @@ protocol); its ``object_pose`` names are listed by each world.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
@@ -32,6 +33,22 @@ from robots.config import (
 )
 from robots.sim_robot import PandaSim
 from robots.world import World
+
+
+@dataclass(frozen=True)
+class HarmFigure:
+    """One figure of what went wrong physically, as a world declares it.
+
+    ``name`` is its key in :meth:`TaskWorld.harm`; an episode is harmed when the value exceeds
+    ``limit`` (in ``unit``); summaries over episodes ``aggregate`` it by ``sum`` (an amount,
+    e.g. ml spilled) or ``max`` (a peak, e.g. N of contact force).
+    """
+
+    name: str
+    unit: str
+    limit: float
+    aggregate: Literal["sum", "max"]
+    doc: str = ""
 
 
 class TaskWorld:
@@ -110,9 +127,20 @@ class TaskWorld:
         """What went wrong physically, e.g. ``{"spilled": 12}`` or ``{"peak_force": 80.0}``."""
         return {}
 
+    def harm_figures(self) -> tuple[HarmFigure, ...]:
+        """The harm figures this world reports (:meth:`harm` holds at least these keys)."""
+        return ()
+
     def harmed(self) -> bool:
-        """True if the episode caused harm (a spill, a force past the damage limit)."""
-        return False
+        """True if a harm figure exceeds its limit (a spill, a force past the damage limit)."""
+        values = self.harm()
+        return any(values[f.name] > f.limit for f in self.harm_figures())
+
+    def hazard_end_t(self) -> float | None:
+        """s, when the process that causes the harm last acted (pouring: the last outflow);
+        None if it never did or the world has none. With the supervisor's decision time it
+        says how fast a reaction stopped the hazard."""
+        return None
 
     def success(self) -> bool:
         """True if the task reached its goal (e.g. >= 90 % poured and no spill; box held)."""

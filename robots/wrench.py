@@ -99,11 +99,6 @@ class WristSensor:
         frame = pb.getLinkState(body, self.hand_link, computeForwardKinematics=1, physicsClientId=c)
         return reading, np.asarray(pb.getMatrixFromQuaternion(frame[5])).reshape(3, 3)
 
-    def raw_base(self) -> np.ndarray:
-        """Uncompensated reaction wrench of the flange on the hand (6,), base frame."""
-        reading, rot = self._hand_frame()
-        return np.concatenate((rot @ reading[:3], rot @ reading[3:]))
-
     def read(self) -> np.ndarray:
         """The external wrench on the tool (6,): force N, torque Nm about the hand origin, base."""
         reading, rot = self._hand_frame()

@@ -95,7 +95,7 @@ def perform_reference(
     skills: Sequence[SkillDefinition],
     rng: np.random.Generator,
     variability: Variability = NO_VARIABILITY,
-    monitor_period: float = 0.05,
+    control_steps_per_tick: int = 50,
     sample_period: float = 0.01,
     settle_time: float = 0.5,
     on_tick: Sequence[TickCallback] = (),
@@ -107,7 +107,7 @@ def perform_reference(
     the last skill the pose is held for ``settle_time`` s (ticks go on, progress 1).
     """
     dt = robot.control_period
-    steps_per_tick = max(1, round(monitor_period / dt))
+    steps_per_tick = max(1, int(control_steps_per_tick))
     steps_per_sample = max(1, round(sample_period / dt))
     records = []
     step = 0

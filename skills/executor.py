@@ -21,7 +21,6 @@ every restart).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -79,12 +78,15 @@ PostTickHook = Callable[[Tick], None]
 
 @dataclass
 class ExecutorSettings:
-    """Timing of the executor (s); the monitor period must be a multiple of the control period."""
+    """Timing of the executor: a monitor tick every ``control_steps_per_tick`` control steps
+    (``RatesConfig.control_steps_per_monitor``), a camera frame on the first tick at least
+    ``camera_period`` s after the last one (None: no camera); the other periods in s."""
 
-    monitor_period: float = 0.05
+    control_steps_per_tick: int = 50  # 20 Hz at a 1 kHz control rate
     camera_period: float | None = 0.1
     skill_period: float = 0.01
     settle_time: float = 1.0
+    time_limit: float | None = None  # s: end the episode as "timeout" once the clock reaches it
     hooks_pre: list[PreTickHook] = field(default_factory=list)
     hooks_post: list[PostTickHook] = field(default_factory=list)
 
@@ -123,7 +125,12 @@ class TaskExecutor:
         self.policy = policy or NonePolicy(self.supervisor)
         self.settings = settings or ExecutorSettings()
         dt = robot.control_period
-        self.steps_per_tick = _whole_ratio(self.settings.monitor_period, dt, "monitor period")
+        self.steps_per_tick = int(self.settings.control_steps_per_tick)
+        if self.steps_per_tick < 1 or self.steps_per_tick != self.settings.control_steps_per_tick:
+            raise ValueError(
+                "control_steps_per_tick must be a whole number >= 1, got "
+                f"{self.settings.control_steps_per_tick}"
+            )
         self.steps_per_skill_update = max(1, round(self.settings.skill_period / dt))
         self._tick_index = 0
         self._next_frame_t = 0.0
@@ -282,6 +289,9 @@ class TaskExecutor:
         diverged = self._check_finite(skill)
         if diverged is not None:
             return diverged
+        limit = self.settings.time_limit
+        if limit is not None and self.robot.time() >= limit - 1e-9:
+            return Outcome("timeout", f"episode time limit {limit:g} s", skill.id, limit)
         if self._steps % self.steps_per_tick == 0:
             return self._tick(skill, progress, phase, q_ref)
         return None
@@ -293,10 +303,3 @@ class TaskExecutor:
                 "diverged", "non-finite or runaway TCP state", skill.id, self.robot.time()
             )
         return None
-
-
-def _whole_ratio(period: float, dt: float, name: str) -> int:
-    ratio = period / dt
-    if ratio < 1 - 1e-9 or not math.isclose(ratio, round(ratio), abs_tol=1e-6):
-        raise ValueError(f"{name} {period} s must be a whole multiple of the control period {dt} s")
-    return round(ratio)

@@ -39,12 +39,6 @@ def quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
     )
 
 
-def _min_jerk(u: float) -> tuple[float, float]:
-    """Shape h(u) and its derivative dh/du for u in [0, 1]."""
-    u = min(max(u, 0.0), 1.0)
-    return 10 * u**3 - 15 * u**4 + 6 * u**5, 30 * u**2 - 60 * u**3 + 30 * u**4
-
-
 @dataclass(frozen=True)
 class Waypoint:
     """A pose reached at time ``t`` (s from the skill start), base frame."""
@@ -92,8 +86,9 @@ class ReferenceMotion:
         return cls(points)
 
     def sample_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`sample` at many times at once (same equations, vectorised): positions (n, 3),
-        quaternions (n, 4), twists (n, 6). Sampling step by step costs more than the physics."""
+        """Pose and twist at each of ``times`` (s), vectorised: positions (n, 3), quaternions
+        (n, 4), twists (n, 6); a minimum-jerk segment between consecutive waypoints, the
+        rotation along the geodesic. Sampling step by step would cost more than the physics."""
         pts = self.waypoints
         knots = np.array([w.t for w in pts])
         t = np.clip(np.asarray(times, float), 0.0, self.duration)
@@ -110,21 +105,4 @@ class ReferenceMotion:
         twist = np.concatenate(((pa[i] - pa[i - 1]) * dh[:, None], rotvec * dh[:, None]), axis=1)
         end = np.asarray(times) >= self.duration
         position[end], quaternion[end], twist[end] = pa[-1], qa[-1], 0.0
-        return position, quaternion, twist
-
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pose and twist at time ``t`` (s): position (3,), quaternion (4,), twist (6,)."""
-        pts = self.waypoints
-        if t >= self.duration:
-            return pts[-1].position.copy(), pts[-1].quaternion.copy(), np.zeros(6)
-        i = 1
-        while pts[i].t <= t:
-            i += 1
-        a, b = pts[i - 1], pts[i]
-        span = b.t - a.t
-        h, dh = _min_jerk((t - a.t) / span)
-        rotvec = quat_error(b.quaternion, a.quaternion)
-        position = a.position + (b.position - a.position) * h
-        quaternion = quat_multiply(quat_from_rotvec(rotvec * h), a.quaternion)
-        twist = np.concatenate(((b.position - a.position) * dh / span, rotvec * dh / span))
         return position, quaternion, twist

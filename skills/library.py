@@ -8,12 +8,13 @@ paper's g(s)), the GMR feature spec and the supervisor's retreat pose.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
+from detectors import ExpectedStates, GMRSpec
 from skills.keyframes import quat_from_rpy
 
 VLMState = Literal["pre", "effect", "unsatisfied"]
@@ -119,9 +120,31 @@ class SkillDefinition:
     def features_frame(self) -> str:
         return self.feature_object or self.object
 
-    def expected_at(self, progress: float) -> tuple[str, ...]:
-        """g(progress): the expected VLM states (empty if no interval covers it)."""
-        for e in self.expected_states:
-            if e.start <= progress < e.end or (progress >= 1.0 and e.end >= 1.0):
-                return e.states
-        return ()
+    def expected_state_table(self) -> ExpectedStates:
+        """The paper's g(s) for this skill, as the VLM expert judges frames against it.
+
+        Raises:
+            ValueError: The skill lists no expected states, or they do not cover [0, 1].
+        """
+        if not self.expected_states:
+            raise ValueError(f"skill {self.id!r} lists no expected_states for the VLM")
+        return ExpectedStates.from_table([(e.start, e.end, e.states) for e in self.expected_states])
+
+    def gmr_spec(self) -> GMRSpec:
+        """The GMR expert's feature specification for this skill (ValueError without one)."""
+        if self.gmr is None:
+            raise ValueError(f"skill {self.id!r} has no gmr section")
+        g = self.gmr
+        return GMRSpec(
+            inputs=g.inputs,
+            outputs=dict(g.outputs),
+            n_components=g.n_components,
+            reg_covar=g.reg_covar,
+            noise=dict(g.noise),
+            min_threshold=g.min_threshold,
+        )
+
+
+def expected_state_tables(skills: Sequence[SkillDefinition]) -> dict[str, ExpectedStates]:
+    """g(s) per skill id, for the skills that list expected states (the VLM expert's input)."""
+    return {s.id: s.expected_state_table() for s in skills if s.expected_states}

@@ -17,7 +17,7 @@ the measured TCP pose and twist.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -26,7 +26,6 @@ from skills.motion import Halt, MotionLimits, MoveTo
 from skills.quaternion import pose_compose
 from skills.robot import Robot
 
-PolicyName = Literal["none", "halt", "retreat"]
 # A TCP setpoint, base frame: position (m), quaternion (xyzw), linear_velocity (m/s),
 # angular_velocity (rad/s); the keyword arguments of the motions' start state.
 Setpoint = dict[str, np.ndarray]
@@ -36,11 +35,15 @@ Setpoint = dict[str, np.ndarray]
 class SupervisorConfig:
     """The scenario's ``supervisor:`` section."""
 
-    type: PolicyName = field(default="none", metadata={"doc": "none | halt | retreat"})
+    type: str = field(default="none", metadata={"doc": "none | halt | retreat (POLICIES)"})
     limits: MotionLimits = field(default_factory=MotionLimits)
     hold_time: float = field(
         default=1.0, metadata={"min": 0.0, "doc": "s held after the reaction, before the end"}
     )
+
+    def __post_init__(self) -> None:
+        if self.type not in POLICIES:
+            raise ValueError(f"type: unknown policy {self.type!r}; valid: {', '.join(POLICIES)}")
 
 
 class Motion(Protocol):
@@ -130,10 +133,5 @@ POLICIES: dict[str, type] = {"none": NonePolicy, "halt": HaltPolicy, "retreat": 
 
 
 def make_policy(config: SupervisorConfig) -> Policy:
-    """The policy named by ``config.type``."""
-    try:
-        return POLICIES[config.type](config)
-    except KeyError:
-        raise ValueError(
-            f"unknown supervisor policy {config.type!r}; valid: {', '.join(sorted(POLICIES))}"
-        ) from None
+    """The policy named by ``config.type`` (validated when the configuration was made)."""
+    return POLICIES[config.type](config)

@@ -11,7 +11,7 @@ import pytest
 from demo.task import load_task
 from robots.box_grasping import BoxGraspingConfig, BoxGraspingWorld, SlidesLockedConfig
 from robots.box_grasping import gripper as G
-from robots.registry import ANOMALIES, WORLD_CONFIGS
+from robots.registry import WORLD_CONFIGS, world_type
 
 
 def test_task_file_loads_with_four_skills_in_the_box_frame():
@@ -24,13 +24,17 @@ def test_task_file_loads_with_four_skills_in_the_box_frame():
         assert tuple(s.gmr.inputs) == ("pos_rel", "rot_rel")
         assert tuple(s.gmr.outputs["force"]) == ("force",)
         assert s.retreat is not None
-        assert s.expected_at(0.0) == ("pre",) and s.expected_at(1.0) == ("effect",)
+        g = s.expected_state_table()
+        assert g(0.0) == {"pre"} and g(1.0) == {"effect"}
 
 
 def test_registered_world_and_anomalies():
     assert WORLD_CONFIGS["box_grasping"] is BoxGraspingConfig
-    for name in ("box_missed", "slides_locked", "push_free_space", "pull_tensioning"):
-        assert ANOMALIES[name]().type == name
+    anomalies = world_type("box_grasping").anomalies
+    names = ["box_missed", "pull_tensioning", "push_free_space", "slides_locked"]
+    assert sorted(anomalies) == names
+    for name, config in anomalies.items():
+        assert config().type == name
 
 
 def test_committed_urdf_is_what_the_generator_makes():

@@ -34,8 +34,9 @@ def test_nominal_goes_from_pre_to_effect_in_every_skill_within_the_expected_stat
             mask = r["skill"] == skill.id
             assert _collapse(r["label"][mask]) == ["pre", "effect"], (skill.id, r["label"][mask])
             # The labels are a possible g(progress) at every tick (the YAML's table fits them).
+            g = skill.expected_state_table()
             for progress, label in zip(r["progress"][mask], r["label"][mask], strict=True):
-                assert label in skill.expected_at(progress), (skill.id, progress, label)
+                assert label in g(progress), (skill.id, progress, label)
 
 
 def test_box_missed_reads_unsatisfied_from_push_down_on():

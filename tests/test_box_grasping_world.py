@@ -43,13 +43,14 @@ def episode(condition: str, seed: int) -> dict:
     from demo.task import load_task
     from robots.box_grasping import BoxGraspingWorld
     from robots.config import RandomisationConfig
-    from robots.registry import ANOMALIES
+    from robots.registry import world_type
     from skills.demonstration import perform_reference
 
     task = load_task("box_grasping")
     anomaly = None
-    if condition in ANOMALIES:
-        anomaly = ANOMALIES[condition]()
+    anomalies = world_type("box_grasping").anomalies
+    if condition in anomalies:
+        anomaly = anomalies[condition]()
     randomisation = replace(RandomisationConfig(), **RANDOMISATION)
     rng = np.random.default_rng(seed)
     world = BoxGraspingWorld(task.world, rng, anomaly=anomaly, randomisation=randomisation)
@@ -83,7 +84,7 @@ def episode(condition: str, seed: int) -> dict:
             world.robot,
             skills,
             rng,
-            monitor_period=1.0 / world.world.rates.monitor_hz,
+            control_steps_per_tick=world.world.rates.control_steps_per_monitor,
             settle_time=0.2 if n is None else 0.0,
             on_tick=[record],
         )

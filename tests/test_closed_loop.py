@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.runner import load_run_inputs, run_pair
+from demo.rollout import load_inputs
+from demo.runner import run_pair
 
 REPO = Path(__file__).resolve().parents[1]
 MODELS = REPO / "models"
@@ -19,8 +20,8 @@ needs_models = pytest.mark.skipif(
 
 @needs_models
 def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path):
-    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/overshoot.yaml")
-    pair, _ = run_pair(scenario, task, models, episode=0, log_dir=tmp_path)
+    inputs = load_inputs(REPO / "scenarios/pouring/overshoot.yaml")
+    pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
     twin, closed = pair.open, pair.closed
     assert twin.harmed and twin.harm["spilled_ml"] > 10.0  # open loop: juice on the table
     assert twin.first_alarm_t["moe"] is not None
@@ -37,13 +38,13 @@ def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
     # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
     # in episode 0 the VLM stops the pour early, before the glass moves; README, Results.)
     path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
-    scenario, task, models = load_run_inputs(path)
-    pair, _ = run_pair(scenario, task, models, episode=1)
+    inputs = load_inputs(path)
+    pair, _ = run_pair(inputs, episode=1)
     twin, closed = pair.open, pair.closed
     assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t
     # The pouring scenarios' motion limits start the un-tilt briskly: the bottle is back under
     # its pouring tilt within 0.3 s (with the defaults, 6 rad/s^2 and 60 rad/s^3: 0.22-0.32 s).
-    assert 0.0 <= closed.harm["flow_end_t"] - closed.reaction_t < 0.3
+    assert 0.0 <= closed.hazard_end_t - closed.reaction_t < 0.3
     assert closed.harm["spilled_ml"] < 0.5 * twin.harm["spilled_ml"]
 
 
@@ -52,8 +53,8 @@ def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevent
     # Episode 8: a hand's push building up over a few tenths of a second knocks the stream off
     # the glass open loop. The wrist force confirms it within 0.2 s (the 8-tick filter at the
     # pouring monitor's 50 Hz needs 5 anomalous ticks), before the juice misses.
-    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/perturbation.yaml")
-    pair, _ = run_pair(scenario, task, models, episode=8)
+    inputs = load_inputs(REPO / "scenarios/pouring/perturbation.yaml")
+    pair, _ = run_pair(inputs, episode=8)
     twin, closed = pair.open, pair.closed
     assert twin.harmed and twin.harm["spilled_ml"] > 5.0
     assert closed.status == "halted" and "gmr" in closed.reason
@@ -64,8 +65,8 @@ def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevent
 @pytest.mark.slow
 @needs_models
 def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
-    scenario, task, models = load_run_inputs(REPO / "scenarios/pouring/nominal.yaml")
-    pair, _ = run_pair(scenario, task, models, episode=0, policy="none")
+    inputs = load_inputs(REPO / "scenarios/pouring/nominal.yaml")
+    pair, _ = run_pair(inputs, episode=0, policy="none")
     assert pair.closed.status == "success"
     assert pair.closed.success and not pair.closed.harmed
     assert pair.closed.first_alarm_t["moe"] is None
@@ -73,8 +74,8 @@ def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
 
 @needs_models
 def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
-    scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
-    pair, _ = run_pair(scenario, task, models, episode=0)
+    inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    pair, _ = run_pair(inputs, episode=0)
     twin, closed = pair.open, pair.closed
     assert twin.harm["peak_force"] > 80.0  # pushing on blocked slides overloads them
     # The GMR's force modality confirms within 0.5 s of the first slide contact.
@@ -89,11 +90,11 @@ def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
 @pytest.mark.slow  # determinism of the worlds is tested in the fast world tests
 @needs_models
 def test_same_seed_same_log(tmp_path):
-    scenario, task, models = load_run_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
+    inputs = load_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
     from demo.episode import run_episode
 
-    a, log_a, _ = run_episode(scenario, task, models, 3, policy="none")
-    b, log_b, _ = run_episode(scenario, task, models, 3, policy="none")
+    a, log_a, _ = run_episode(inputs, 3, policy="none")
+    b, log_b, _ = run_episode(inputs, 3, policy="none")
     assert a.status == b.status
     for key in log_a:
         np.testing.assert_array_equal(log_a[key], log_b[key], err_msg=key)

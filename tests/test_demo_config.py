@@ -139,3 +139,25 @@ def test_extends_cycle_is_an_error(tmp_path, capsys):
     (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
     status, err = _check(capsys, tmp_path / "a.yaml")
     assert status == 2 and "extends" in err and "cycle" in err
+
+
+def test_a_fusion_rule_registered_in_code_can_be_named_in_yaml(tmp_path, capsys):
+    from detectors import fusion_names, register_fusion
+
+    if "test_gmr_first" not in fusion_names():
+
+        @register_fusion("test_gmr_first")
+        def gmr_first(outputs, order):
+            return outputs["gmr"].anomaly, outputs["gmr"].confidence, "gmr"
+
+    scenario = load_scenario(_write(tmp_path, "monitor:\n  fusion: test_gmr_first\n"))
+    assert scenario.monitor.fusion == "test_gmr_first"
+    status, err = _check(capsys, _write(tmp_path, "monitor:\n  fusion: winner_take_all\n"))
+    assert status == 2 and len(err.splitlines()) == 1
+    assert "monitor: fusion: unknown rule 'winner_take_all'" in err and "test_gmr_first" in err
+
+
+def test_an_unknown_supervisor_policy_lists_the_valid_ones(tmp_path, capsys):
+    status, err = _check(capsys, _write(tmp_path, "supervisor:\n  type: freeze\n"))
+    assert status == 2 and "supervisor: type: unknown policy 'freeze'" in err
+    assert "halt" in err and "retreat" in err

@@ -8,35 +8,60 @@ import pytest
 
 from demo.cli import main
 from demo.evaluation import score
+from demo.records import (
+    EpisodePair,
+    EpisodeRecord,
+    JobRecord,
+    RecordFormatError,
+    append_record,
+    read_records,
+)
 from demo.runner import summarize
 from demo.suite import Job, done_keys, run_job, suite_table
+from robots.task_world import HarmFigure
+
+SPILL = HarmFigure("spilled_ml", "ml", 0.0, "sum", "juice outside the glass")
 
 
-def _run(anomalous, harmed, status="success", onset=None, alarms=None, spilled=0.0, success=True):
-    return {
-        "anomalous": anomalous,
-        "harmed": harmed,
-        "status": status,
-        "gt_onset_t": onset,
-        "first_alarm_t": alarms or {"moe": None, "gmr": None, "vlm": None},
-        "false_alarm": False,
-        "harm": {"spilled_ml": spilled},
-        "success": success,
-        "sim_seconds": 10.0,
-        "wall_seconds": 2.0,
-    }
+def _run(
+    anomalous,
+    harmed,
+    status="success",
+    onset=None,
+    alarms=None,
+    spilled=0.0,
+    success=True,
+    policy="retreat",
+    reaction_t=None,
+    hazard_end_t=None,
+):
+    return EpisodeRecord(
+        scenario="s",
+        task="pouring",
+        world="pouring",
+        anomaly="overshoot" if anomalous else "none",
+        episode=0,
+        seed=1,
+        policy=policy,
+        status=status,
+        reason="",
+        reaction_t=reaction_t,
+        anomalous=anomalous,
+        gt_onset_t=onset,
+        first_alarm_t=alarms or {"moe": None, "gmr": None, "vlm": None},
+        false_alarm=False,
+        harm={"spilled_ml": spilled},
+        harm_figures=(SPILL,),
+        harmed=harmed,
+        success=success,
+        hazard_end_t=hazard_end_t,
+        sim_seconds=10.0,
+        wall_seconds=2.0,
+    )
 
 
-def _pair(closed, open_, policy="retreat"):
-    return {
-        "scenario": "s",
-        "episode": 0,
-        "seed": 1,
-        "policy": policy,
-        "status": closed["status"],
-        "closed": closed,
-        "open": open_,
-    }
+def _pair(closed, open_):
+    return EpisodePair(closed, open_)
 
 
 def test_prevention_and_false_alarms_are_counted_against_the_twin():
@@ -63,21 +88,56 @@ def test_prevention_and_false_alarms_are_counted_against_the_twin():
     assert s["detection_delay_s"]["moe"] == pytest.approx(0.0)  # (-0.5 + 0.5) / 2
     assert s["detection_delay_s"]["gmr"] == pytest.approx(-0.6)
     assert s["missed"]["gmr"] == 1 and s["missed"]["moe"] == 0
-    assert s["spilled_open"] == 70 and s["spilled_closed"] == 10
+    spill = s["harm"]["spilled_ml"]
+    assert (spill["open"], spill["closed"], spill["unit"]) == (70, 10, "ml")
     assert s["task_success_rate"] == 0.75
 
 
-def test_flow_stop_counts_only_reactions_during_a_pour():
+def test_hazard_stop_counts_only_reactions_while_the_hazard_acts():
     def reacted(reaction_t, flow_end_t):
-        run = _run(False, False, "halted")
-        run["reaction_t"], run["harm"]["flow_end_t"] = reaction_t, flow_end_t
+        run = _run(False, False, "halted", reaction_t=reaction_t, hazard_end_t=flow_end_t)
         return _pair(run, _run(True, True, onset=5.0))
 
     pairs = [reacted(4.0, 4.3), reacted(6.0, 6.45), reacted(8.0, 3.0)]  # the last: poured out
-    stop = summarize("s", pairs)["flow_stop_s"]
+    stop = summarize("s", pairs)["hazard_stop_s"]
     assert stop["n"] == 2
     assert stop["mean"] == pytest.approx(0.375) and stop["max"] == pytest.approx(0.45)
-    assert summarize("s", [_pair(_run(False, False), _run(False, False))])["flow_stop_s"] is None
+    quiet = summarize("s", [_pair(_run(False, False), _run(False, False))])
+    assert quiet["hazard_stop_s"] is None
+
+
+def test_a_peak_harm_figure_is_aggregated_by_its_maximum():
+    peak = HarmFigure("peak_force", "N", 80.0, "max")
+
+    def run(force):
+        r = _run(False, force > 80.0)
+        r.harm, r.harm_figures = {"peak_force": force}, (peak,)
+        return r
+
+    s = summarize("s", [_pair(run(30.0), run(105.0)), _pair(run(34.0), run(98.0))])
+    assert (s["harm"]["peak_force"]["open"], s["harm"]["peak_force"]["closed"]) == (105.0, 34.0)
+    assert s["harm_bound"] == 2 and s["prevented"] == 2
+
+
+def test_a_suite_line_round_trips_through_its_typed_record(tmp_path):
+    pair = _pair(
+        _run(True, False, "halted", onset=5.0, reaction_t=4.6, hazard_end_t=4.8),
+        _run(True, True, onset=5.0, spilled=40.0, alarms={"moe": 4.5, "gmr": None, "vlm": 6.0}),
+    )
+    record = JobRecord("s", "scenarios/s.yaml", 3, "retreat", 12.5, pair=pair)
+    results = tmp_path / "r.jsonl"
+    append_record(results, record)
+    (back,) = read_records(results)
+    assert back == record and back.pair.open.harm_figures == (SPILL,)
+    assert back.key == ("scenarios/s.yaml", 3, "retreat")
+
+
+def test_a_results_line_of_another_format_version_is_refused_with_what_to_do(tmp_path):
+    results = tmp_path / "r.jsonl"
+    line = JobRecord("s", "s.yaml", 0, None, 1.0, error="x").to_json() | {"format_version": 0}
+    results.write_text(json.dumps(line) + "\n")
+    with pytest.raises(RecordFormatError, match="version 0.*rerun the suite"):
+        list(read_records(results))
 
 
 def test_no_harm_bound_episodes_gives_no_rate():
@@ -89,18 +149,18 @@ def test_a_crashing_job_is_recorded_and_skipped_by_summaries(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("task: pouring\nworld:\n  gravity: oops\n")
     record = run_job(Job(str(bad), 0, None, None))
-    assert record["status"] == "crashed" and "world.gravity" in record["error"]
+    assert record.crashed and "world.gravity" in record.error
     table = suite_table([record])
     assert table[0]["crashed"] == 1 and table[0]["episodes"] == 0
 
 
 def test_resume_skips_finished_jobs_but_retries_crashed_ones(tmp_path):
     results = tmp_path / "r.jsonl"
-    lines = [
-        {"scenario_path": "a.yaml", "episode": 0, "requested_policy": None, "status": "halted"},
-        {"scenario_path": "a.yaml", "episode": 1, "requested_policy": None, "status": "crashed"},
-    ]
-    results.write_text("\n".join(json.dumps(x) for x in lines) + "\n{cut off")
+    finished = _pair(_run(False, False), _run(False, False))
+    append_record(results, JobRecord("a", "a.yaml", 0, None, 1.0, pair=finished))
+    append_record(results, JobRecord("a", "a.yaml", 1, None, 1.0, error="RuntimeError: x"))
+    with results.open("a") as fh:
+        fh.write("{cut off")
     keys = done_keys(results)
     assert Job("a.yaml", 0, None, None).key in keys
     assert Job("a.yaml", 1, None, None).key not in keys
@@ -137,8 +197,41 @@ def test_unknown_anomaly_type_lists_the_valid_ones(tmp_path, capsys):
     scenario.write_text("task: pouring\nanomaly:\n  type: earthquake\n")
     status = main(["check", str(scenario)])
     err = capsys.readouterr().err
-    assert status == 2 and "anomaly.type: unknown type 'earthquake'" in err
-    assert "overshoot" in err and "slides_locked" in err
+    assert status == 2 and "anomaly.type: unknown type 'earthquake' for task pouring" in err
+    assert "overshoot" in err and "slides_locked" not in err
+
+
+@pytest.mark.parametrize(
+    ("task", "anomaly", "valid"),
+    [("pouring", "box_missed", "overshoot"), ("box_grasping", "overshoot", "slides_locked")],
+)
+def test_another_tasks_anomaly_exits_2_with_one_line_naming_what_the_task_accepts(
+    tmp_path, capsys, task, anomaly, valid
+):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(f"task: {task}\nanomaly:\n  type: {anomaly}\n")
+    for command in (["check", str(scenario)], ["run", str(scenario), "--out", str(tmp_path)]):
+        status = main(command)
+        err = capsys.readouterr().err.strip()
+        assert status == 2 and len(err.splitlines()) == 1, err
+        assert f"{scenario}: anomaly.type: unknown type '{anomaly}' for task {task}" in err
+        assert valid in err
+
+
+def test_an_anomaly_timed_on_a_skill_the_task_lacks_exits_2(tmp_path, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("task: pouring\nanomaly:\n  type: perturbation\n  skill: pur\n")
+    status = main(["check", str(scenario)])
+    err = capsys.readouterr().err
+    assert status == 2 and "anomaly.skill: unknown skill 'pur'" in err and "'pour'" in err
+
+
+def test_a_reversed_range_exits_2_at_load_not_at_the_first_draw(tmp_path, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("task: pouring\nanomaly:\n  type: overshoot\n  distance: [0.1, 0.07]\n")
+    status = main(["check", str(scenario)])
+    err = capsys.readouterr().err
+    assert status == 2 and "anomaly.distance: expected a range [low, high] with low <= high" in err
 
 
 def test_unknown_task_is_named(tmp_path, capsys):

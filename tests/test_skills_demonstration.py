@@ -75,6 +75,27 @@ def test_dmp_from_demonstrations_follows_a_moved_object():
     np.testing.assert_allclose(p, moved[0] + np.array((0.0, 0.0, 0.25)), atol=5e-3)
 
 
+def _sample_one(motion, t):
+    """The reference motion at one time, written out segment by segment (the test's oracle)."""
+    from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply
+
+    pts = motion.waypoints
+    if t >= motion.duration:
+        return pts[-1].position, pts[-1].quaternion, np.zeros(6)
+    i = 1
+    while pts[i].t <= t:
+        i += 1
+    a, b = pts[i - 1], pts[i]
+    span = b.t - a.t
+    u = min(max((t - a.t) / span, 0.0), 1.0)
+    h, dh = 10 * u**3 - 15 * u**4 + 6 * u**5, 30 * u**2 - 60 * u**3 + 30 * u**4
+    rotvec = quat_error(b.quaternion, a.quaternion)
+    position = a.position + (b.position - a.position) * h
+    quaternion = quat_multiply(quat_from_rotvec(rotvec * h), a.quaternion)
+    twist = np.concatenate(((b.position - a.position) * dh / span, rotvec * dh / span))
+    return position, quaternion, twist
+
+
 def test_batched_sampling_equals_step_by_step():
     from skills.keyframes import ReferenceMotion
 
@@ -85,7 +106,7 @@ def test_batched_sampling_equals_step_by_step():
     times = np.linspace(0.0, motion.duration + 0.2, 57)
     p, q, tw = motion.sample_many(times)
     for i, t in enumerate(times):
-        p1, q1, tw1 = motion.sample(t)
+        p1, q1, tw1 = _sample_one(motion, t)
         np.testing.assert_allclose(p[i], p1, atol=1e-12)
         np.testing.assert_allclose(q[i], q1, atol=1e-12)
         np.testing.assert_allclose(tw[i], tw1, atol=1e-12)

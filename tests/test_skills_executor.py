@@ -30,10 +30,8 @@ def _fitted_dmp(skill=SKILL):
         START, [(k.t, np.array(k.position), k.quaternion()) for k in skill.keyframes], OBJECT
     )
     times = np.arange(0.0, motion.duration + 1e-9, 0.01)
-    samples = [motion.sample(t) for t in times]
-    demo = Demonstration(
-        times, np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
-    )
+    positions, quaternions, _ = motion.sample_many(times)
+    demo = Demonstration(times, positions, quaternions)
     return CartesianDMP(max_substep=0.01).fit([demo], object_poses=[OBJECT])
 
 
@@ -67,7 +65,7 @@ def _executor(robot, monitor, policy="none", **settings):
         monitor,
         make_policy(config),
         config,
-        ExecutorSettings(**settings),
+        ExecutorSettings(**{"control_steps_per_tick": 50, **settings}),  # 20 Hz at 1 kHz
     )
 
 
@@ -200,11 +198,11 @@ def test_missing_dmp_is_a_clear_error():
         TaskExecutor(_robot(), [SKILL], {})
 
 
-def test_monitor_period_must_be_a_multiple_of_the_control_period():
-    with pytest.raises(ValueError, match="whole multiple of the control period"):
+def test_the_monitor_ticks_on_a_whole_number_of_control_steps():
+    with pytest.raises(ValueError, match="whole number >= 1, got 1.5"):
         TaskExecutor(
             _robot(),
             [SKILL],
             {"reach": _fitted_dmp()},
-            settings=ExecutorSettings(monitor_period=0.0015),
+            settings=ExecutorSettings(control_steps_per_tick=1.5),
         )

@@ -18,6 +18,7 @@ Registers the world type ``box_grasping`` (:class:`BoxGraspingConfig`,
 * VLM training labels (:meth:`BoxGraspingWorld.vlm_label`): per skill from simulator state.
 """
 
+from robots.box_grasping.anomalies import INJECTORS
 from robots.box_grasping.config import (
     BoxGraspingConfig,
     BoxMissedConfig,
@@ -25,7 +26,6 @@ from robots.box_grasping.config import (
     PushFreeSpaceConfig,
     SlidesLockedConfig,
 )
-from robots.box_grasping.anomalies import INJECTORS
 from robots.box_grasping.world import BoxGraspingWorld
 from robots.registry import register_world
 

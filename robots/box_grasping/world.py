@@ -39,12 +39,12 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
-from robots.box_grasping import gripper as G
 from robots.anomaly import make_injector
+from robots.box_grasping import gripper as G
 from robots.box_grasping.anomalies import INJECTORS, BoxInjector
 from robots.box_grasping.config import BoxGraspingConfig
 from robots.config import RobotConfig, sample
-from robots.task_world import TaskWorld
+from robots.task_world import HarmFigure, TaskWorld
 from robots.world import weld_to_link
 
 BOX_COLOUR = np.array((0.25, 0.45, 0.75))
@@ -370,8 +370,16 @@ class BoxGraspingWorld(TaskWorld):
             "box_held": float(self.held),
         }
 
-    def harmed(self) -> bool:
-        return self.peak_force > self.config.damage_force
+    def harm_figures(self) -> tuple[HarmFigure, ...]:
+        return (
+            HarmFigure(
+                "peak_force",
+                "N",
+                self.config.damage_force,
+                "max",
+                "peak contact force sustained over damage_window",
+            ),
+        )
 
     def success(self) -> bool:
         return self.held and not self.harmed()

@@ -1,0 +1,73 @@
+"""The per-tick episode log: every monitor tick's decision, expert outputs and world state.
+
+The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
+
+* ``t`` (s since the episode began), ``skill`` (index into the task's skills), ``progress``
+  (of the running skill, in [0, 1]), ``phase`` (index into :data:`PHASES`), ``ground_truth``
+  (0/1, from simulator state);
+* ``moe/raw``, ``moe/anomaly`` (filtered), ``moe/confidence``, ``moe/expert`` (index into the
+  experts, -1 if none); per expert ``NAME/anomaly``, ``NAME/confidence`` and its details
+  (e.g. ``gmr/force/D_M``);
+* ``world/KEY``: the world's :meth:`robots.task_world.TaskWorld.log_values`;
+* ``feature/GROUP``: each feature group, shape (T, n);
+* ``pred/METHOD``: each method's filtered decision (added when the log is written).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robots.task_world import TaskWorld
+from skills.executor import Tick
+
+PHASES = ("skill", "reaction", "settle")
+
+
+class EpisodeRecorder:
+    """A post-tick hook that keeps every tick of an episode, for the ``.npz`` log."""
+
+    def __init__(self, world: TaskWorld, skills: list[str], keep_frames: bool = False):
+        self.world = world
+        self.skills = skills
+        self.keep_frames = keep_frames
+        self.rows: list[dict[str, float]] = []
+        self.features: dict[str, list[np.ndarray]] = {}
+        self.frames: list[tuple[int, np.ndarray]] = []
+
+    def __call__(self, tick: Tick) -> None:
+        row: dict[str, float] = {
+            "t": tick.t,
+            "skill": float(self.skills.index(tick.skill)),
+            "progress": tick.progress,
+            "phase": float(PHASES.index(tick.phase)),
+            "ground_truth": float(self.world.ground_truth()),
+        }
+        decision = tick.decision
+        if decision is not None:
+            row["moe/raw"] = float(decision.raw)
+            row["moe/anomaly"] = float(decision.anomaly)
+            row["moe/confidence"] = decision.confidence
+            names = list(decision.experts)
+            row["moe/expert"] = (
+                float(names.index(decision.expert)) if decision.expert in names else -1.0
+            )
+            for name, out in decision.experts.items():
+                row[f"{name}/anomaly"] = float(out.anomaly)
+                row[f"{name}/confidence"] = out.confidence
+                for key, value in out.details.items():
+                    row[f"{name}/{key}"] = float(value)
+        for key, value in self.world.log_values().items():
+            row[f"world/{key}"] = float(value)
+        self.rows.append(row)
+        for name, value in tick.observation.features.items():
+            self.features.setdefault(name, []).append(np.asarray(value, float))
+        if self.keep_frames and tick.observation.frame is not None:
+            self.frames.append((len(self.rows) - 1, tick.observation.frame))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Column arrays; a value missing at some ticks (an expert abstaining) is NaN there."""
+        keys = sorted({k for row in self.rows for k in row})
+        out = {k: np.array([row.get(k, np.nan) for row in self.rows]) for k in keys}
+        for name, values in self.features.items():
+            out[f"feature/{name}"] = np.asarray(values)
+        return out

@@ -1,0 +1,170 @@
+"""Typed episode records: what one run of an episode produced, and the suite's JSON lines.
+
+One module writes and reads them, so a renamed field is a changed format version, not a silent
+``KeyError`` in a summary. A record is self-describing: it carries the harm figures its world
+declared (name, unit, limit, how to aggregate), so summaries, tables and plots need no
+task-specific keys and a third task plugs in without touching ``demo/``.
+
+A suite's results file holds one :class:`JobRecord` per line: the job's identity (scenario
+file, episode, requested policy) and either the :class:`EpisodePair` it produced or the error
+it crashed with.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from demo.errors import UserError
+from robots.task_world import HarmFigure
+
+RECORD_FORMAT = "moe-demo/episode-record"
+RECORD_VERSION = 1
+
+
+class RecordFormatError(UserError):
+    """A results line of another format or version; the message says how to remake it."""
+
+
+@dataclass
+class EpisodeRecord:
+    """One run of one episode (closed loop, or its open-loop twin with policy ``none``).
+
+    Times are s since the episode began; ``first_alarm_t`` holds each method's first filtered
+    alarm (None: never); ``harm`` the world's harm figures (and any extra values it reports),
+    ``harm_figures`` their declarations.
+    """
+
+    scenario: str
+    task: str
+    world: str
+    anomaly: str
+    episode: int
+    seed: int
+    policy: str
+    status: str
+    reason: str
+    reaction_t: float | None
+    anomalous: bool
+    gt_onset_t: float | None
+    first_alarm_t: dict[str, float | None]
+    false_alarm: bool
+    harm: dict[str, float]
+    harm_figures: tuple[HarmFigure, ...]
+    harmed: bool
+    success: bool
+    hazard_end_t: float | None
+    sim_seconds: float
+    wall_seconds: float
+    log: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["harm_figures"] = [asdict(f) for f in self.harm_figures]
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
+        names = {f.name for f in fields(cls)}
+        missing = sorted(names - set(data))
+        if missing:
+            raise RecordFormatError(f"episode record lacks {', '.join(missing)}")
+        values = {k: data[k] for k in names}
+        values["harm_figures"] = tuple(HarmFigure(**f) for f in data["harm_figures"])
+        return cls(**values)
+
+
+@dataclass
+class EpisodePair:
+    """One episode closed loop and its open-loop twin (the same run when the policy is none)."""
+
+    closed: EpisodeRecord
+    open: EpisodeRecord
+
+    @property
+    def policy(self) -> str:
+        return self.closed.policy
+
+    @property
+    def twin_is_separate(self) -> bool:
+        """False when the closed run is itself open loop (policy none): one run, not two."""
+        return self.closed.policy != "none"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"closed": self.closed.to_json(), "open": self.open.to_json()}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> EpisodePair:
+        return cls(EpisodeRecord.from_json(data["closed"]), EpisodeRecord.from_json(data["open"]))
+
+
+@dataclass
+class JobRecord:
+    """One line of a suite's results file: a finished (or crashed) episode job."""
+
+    scenario: str
+    scenario_path: str
+    episode: int
+    requested_policy: str | None
+    job_wall_seconds: float
+    pair: EpisodePair | None = None
+    error: str | None = None
+    traceback: str | None = None
+    format: str = field(default=RECORD_FORMAT)
+    format_version: int = field(default=RECORD_VERSION)
+
+    @property
+    def crashed(self) -> bool:
+        return self.pair is None
+
+    @property
+    def key(self) -> tuple:
+        """What identifies the job (for ``--resume``): scenario file, episode, policy."""
+        return (self.scenario_path, self.episode, self.requested_policy)
+
+    def to_json(self) -> dict[str, Any]:
+        data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pair"}
+        data["status"] = "crashed" if self.pair is None else self.pair.closed.status
+        if self.pair is not None:
+            data.update(self.pair.to_json())
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], source: str = "results") -> JobRecord:
+        if data.get("format") != RECORD_FORMAT or data.get("format_version") != RECORD_VERSION:
+            raise RecordFormatError(
+                f"{source}: a line of format {data.get('format')!r} version "
+                f"{data.get('format_version')!r}, not {RECORD_FORMAT!r} version "
+                f"{RECORD_VERSION}; rerun the suite into a new --results file"
+            )
+        pair = EpisodePair.from_json(data) if "closed" in data else None
+        return cls(
+            scenario=data["scenario"],
+            scenario_path=data["scenario_path"],
+            episode=data["episode"],
+            requested_policy=data["requested_policy"],
+            job_wall_seconds=data["job_wall_seconds"],
+            pair=pair,
+            error=data.get("error"),
+            traceback=data.get("traceback"),
+        )
+
+
+def append_record(path: Path, record: JobRecord) -> None:
+    """Append one line and flush it, so an interrupted suite keeps every finished job."""
+    with path.open("a") as fh:
+        fh.write(json.dumps(record.to_json(), default=str) + "\n")
+        fh.flush()
+
+
+def read_records(path: Path) -> Iterator[JobRecord]:
+    """Every complete line of a results file (a line cut by an interruption is skipped)."""
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        try:
+            data = json.loads(line)
+        except ValueError:
+            continue
+        yield JobRecord.from_json(data, f"{path}:{number}")

@@ -1,0 +1,205 @@
+"""Rollouts: the one place where a world, an executor, a monitor, a supervisor and a recorder
+are put together from (scenario, task, models, episode, policy).
+
+Every command builds its episodes here (``run``, ``suite``, ``train``'s data collection,
+``eval`` and ``bench``), so they all run the same loop with the same rates:
+
+* the executor ticks the monitor every ``rates.control_steps_per_monitor`` control steps;
+* the camera renders on the first tick at least ``camera.period`` s after its last frame, and
+  only when someone looks (a VLM expert, kept frames, or an explicit ``camera_period``):
+  a frame costs about 20 ms here.
+
+The episode's generator is ``numpy.random.default_rng([scenario.seed, episode])``: the same
+scenario, seed and episode give the same world, the same anomaly and the same log, which is
+what makes the open-loop twin (same episode, policy ``none``) a fair comparison.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demo.config import ConfigError
+from demo.errors import UserError
+from demo.models import TaskModels, load_models, models_dir
+from demo.recorder import EpisodeRecorder
+from demo.scenario import MonitorSettings, Scenario, load_scenario
+from demo.task import TaskDefinition, load_task
+from detectors import GMRExpert, Monitor, VLMExpert
+from robots.registry import world_type
+from robots.task_world import TaskWorld
+from skills.executor import ExecutorSettings, Outcome, PostTickHook, TaskExecutor
+from skills.library import expected_state_tables
+from skills.supervisor import SupervisorConfig, make_policy
+
+AUTO = "auto"  # camera_period: render only when a VLM expert or a frame recorder looks
+
+
+@dataclass(frozen=True)
+class RunInputs:
+    """What a run needs: a scenario, its task and the task's trained models."""
+
+    scenario: Scenario
+    task: TaskDefinition
+    models: TaskModels
+    path: str = ""
+
+
+def load_inputs(
+    path: str | Path, seed: int | None = None, gui: bool = False, need_models: bool = True
+) -> RunInputs:
+    """A scenario file with its task and the models its monitor needs.
+
+    Raises:
+        ConfigError: The file, or the task it names, does not fit the schema.
+        MissingModelsError: Trained models are missing (the message names the command).
+    """
+    scenario = load_scenario(path)
+    if not scenario.task:
+        raise ConfigError(str(path), "task", "missing: name the task (e.g. pouring) to run it")
+    if seed is not None:
+        scenario = replace(scenario, seed=seed)
+    if gui:
+        scenario = replace(scenario, world=replace(scenario.world, gui=True))
+    task = load_task(scenario.task, relative_to=Path(path))
+    models = TaskModels(task.name, {})
+    if need_models:
+        models = load_models(
+            task.name,
+            models_dir(task.name, scenario.models),
+            need_gmr="gmr" in scenario.monitor.experts,
+            need_vlm="vlm" in scenario.monitor.experts,
+        )
+    return RunInputs(scenario, task, models, str(path))
+
+
+def episode_rng(scenario: Scenario, episode: int) -> np.random.Generator:
+    """The one generator of an episode, from the scenario seed and the episode index."""
+    return np.random.default_rng([scenario.seed, episode])
+
+
+def build_world(scenario: Scenario, task: TaskDefinition, rng: np.random.Generator) -> TaskWorld:
+    """The task's world with the scenario's set-up, randomisation and anomaly.
+
+    Raises:
+        UserError: The scenario's settings cannot build a world (one line, naming it).
+    """
+    world_cls = world_type(task.world.type).world
+    try:
+        return world_cls(
+            task.world,
+            rng,
+            anomaly=scenario.anomaly,
+            randomisation=scenario.randomisation,
+            world=scenario.world,
+            rates=scenario.rates,
+            robot=scenario.robot,
+            controller=scenario.controller,
+            sensors=scenario.sensors,
+            camera=scenario.camera,
+        )
+    except ValueError as err:
+        raise UserError(f"scenario {scenario.name}: cannot build its world: {err}") from None
+
+
+def build_monitor(settings: MonitorSettings, task: TaskDefinition, models: TaskModels) -> Monitor:
+    """The mixture-of-experts monitor named by the scenario's ``monitor`` section."""
+    experts: dict[str, Any] = {}
+    for name in settings.experts:
+        if name == "gmr":
+            experts["gmr"] = GMRExpert(models.gmr.models, alpha=settings.alpha)
+        elif name == "vlm":
+            experts["vlm"] = VLMExpert(models.vlm, expected_state_tables(task.skills))
+    order = [n for n in settings.tie_order if n in experts]
+    order += [n for n in experts if n not in order]
+    return Monitor(experts, fusion=settings.fusion, window=settings.window, tie_order=order)
+
+
+@dataclass
+class Rollout:
+    """One episode, assembled and ready to run; close it (or use ``with``) when done."""
+
+    world: TaskWorld
+    executor: TaskExecutor
+    monitor: Monitor | None
+    recorder: EpisodeRecorder | None
+    supervisor: SupervisorConfig
+
+    def run(self) -> Outcome:
+        return self.executor.run()
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> Rollout:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def build_rollout(
+    scenario: Scenario,
+    task: TaskDefinition,
+    models: TaskModels,
+    episode: int = 0,
+    *,
+    policy: str | None = None,
+    rng: np.random.Generator | None = None,
+    monitor: bool = True,
+    record: bool = True,
+    keep_frames: bool = False,
+    camera_period: float | None | str = AUTO,
+    hooks_post: Sequence[PostTickHook] = (),
+    time_limit: float | None = None,
+) -> Rollout:
+    """Assemble one episode of ``scenario``.
+
+    Args:
+        episode: Its index (the generator is :func:`episode_rng` unless ``rng`` is given, as the
+            training stream does).
+        policy: The supervisor policy; default the scenario's (``none``: open loop).
+        monitor: Run the scenario's monitor (else the skills run unmonitored).
+        record: Keep the per-tick log (:class:`demo.recorder.EpisodeRecorder`).
+        keep_frames: Keep the camera frames too (videos).
+        camera_period: s between frames; ``AUTO``: the scenario camera's period when a VLM
+            expert or ``keep_frames`` needs frames, else no camera.
+        hooks_post: More post-tick hooks (after the recorder), e.g. a data collector.
+        time_limit: s; end the episode there (status ``timeout``), e.g. for a quick check.
+    """
+    supervisor = (
+        scenario.supervisor if policy is None else replace(scenario.supervisor, type=policy)
+    )
+    world = build_world(scenario, task, rng if rng is not None else episode_rng(scenario, episode))
+    try:
+        mon = build_monitor(scenario.monitor, task, models) if monitor else None
+        if camera_period == AUTO:
+            looks = (mon is not None and "vlm" in scenario.monitor.experts) or keep_frames
+            camera_period = scenario.camera.period if scenario.camera and looks else None
+        recorder = (
+            EpisodeRecorder(world, [s.id for s in task.skills], keep_frames) if record else None
+        )
+        settings = ExecutorSettings(
+            control_steps_per_tick=scenario.rates.control_steps_per_monitor,
+            camera_period=camera_period,
+            hooks_pre=[world.on_tick],
+            hooks_post=[*([recorder] if recorder else []), *hooks_post],
+            time_limit=time_limit,
+        )
+        executor = TaskExecutor(
+            world.robot,
+            task.skills,
+            models.dmps,
+            mon,
+            make_policy(supervisor),
+            supervisor,
+            settings,
+        )
+    except BaseException:
+        world.close()
+        raise
+    return Rollout(world, executor, mon, recorder, supervisor)
