@@ -99,7 +99,7 @@ def run_bench(
 
         camera = load_scenario(path).camera
         if camera is not None:
-            figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 / camera.rate_hz)
+            figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(path))
         figures.update(_suite_throughput(path, suite_episodes))
     figures["cpu_count"] = os.cpu_count()
