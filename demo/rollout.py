@@ -107,7 +107,17 @@ def build_world(scenario: Scenario, task: TaskDefinition, rng: np.random.Generat
 
 
 def build_monitor(settings: MonitorSettings, task: TaskDefinition, models: TaskModels) -> Monitor:
-    """The mixture-of-experts monitor named by the scenario's ``monitor`` section."""
+    """The mixture-of-experts monitor named by the scenario's ``monitor`` section.
+
+    With a VLM expert, torch's intra-op threads are set to ``settings.inference_threads`` (a
+    process-wide setting, made here once for every command): one 80x80 frame takes about 1 ms
+    on one thread, and with torch's default of one thread per core it took a median 372 ms
+    beside two busy processes on a 2-core machine (issue 15).
+    """
+    if "vlm" in settings.experts:
+        import torch
+
+        torch.set_num_threads(settings.inference_threads)
     experts: dict[str, Any] = {}
     for name in settings.experts:
         if name == "gmr":

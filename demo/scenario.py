@@ -44,6 +44,15 @@ class MonitorSettings:
     tie_order: tuple[ExpertName, ...] = field(
         default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}
     )
+    inference_threads: int = field(
+        default=1,
+        metadata={
+            "min": 1,
+            "max": 64,
+            "doc": "torch intra-op threads for the VLM's per-frame inference, set when the "
+            "monitor is built; torch's default (one per core) spins against other processes",
+        },
+    )
 
     def __post_init__(self) -> None:
         if not self.experts:

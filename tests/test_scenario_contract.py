@@ -58,3 +58,19 @@ def test_a_scenario_runs_half_a_second_closed_loop_with_its_documented_fields(pa
     preds = filtered_predictions(log, scenario.monitor.window)
     assert set(preds) == {"moe", *scenario.monitor.experts}
     assert all(p.shape == (ticks,) for p in preds.values())
+
+
+def test_building_a_monitor_sets_the_vlm_inference_threads():
+    import torch
+
+    from demo.rollout import build_monitor
+
+    inputs = load_inputs(REPO / "scenarios/pouring/nominal.yaml")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        monitor = build_monitor(inputs.scenario.monitor, inputs.task, inputs.models)
+        assert "vlm" in monitor.experts
+        assert torch.get_num_threads() == inputs.scenario.monitor.inference_threads == 1
+    finally:
+        torch.set_num_threads(before)
