@@ -9,6 +9,7 @@ marked ``slow``.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pybullet as pb
@@ -17,14 +18,15 @@ import pytest
 from demo.task import load_task
 from robots.config import RandomisationConfig, RatesConfig
 from robots.pouring import (
-    Dripping,
-    EmptyBottle,
-    GlassMoved,
-    Overshoot,
-    Perturbation,
+    DrippingConfig,
+    EmptyBottleConfig,
+    GlassMovedConfig,
+    OvershootConfig,
+    PerturbationConfig,
     PouringWorld,
 )
-from robots.pouring.reference import run_reference
+from skills.keyframes import ReferenceMotion
+from skills.library import SkillDefinition
 
 RATES = RatesConfig(physics_hz=1000.0, control_hz=500.0, monitor_hz=20.0)
 RANDOMISATION = RandomisationConfig(
@@ -32,15 +34,71 @@ RANDOMISATION = RandomisationConfig(
 )
 ANOMALIES = {
     "nominal": None,
-    "overshoot": Overshoot(),
-    "dripping": Dripping(),
-    "perturbation": Perturbation(pushes=2),
-    "empty_bottle": EmptyBottle(),
-    "glass_moved": GlassMoved(),
+    "overshoot": OvershootConfig(),
+    "dripping": DrippingConfig(),
+    "perturbation": PerturbationConfig(pushes=2),
+    "empty_bottle": EmptyBottleConfig(),
+    "glass_moved": GlassMovedConfig(),
     # Slid 35 cm along -x, into the robot's base.
-    "glass_into_robot": GlassMoved(progress=0.3, direction_deg=180.0, distance=0.35, duration=1.5),
+    "glass_into_robot": GlassMovedConfig(
+        progress=0.3, direction_deg=180.0, distance=0.35, duration=1.5
+    ),
 }
 G = 9.81
+
+
+def run_reference(
+    world: PouringWorld,
+    skills: Sequence[SkillDefinition],
+    settle: float = 1.0,
+    on_tick: Callable[[PouringWorld, str, float], None] | None = None,
+) -> list[dict[str, float]]:
+    """Run the skills' reference motions in order (per skill a minimum-jerk
+    :class:`skills.keyframes.ReferenceMotion` through its keyframes in the skill's object frame,
+    sampled every control step), then hold ``settle`` s; returns one log row per monitor tick.
+
+    Each row holds ``t``, ``skill`` index, ``progress``, ``ground_truth`` (0/1), the wrist
+    force ``fx, fy, fz`` (N, base frame) and the world's :meth:`PouringWorld.log_values`.
+    """
+    robot = world.robot
+    per_tick = world.world.rates.control_steps_per_monitor
+    dt = robot.control_period
+    rows: list[dict[str, float]] = []
+    steps = 0
+
+    def tick(index: int, skill_id: str, progress: float) -> None:
+        world.on_tick(skill_id, progress)
+        if on_tick is not None:
+            on_tick(world, skill_id, progress)
+        force = robot.wrench()[:3]
+        row = {"t": world.time, "skill": float(index), "progress": progress}
+        row.update({"ground_truth": float(world.ground_truth())})
+        row.update({"fx": force[0], "fy": force[1], "fz": force[2]})
+        row.update(world.log_values())
+        rows.append(row)
+
+    for index, skill in enumerate(skills):
+        robot.set_gains(np.asarray(skill.stiffness, float))
+        motion = ReferenceMotion.from_keyframes(
+            start=robot.tcp_pose(),
+            keyframes=[(k.t, np.asarray(k.position), k.quaternion()) for k in skill.keyframes],
+            object_pose=robot.object_pose(skill.object),
+        )
+        n = int(round(motion.duration / dt))
+        positions, quats, twists = motion.sample_many(np.arange(n) * dt)
+        for i in range(n):
+            if steps % per_tick == 0:
+                tick(index, skill.id, min(i * dt / motion.duration, 1.0))
+            robot.command(positions[i], quats[i], twists[i])
+            robot.step()
+            steps += 1
+    last = len(skills) - 1
+    for _ in range(int(round(settle / dt))):
+        if steps % per_tick == 0:
+            tick(last, skills[last].id, 1.0)
+        robot.step()
+        steps += 1
+    return rows
 
 
 @functools.cache
@@ -71,8 +129,9 @@ def episode(anomaly: str, seed: int) -> dict:
             "density": world.config.liquid_density,
             "success": world.success(),
             "harm": world.harm(),
-            "first_spill": world.first_spill_time,
-            "move_blocked_t": world.move_blocked_t,
+            "first_spill": world.flow.first_spill_time,
+            # Set by the glass_moved injector only.
+            "move_blocked_t": getattr(world.injector, "move_blocked_t", None),
             "glass_contact_force": touch[0],  # N, largest robot-glass contact, monitor ticks
             "labels": labels,
         }

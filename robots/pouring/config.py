@@ -2,7 +2,7 @@
 
 Lengths in m, masses in kg, volumes in ml where a name says ``_ml``. Anomaly parameters are
 :data:`robots.config.Sampled`: a value or a ``[low, high]`` range drawn once per episode.
-Each injector's docstring defines its ground truth; the evaluation depends on it.
+Each anomaly's injector (:mod:`robots.pouring.anomalies`) defines its ground truth.
 """
 
 from __future__ import annotations
@@ -58,20 +58,16 @@ class PouringConfig:
     puddle_markers: int = field(default=16, metadata={"min": 0, "max": 200})
 
 
-# --- anomaly injectors -------------------------------------------------------------------------
+# --- anomalies (their injectors: robots.pouring.anomalies) -------------------------------------
 
 
 @dataclass(frozen=True)
-class Overshoot:
+class OvershootConfig:
     """The pour target lies beyond the glass rim, so the stream misses the glass.
 
     ``pour_target`` (the frame the robot plans its pour in) is the glass pose shifted
     horizontally by ``distance`` along ``direction_deg`` (glass frame; 90 = +y, the direction
     the stream pours). The glass itself stays where it is.
-
-    Ground truth: anomalous from the first spilled particle on (then for the rest of the
-    episode). The offset pose is visible before liquid flows, so a detector may flag it early
-    (negative delay).
     """
 
     type: Literal["overshoot"] = "overshoot"
@@ -80,7 +76,7 @@ class Overshoot:
 
 
 @dataclass(frozen=True)
-class Dripping:
+class DrippingConfig:
     """In the final pour phase part of the flow runs down the outside of the bottle and drips.
 
     From ``start_progress`` of skill ``skill`` on, ``fraction`` of the outflow clings to the
@@ -88,8 +84,6 @@ class Dripping:
     nominal pour) that drips at the rate ``V_film / drain_time`` from the lowest point of the
     bottle's outside: the lip while it points down, the bottom edge once the bottle is tilted
     back, which is outside the glass.
-
-    Ground truth: anomalous from the first spilled particle on.
     """
 
     type: Literal["dripping"] = "dripping"
@@ -100,16 +94,13 @@ class Dripping:
 
 
 @dataclass(frozen=True)
-class Perturbation:
+class PerturbationConfig:
     """A person pushes the arm: a horizontal force on the TCP during a skill.
 
     ``pushes`` pushes of ``force`` N for ``duration`` s each, the first when skill ``skill``
     reaches ``progress``, the second ``gap`` of progress later; each push in a horizontal
     direction ``direction_deg`` (base frame yaw) drawn per push. A push's force rises linearly
     over ``rise_time`` s to its full value (and falls over the same time at its end).
-
-    Ground truth: anomalous while a push's force acts (``ExternalForce.active``); after a push
-    has begun, any spilled particle makes the rest of the episode anomalous.
     """
 
     type: Literal["perturbation"] = "perturbation"
@@ -126,18 +117,15 @@ class Perturbation:
 
 
 @dataclass(frozen=True)
-class EmptyBottle:
-    """The bottle holds only ``residual_ml`` of juice instead of its sampled fill.
-
-    Ground truth: anomalous from the start of the episode (the bottle is grasped at t = 0).
-    """
+class EmptyBottleConfig:
+    """The bottle holds only ``residual_ml`` of juice instead of its sampled fill."""
 
     type: Literal["empty_bottle"] = "empty_bottle"
     residual_ml: Sampled = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
 
 
 @dataclass(frozen=True)
-class GlassMoved:
+class GlassMovedConfig:
     """A person slides the glass away (environment-driven, visible).
 
     When skill ``skill`` reaches ``progress``, the glass slides ``distance`` along
@@ -147,8 +135,6 @@ class GlassMoved:
     starts near progress 0.16), sideways (the arm reaches in from -x and the hand hangs just
     beyond the rim on +x). A slide stops where the glass would cut into the robot (a person
     does not push a glass through a robot).
-
-    Ground truth: anomalous from the physics step the glass starts moving on.
     """
 
     type: Literal["glass_moved"] = "glass_moved"
@@ -157,6 +143,3 @@ class GlassMoved:
     distance: Sampled = field(default=(0.1, 0.14), metadata={"min": 0.0, "max": 0.5, "doc": "m"})
     direction_deg: Sampled = field(default=(60.0, 120.0))
     duration: Sampled = field(default=(0.6, 1.0), metadata={"min": 0.05, "max": 10.0, "doc": "s"})
-
-
-ANOMALY_TYPES = (Overshoot, Dripping, Perturbation, EmptyBottle, GlassMoved)

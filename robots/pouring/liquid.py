@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+ML = 1e-6  # m^3 per ml
 GRID_CELL = 0.0025  # m, interior sampling cell: 1.6e-8 m^3 = 0.016 ml per point
 TILT_STEPS = 181  # tilt table rows over [0, pi]
 

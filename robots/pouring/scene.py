@@ -1,4 +1,5 @@
-"""PyBullet bodies of the pouring scene: the glass, the bottle, and pools of visual-only markers.
+"""PyBullet set-up of the pouring scene: the glass, the bottle held in the hand, the arm's start
+pose, and pools of visual-only markers.
 
 The liquid itself is never a dynamic body (resting spheres cost a torque-controlled loop ~20x):
 the stream, the juice in the glass and the puddle are visual shapes whose poses are written only
@@ -7,13 +8,81 @@ when the camera renders (:class:`LiquidVisuals`).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pybullet as pb
 
 from robots.pouring.liquid import BottleGeometry, GlassGeometry
+from robots.world import weld_to_link
+
+if TYPE_CHECKING:
+    from robots.sim_robot import PandaSim
 
 PARKED = (0.0, 0.0, -5.0)  # m, below the floor: where unused markers wait, out of view
 GLASS_SEGMENTS = 14  # + 2 bottom plates: createVisualShapeArray crashes beyond 16 shapes
+# TCP orientation holding the bottle upright: TCP x = up (bottle axis), y = +y, z = -x.
+UPRIGHT_QUAT = np.array((0.0, -np.sqrt(0.5), 0.0, np.sqrt(0.5)))
+BOTTLE_IN_TCP_QUAT = pb.getQuaternionFromEuler((0.0, np.pi / 2.0, 0.0))  # bottle z = TCP x
+# IK seed: elbow up, hand turned back; the solution becomes the null-space posture.
+START_REST_Q = (0.0, 0.6, 0.0, -1.5, 0.0, 0.6, -1.5)
+PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+
+
+def reset_arm(robot: PandaSim, start_position: tuple[float, float, float], finger: float) -> None:
+    """Put the arm at the start pose by IK: TCP at ``start_position`` (m, base frame) holding
+    the bottle upright; the solution becomes the null-space posture. Each finger stands
+    ``finger`` (m) from the hand's centre line: the neck's radius, closed on it."""
+    panda = robot.panda
+    c, body = robot.world.client, panda.body_id
+    target = list(start_position)
+    lower = [*PANDA_LOWER, 0.0, 0.0]
+    upper = [*PANDA_UPPER, 0.04, 0.04]
+    ranges = [u - lo for u, lo in zip(upper, lower, strict=True)]
+    rest = [*START_REST_Q, 0.013, 0.013]
+    panda.reset(np.asarray(START_REST_Q))
+    q = START_REST_Q
+    for _ in range(10):
+        q = pb.calculateInverseKinematics(
+            body,
+            panda.tcp_link,
+            target,
+            UPRIGHT_QUAT.tolist(),
+            lowerLimits=lower,
+            upperLimits=upper,
+            jointRanges=ranges,
+            restPoses=rest,
+            maxNumIterations=200,
+            residualThreshold=1e-8,
+            physicsClientId=c,
+        )
+        panda.reset(np.asarray(q[:7]))
+    q_start = np.clip(np.asarray(q[:7]), PANDA_LOWER, PANDA_UPPER)
+    panda.reset(q_start)
+    robot.controller.q_posture = q_start.copy()
+    for j in panda.finger_joints:
+        pb.resetJointState(body, j, finger, 0.0, physicsClientId=c)
+    pb.setJointMotorControlArray(
+        body,
+        panda.finger_joints,
+        pb.POSITION_CONTROL,
+        targetPositions=[finger] * len(panda.finger_joints),
+        forces=[40.0] * len(panda.finger_joints),
+        physicsClientId=c,
+    )
+
+
+def attach_bottle(robot: PandaSim, bottle: int) -> int:
+    """Fix the bottle to the TCP link, its axis along TCP x; returns the constraint id."""
+    c, panda = robot.world.client, robot.panda
+    tcp_pos, tcp_quat = robot.tcp_pose()
+    pos, quat = pb.multiplyTransforms(tcp_pos, tcp_quat, (0, 0, 0), BOTTLE_IN_TCP_QUAT)
+    pb.resetBasePositionAndOrientation(bottle, pos, quat, physicsClientId=c)
+    # The bottle collides with nothing: its contact pairs cost ~40 us a physics step
+    # (a third of the step) and the reference motion keeps it clear of the glass.
+    pb.setCollisionFilterGroupMask(bottle, -1, 0, 0, physicsClientId=c)
+    return weld_to_link(c, panda.body_id, panda.tcp_link, bottle, 2000.0)
 
 
 def create_glass(

@@ -1,0 +1,85 @@
+"""The pouring world's action-state labels for training the VLM, from simulator state only.
+
+:func:`vlm_label` is :meth:`robots.pouring.world.PouringWorld.vlm_label`; the thresholds are what
+a camera can tell apart.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from robots.pouring.liquid import ML
+
+if TYPE_CHECKING:
+    from robots.pouring.world import PouringWorld
+
+LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass axis ...
+LABEL_ABOVE_RIM = 0.10  # m: ... and this high above the rim: "above the glass"
+LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
+LABEL_GLASS_MOVED = 0.02  # m: the glass visibly displaced
+# The pour's precondition, checked once the bottle is tilted this far (nominal pours reach
+# 45 deg about 2 s before the juice flows) ...
+LABEL_AIM_TILT_DEG = 45.0
+# ... the bottle's mouth over the near side of the opening: along the pour direction at
+# most at the glass axis and at least 7 cm before it, at most 4 cm (the inner radius) to
+# the side. The stream leaves the mouth moving forward, so a mouth past the axis throws it
+# onto the far half of the opening or beyond the rim. Nominal pours keep the mouth 2.9-5.1
+# cm before the axis and within 1.5 cm sideways; an overshot pour target puts it 2-5 cm
+# past the axis (DMP executions, tilt 45 deg and more).
+LABEL_AIM_ALONG = (-0.07, 0.0)  # m
+LABEL_AIM_ACROSS = 0.04  # m
+
+
+def mouth_offset(world: PouringWorld) -> tuple[float, float]:
+    """Where the bottle's mouth is over the glass (m): ``(along, across)``.
+
+    ``along``: the mouth centre's horizontal offset from the glass axis along the pour
+    direction (the bottle axis projected on the table, positive beyond the axis);
+    ``across``: its distance from that line. Both 0 for an upright bottle over the axis.
+    """
+    _, axis, mouth = world.bottle_axis_and_mouth()
+    rel = mouth[:2] - world.glass_base[:2]
+    norm = float(np.linalg.norm(axis[:2]))
+    if norm < 1e-9:  # upright: no pour direction
+        return 0.0, float(np.linalg.norm(rel))
+    forward = axis[:2] / norm
+    return float(rel @ forward), float(abs(rel[0] * forward[1] - rel[1] * forward[0]))
+
+
+def aimed_at_glass(world: PouringWorld) -> bool:
+    """The pour's precondition: untilted, or the mouth over the near side of the opening."""
+    if np.degrees(world.flow.tilt) < LABEL_AIM_TILT_DEG:
+        return True
+    along, across = mouth_offset(world)
+    lo, hi = LABEL_AIM_ALONG
+    return lo <= along <= hi and across <= LABEL_AIM_ACROSS
+
+
+def vlm_label(world: PouringWorld, skill: str, progress: float) -> str:
+    """Action state for the VLM's training labels, from simulator state only.
+
+    * ``unsatisfied``: juice was spilled (any particle outside the glass) or the glass was
+      pushed more than 2 cm from where it stood: a condition of pouring is violated.
+    * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
+      axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
+      the bottle beside the glass: still ``pre``.
+    * ``pour``: ``unsatisfied`` while the bottle is tilted 45 deg or more and its mouth is
+      not over the near side of the glass opening (:func:`aimed_at_glass`; an overshot
+      target or a push puts it elsewhere: the pour's precondition is violated before
+      anything spills); else ``effect`` once the glass holds at least 100 ml, else
+      ``pre``. An empty bottle never gets to ``effect``.
+    """
+    displaced = float(np.linalg.norm(world.glass_base - world.glass_home))
+    if world.spilled() or displaced > LABEL_GLASS_MOVED:
+        return "unsatisfied"
+    if skill == "approach":
+        tcp, _ = world.robot.tcp_pose()
+        horizontal = float(np.linalg.norm(tcp[:2] - world.glass_base[:2]))
+        rim = world.glass_base[2] + world.glass_geometry.height
+        above = horizontal < LABEL_ABOVE_GLASS and tcp[2] > rim + LABEL_ABOVE_RIM
+        return "effect" if above else "pre"
+    if not aimed_at_glass(world):
+        return "unsatisfied"
+    return "effect" if world.flow.glass_volume / ML >= LABEL_POURED_ML else "pre"
