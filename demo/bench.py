@@ -42,6 +42,55 @@ def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
     return {"closed_loop_rtf": rtf, "no_monitor_rtf": bare, "monitor_overhead_ratio": bare / rtf}
 
 
+BUSY_SECONDS = 300.0  # s: the busy neighbours end by themselves after this, whatever happens
+
+
+class BusyNeighbours:
+    """``n`` other processes spinning on the CPU while the block runs (another job, a test run),
+    each ending by itself after ``BUSY_SECONDS`` if this process cannot stop them."""
+
+    def __init__(self, n: int = 2):
+        self.n = n
+        self.procs: list = []
+
+    def __enter__(self) -> BusyNeighbours:
+        import subprocess
+        import sys
+
+        spin = f"import time\nend = time.time() + {BUSY_SECONDS}\nwhile time.time() < end: pass"
+        self.procs = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(self.n)]
+        time.sleep(0.5)  # let them start spinning
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for p in self.procs:
+            p.kill()
+        for p in self.procs:
+            p.wait()
+
+
+def _closed_loop_busy(scenario_path: Path) -> dict:
+    """The closed loop's speed beside two busy processes, against idle, in the same run."""
+    from demo.episode import run_episode
+    from demo.rollout import load_inputs
+
+    inputs = load_inputs(scenario_path)
+
+    def rtf() -> float:
+        t = time.perf_counter()
+        result, _, _ = run_episode(inputs, 0, policy="none")
+        return result.sim_seconds / (time.perf_counter() - t)
+
+    idle = rtf()
+    with BusyNeighbours(2):
+        busy = rtf()
+    return {
+        "closed_loop_rtf_idle": idle,
+        "closed_loop_rtf_two_busy": busy,
+        "busy_to_idle_ratio": busy / idle,
+    }
+
+
 def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
     from demo.suite import plan_jobs, run_jobs
 
@@ -59,16 +108,23 @@ def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
     return out
 
 
-BENCHMARKS = ("all", "control", "closed_loop")  # what ``run_bench`` can measure
+BENCHMARKS = ("all", "control", "closed_loop", "busy", "profile")  # what ``bench`` measures
 
 
 def run_bench(
     what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
 ) -> dict:
     """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
-    scenario's episodes with and without the monitor) or ``all``."""
+    scenario's episodes with and without the monitor), ``busy`` (the closed loop idle and
+    beside two busy processes) or ``all``."""
     if what == "closed_loop":
         return {**_closed_loop(Path(scenario)), "cpu_count": os.cpu_count()}
+    if what == "busy":
+        return {**_closed_loop_busy(Path(scenario)), "cpu_count": os.cpu_count()}
+    if what == "profile":
+        from demo.profiling import profile_episode
+
+        return profile_episode(scenario)
     control = bench_control()
     if what == "control":
         return control
@@ -101,6 +157,7 @@ def run_bench(
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(path))
+        figures.update(_closed_loop_busy(path))
         figures.update(_suite_throughput(path, suite_episodes))
     figures["cpu_count"] = os.cpu_count()
     return figures
@@ -109,6 +166,11 @@ def run_bench(
 def print_bench(figures: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(figures))
+        return
+    if "parts" in figures:  # a profile
+        from demo.profiling import format_profile
+
+        print(format_profile(figures))
         return
     for name, value in figures.items():
         if name == "gmr_scaling":

@@ -281,7 +281,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="performance figures, measured side by side")
     bench.add_argument(
-        "what", nargs="?", default="all", help="all (default), control or closed_loop"
+        "what",
+        nargs="?",
+        default="all",
+        help="all (default), control, closed_loop, busy or profile",
     )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(

@@ -289,11 +289,13 @@ class TaskExecutor:
         diverged = self._check_finite(skill)
         if diverged is not None:
             return diverged
-        limit = self.settings.time_limit
+        if self._steps % self.steps_per_tick == 0:
+            outcome = self._tick(skill, progress, phase, q_ref)
+            if outcome is not None:
+                return outcome
+        limit = self.settings.time_limit  # after the tick: a tick at the limit is still made
         if limit is not None and self.robot.time() >= limit - 1e-9:
             return Outcome("timeout", f"episode time limit {limit:g} s", skill.id, limit)
-        if self._steps % self.steps_per_tick == 0:
-            return self._tick(skill, progress, phase, q_ref)
         return None
 
     def _check_finite(self, skill: SkillDefinition) -> Outcome | None:

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from demo.errors import UserError
-from demo.suite import Job, done_keys, read_results, run_jobs
+from demo.records import JobRecord, read_records
+from demo.suite import Job, done_keys, run_job, run_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -22,20 +23,21 @@ def test_without_ray_the_backend_names_the_extra(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(UserError, match=r"pip install '\.\[ray\]'"):
-        next(ray_map([Job("x.yaml", 0, None, None)], workers=1))
+        next(ray_map(run_job, [Job("x.yaml", 0, None, None)], workers=1))
 
 
-def _outcome(record: dict) -> tuple:
+def _outcome(record: JobRecord) -> tuple:
     """What must not depend on the backend: the episode and both runs' physical results."""
-    if record["status"] == "crashed":
-        return (record["scenario"], record["episode"], "crashed", record["error"])
+    if record.crashed:
+        return (record.scenario, record.episode, "crashed", record.error)
+    closed, open_ = record.pair.closed, record.pair.open
     return (
-        record["scenario"],
-        record["episode"],
-        record["closed"]["status"],
-        round(record["closed"]["sim_seconds"], 6),
-        tuple(sorted(record["closed"]["harm"].items())),
-        tuple(sorted(record["open"]["harm"].items())),
+        record.scenario,
+        record.episode,
+        closed.status,
+        round(closed.sim_seconds, 6),
+        tuple(sorted(closed.harm.items())),
+        tuple(sorted(open_.harm.items())),
     )
 
 
@@ -57,7 +59,7 @@ def test_ray_tasks_give_the_local_pool_records_and_resume_the_same(tmp_path):
         ray.shutdown()
 
     assert sorted(map(_outcome, remote)) == sorted(map(_outcome, local))
-    assert len(read_results(tmp_path / "ray.jsonl")) == 3  # every record written as it came
+    assert len(list(read_records(tmp_path / "ray.jsonl"))) == 3  # every record written as it came
     # Resume: the finished pairs count as done, the crashed job is retried.
     assert done_keys(tmp_path / "ray.jsonl") == done_keys(tmp_path / "local.jsonl")
     assert len(done_keys(tmp_path / "ray.jsonl")) == 2

@@ -32,7 +32,7 @@ from robots.pouring.scene import (
     create_glass,
     reset_arm,
 )
-from robots.task_world import TaskWorld
+from robots.task_world import HarmFigure, TaskWorld
 
 
 def _jitter(rgb: tuple[float, ...], amount: float, rng: np.random.Generator) -> tuple:
@@ -80,7 +80,8 @@ class PouringWorld(TaskWorld):
         liquid_rng = np.random.default_rng(rng.integers(2**63))
         self.glass_home = np.array((*(np.asarray(cfg.glass_position) + offset), self.table_z))
         self.glass_base = self.glass_home.copy()  # where the glass stands now (m, base frame)
-        # The anomaly draws its parameters here, after the scene: moved, every episode changes.
+        # The anomaly draws its parameters here, after the scene's randomisation: moving this
+        # line would change every episode.
         self.injector = make_injector(INJECTORS, self.anomaly, rng, "pouring", PouringInjector)
         self.initial_ml = self.injector.initial_fill_ml(fill * self.liquid.capacity / ML)
         self.initial_volume = self.initial_ml * ML  # m^3 in the bottle
@@ -180,15 +181,15 @@ class PouringWorld(TaskWorld):
 
     def harm(self) -> dict[str, float]:
         f = self.flow
-        return {
-            "spilled_particles": float(f.spilled_count),
-            "spilled_ml": f.spilled_volume / ML,
-            # When the bottle last poured (s): with the reaction time, how fast a stop stopped it.
-            **({} if f.flow_end_t is None else {"flow_end_t": f.flow_end_t}),
-        }
+        return {"spilled_particles": float(f.spilled_count), "spilled_ml": f.spilled_volume / ML}
 
-    def harmed(self) -> bool:
-        return self.spilled()
+    def harm_figures(self) -> tuple[HarmFigure, ...]:
+        # Any drop outside the glass is harm (a particle carries particle_volume_ml > 0).
+        return (HarmFigure("spilled_ml", "ml", 0.0, "sum", "juice that landed outside the glass"),)
+
+    def hazard_end_t(self) -> float | None:
+        """s, the bottle's last outflow: with the decision time, how fast a stop stopped it."""
+        return self.flow.flow_end_t
 
     def poured_fraction(self) -> float:
         """Share of the episode's initial liquid that is in the glass."""

@@ -1,0 +1,141 @@
+"""``moe-demo bench profile``: where a closed-loop episode spends its time, by part of the loop.
+
+One episode of the scenario runs under :mod:`cProfile` with its production settings (monitor,
+camera, rates, supervisor). Each function's own time (``tottime``) is charged to a part:
+
+* a function of the project, by its module (the table in :data:`PARTS`);
+* pybullet's ``stepSimulation`` to physics and ``getCameraImage`` to rendering, torch to the VLM;
+* any other function outside the project (a numpy or pybullet call) to the part of whoever
+  called it, edge by edge (cProfile keeps the time of every caller-callee edge), so a
+  ``pybullet.calculateJacobian`` made by the controller counts as control.
+
+Shares are of the profiled wall time; cProfile's own overhead inflates the many small Python
+calls, so the shares are a map of the loop, the speed figures come from ``moe-demo bench``.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import time
+from pathlib import Path
+
+# Part of the loop for each project module (the longest matching prefix wins).
+PARTS = {
+    "robots/impedance": "control",
+    "robots/panda": "control",
+    "robots/sim_robot": "control",
+    "robots/wrench": "control",
+    "robots/disturbance": "control",
+    "robots/world": "physics",
+    "robots/camera": "rendering",
+    "robots/pouring/scene": "rendering",  # the liquid's visual markers, moved before a frame
+    "robots/pouring/flow": "liquid",
+    "robots/pouring/liquid": "liquid",
+    "robots/pouring/world": "liquid",
+    "robots/pouring/anomalies": "world",
+    "robots/pouring/labels": "world",
+    "robots/box_grasping": "world",
+    "robots/task_world": "world",
+    "detectors/vlm": "vlm",
+    "detectors/gmr": "gmr",
+    "detectors/monitor": "monitor (fusion, filter, checks)",
+    "detectors/fusion": "monitor (fusion, filter, checks)",
+    "detectors/filters": "monitor (fusion, filter, checks)",
+    "detectors/contracts": "monitor (fusion, filter, checks)",
+    "skills/features": "features",
+    "skills/dmp": "skill (DMP, executor)",
+    "skills/executor": "skill (DMP, executor)",
+    "skills/quaternion": "skill (DMP, executor)",
+    "skills/motion": "skill (DMP, executor)",
+    "skills/supervisor": "skill (DMP, executor)",
+    "demo/recorder": "logging",
+    "demo/": "other",
+}
+SPECIAL = {"stepSimulation": "physics", "getCameraImage": "rendering"}
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _part_of(func: tuple[str, int, str]) -> str | None:
+    """The part a function belongs to by itself, or None if it takes its caller's."""
+    filename, _, name = func
+    for key, part in SPECIAL.items():
+        if key in name:
+            return part
+    if "torch" in filename.replace("\\", "/").split("/"):
+        return "vlm"
+    try:
+        rel = Path(filename).resolve().relative_to(REPO).as_posix()
+    except ValueError:
+        return None
+    best = max((k for k in PARTS if rel.startswith(k)), key=len, default=None)
+    return PARTS[best] if best else "other"
+
+
+def shares(stats: pstats.Stats) -> dict[str, float]:
+    """Seconds of own time per part (see the module docstring)."""
+    raw = stats.stats  # func -> (cc, nc, tt, ct, callers{caller: (cc, nc, tt, ct)})
+    memo: dict = {}
+
+    def part(func: tuple, seen: frozenset) -> dict[str, float]:
+        """How ``func``'s own time splits over parts, as fractions."""
+        if func in memo:
+            return memo[func]
+        own = _part_of(func)
+        if own is not None:
+            memo[func] = {own: 1.0}
+            return memo[func]
+        callers = raw.get(func, (0, 0, 0.0, 0.0, {}))[4]
+        total = sum(edge[2] for edge in callers.values())
+        if not callers or total <= 0.0 or func in seen:
+            return {"other": 1.0}
+        split: dict[str, float] = {}
+        for caller, edge in callers.items():
+            for p, frac in part(caller, seen | {func}).items():
+                split[p] = split.get(p, 0.0) + frac * edge[2] / total
+        memo[func] = split
+        return split
+
+    out: dict[str, float] = {}
+    for func, (_, _, tt, _, _) in raw.items():
+        for p, frac in part(func, frozenset()).items():
+            out[p] = out.get(p, 0.0) + tt * frac
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def profile_episode(scenario_path: str, episode: int = 0) -> dict:
+    """Profile one episode of ``scenario_path``: per part its seconds and share of the total."""
+    from demo.episode import run_episode
+    from demo.rollout import load_inputs
+
+    inputs = load_inputs(scenario_path)
+    profiler = cProfile.Profile()
+    t0 = time.perf_counter()
+    profiler.enable()
+    record, _, _ = run_episode(inputs, episode)
+    profiler.disable()
+    wall = time.perf_counter() - t0
+    seconds = shares(pstats.Stats(profiler))
+    total = sum(seconds.values())
+    return {
+        "scenario": inputs.scenario.name,
+        "episode": episode,
+        "policy": record.policy,
+        "sim_seconds": record.sim_seconds,
+        "profiled_wall_seconds": wall,
+        "parts": {p: {"seconds": s, "share": s / total} for p, s in seconds.items()},
+    }
+
+
+def format_profile(result: dict) -> str:
+    from demo.report import table
+
+    rows = [
+        [p, f"{v['seconds']:.2f}", f"{100 * v['share']:.1f} %"] for p, v in result["parts"].items()
+    ]
+    head = (
+        f"{result['scenario']} episode {result['episode']} (policy {result['policy']}): "
+        f"{result['sim_seconds']:.1f} sim s in {result['profiled_wall_seconds']:.1f} wall s "
+        "under cProfile"
+    )
+    return head + "\n" + table(rows, ["part", "own time s", "share"])
