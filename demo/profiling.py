@@ -3,7 +3,7 @@
 One episode of the scenario runs under :mod:`cProfile` with its production settings (monitor,
 camera, rates, supervisor). Each function's own time (``tottime``) is charged to a part:
 
-* a function of the project, by its module (the table in :data:`PARTS`);
+* a function of the project, by its module or its name (the table in :data:`PARTS`);
 * pybullet's ``stepSimulation`` to physics and ``getCameraImage`` to rendering, torch to the VLM;
 * any other function outside the project (a numpy or pybullet call) to the part of whoever
   called it, edge by edge (cProfile keeps the time of every caller-callee edge), so a
@@ -20,23 +20,36 @@ import pstats
 import time
 from pathlib import Path
 
-# Part of the loop for each project module (the longest matching prefix wins).
-PARTS = {
+# Part of the loop for each project module, or for one function of it ("module:function"):
+# the longest matching key wins. A module mapped to None lends its functions to their callers
+# (the robot's accessors serve the executor, the features and the controller alike).
+PARTS: dict[str, str | None] = {
+    "robots/sim_robot": None,
+    "robots/sim_robot:step": "control",
+    "robots/sim_robot:command": "control",
+    "robots/sim_robot:render": "rendering",
+    "robots/panda": None,
     "robots/impedance": "control",
-    "robots/panda": "control",
-    "robots/sim_robot": "control",
     "robots/wrench": "control",
     "robots/disturbance": "control",
-    "robots/world": "physics",
     "robots/camera": "rendering",
-    "robots/pouring/scene": "rendering",  # the liquid's visual markers, moved before a frame
+    "robots/pouring/scene": "set-up",
+    "robots/pouring/scene:update": "rendering",  # the liquid's markers, moved before a frame
+    "robots/pouring/world:before_render": "rendering",
     "robots/pouring/flow": "liquid",
     "robots/pouring/liquid": "liquid",
     "robots/pouring/world": "liquid",
-    "robots/pouring/anomalies": "world",
-    "robots/pouring/labels": "world",
-    "robots/box_grasping": "world",
-    "robots/task_world": "world",
+    "robots/pouring/world:build_scene": "set-up",
+    "robots/pouring/world:on_tick": "world (anomalies, ground truth, log values)",
+    "robots/pouring/world:ground_truth": "world (anomalies, ground truth, log values)",
+    "robots/pouring/world:log_values": "world (anomalies, ground truth, log values)",
+    "robots/pouring/anomalies": "world (anomalies, ground truth, log values)",
+    "robots/pouring/labels": "world (anomalies, ground truth, log values)",
+    "robots/box_grasping": "world (anomalies, ground truth, log values)",
+    "robots/task_world": "set-up",
+    "robots/world": "set-up",
+    "robots/kinematics": "other",
+    "robots/config": "set-up",
     "detectors/vlm": "vlm",
     "detectors/gmr": "gmr",
     "detectors/monitor": "monitor (fusion, filter, checks)",
@@ -46,14 +59,15 @@ PARTS = {
     "skills/features": "features",
     "skills/dmp": "skill (DMP, executor)",
     "skills/executor": "skill (DMP, executor)",
-    "skills/quaternion": "skill (DMP, executor)",
+    "skills/quaternion": None,
     "skills/motion": "skill (DMP, executor)",
     "skills/supervisor": "skill (DMP, executor)",
     "demo/recorder": "logging",
-    "demo/": "other",
+    "demo/": "set-up",
 }
 SPECIAL = {"stepSimulation": "physics", "getCameraImage": "rendering"}
 REPO = Path(__file__).resolve().parents[1]
+UNKNOWN = "unattributed"
 
 
 def _part_of(func: tuple[str, int, str]) -> str | None:
@@ -62,14 +76,20 @@ def _part_of(func: tuple[str, int, str]) -> str | None:
     for key, part in SPECIAL.items():
         if key in name:
             return part
-    if "torch" in filename.replace("\\", "/").split("/"):
+    parts = filename.replace("\\", "/").split("/")
+    if "torch" in parts:
         return "vlm"
+    if filename.startswith(("~", "<")) or "site-packages" in parts:
+        return None  # a builtin or a library: its caller's part
     try:
-        rel = Path(filename).resolve().relative_to(REPO).as_posix()
+        rel = Path(filename).resolve().relative_to(REPO).with_suffix("").as_posix()
     except ValueError:
         return None
-    best = max((k for k in PARTS if rel.startswith(k)), key=len, default=None)
-    return PARTS[best] if best else "other"
+    keys = [
+        k for k in PARTS if f"{rel}:{name}".startswith(k) and (":" not in k or k == f"{rel}:{name}")
+    ]
+    best = max(keys, key=len, default=None)
+    return PARTS[best] if best else UNKNOWN
 
 
 def shares(stats: pstats.Stats) -> dict[str, float]:
@@ -88,7 +108,7 @@ def shares(stats: pstats.Stats) -> dict[str, float]:
         callers = raw.get(func, (0, 0, 0.0, 0.0, {}))[4]
         total = sum(edge[2] for edge in callers.values())
         if not callers or total <= 0.0 or func in seen:
-            return {"other": 1.0}
+            return {UNKNOWN: 1.0}
         split: dict[str, float] = {}
         for caller, edge in callers.items():
             for p, frac in part(caller, seen | {func}).items():
