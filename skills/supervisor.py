@@ -35,7 +35,9 @@ Setpoint = dict[str, np.ndarray]
 class SupervisorConfig:
     """The scenario's ``supervisor:`` section."""
 
-    type: str = field(default="none", metadata={"doc": "none, halt or retreat (skills.supervisor.POLICIES)"})
+    type: str = field(
+        default="none", metadata={"doc": "none, halt or retreat (skills.supervisor.POLICIES)"}
+    )
     limits: MotionLimits = field(default_factory=MotionLimits)
     hold_time: float = field(
         default=1.0, metadata={"min": 0.0, "doc": "s held after the reaction, before the end"}
