@@ -157,6 +157,12 @@ def run_bench(
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(path))
+        # Physics steps the closed loop gets through per wall second, against bare physics
+        # steps of the controller benchmark's world (the arm alone).
+        physics_hz = load_scenario(path).rates.physics_hz
+        figures["closed_loop_vs_bare_physics"] = (
+            figures["closed_loop_rtf"] * physics_hz / control["physics_steps_per_s"]
+        )
         figures.update(_closed_loop_busy(path))
         figures.update(_suite_throughput(path, suite_episodes))
     figures["cpu_count"] = os.cpu_count()
