@@ -9,16 +9,9 @@ from demo.rollout import load_inputs
 from demo.runner import run_pair
 
 REPO = Path(__file__).resolve().parents[1]
-MODELS = REPO / "models"
-
-needs_models = pytest.mark.skipif(
-    not (MODELS / "pouring" / "vlm.pt").exists()
-    or not (MODELS / "box_grasping" / "vlm.pt").exists(),
-    reason="no trained models (moe-demo train pouring / box_grasping)",
-)
 
 
-@needs_models
+@pytest.mark.needs_models
 def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path):
     inputs = load_inputs(REPO / "scenarios/pouring/overshoot.yaml")
     pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
@@ -33,7 +26,7 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     assert set(log["phase"]) >= {0.0, 1.0}  # a skill phase, then the reaction
 
 
-@needs_models
+@pytest.mark.needs_models
 def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevents_the_spill():
     # Episode 8: a hand's push building up over a few tenths of a second knocks the stream off
     # the glass open loop. The wrist force confirms it within 0.2 s (the 8-tick filter at the
@@ -48,7 +41,7 @@ def test_a_push_that_spills_open_loop_is_caught_by_force_and_the_retreat_prevent
 
 
 @pytest.mark.slow
-@needs_models
+@pytest.mark.needs_models
 def test_nominal_pour_succeeds_without_an_alarm(tmp_path):
     inputs = load_inputs(REPO / "scenarios/pouring/nominal.yaml")
     pair, _ = run_pair(inputs, episode=0, policy="none")

@@ -10,16 +10,9 @@ from demo.rollout import load_inputs
 from demo.runner import run_pair
 
 REPO = Path(__file__).resolve().parents[1]
-MODELS = REPO / "models"
-
-needs_models = pytest.mark.skipif(
-    not (MODELS / "pouring" / "vlm.pt").exists()
-    or not (MODELS / "box_grasping" / "vlm.pt").exists(),
-    reason="no trained models (moe-demo train pouring / box_grasping)",
-)
 
 
-@needs_models
+@pytest.mark.needs_models
 def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
     # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
     # in episode 0 the VLM stops the pour early, before the glass moves; README, Results.)
@@ -34,7 +27,7 @@ def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
     assert closed.harm["spilled_ml"] < 0.5 * twin.harm["spilled_ml"]
 
 
-@needs_models
+@pytest.mark.needs_models
 def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     pair, _ = run_pair(inputs, episode=0)
@@ -50,7 +43,7 @@ def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
 
 
 @pytest.mark.slow  # determinism of the worlds is tested in the fast world tests
-@needs_models
+@pytest.mark.needs_models
 def test_same_seed_same_log(tmp_path):
     inputs = load_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
     from demo.episode import run_episode
