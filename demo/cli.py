@@ -67,7 +67,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         log = dict(np.load(pairs[0].closed.log)) if pairs[0].closed.log else {}
         fps = scenario.camera.rate_hz if scenario.camera else 10.0  # frames per second
-        write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps)
+        harm = [(f.name, f.unit) for f in pairs[0].closed.harm_figures]
+        write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps, harm)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -191,6 +192,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         log,
         [s.id for s in task.skills],
         scenario.camera.rate_hz,
+        [(f.name, f.unit) for f in pair.closed.harm_figures],
     )
     print(f"results: {results}\nplot: {figure}\nvideo: {video}")
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -14,9 +15,11 @@ def write_video(
     log: dict[str, np.ndarray],
     skills: list[str],
     fps: float,
+    harm: Sequence[tuple[str, str]] = (),
     scale: int = 4,
 ) -> Path:
-    """Frames ``[(tick, rgb)]`` with skill, progress, confidences, decision and spill count."""
+    """Frames ``[(tick, rgb)]`` with skill, progress, confidences, decision and the world's
+    harm figures ``[(name, unit)]`` as logged (``world/NAME``, e.g. ml spilled)."""
     if not frames:
         raise ValueError("no frames to write: the episode had no camera frames")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -35,10 +38,11 @@ def write_video(
 
             skill = skills[int(value("skill"))]
             alarm = value("moe/anomaly") > 0.5
+            figures = "  ".join(f"{n} {value('world/' + n):.1f} {u}" for n, u in harm)
             lines = [
                 f"t {value('t'):5.2f}s  {skill}  progress {value('progress'):.2f}",
                 f"C gmr {value('gmr/confidence'):.2f}  vlm {value('vlm/confidence'):.2f}  "
-                f"spilled {value('world/spilled_count'):.0f}",
+                + figures,
             ]
             for i, text in enumerate(lines):
                 cv2.putText(
