@@ -11,21 +11,32 @@ import os
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from demo.controller_checks import bench_control
+
+if TYPE_CHECKING:
+    from demo.rollout import RunInputs
+
+
+def _monitored_rtf(inputs: RunInputs, episode: int = 0) -> float:
+    """Sim seconds per wall second of one episode, open loop, with the scenario's monitor and
+    camera (the production settings; open loop so that every run lasts the whole task)."""
+    from demo.episode import run_episode
+
+    t = time.perf_counter()
+    result, _, _ = run_episode(inputs, episode, policy="none")
+    return result.sim_seconds / (time.perf_counter() - t)
 
 
 def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
     """Sim seconds per wall second of an episode with the full monitor, and without one."""
-    from demo.episode import run_episode
     from demo.rollout import build_rollout, load_inputs
 
     inputs = load_inputs(scenario_path)
     with_monitor, without = [], []
     for episode in range(episodes):
-        t = time.perf_counter()
-        result, _, _ = run_episode(inputs, episode, policy="none")
-        with_monitor.append(result.sim_seconds / (time.perf_counter() - t))
+        with_monitor.append(_monitored_rtf(inputs, episode))
         with build_rollout(
             inputs.scenario,
             inputs.task,
@@ -71,19 +82,12 @@ class BusyNeighbours:
 
 def _closed_loop_busy(scenario_path: Path) -> dict:
     """The closed loop's speed beside two busy processes, against idle, in the same run."""
-    from demo.episode import run_episode
     from demo.rollout import load_inputs
 
     inputs = load_inputs(scenario_path)
-
-    def rtf() -> float:
-        t = time.perf_counter()
-        result, _, _ = run_episode(inputs, 0, policy="none")
-        return result.sim_seconds / (time.perf_counter() - t)
-
-    idle = rtf()
+    idle = _monitored_rtf(inputs)
     with BusyNeighbours(2):
-        busy = rtf()
+        busy = _monitored_rtf(inputs)
     return {
         "closed_loop_rtf_idle": idle,
         "closed_loop_rtf_two_busy": busy,
@@ -153,15 +157,15 @@ def run_bench(
     if path.exists():
         from demo.scenario import load_scenario
 
-        camera = load_scenario(path).camera
+        loaded = load_scenario(path)
+        camera = loaded.camera
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(path))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
-        physics_hz = load_scenario(path).rates.physics_hz
         figures["closed_loop_vs_bare_physics"] = (
-            figures["closed_loop_rtf"] * physics_hz / control["physics_steps_per_s"]
+            figures["closed_loop_rtf"] * loaded.rates.physics_hz / control["physics_steps_per_s"]
         )
         figures.update(_closed_loop_busy(path))
         figures.update(_suite_throughput(path, suite_episodes))

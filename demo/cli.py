@@ -22,13 +22,10 @@ EXIT_BAD_INPUT = 2
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from demo.scenario import load_scenario
-    from demo.task import load_task
+    from demo.scenario import load_scenario_and_task
 
     for path in args.scenarios:
-        scenario = load_scenario(path)
-        if scenario.task:
-            load_task(scenario.task, relative_to=Path(path))
+        scenario, _ = load_scenario_and_task(path)  # the task, if named, is validated too
         print(f"{path}: ok ({scenario.name}, {scenario.episodes} episodes, seed {scenario.seed})")
     return 0
 

@@ -21,8 +21,9 @@ import time
 from pathlib import Path
 
 # Part of the loop for each project module, or for one function of it ("module:function"):
-# the longest matching key wins. A module mapped to None lends its functions to their callers
-# (the robot's accessors serve the executor, the features and the controller alike).
+# a function's own entry wins, else the longest matching module prefix. A module mapped to None
+# lends its functions to their callers (the robot's accessors serve the executor, the features
+# and the controller alike).
 PARTS: dict[str, str | None] = {
     "robots/sim_robot": None,
     "robots/sim_robot:step": "control",
@@ -85,11 +86,11 @@ def _part_of(func: tuple[str, int, str]) -> str | None:
         rel = Path(filename).resolve().relative_to(REPO).with_suffix("").as_posix()
     except ValueError:
         return None
-    keys = [
-        k for k in PARTS if f"{rel}:{name}".startswith(k) and (":" not in k or k == f"{rel}:{name}")
-    ]
-    best = max(keys, key=len, default=None)
-    return PARTS[best] if best else UNKNOWN
+    function = f"{rel}:{name}"
+    if function in PARTS:
+        return PARTS[function]
+    modules = [k for k in PARTS if ":" not in k and rel.startswith(k)]
+    return PARTS[max(modules, key=len)] if modules else UNKNOWN
 
 
 def shares(stats: pstats.Stats) -> dict[str, float]:

@@ -27,8 +27,8 @@ from demo.config import ConfigError
 from demo.errors import UserError
 from demo.models import TaskModels, load_models, models_dir
 from demo.recorder import EpisodeRecorder
-from demo.scenario import MonitorSettings, Scenario, load_scenario
-from demo.task import TaskDefinition, load_task
+from demo.scenario import MonitorSettings, Scenario, load_scenario_and_task
+from demo.task import TaskDefinition
 from detectors import GMRExpert, Monitor, VLMExpert
 from robots.registry import world_type
 from robots.task_world import TaskWorld
@@ -46,7 +46,6 @@ class RunInputs:
     scenario: Scenario
     task: TaskDefinition
     models: TaskModels
-    path: str = ""
 
 
 def load_inputs(
@@ -58,14 +57,13 @@ def load_inputs(
         ConfigError: The file, or the task it names, does not fit the schema.
         MissingModelsError: Trained models are missing (the message names the command).
     """
-    scenario = load_scenario(path)
-    if not scenario.task:
+    scenario, task = load_scenario_and_task(path)
+    if task is None:
         raise ConfigError(str(path), "task", "missing: name the task (e.g. pouring) to run it")
     if seed is not None:
         scenario = replace(scenario, seed=seed)
     if gui:
         scenario = replace(scenario, world=replace(scenario.world, gui=True))
-    task = load_task(scenario.task, relative_to=Path(path))
     models = TaskModels(task.name, {})
     if need_models:
         models = load_models(
@@ -74,7 +72,7 @@ def load_inputs(
             need_gmr="gmr" in scenario.monitor.experts,
             need_vlm="vlm" in scenario.monitor.experts,
         )
-    return RunInputs(scenario, task, models, str(path))
+    return RunInputs(scenario, task, models)
 
 
 def episode_rng(scenario: Scenario, episode: int) -> np.random.Generator:

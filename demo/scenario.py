@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from demo.config import ConfigError, from_dict, from_registered, load_yaml
+from demo.task import TaskDefinition, load_task
 from detectors import fusion_names
 from robots.config import (
     CameraConfig,
@@ -112,23 +113,24 @@ class Scenario:
         return "none" if self.anomaly is None else str(self.anomaly.type)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario YAML file (raises :class:`demo.config.ConfigError`).
+def load_scenario_and_task(path: str | Path) -> tuple[Scenario, TaskDefinition | None]:
+    """Load and validate a scenario YAML file and the task it names (None if it names none).
 
     The ``anomaly`` section is checked against the anomalies of the task's world (a pouring
     scenario cannot name ``box_missed``), and a ``skill`` it names must be one of the task's.
-    """
-    from demo.task import load_task
 
+    Raises:
+        ConfigError: The scenario or its task file does not fit its schema.
+    """
     source = str(path)
     data = load_yaml(path)
     anomaly = data.pop("anomaly", None)
     scenario = from_dict(Scenario, data, source)
+    task = load_task(scenario.task, relative_to=Path(path)) if scenario.task else None
     if anomaly is None:
-        return scenario
-    if not scenario.task:
+        return scenario, task
+    if task is None:
         raise ConfigError(source, "anomaly", "an anomaly needs a task: add task: (e.g. pouring)")
-    task = load_task(scenario.task, relative_to=Path(path))
     accepted = world_type(task.world.type).anomalies
     config = from_registered(accepted, anomaly, source, "anomaly", f"task {task.name}")
     skill = getattr(config, "skill", None)
@@ -137,4 +139,9 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(
             source, "anomaly.skill", f"unknown skill {skill!r}; task {task.name} has {skills}"
         )
-    return replace(scenario, anomaly=config)
+    return replace(scenario, anomaly=config), task
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario YAML file (:func:`load_scenario_and_task` without the task)."""
+    return load_scenario_and_task(path)[0]
