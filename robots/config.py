@@ -8,6 +8,7 @@ Units are SI; angles in rad unless a name says ``_deg``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -80,6 +81,14 @@ class RobotConfig:
     urdf: str = field(
         default="franka_panda/panda.urdf",
         metadata={"doc": "absolute, or relative to robots/assets or pybullet_data"},
+    )
+    visual: Literal["decimated", "full"] = field(
+        default="decimated",
+        metadata={
+            "doc": "how the camera draws the arm: decimated (robots/assets/panda_camera, 6k "
+            "triangles; the shipped VLMs see this) or full (pybullet_data's textured meshes, "
+            "102k triangles, frames cost about 7x; needs VLMs trained on it)"
+        },
     )
     tcp_link: str = field(default="panda_grasptarget", metadata={"doc": "link of the TCP"})
     sensor_joint: str = field(

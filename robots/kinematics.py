@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet_data
 import pytorch_kinematics as pk
 import torch
 
@@ -48,15 +46,12 @@ class PandaKinematics:
     """Serial chain from the robot base to a TCP link, in float64 on the CPU.
 
     Args:
-        urdf: Path to the URDF, absolute or relative to ``pybullet_data``.
+        urdf: Path to the URDF: absolute, or under ``robots/assets`` or ``pybullet_data``.
         tcp_link: Name of the end link.
     """
 
     def __init__(self, urdf: str = "franka_panda/panda.urdf", tcp_link: str = "panda_grasptarget"):
-        path = resolve_urdf(urdf)
-        if not os.path.isabs(path):
-            path = os.path.join(pybullet_data.getDataPath(), path)
-        with open(path, "rb") as f:
+        with open(resolve_urdf(urdf), "rb") as f:
             text = f.read()
         # The URDF parser reports tags it ignores (collision materials, contact) on stdout and
         # stderr; they are harmless for kinematics, so keep them out of the user's terminal.

@@ -7,19 +7,33 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as pb
+import pybullet_data
 
 from robots.config import RobotConfig
+from robots.visual_model import camera_urdf
 
 ARM_DOF = 7
 ASSETS = Path(__file__).resolve().parent / "assets"
 
 
 def resolve_urdf(path: str) -> str:
-    """An absolute path, else one under ``robots/assets``, else a ``pybullet_data`` path."""
+    """The absolute path of a URDF given absolute, or under ``robots/assets``, or under
+    ``pybullet_data``; the path itself if none has it (``loadURDF`` then says so)."""
     if os.path.isabs(path):
         return path
-    local = ASSETS / path
-    return str(local) if local.exists() else path
+    for root in (ASSETS, Path(pybullet_data.getDataPath())):
+        if (root / path).exists():
+            return str(root / path)
+    return path
+
+
+def loadable_urdf(config: RobotConfig) -> str:
+    """The file to load for ``config``: its URDF, drawn with the decimated meshes unless
+    ``config.visual`` is ``full`` (:mod:`robots.visual_model`)."""
+    path = resolve_urdf(config.urdf)
+    if config.visual == "decimated" and os.path.isabs(path):
+        return camera_urdf(path)
+    return path
 
 
 class Panda:
@@ -39,7 +53,7 @@ class Panda:
         self.config = config or RobotConfig()
         tcp_link_name, sensor_joint_name = self.config.tcp_link, self.config.sensor_joint
         self.body_id = pb.loadURDF(
-            resolve_urdf(self.config.urdf),
+            loadable_urdf(self.config),
             self.config.base_position,
             useFixedBase=True,
             flags=pb.URDF_USE_INERTIA_FROM_FILE,

@@ -26,10 +26,10 @@ to the temp directory at run time (portable across clones and virtual environmen
 
 from __future__ import annotations
 
-import hashlib
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+from robots.visual_model import write_temp_copy
 
 ASSET = Path(__file__).resolve().parents[1] / "assets" / "box_grasping" / "panda_box_gripper.urdf"
 ASSET_NAME = "box_grasping/panda_box_gripper.urdf"
@@ -166,20 +166,13 @@ def generate(panda_urdf: str | Path) -> str:
 def materialise_urdf() -> str:
     """Path of a loadable copy of the asset with absolute pybullet_data mesh paths.
 
-    The copy's name carries a hash of its content, so concurrent processes write the same file
-    and a changed asset never reuses a stale copy.
+    The copy's name carries a hash of its content (:func:`robots.visual_model.write_temp_copy`).
     """
     import pybullet_data
 
     meshes = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes"
     text = ASSET.read_text().replace("package://meshes/", f"{meshes.as_posix()}/")
-    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    path = Path(tempfile.gettempdir()) / f"moe_demo_panda_box_gripper_{digest}.urdf"
-    if not path.exists() or path.read_text() != text:
-        tmp = path.with_suffix(f".{digest}.tmp")
-        tmp.write_text(text)
-        tmp.replace(path)  # atomic: a concurrent reader never sees half a file
-    return str(path)
+    return write_temp_copy(text, "moe_demo_panda_box_gripper")
 
 
 def main() -> None:

@@ -221,8 +221,30 @@ class LiquidVisuals:
             physicsClientId=client,
         )
         self.column = _visual_body(client, column)
+        self.rgba = rgba
+        self._hidden: set[int] = set()
+        for body in (*self.stream, *self.puddle, self.column):
+            self._hide(body)
         self._shown_stream = 0
         self._shown_puddle = 0
+
+    def _hide(self, body: int) -> None:
+        """Park a marker out of view, transparent: the renderer skips a shape of alpha 0 (an
+        opaque one below the floor still costs its triangles, 1 ms a frame for all of them)."""
+        if body in self._hidden:
+            return
+        c = self.client
+        pb.resetBasePositionAndOrientation(body, PARKED, (0.0, 0.0, 0.0, 1.0), c)
+        pb.changeVisualShape(body, -1, rgbaColor=(*self.rgba[:3], 0.0), physicsClientId=c)
+        self._hidden.add(body)
+
+    def _show(self, body: int, position: tuple[float, float, float] | list[float]) -> None:
+        """Put a marker at ``position`` (m, base frame), opaque."""
+        c = self.client
+        pb.resetBasePositionAndOrientation(body, position, (0.0, 0.0, 0.0, 1.0), c)
+        if body in self._hidden:
+            pb.changeVisualShape(body, -1, rgbaColor=self.rgba, physicsClientId=c)
+            self._hidden.discard(body)
 
     def update(
         self,
@@ -232,26 +254,24 @@ class LiquidVisuals:
         spill_points: list[np.ndarray],
     ) -> None:
         """Write marker poses from the liquid state (call only before a camera frame)."""
-        c, ident = self.client, (0.0, 0.0, 0.0, 1.0)
         n = len(self.stream)
         if len(in_flight) > n:
             in_flight = in_flight[np.linspace(0, len(in_flight) - 1, n).astype(int)]
         for i, body in enumerate(self.stream):
             if i < len(in_flight):
-                pb.resetBasePositionAndOrientation(body, in_flight[i].tolist(), ident, c)
+                self._show(body, in_flight[i].tolist())
             elif i < self._shown_stream:
-                pb.resetBasePositionAndOrientation(body, PARKED, ident, c)
+                self._hide(body)
         self._shown_stream = min(len(in_flight), n)
         for i in range(self._shown_puddle, min(len(spill_points), len(self.puddle))):
             x, y = spill_points[i][:2]
-            pb.resetBasePositionAndOrientation(
-                self.puddle[i], (float(x), float(y), self.table_z + 0.001), ident, c
-            )
+            self._show(self.puddle[i], (float(x), float(y), self.table_z + 0.001))
         self._shown_puddle = min(len(spill_points), len(self.puddle))
         g = self.glass
         if glass_volume > 0.0:
             top = glass_base[2] + g.level(glass_volume)
-            centre = (float(glass_base[0]), float(glass_base[1]), top - g.height / 2.0)
+            self._show(
+                self.column, (float(glass_base[0]), float(glass_base[1]), top - g.height / 2.0)
+            )
         else:
-            centre = PARKED
-        pb.resetBasePositionAndOrientation(self.column, centre, ident, c)
+            self._hide(self.column)
