@@ -53,6 +53,46 @@ def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
     return {"closed_loop_rtf": rtf, "no_monitor_rtf": bare, "monitor_overhead_ratio": bare / rtf}
 
 
+class _Timed:
+    """Wraps a callable and keeps each call's wall time (s)."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds = fn, []
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        out = self.fn(*args, **kwargs)
+        self.seconds.append(time.perf_counter() - t)
+        return out
+
+
+def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
+    """ms per camera frame over one open-loop episode with the scenario's production settings:
+    rendering (the liquid's markers included) and the VLM's inference, medians over the
+    episode's frames (the arm's share of the picture changes along the task)."""
+    import numpy as np
+
+    from demo.rollout import build_rollout
+
+    with build_rollout(
+        inputs.scenario, inputs.task, inputs.models, episode, policy="none", record=False
+    ) as rollout:
+        if rollout.monitor is None or "vlm" not in rollout.monitor.experts:
+            return {}
+        robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
+        render = robot.render = _Timed(robot.render)
+        vlm = model.predict_proba = _Timed(model.predict_proba)
+        rollout.run()
+    n = min(len(render.seconds), len(vlm.seconds))
+    render_ms, vlm_ms = 1e3 * np.array(render.seconds[:n]), 1e3 * np.array(vlm.seconds[:n])
+    return {
+        "frames": n,
+        "render_ms_per_frame": float(np.median(render_ms)),
+        "vlm_ms_per_frame_in_loop": float(np.median(vlm_ms)),
+        "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)),
+    }
+
+
 BUSY_SECONDS = 300.0  # s: the busy neighbours end by themselves after this, whatever happens
 
 
@@ -112,17 +152,23 @@ def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
     return out
 
 
-BENCHMARKS = ("all", "control", "closed_loop", "busy", "profile")  # what ``bench`` measures
+# What ``bench`` measures.
+BENCHMARKS = ("all", "control", "closed_loop", "frame", "busy", "profile")
 
 
 def run_bench(
     what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
 ) -> dict:
     """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
-    scenario's episodes with and without the monitor), ``busy`` (the closed loop idle and
+    scenario's episodes with and without the monitor), ``frame`` (render and VLM ms per camera
+    frame), ``busy`` (the closed loop idle and
     beside two busy processes) or ``all``."""
     if what == "closed_loop":
         return {**_closed_loop(Path(scenario)), "cpu_count": os.cpu_count()}
+    if what == "frame":
+        from demo.rollout import load_inputs
+
+        return {**_frame_cost(load_inputs(Path(scenario))), "cpu_count": os.cpu_count()}
     if what == "busy":
         return {**_closed_loop_busy(Path(scenario)), "cpu_count": os.cpu_count()}
     if what == "profile":
@@ -162,6 +208,9 @@ def run_bench(
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(path))
+        from demo.rollout import load_inputs
+
+        figures.update(_frame_cost(load_inputs(path)))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
         figures["closed_loop_vs_bare_physics"] = (

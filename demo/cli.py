@@ -285,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         "what",
         nargs="?",
         default="all",
-        help="all (default), control, closed_loop, busy or profile",
+        help="all (default), control, closed_loop, frame, busy or profile",
     )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(
