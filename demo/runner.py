@@ -2,7 +2,8 @@
 
 Each episode runs twice with the same generator: closed loop (the scenario's supervisor, or
 ``--policy``) and open loop (policy ``none``). Prevention is measured on the pair: the twin shows
-what would have happened.
+what would have happened. A closed run whose supervisor never acted is its own twin and is
+not simulated twice (:func:`run_pair`).
 
 Definitions (DESIGN.md):
 
@@ -23,14 +24,16 @@ Definitions (DESIGN.md):
 
 from __future__ import annotations
 
+import shutil
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from demo.episode import METHODS, run_episode
-from demo.records import EpisodePair
+from demo.records import EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
 
 
@@ -54,8 +57,28 @@ def run_pair(
     closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames)
     if policy == "none":
         return EpisodePair(closed, closed), frames
+    if closed.reaction_t is None:
+        return EpisodePair(closed, _as_open_twin(closed, log("none"))), frames
     open_, _, _ = run_episode(inputs, episode, "none", log("none"))
     return EpisodePair(closed, open_), frames
+
+
+def _as_open_twin(closed: EpisodeRecord, log_path: Path | None) -> EpisodeRecord:
+    """The open-loop twin of a closed run whose supervisor never acted: that run itself.
+
+    Until its supervisor acts a closed run is its open-loop twin tick for tick (same seed,
+    same world, the policy not yet consulted; their logs agree bit for bit up to the reaction),
+    so a run that never reacted needs no second simulation. Its log is copied, and the twin
+    costs no wall time.
+    """
+    if log_path is not None and closed.log is not None:
+        shutil.copyfile(closed.log, log_path)
+    return replace(
+        closed,
+        policy="none",
+        wall_seconds=0.0,
+        log=None if log_path is None or closed.log is None else str(log_path),
+    )
 
 
 def _harm(pairs: list[EpisodePair]) -> dict[str, dict]:

@@ -24,6 +24,14 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     log = dict(np.load(closed.log))
     assert np.isfinite(log["gmr/confidence"]).all()
     assert set(log["phase"]) >= {0.0, 1.0}  # a skill phase, then the reaction
+    # Until the supervisor acts the closed run is its twin, bit for bit: why run_pair does not
+    # simulate the twin of a run that never reacted.
+    twin_log = dict(np.load(twin.log))
+    before = log["t"] < closed.reaction_t - 1e-9
+    assert before.sum() > 100
+    for key, values in log.items():
+        if values.shape[:1] == log["t"].shape:
+            np.testing.assert_array_equal(values[before], twin_log[key][: before.sum()], key)
 
 
 @pytest.mark.needs_models

@@ -278,3 +278,20 @@ def test_eval_scores_each_method_and_recomputes_the_weighted_vote():
     assert rows["vlm"]["rec"] == pytest.approx(50.0)
     # The weighted vote follows the much more confident GMR here.
     assert rows["weighted"]["pre"] == rows["gmr"]["pre"]
+
+
+def test_a_run_that_never_reacted_is_its_own_twin(tmp_path):
+    """run_pair reuses a closed run whose supervisor never acted as the open-loop twin: same
+    outcome and harm, policy none, a copy of its log, no wall time of its own."""
+    from dataclasses import replace
+
+    from demo.runner import _as_open_twin
+
+    log = tmp_path / "s_ep000_retreat.npz"
+    np.savez(log, t=np.arange(3.0))
+    closed = replace(_run(anomalous=False, harmed=False), log=str(log))
+    twin = _as_open_twin(closed, tmp_path / "s_ep000_none.npz")
+    assert twin.policy == "none" and twin.wall_seconds == 0.0
+    assert (twin.status, twin.success, twin.harm) == (closed.status, closed.success, closed.harm)
+    assert twin.log == str(tmp_path / "s_ep000_none.npz")
+    np.testing.assert_array_equal(np.load(twin.log)["t"], np.arange(3.0))
