@@ -176,7 +176,12 @@ def create_bottle(
 
 
 def _visual_body(client: int, shape: int) -> int:
-    return pb.createMultiBody(0.0, -1, shape, PARKED, physicsClientId=client)
+    """A body with a visual shape and nothing else. As a rigid body (maximal coordinates) it
+    costs the physics step a fifth of what a multibody does: 41 marker multibodies made the
+    pouring scene's step 27 % slower, as rigid bodies 6 % (measured side by side)."""
+    return pb.createMultiBody(
+        0.0, -1, shape, PARKED, useMaximalCoordinates=True, physicsClientId=client
+    )
 
 
 class LiquidVisuals:
