@@ -7,7 +7,7 @@ Every command builds its episodes here (``run``, ``suite``, ``train``'s data col
 * the executor ticks the monitor every ``rates.control_steps_per_monitor`` control steps;
 * the camera renders on the first tick at least ``camera.period`` s after its last frame, and
   only when someone looks (a VLM expert, kept frames, or an explicit ``camera_period``):
-  a frame costs about 20 ms here.
+  a frame costs about 5 ms here (``moe-demo bench frame``).
 
 The episode's generator is ``numpy.random.default_rng([scenario.seed, episode])``: the same
 scenario, seed and episode give the same world, the same anomaly and the same log, which is

@@ -11,8 +11,9 @@ from robots.config import CameraConfig
 class Camera:
     """Renders H x W x 3 uint8 RGB frames from a fixed pose (``ER_TINY_RENDERER``).
 
-    A frame costs about 20 ms on a 2-core machine whatever the resolution (the meshes dominate),
-    so callers render only when the camera is due (:meth:`due`).
+    The CPU renderer's cost is in the triangles more than the pixels: an 80x80 frame of the
+    pouring scene costs about 5 ms with the decimated arm (:mod:`robots.visual_model`), 36 ms
+    with pybullet_data's detailed meshes. Callers render only when the camera is due.
 
     Args:
         client: PyBullet client id.
