@@ -15,6 +15,7 @@ import numpy as np
 
 from demo.records import EpisodeRecord
 from demo.rollout import RunInputs, build_rollout
+from demo.twin import TwinFork
 from detectors import majority_filter_per_skill
 
 METHODS = ("moe", "gmr", "vlm")
@@ -46,8 +47,13 @@ def run_episode(
     policy: str | None = None,
     log_path: Path | None = None,
     keep_frames: bool = False,
+    twin: TwinFork | None = None,
 ) -> tuple[EpisodeRecord, dict[str, np.ndarray], list]:
     """Run one episode closed loop (or open loop with ``policy="none"``).
+
+    With ``twin``, the run forks into its open-loop twin when the policy first reacts
+    (:mod:`demo.twin`); in the child this returns the twin's record (policy ``none``, its log
+    at ``twin.log_path``, the wall time since the fork).
 
     Returns:
         The record, the per-tick log arrays, and the kept frames ``[(tick, frame)]``.
@@ -55,7 +61,7 @@ def run_episode(
     wall0 = time.perf_counter()
     scenario, task, models = inputs.scenario, inputs.task, inputs.models
     with build_rollout(
-        scenario, task, models, episode, policy=policy, keep_frames=keep_frames
+        scenario, task, models, episode, policy=policy, keep_frames=keep_frames, on_reaction=twin
     ) as rollout:
         outcome = rollout.run()
         world = rollout.world
@@ -64,6 +70,9 @@ def run_episode(
         harmed, hazard_end = world.harmed(), world.hazard_end_t()
         success = world.success() and outcome.status == "success"
         sim_seconds = world.time
+    policy, wall = rollout.supervisor.type, time.perf_counter() - wall0
+    if twin is not None and twin.in_child:
+        policy, log_path, wall = "none", twin.log_path, twin.wall_seconds
     preds = filtered_predictions(arrays, scenario.monitor.window)
     gt = arrays["ground_truth"] > 0.5
     t = arrays["t"]
@@ -74,7 +83,7 @@ def run_episode(
         anomaly=scenario.anomaly_type,
         episode=episode,
         seed=scenario.seed,
-        policy=rollout.supervisor.type,
+        policy=policy,
         status=outcome.status,
         reason=outcome.reason,
         reaction_t=outcome.reaction_t,
@@ -88,7 +97,7 @@ def run_episode(
         success=success,
         hazard_end_t=hazard_end,
         sim_seconds=sim_seconds,
-        wall_seconds=time.perf_counter() - wall0,
+        wall_seconds=wall,
     )
     if log_path is not None:
         write_log(log_path, arrays, preds)

@@ -16,7 +16,7 @@ what makes the open-loop twin (same episode, policy ``none``) a fair comparison.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -164,6 +164,7 @@ def build_rollout(
     camera_period: float | None | str = AUTO,
     hooks_post: Sequence[PostTickHook] = (),
     time_limit: float | None = None,
+    on_reaction: Callable[[], bool] | None = None,
 ) -> Rollout:
     """Assemble one episode of ``scenario``.
 
@@ -178,6 +179,7 @@ def build_rollout(
             expert or ``keep_frames`` needs frames, else no camera.
         hooks_post: More post-tick hooks (after the recorder), e.g. a data collector.
         time_limit: s; end the episode there (status ``timeout``), e.g. for a quick check.
+        on_reaction: The executor's branch hook (``ExecutorSettings.on_reaction``).
     """
     supervisor = (
         scenario.supervisor if policy is None else replace(scenario.supervisor, type=policy)
@@ -197,6 +199,7 @@ def build_rollout(
             hooks_pre=[world.on_tick],
             hooks_post=[*([recorder] if recorder else []), *hooks_post],
             time_limit=time_limit,
+            on_reaction=on_reaction,
         )
         executor = TaskExecutor(
             world.robot,

@@ -2,8 +2,9 @@
 
 Each episode runs twice with the same generator: closed loop (the scenario's supervisor, or
 ``--policy``) and open loop (policy ``none``). Prevention is measured on the pair: the twin shows
-what would have happened. A closed run whose supervisor never acted is its own twin and is
-not simulated twice (:func:`run_pair`).
+what would have happened. A closed run is its twin until its supervisor acts, so the twin is
+forked from the closed run at that moment (:mod:`demo.twin`), and a closed run that never
+reacted is its own twin (:func:`run_pair`).
 
 Definitions (DESIGN.md):
 
@@ -35,6 +36,7 @@ import numpy as np
 from demo.episode import METHODS, run_episode
 from demo.records import EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
+from demo.twin import TwinFork, fork_available
 
 
 def run_pair(
@@ -46,6 +48,10 @@ def run_pair(
 ) -> tuple[EpisodePair, list]:
     """Run an episode closed loop and open loop; returns the pair and the closed run's frames.
 
+    The open-loop twin is forked from the closed run when its policy first reacts (where
+    :func:`demo.twin.fork_available`; else simulated after it), and is the closed run itself
+    when the policy never reacted.
+
     Logs go to ``log_dir/SCENARIO_epNNN_POLICY.npz`` (the twin's with policy ``none``).
     """
     policy = policy or inputs.scenario.supervisor.type
@@ -54,12 +60,24 @@ def run_pair(
     def log(policy: str) -> Path | None:
         return None if log_dir is None else log_dir / f"{stem}_{policy}.npz"
 
-    closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames)
     if policy == "none":
+        closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames)
         return EpisodePair(closed, closed), frames
-    if closed.reaction_t is None:
+    twin = TwinFork(log("none"), fork=fork_available(inputs.scenario.world.gui))
+    try:
+        closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames, twin)
+        if twin.in_child:
+            twin.send_and_exit(closed)  # the child's run is the twin
+        open_ = twin.receive()
+    except BaseException:
+        if twin.in_child:
+            twin.send_and_exit(None)  # the child never returns into the caller's code
+        twin.kill()
+        raise
+    if not twin.reacted:
         return EpisodePair(closed, _as_open_twin(closed, log("none"))), frames
-    open_, _, _ = run_episode(inputs, episode, "none", log("none"))
+    if open_ is None:  # no fork here, or the child failed: simulate the twin from the start
+        open_, _, _ = run_episode(inputs, episode, "none", log("none"))
     return EpisodePair(closed, open_), frames
 
 

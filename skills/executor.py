@@ -89,6 +89,9 @@ class ExecutorSettings:
     time_limit: float | None = None  # s: end the episode as "timeout" once the clock reaches it
     hooks_pre: list[PreTickHook] = field(default_factory=list)
     hooks_post: list[PostTickHook] = field(default_factory=list)
+    # Called when the policy is about to react; True means "go on open loop instead" (the run
+    # was branched there: demo.twin forks the open-loop twin at this point).
+    on_reaction: Callable[[], bool] | None = None
 
 
 class TaskExecutor:
@@ -245,6 +248,9 @@ class TaskExecutor:
             if decision is not None and decision.anomaly:
                 motion = self.policy.react(robot, skill, self._setpoint)
                 if motion is not None:
+                    if settings.on_reaction is not None and settings.on_reaction():
+                        self.policy = NonePolicy(self.supervisor)  # this branch: open loop
+                        return None
                     return self._react(skill, progress, motion, decision, q_ref)
         return None
 

@@ -5,8 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from demo.episode import run_episode
 from demo.rollout import load_inputs
 from demo.runner import run_pair
+from demo.twin import fork_available
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -32,6 +34,24 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     for key, values in log.items():
         if values.shape[:1] == log["t"].shape:
             np.testing.assert_array_equal(values[before], twin_log[key][: before.sum()], key)
+
+
+@pytest.mark.needs_models
+@pytest.mark.skipif(not fork_available(gui=False), reason="no os.fork here")
+def test_the_twin_forked_at_the_reaction_is_the_twin_simulated_from_the_start(tmp_path):
+    """run_pair forks the open-loop twin off the closed run when it reacts (demo.twin): the
+    forked twin's record and log equal those of the open-loop run simulated on its own."""
+    inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
+    assert pair.closed.reaction_t is not None and pair.open.policy == "none"
+    alone, arrays, _ = run_episode(inputs, 0, "none")
+    forked, alone_json = pair.open.to_json(), alone.to_json()
+    for key in ("wall_seconds", "log"):
+        forked.pop(key), alone_json.pop(key)
+    assert forked == alone_json
+    log = dict(np.load(pair.open.log))
+    for key, values in arrays.items():
+        np.testing.assert_array_equal(log[key], values, key)
 
 
 @pytest.mark.needs_models
