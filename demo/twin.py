@@ -36,6 +36,19 @@ def fork_available(gui: bool) -> bool:
     return not (ray is not None and ray.is_initialized())
 
 
+def _die_with(parent: int) -> None:
+    """In the child: be killed when the parent dies (a killed suite worker leaves no orphan
+    simulating on). Linux's ``PR_SET_PDEATHSIG``; elsewhere the child ends with its episode."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+
 class TwinFork:
     """The executor's ``on_reaction`` hook that forks the run into its open-loop twin.
 
@@ -62,9 +75,11 @@ class TwinFork:
         if not (first and self.fork):
             return False  # one branch per run
         read, write = os.pipe()
+        parent = os.getpid()
         pid = os.fork()
         if pid == 0:
             os.close(read)
+            _die_with(parent)
             self.in_child, self._pipe, self._fork_time = True, write, time.perf_counter()
             return True
         os.close(write)
