@@ -74,6 +74,9 @@ class PandaSim:
         self._filtered_sensor = sensors.lowpass_hz > 0.0
         self._control_steps = 0
         self._wrench: np.ndarray | None = None
+        # TCP state read after the last step's physics (see _tcp_state) and what it is valid for
+        self._tcp: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._tcp_valid_for: tuple[int, np.ndarray] | None = None
         pos, quat = self.tcp_pose()
         self._setpoint = (pos, quat, np.zeros(6))
 
@@ -86,11 +89,11 @@ class PandaSim:
         return self.world.time
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        pos, quat, _, _ = self.panda.tcp_state()
+        pos, quat, _, _ = self._tcp_state()
         return pos, quat
 
     def tcp_twist(self) -> np.ndarray:
-        _, _, lin, ang = self.panda.tcp_state()
+        _, _, lin, ang = self._tcp_state()
         return np.concatenate((lin, ang))
 
     def wrench(self) -> np.ndarray:
@@ -132,10 +135,34 @@ class PandaSim:
         twist = np.zeros(6) if twist is None else np.asarray(twist, float)
         self._setpoint = (position, orientation / norm, twist)
 
+    def _tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``Panda.tcp_state()``, read from PyBullet at most once per physics state.
+
+        Between two steps the executor asks for the TCP pose for its divergence check, for the
+        DMP update, and the next step asks again before any physics ran: one ``getLinkState``
+        with forward kinematics and velocities instead of up to three. A reading is shared only
+        after this class's own physics steps and only until the world steps or the arm is reset
+        or commanded (``Panda.reset`` and ``apply_torque`` replace its last-torque array), so
+        setup code that teleports joints never gets a stale state. The shared arrays are made
+        read-only: a caller that changed one in place would change everybody's.
+        """
+        valid = self._tcp_valid_for
+        if (
+            valid is None
+            or valid[0] != self.world.step_count
+            or valid[1] is not self.panda._last_torque
+        ):
+            return self.panda.tcp_state()
+        if self._tcp is None:
+            self._tcp = self.panda.tcp_state()
+            for a in self._tcp:
+                a.flags.writeable = False
+        return self._tcp
+
     def step(self) -> None:
         panda = self.panda
         q, dq = panda.joint_state()
-        pos, quat, lin, ang = panda.tcp_state()
+        pos, quat, lin, ang = self._tcp_state()
         tau = self.controller.torques(
             q, dq, (pos, quat), np.concatenate((lin, ang)), self._setpoint[:2], self._setpoint[2]
         )
@@ -151,6 +178,7 @@ class PandaSim:
             for hook in self._hooks:
                 hook(self.world.time)
         self._control_steps += 1
+        self._tcp, self._tcp_valid_for = None, (self.world.step_count, panda._last_torque)
         if self._filtered_sensor:
             if self._control_steps % self._sensor_every == 0:
                 self._wrench = self.sensor.read()

@@ -21,6 +21,7 @@ every restart).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -300,7 +301,19 @@ class TaskExecutor:
 
     def _check_finite(self, skill: SkillDefinition) -> Outcome | None:
         p, q = self.robot.tcp_pose()
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))) or np.abs(p).max() > 10.0:
+        # Every control step: floats, not four numpy reductions on a 3- and a 4-vector.
+        # A NaN position fails ``abs(x) <= 10`` as it failed ``max(|p|) > 10``'s finiteness test.
+        px, py, pz = p.tolist()
+        qx, qy, qz, qw = q.tolist()
+        if not (
+            abs(px) <= 10.0
+            and abs(py) <= 10.0
+            and abs(pz) <= 10.0
+            and math.isfinite(qx)
+            and math.isfinite(qy)
+            and math.isfinite(qz)
+            and math.isfinite(qw)
+        ):
             return Outcome(
                 "diverged", "non-finite or runaway TCP state", skill.id, self.robot.time()
             )

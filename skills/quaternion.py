@@ -19,9 +19,16 @@ Conventions used throughout ``skills``:
       coordinates in frame ``a`` to frame ``b``: ``x_b = R(q) x_a + p``.
 
 All functions accept leading batch axes (``(..., 4)``, ``(..., 3)``) and are pure numpy.
+Single quaternions and vectors (no batch axis) of :func:`quat_multiply`, :func:`quat_log` and
+:func:`quat_exp` take a Python-float path: these run every control step, where numpy's per-call
+overhead on 3- and 4-vectors costs ten times the arithmetic. Both paths do the same IEEE
+operations in the same order (numpy sums 3 elements left to right, ``(a + b) + c``; the arctangent
+stays numpy's, which can differ from ``math.atan2`` in the last bit), so they agree bit for bit.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -94,10 +101,35 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
     return np.concatenate([-q[..., :3], q[..., 3:]], axis=-1)
 
 
+def _multiply4(
+    a: tuple[float, float, float, float] | list[float],
+    b: tuple[float, float, float, float] | list[float],
+) -> tuple[float, float, float, float]:
+    """Hamilton product of two single quaternions on floats, as :func:`quat_multiply` does it:
+    ``v = (a_w b_v + b_w a_v) + a_v x b_v``, ``w = a_w b_w - a_v . b_v``."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        (aw * bx + bw * ax) + (ay * bz - az * by),
+        (aw * by + bw * ay) + (az * bx - ax * bz),
+        (aw * bz + bw * az) + (ax * by - ay * bx),
+        aw * bw - ((ax * bx + ay * by) + az * bz),
+    )
+
+
+def _exp3(vx: float, vy: float, vz: float) -> tuple[float, float, float, float]:
+    """:func:`quat_exp` of a single 3-vector on floats."""
+    half = math.sqrt((vx * vx + vy * vy) + vz * vz)
+    scale = math.sin(half) / half if half > _SMALL else 1.0 - half * half / 6.0
+    return (vx * scale, vy * scale, vz * scale, math.cos(half))
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (rotate by ``b``, then by ``a``), broadcasting."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    if a.shape == (4,) and b.shape == (4,):
+        return np.array(_multiply4(a.tolist(), b.tolist()))
     av, aw = a[..., :3], a[..., 3:]
     bv, bw = b[..., :3], b[..., 3:]
     v = aw * bv + bw * av + _cross(av, bv)
@@ -111,6 +143,15 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     The representative with ``w >= 0`` is used, so ``|log(q)| <= pi / 2``.
     """
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        x, y, z, w = q.tolist()
+        if w < 0.0:
+            x, y, z, w = -x, -y, -z, -w
+        w = min(max(w, -1.0), 1.0)
+        sin_half = math.sqrt((x * x + y * y) + z * z)
+        half = float(np.arctan2(sin_half, w))
+        scale = half / sin_half if sin_half > _SMALL else 1.0 + half * half / 6.0
+        return np.array((x * scale, y * scale, z * scale))
     sign = np.where(q[..., 3:] < 0.0, -1.0, 1.0)
     v = q[..., :3] * sign
     w = np.clip(q[..., 3:] * sign, -1.0, 1.0)
@@ -124,6 +165,8 @@ def quat_log(q: np.ndarray) -> np.ndarray:
 def quat_exp(v: np.ndarray) -> np.ndarray:
     """Exponential map ``exp(v) = (sin|v| v/|v|, cos|v|)``: rotation by ``2 |v|`` about ``v``."""
     v = np.asarray(v, dtype=float)
+    if v.shape == (3,):
+        return np.array(_exp3(*v.tolist()))
     half = np.linalg.norm(v, axis=-1, keepdims=True)
     scale = np.where(half > _SMALL, np.sin(half) / np.maximum(half, _SMALL), 1.0 - half**2 / 6.0)
     return np.concatenate([v * scale, np.cos(half)], axis=-1)
