@@ -31,16 +31,18 @@ def orientation_error(q_desired: np.ndarray, q_actual: np.ndarray) -> np.ndarray
     """Rotation vector (3,) in the base frame that turns ``q_actual`` into ``q_desired``.
 
     Both quaternions are xyzw. The error quaternion ``q_d * q^-1`` is flipped onto the
-    positive-w hemisphere so the shorter rotation is taken. Plain floats: this runs every
-    control step and small numpy arrays would cost ten times more.
+    positive-w hemisphere so the shorter rotation is taken.
     """
-    x1, y1, z1, w1 = (float(v) for v in q_desired)
-    x2, y2, z2, w2 = (
-        -float(q_actual[0]),
-        -float(q_actual[1]),
-        -float(q_actual[2]),
-        float(q_actual[3]),
-    )
+    q_desired = np.asarray(q_desired, dtype=float).tolist()
+    return np.array(_orientation_error(q_desired, np.asarray(q_actual, dtype=float).tolist()))
+
+
+def _orientation_error(q_desired: list[float], q_actual: list[float]) -> tuple[float, float, float]:
+    """:func:`orientation_error` on plain floats: this runs every control step and small numpy
+    arrays would cost ten times more."""
+    x1, y1, z1, w1 = q_desired
+    x2, y2, z2, w2 = q_actual
+    x2, y2, z2 = -x2, -y2, -z2
     w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
     vx = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
     vy = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
@@ -50,7 +52,7 @@ def orientation_error(q_desired: np.ndarray, q_actual: np.ndarray) -> np.ndarray
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
     # 2 atan2(s, w) / s -> 2 as s -> 0 (small-angle limit)
     scale = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
-    return np.array((scale * vx, scale * vy, scale * vz))
+    return scale * vx, scale * vy, scale * vz
 
 
 class CartesianImpedanceController:
@@ -115,9 +117,12 @@ class CartesianImpedanceController:
         self._steps_since_inertia += 1
         jac, m_inv_jt, lam = self._jac, self._m_inv_jt, self._lam
 
-        error = np.empty(6)
-        error[:3] = pose_d[0] - pose[0]
-        error[3:] = orientation_error(pose_d[1], pose[1])
+        # The pose error on floats, then one array: cheaper than slices of a numpy 6-vector.
+        xd, yd, zd = pose_d[0].tolist()
+        x, y, z = pose[0].tolist()
+        error = np.array(
+            (xd - x, yd - y, zd - z, *_orientation_error(pose_d[1].tolist(), pose[1].tolist()))
+        )
         damping = self._critical_damping if self.damping is None else self.damping
         wrench = self.stiffness * error + damping * (twist_d - twist)
         if self.config.feedforward and self._prev_twist_d is not None:

@@ -126,11 +126,8 @@ class PandaSim:
             )
         x, y, z, w = orientation.tolist()
         norm = math.sqrt(x * x + y * y + z * z + w * w)  # runs every control step: no numpy
-        if (
-            not math.isfinite(norm)
-            or abs(norm - 1.0) > 1e-3
-            or not math.isfinite(float(position.sum()))
-        ):
+        px, py, pz = position.tolist()
+        if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not math.isfinite(px + py + pz):
             raise ValueError(f"setpoint must be finite with a unit quaternion, got {orientation}")
         twist = np.zeros(6) if twist is None else np.asarray(twist, float)
         self._setpoint = (position, orientation / norm, twist)

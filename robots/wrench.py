@@ -64,6 +64,12 @@ class WristSensor:
         else:
             self._alpha = 1.0
         self._filtered: np.ndarray | None = None
+        # Per-axis noise std (6,), N then Nm, or None for a noiseless sensor (formed once)
+        self._noise_std = (
+            np.repeat((config.force_noise_std, config.torque_noise_std), 3)
+            if config.force_noise_std > 0.0 or config.torque_noise_std > 0.0
+            else None
+        )
 
     def set_payload(self, mass: float, com_hand: np.ndarray | None = None) -> None:
         """Declare a known payload (kg; centre of mass in the hand frame, m) to compensate."""
@@ -111,9 +117,8 @@ class WristSensor:
         # r x (0, 0, w) = (r_y w, -r_x w, 0), written out: np.cross costs ~15 us on 3-vectors
         wrench[3] -= r[1] * w
         wrench[4] += r[0] * w
-        if self.config.force_noise_std > 0.0 or self.config.torque_noise_std > 0.0:
-            std = np.repeat((self.config.force_noise_std, self.config.torque_noise_std), 3)
-            wrench = wrench + self.rng.normal(0.0, 1.0, 6) * std
+        if self._noise_std is not None:
+            wrench = wrench + self.rng.normal(0.0, 1.0, 6) * self._noise_std
         if self._filtered is None or self._alpha >= 1.0:
             self._filtered = wrench
         else:

@@ -8,11 +8,22 @@ in m^3, positions in m and velocities in m/s, all in the base frame.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from robots.pouring.liquid import BottleLiquid, GlassGeometry, Particles
+
+_DOWN = np.array((0.0, 0.0, -1.0))  # world down, base frame
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of two 3-vectors, the products and differences np.cross forms (~15 us on
+    3-vectors, this ~2 us)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 class BottleState(NamedTuple):
@@ -93,9 +104,11 @@ class LiquidFlow:
         ``film_fraction`` of the outflow clings to the bottle and drips off with time constant
         ``film_drain_time`` (s)."""
         pos, axis, lip, lin, ang = bottle
-        self.tilt = float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
-        down = np.array((0.0, 0.0, -1.0)) + axis[2] * axis  # -up projected on the lip plane
-        norm = np.linalg.norm(down)
+        # numpy's arccos (math.acos can differ in the last bit); min/max: np.clip on a scalar
+        # costs ~5 us
+        self.tilt = float(np.arccos(min(max(float(axis[2]), -1.0), 1.0)))
+        down = _DOWN + axis[2] * axis  # -up projected on the lip plane
+        norm = math.sqrt(down @ down)  # what np.linalg.norm computes, without its overhead
         down = down / norm if norm > 1e-9 else np.zeros(3)
         q, speed = self.liquid.flow(self.tilt, self.volume) if self.volume > 0 else (0.0, 0.0)
         out = min(q * dt, self.volume)
@@ -110,7 +123,7 @@ class LiquidFlow:
         rng = self.rng
         if self._stream_acc >= self.particle_volume:
             spout = lip + down * self.bottle.inner_neck_radius
-            v_spout = lin + np.cross(ang, spout - pos)
+            v_spout = lin + _cross(ang, spout - pos)
             while self._stream_acc >= self.particle_volume:
                 self._stream_acc -= self.particle_volume
                 p = spout + axis * 0.002 + rng.uniform(-0.002, 0.002, 3)
@@ -125,7 +138,7 @@ class LiquidFlow:
                 lip_out = lip + down * g.neck_radius
                 bottom = pos - axis * self.grasp_height + down * g.body_radius
                 point = lip_out if lip_out[2] < bottom[2] else bottom
-                v_point = lin + np.cross(ang, point - pos)
+                v_point = lin + _cross(ang, point - pos)
                 while self._drip_acc >= self.particle_volume:
                     self._drip_acc -= self.particle_volume
                     p = point + np.array((0.0, 0.0, -0.003)) + rng.uniform(-0.001, 0.001, 3)

@@ -30,6 +30,7 @@ Frames and symbols:
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,13 @@ class BottleLiquid:
         self.g = abs(gravity)
         self._table, self._dv = _fill_table(geometry)
         self.capacity = self._table.shape[1] * self._dv  # m^3, as the grid resolves it
+        # The strips of the weir integral depend on the (fixed) geometry only: their Gauss
+        # weight times width ``w_i 2 sqrt(r^2 - eta_i^2)`` and drop ``r - eta_i`` per unit
+        # sin(theta), computed once instead of every liquid step (the same products).
+        r = geometry.inner_neck_radius
+        eta = self._GAUSS_X * r
+        self._weighted_width = self._GAUSS_W * (2.0 * np.sqrt(np.maximum(r * r - eta * eta, 0.0)))
+        self._strip_drop = r - eta
 
     def surface_height(self, tilt: float, volume: float) -> float:
         """``s(theta, V)`` in m (see the module docstring); -inf for an empty bottle."""
@@ -137,7 +145,8 @@ class BottleLiquid:
     def lip_low_height(self, tilt: float) -> float:
         """Height (m) of the lowest point of the spout opening above the bottle frame origin."""
         g = self.geometry
-        return g.lip_height * np.cos(tilt) - g.inner_neck_radius * np.sin(tilt)
+        # math, not numpy, on a scalar: equal results (both correctly rounded here), 10x cheaper
+        return g.lip_height * math.cos(tilt) - g.inner_neck_radius * math.sin(tilt)
 
     def head(self, tilt: float, volume: float) -> float:
         """Head ``h`` (m) of liquid above the lowest point of the lip; <= 0 means no flow."""
@@ -149,21 +158,18 @@ class BottleLiquid:
         if not h > 0.0:
             return 0.0, 0.0
         r = self.geometry.inner_neck_radius
-        eta = self._GAUSS_X * r
-        width = 2.0 * np.sqrt(np.maximum(r * r - eta * eta, 0.0))
-        strip_head = h - (r - eta) * np.sin(tilt)
+        weighted_width = self._weighted_width
+        strip_head = h - self._strip_drop * math.sin(tilt)
         speed = np.sqrt(2.0 * self.g * np.maximum(strip_head, 0.0))
         wet = strip_head > 0.0
-        area_wet = float(np.sum(self._GAUSS_W * width * wet) * r)
-        q = self.cd * float(np.sum(self._GAUSS_W * width * speed) * r)
+        area_wet = float(np.sum(weighted_width * wet) * r)
+        q = self.cd * float(np.sum(weighted_width * speed) * r)
         if area_wet <= 0.0:
             return 0.0, 0.0
         # The stream leaves at the critical (free-overfall) velocity sqrt(g y_c), y_c = 2 h / 3,
         # while the opening is not submerged, the mean strip velocity once it is.
-        submerged = bool(np.all(wet))
-        exit_speed = (
-            q / (self.cd * area_wet) if submerged else float(np.sqrt(2.0 * self.g * h / 3.0))
-        )
+        submerged = bool(wet.all())
+        exit_speed = q / (self.cd * area_wet) if submerged else math.sqrt(2.0 * self.g * h / 3.0)
         return q, exit_speed
 
 

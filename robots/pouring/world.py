@@ -141,7 +141,8 @@ class PouringWorld(TaskWorld):
         c = self.world.client
         pos, quat = pb.getBasePositionAndOrientation(self.bottle_id, physicsClientId=c)
         pos = np.asarray(pos)
-        axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
+        m = pb.getMatrixFromQuaternion(quat)  # row-major 3x3: the body z axis is column 2
+        axis = np.array((m[2], m[5], m[8]))
         return pos, axis, pos + axis * self.config.grasp_below_lip
 
     def _liquid_step(self, dt: float, t: float) -> None:
