@@ -162,7 +162,9 @@ class Panda:
             computeForwardKinematics=1,
             physicsClientId=self.client,
         )
-        return np.asarray(s[4]), np.asarray(s[5]), np.asarray(s[6]), np.asarray(s[7])
+        # One array, four views: a numpy conversion costs more than the query's tuple work.
+        state = np.array(s[4] + s[5] + s[6] + s[7])
+        return state[:3], state[3:7], state[7:10], state[10:]
 
     def apply_torque(self, tau: np.ndarray) -> np.ndarray:
         """Send arm torques after the torque and torque-rate limits; returns what was sent."""
