@@ -26,6 +26,8 @@ import numpy as np
 from robots.config import ControllerConfig
 from robots.panda import ARM_DOF, Panda
 
+_LAMBDA_REGULARISATION = 1e-6 * np.eye(6)  # keeps Lambda finite at singular configurations
+
 
 def orientation_error(q_desired: np.ndarray, q_actual: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) in the base frame that turns ``q_actual`` into ``q_desired``.
@@ -110,7 +112,7 @@ class CartesianImpedanceController:
         if self._steps_since_inertia % self.config.inertia_update_steps == 0:
             self._jac = jac = panda.jacobian(q_all)
             self._m_inv_jt = np.linalg.solve(panda.mass_matrix(q_all), jac.T)  # M^-1 J^T
-            self._lam = np.linalg.inv(jac @ self._m_inv_jt + 1e-6 * np.eye(6))
+            self._lam = np.linalg.inv(jac @ self._m_inv_jt + _LAMBDA_REGULARISATION)
             self._critical_damping = (
                 2.0 * self.config.damping_ratio * np.sqrt(self.stiffness * np.diag(self._lam))
             )

@@ -124,9 +124,9 @@ class Panda:
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities of all DoF (arm first, then fingers), rad and rad/s."""
         states = pb.getJointStates(self.body_id, self.dof_joints, physicsClientId=self.client)
-        q = np.fromiter((s[0] for s in states), float, len(states))
-        dq = np.fromiter((s[1] for s in states), float, len(states))
-        return q, dq
+        # each state is (position, velocity, reaction wrench, motor torque)
+        q, dq, _, _ = zip(*states, strict=True)
+        return np.array(q), np.array(dq)
 
     def jacobian(self, q_all: np.ndarray) -> np.ndarray:
         """Geometric TCP Jacobian (6, 7) in the base frame: [v; w] = J dq_arm."""

@@ -366,15 +366,18 @@ class CartesianDMP:
 
     def _tracking_scalar(self, tracking_error: Any) -> float:
         e = np.asarray(tracking_error, dtype=float)
-        if not np.all(np.isfinite(e)):
+        if not np.isfinite(e).all():
             raise ValueError("tracking_error contains NaN or inf")
         if e.shape == ():
             if e < 0.0:
                 raise ValueError(f"tracking_error must be >= 0 (m), got {float(e)}")
             return float(e)
         if e.shape == (6,):
-            e_rot = self.rotation_weight * np.linalg.norm(e[3:])
-            return float(np.hypot(np.linalg.norm(e[:3]), e_rot))
+            # sqrt(v @ v) is what np.linalg.norm computes on a vector, minus its overhead;
+            # np.hypot stays (math.hypot can differ in the last bit)
+            e_p, e_o = e[:3], e[3:]
+            e_rot = self.rotation_weight * math.sqrt(e_o @ e_o)
+            return float(np.hypot(math.sqrt(e_p @ e_p), e_rot))
         raise ValueError(
             "tracking_error must be a scalar >= 0 (m) or a (6,) array "
             f"[position error (m), orientation error (rad)], got shape {e.shape}"

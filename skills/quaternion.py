@@ -19,11 +19,12 @@ Conventions used throughout ``skills``:
       coordinates in frame ``a`` to frame ``b``: ``x_b = R(q) x_a + p``.
 
 All functions accept leading batch axes (``(..., 4)``, ``(..., 3)``) and are pure numpy.
-Single quaternions and vectors (no batch axis) of :func:`quat_multiply`, :func:`quat_log` and
-:func:`quat_exp` take a Python-float path: these run every control step, where numpy's per-call
-overhead on 3- and 4-vectors costs ten times the arithmetic. Both paths do the same IEEE
-operations in the same order (numpy sums 3 elements left to right, ``(a + b) + c``; the arctangent
-stays numpy's, which can differ from ``math.atan2`` in the last bit), so they agree bit for bit.
+Single quaternions and vectors (no batch axis) of :func:`quat_multiply`, :func:`quat_conjugate`,
+:func:`quat_log` and :func:`quat_exp` take a Python-float path: these run every control step,
+where numpy's per-call overhead on 3- and 4-vectors costs ten times the arithmetic. Both paths
+do the same IEEE operations in the same order (numpy sums 3 elements left to right,
+``(a + b) + c``; the arctangent stays numpy's, which can differ from ``math.atan2`` in the last
+bit), so they agree bit for bit.
 """
 
 from __future__ import annotations
@@ -98,6 +99,9 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
     """Conjugate ``(-x, -y, -z, w)``; the inverse rotation for unit quaternions."""
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        x, y, z, w = q.tolist()
+        return np.array((-x, -y, -z, w))
     return np.concatenate([-q[..., :3], q[..., 3:]], axis=-1)
 
 

@@ -197,6 +197,8 @@ class Particles:
         self.vel = np.zeros((capacity, 3))
         self.vol = np.zeros(capacity)
         self.alive = np.zeros(capacity, dtype=bool)
+        # (dt, gravity, a dt, a dt^2 / 2) of the last step: the same every liquid step
+        self._kick: tuple[float, float, np.ndarray, np.ndarray] | None = None
 
     @property
     def count(self) -> int:
@@ -234,9 +236,13 @@ class Particles:
             return out
         p0 = self.pos[idx]
         v0 = self.vel[idx]
-        acc = np.array((0.0, 0.0, gravity))
-        p1 = p0 + v0 * dt + 0.5 * acc * dt * dt
-        self.vel[idx] = v0 + acc * dt
+        kick = self._kick
+        if kick is None or kick[0] != dt or kick[1] != gravity:
+            acc = np.array((0.0, 0.0, gravity))
+            kick = self._kick = (dt, gravity, acc * dt, 0.5 * acc * dt * dt)
+        _, _, acc_dt, half_acc_dt2 = kick
+        p1 = p0 + v0 * dt + half_acc_dt2
+        self.vel[idx] = v0 + acc_dt
         self.pos[idx] = p1
         rp = self.radius
         rim_z = glass_base[2] + glass.height
@@ -245,7 +251,7 @@ class Particles:
         spilled = np.zeros(idx.size, dtype=bool)
         where = p1.copy()
         crossing = (p0[:, 2] > rim_z) & (p1[:, 2] <= rim_z)
-        if np.any(crossing):
+        if crossing.any():
             f = (p0[crossing, 2] - rim_z) / (p0[crossing, 2] - p1[crossing, 2])
             c = rel0[crossing] + f[:, None] * (rel1[crossing] - rel0[crossing])
             rho = np.hypot(c[:, 0], c[:, 1])
@@ -260,7 +266,7 @@ class Particles:
         spilled |= below & (rho1 <= glass.outer_radius + rp)
         spilled |= ~poured & (p1[:, 2] <= table_z + rp)
         done = poured | spilled
-        if np.any(done):
+        if done.any():
             out.poured_volume = float(np.sum(self.vol[idx[poured]]))
             out.spilled_count = int(np.count_nonzero(spilled))
             out.spilled_volume = float(np.sum(self.vol[idx[spilled]]))
