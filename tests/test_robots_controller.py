@@ -72,6 +72,24 @@ def test_torque_rate_limit_bounds_the_change_per_step():
         previous = sim.last_torque.copy()
 
 
+def test_tcp_reading_is_shared_between_steps_only_while_the_state_is_unchanged():
+    sim = make_sim()
+    sim.hold_current_pose()
+    sim.step()
+    pose = sim.tcp_pose()
+    assert pose[0] is sim.tcp_pose()[0]  # one PyBullet query per physics state
+    assert all(np.array_equal(a, b) for a, b in zip(pose, sim.panda.tcp_state(), strict=False))
+    with pytest.raises(ValueError):
+        pose[0][0] += 1.0  # shared, so read-only
+    sim.world.step()  # physics outside PandaSim.step: a fresh reading
+    assert np.array_equal(sim.tcp_pose()[0], sim.panda.tcp_state()[0])
+    sim.step()
+    q = np.asarray(sim.panda.config.initial_q) + 0.1
+    sim.panda.reset(q)  # a teleport between steps: a fresh reading as well
+    assert np.array_equal(sim.tcp_pose()[0], sim.panda.tcp_state()[0])
+    assert not np.array_equal(sim.tcp_pose()[0], pose[0])
+
+
 def test_orientation_error_is_the_rotation_vector():
     half = np.pi / 8
     q_d = np.array((0.0, 0.0, np.sin(half), np.cos(half)))  # 45 deg about z

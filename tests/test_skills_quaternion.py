@@ -125,3 +125,17 @@ def test_check_quaternion_rejects_bad_input(q, match):
 def test_normalize_rejects_zero():
     with pytest.raises(ValueError, match="zero"):
         quat_normalize(np.zeros(4))
+
+
+def test_single_quaternion_fast_paths_match_the_batch_path_bit_for_bit(rng):
+    # Single (4,)/(3,) inputs take a Python-float path; a batch of one takes the numpy one.
+    # Episode logs are compared bit for bit, so the two must agree exactly, not to a tolerance.
+    for _ in range(2000):
+        a = quat_normalize(rng.normal(size=4))
+        b = quat_normalize(a + rng.normal(size=4) * rng.choice([1e-9, 1e-4, 1.0]))
+        v = rng.normal(size=3) * rng.choice([1e-10, 1e-5, 1e-2, 1.0])
+        assert np.array_equal(quat_multiply(a, b), quat_multiply(a[None], b[None])[0])
+        assert np.array_equal(quat_conjugate(b), quat_conjugate(b[None])[0])
+        assert np.array_equal(quat_log(b), quat_log(b[None])[0])
+        assert np.array_equal(quat_exp(v), quat_exp(v[None])[0])
+        assert np.array_equal(quat_error(a, b), quat_error(a[None], b[None])[0])
