@@ -138,9 +138,9 @@ class Panda:
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities of all DoF (arm first, then fingers), rad and rad/s."""
         states = pb.getJointStates(self.body_id, self.dof_joints, physicsClientId=self.client)
-        q = np.fromiter((s[0] for s in states), float, len(states))
-        dq = np.fromiter((s[1] for s in states), float, len(states))
-        return q, dq
+        # each state is (position, velocity, reaction wrench, motor torque)
+        q, dq, _, _ = zip(*states, strict=True)
+        return np.array(q), np.array(dq)
 
     def jacobian(self, q_all: np.ndarray) -> np.ndarray:
         """Geometric TCP Jacobian (6, 7) in the base frame: [v; w] = J dq_arm."""
@@ -176,7 +176,9 @@ class Panda:
             computeForwardKinematics=1,
             physicsClientId=self.client,
         )
-        return np.asarray(s[4]), np.asarray(s[5]), np.asarray(s[6]), np.asarray(s[7])
+        # One array, four views: a numpy conversion costs more than the query's tuple work.
+        state = np.array(s[4] + s[5] + s[6] + s[7])
+        return state[:3], state[3:7], state[7:10], state[10:]
 
     def apply_torque(self, tau: np.ndarray) -> np.ndarray:
         """Send arm torques after the torque and torque-rate limits; returns what was sent."""

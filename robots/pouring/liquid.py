@@ -30,6 +30,7 @@ Frames and symbols:
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,13 @@ class BottleLiquid:
         self.g = abs(gravity)
         self._table, self._dv = _fill_table(geometry)
         self.capacity = self._table.shape[1] * self._dv  # m^3, as the grid resolves it
+        # The strips of the weir integral depend on the (fixed) geometry only: their Gauss
+        # weight times width ``w_i 2 sqrt(r^2 - eta_i^2)`` and drop ``r - eta_i`` per unit
+        # sin(theta), computed once instead of every liquid step (the same products).
+        r = geometry.inner_neck_radius
+        eta = self._GAUSS_X * r
+        self._weighted_width = self._GAUSS_W * (2.0 * np.sqrt(np.maximum(r * r - eta * eta, 0.0)))
+        self._strip_drop = r - eta
 
     def surface_height(self, tilt: float, volume: float) -> float:
         """``s(theta, V)`` in m (see the module docstring); -inf for an empty bottle."""
@@ -137,7 +145,8 @@ class BottleLiquid:
     def lip_low_height(self, tilt: float) -> float:
         """Height (m) of the lowest point of the spout opening above the bottle frame origin."""
         g = self.geometry
-        return g.lip_height * np.cos(tilt) - g.inner_neck_radius * np.sin(tilt)
+        # math, not numpy, on a scalar: the same values (checked on 50k angles), 10x cheaper
+        return g.lip_height * math.cos(tilt) - g.inner_neck_radius * math.sin(tilt)
 
     def head(self, tilt: float, volume: float) -> float:
         """Head ``h`` (m) of liquid above the lowest point of the lip; <= 0 means no flow."""
@@ -149,21 +158,18 @@ class BottleLiquid:
         if not h > 0.0:
             return 0.0, 0.0
         r = self.geometry.inner_neck_radius
-        eta = self._GAUSS_X * r
-        width = 2.0 * np.sqrt(np.maximum(r * r - eta * eta, 0.0))
-        strip_head = h - (r - eta) * np.sin(tilt)
+        weighted_width = self._weighted_width
+        strip_head = h - self._strip_drop * math.sin(tilt)
         speed = np.sqrt(2.0 * self.g * np.maximum(strip_head, 0.0))
         wet = strip_head > 0.0
-        area_wet = float(np.sum(self._GAUSS_W * width * wet) * r)
-        q = self.cd * float(np.sum(self._GAUSS_W * width * speed) * r)
+        area_wet = float(np.sum(weighted_width * wet) * r)
+        q = self.cd * float(np.sum(weighted_width * speed) * r)
         if area_wet <= 0.0:
             return 0.0, 0.0
         # The stream leaves at the critical (free-overfall) velocity sqrt(g y_c), y_c = 2 h / 3,
         # while the opening is not submerged, the mean strip velocity once it is.
-        submerged = bool(np.all(wet))
-        exit_speed = (
-            q / (self.cd * area_wet) if submerged else float(np.sqrt(2.0 * self.g * h / 3.0))
-        )
+        submerged = bool(wet.all())
+        exit_speed = q / (self.cd * area_wet) if submerged else math.sqrt(2.0 * self.g * h / 3.0)
         return q, exit_speed
 
 
@@ -191,6 +197,8 @@ class Particles:
         self.vel = np.zeros((capacity, 3))
         self.vol = np.zeros(capacity)
         self.alive = np.zeros(capacity, dtype=bool)
+        # (dt, gravity, a dt, a dt^2 / 2) of the last step: the same every liquid step
+        self._kick: tuple[float, float, np.ndarray, np.ndarray] | None = None
 
     @property
     def count(self) -> int:
@@ -228,9 +236,13 @@ class Particles:
             return out
         p0 = self.pos[idx]
         v0 = self.vel[idx]
-        acc = np.array((0.0, 0.0, gravity))
-        p1 = p0 + v0 * dt + 0.5 * acc * dt * dt
-        self.vel[idx] = v0 + acc * dt
+        kick = self._kick
+        if kick is None or kick[0] != dt or kick[1] != gravity:
+            acc = np.array((0.0, 0.0, gravity))
+            kick = self._kick = (dt, gravity, acc * dt, 0.5 * acc * dt * dt)
+        _, _, acc_dt, half_acc_dt2 = kick
+        p1 = p0 + v0 * dt + half_acc_dt2
+        self.vel[idx] = v0 + acc_dt
         self.pos[idx] = p1
         rp = self.radius
         rim_z = glass_base[2] + glass.height
@@ -239,7 +251,7 @@ class Particles:
         spilled = np.zeros(idx.size, dtype=bool)
         where = p1.copy()
         crossing = (p0[:, 2] > rim_z) & (p1[:, 2] <= rim_z)
-        if np.any(crossing):
+        if crossing.any():
             f = (p0[crossing, 2] - rim_z) / (p0[crossing, 2] - p1[crossing, 2])
             c = rel0[crossing] + f[:, None] * (rel1[crossing] - rel0[crossing])
             rho = np.hypot(c[:, 0], c[:, 1])
@@ -254,7 +266,7 @@ class Particles:
         spilled |= below & (rho1 <= glass.outer_radius + rp)
         spilled |= ~poured & (p1[:, 2] <= table_z + rp)
         done = poured | spilled
-        if np.any(done):
+        if done.any():
             out.poured_volume = float(np.sum(self.vol[idx[poured]]))
             out.spilled_count = int(np.count_nonzero(spilled))
             out.spilled_volume = float(np.sum(self.vol[idx[spilled]]))
