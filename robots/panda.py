@@ -82,6 +82,7 @@ class Panda:
         self.torque_limits = np.asarray(self.config.torque_limits, dtype=float)
         self.max_torque_step = 0.0  # set by set_control_period
         self._last_torque = np.zeros(ARM_DOF)
+        self.resets = 0  # how often the arm was teleported: cached readings of it are stale
         self._zeros = [0.0] * len(self.dof_joints)
         for link in range(-1, pb.getNumJoints(self.body_id, physicsClientId=client)):
             # PyBullet's default 0.04 velocity damping would be a force nobody compensates.
@@ -98,6 +99,7 @@ class Panda:
         """Teleport the arm to ``q`` (7,) at rest, fingers at the configured width, passive
         joints at 0 with their motors off."""
         c = self.client
+        self.resets += 1
         half_width = self.config.finger_width / 2.0
         for j, qj in zip(self.arm_joints, q, strict=True):
             pb.resetJointState(self.body_id, j, float(qj), 0.0, physicsClientId=c)

@@ -76,7 +76,7 @@ class PandaSim:
         self._wrench: np.ndarray | None = None
         # TCP state read after the last step's physics (see _tcp_state) and what it is valid for
         self._tcp: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._tcp_valid_for: tuple[int, np.ndarray] | None = None
+        self._tcp_valid_for: tuple[int, int] | None = None  # (physics step, arm resets)
         pos, quat = self.tcp_pose()
         self._setpoint = (pos, quat, np.zeros(6))
 
@@ -139,16 +139,11 @@ class PandaSim:
         DMP update, and the next step asks again before any physics ran: one ``getLinkState``
         with forward kinematics and velocities instead of up to three. A reading is shared only
         after this class's own physics steps and only until the world steps or the arm is reset
-        or commanded (``Panda.reset`` and ``apply_torque`` replace its last-torque array), so
-        setup code that teleports joints never gets a stale state. The shared arrays are made
-        read-only: a caller that changed one in place would change everybody's.
+        (``Panda.resets``), so set-up code that teleports the arm never gets a stale state. The
+        shared arrays are made read-only: a caller that changed one in place would change
+        everybody's.
         """
-        valid = self._tcp_valid_for
-        if (
-            valid is None
-            or valid[0] != self.world.step_count
-            or valid[1] is not self.panda._last_torque
-        ):
+        if self._tcp_valid_for != (self.world.step_count, self.panda.resets):
             return self.panda.tcp_state()
         if self._tcp is None:
             self._tcp = self.panda.tcp_state()
@@ -175,7 +170,7 @@ class PandaSim:
             for hook in self._hooks:
                 hook(self.world.time)
         self._control_steps += 1
-        self._tcp, self._tcp_valid_for = None, (self.world.step_count, panda._last_torque)
+        self._tcp, self._tcp_valid_for = None, (self.world.step_count, panda.resets)
         if self._filtered_sensor:
             if self._control_steps % self._sensor_every == 0:
                 self._wrench = self.sensor.read()
