@@ -130,6 +130,23 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_facts(args: argparse.Namespace) -> int:
+    from collections import defaultdict
+
+    from demo.facts import format_facts
+    from demo.records import read_records
+
+    results = Path(args.results)
+    if not results.exists():
+        raise UserError(f"{results}: no such results file (moe-demo suite --results writes one)")
+    by_scenario = defaultdict(list)
+    for record in read_records(results):
+        if not record.crashed and (not args.scenario or record.scenario in args.scenario):
+            by_scenario[record.scenario].append(record.pair)
+    print(format_facts(by_scenario))
+    return 0
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from demo.schema import schema_markdown
 
@@ -271,6 +288,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
+
+    facts = sub.add_parser("facts", help="per-scenario details behind a suite's table")
+    facts.add_argument("results", help="a suite's JSON-lines results file")
+    facts.add_argument("--scenario", nargs="*", help="only these scenario names")
+    facts.set_defaults(func=_cmd_facts)
 
     schema = sub.add_parser("schema", help="print the scenario/task file reference (Markdown)")
     schema.set_defaults(func=_cmd_schema)

@@ -295,3 +295,35 @@ def test_a_run_that_never_reacted_is_its_own_twin(tmp_path):
     assert (twin.status, twin.success, twin.harm) == (closed.status, closed.success, closed.harm)
     assert twin.log == str(tmp_path / "s_ep000_none.npz")
     np.testing.assert_array_equal(np.load(twin.log)["t"], np.arange(3.0))
+
+
+def test_facts_give_the_spread_and_the_exceptions_behind_the_table():
+    from demo.facts import scenario_facts
+
+    def pair(episode, onset, reaction, open_ml, closed_ml, hazard_end=None):
+        twin = _run(anomalous=True, harmed=open_ml > 0, onset=onset, spilled=open_ml)
+        closed = _run(
+            anomalous=True,
+            harmed=closed_ml > 0,
+            onset=onset,
+            spilled=closed_ml,
+            status="halted",
+            reaction_t=reaction,
+            hazard_end_t=hazard_end,
+        )
+        from dataclasses import replace
+
+        closed = replace(closed, episode=episode, reason="retreat on an anomaly flagged by gmr")
+        return _pair(closed, replace(twin, episode=episode, policy="none"))
+
+    facts = scenario_facts(
+        [pair(0, 5.0, 4.0, 100.0, 0.0), pair(1, 5.0, 5.25, 50.0, 2.5, hazard_end=5.45)]
+    )
+    assert facts["reacted"] == "2 ({'gmr': 2})"
+    assert facts["reaction - onset s"] == "-1.00 to 0.25"
+    assert facts["reacted before the onset (episodes)"] == "0"
+    assert facts["decision to hazard end s"] == "0.20 over 1 runs"
+    assert facts["harm-bound not prevented (episodes)"] == "1"
+    assert (
+        facts["spilled_ml per harm-bound episode, open / closed"] == "50.0 to 100.0 / 0.0 to 2.5 ml"
+    )
