@@ -103,4 +103,7 @@ training:
     episodes_per_scenario: 6
     camera_hz: 5
     epochs: 40
-    time_limit_s: 240
+    # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it
+    # bound on a busy machine (3 epochs, held-out accuracy 0.80), and the weights then depend
+    # on the load (training warns).
+    time_limit_s: 1200
