@@ -141,6 +141,21 @@ def fit_task_gmr(
 # --- stage 3: the VLM dataset -------------------------------------------------------------------
 
 
+def _arm_visual(scenario: Scenario) -> str:
+    """How the scenario's camera draws the arm: ``full``, or ``decimated:`` and the SHA-1 of
+    the decimated meshes' manifest (a VLM sees one of them; another needs a retrain)."""
+    import hashlib
+
+    from robots.config import RobotConfig
+    from robots.visual_model import ASSET_DIR
+
+    visual = (scenario.robot or RobotConfig()).visual
+    if visual != "decimated":
+        return visual
+    digest = hashlib.sha1((ASSET_DIR / "manifest.json").read_bytes()).hexdigest()[:12]
+    return f"decimated:{digest}"
+
+
 def _vlm_episode(args: tuple) -> dict:
     scenario, task, dmps, seed, camera_hz = args
     frames, labels, texts = [], [], []
@@ -315,6 +330,7 @@ def _train_vlm_stage(
         "frames": int(len(labels)),
         "labels": label_counts,
         "camera_hz": plan.camera_hz,
+        "arm_visual": _arm_visual(scenario),  # what the frames show (RobotConfig.visual)
     }
     model, report = train_vlm(
         frames,
