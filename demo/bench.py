@@ -93,6 +93,39 @@ def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
     }
 
 
+def _arm_render_ab(inputs: RunInputs, frames: int = 40) -> dict:
+    """ms per frame of the scenario's start scene with the decimated arm and with the full
+    meshes (``robot.visual``), rendered alternately in one process: the ratio holds on a noisy
+    machine. The start scene, not an episode: both arms must show the same picture."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from demo.rollout import build_rollout
+
+    def rollout(scenario):
+        return build_rollout(
+            scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
+        )
+
+    with rollout(inputs.scenario) as decimated:
+        full_robot = replace(decimated.world.robot.panda.config, visual="full")
+        with rollout(replace(inputs.scenario, robot=full_robot)) as full:
+            robots = {"decimated": decimated.world.robot, "full": full.world.robot}
+            times: dict[str, list[float]] = {name: [] for name in robots}
+            for _ in range(frames):
+                for name, robot in robots.items():
+                    t = time.perf_counter()
+                    robot.render()
+                    times[name].append(time.perf_counter() - t)
+    ms = {name: 1e3 * float(np.median(v)) for name, v in times.items()}
+    return {
+        "start_scene_render_ms_decimated_arm": ms["decimated"],
+        "start_scene_render_ms_full_arm": ms["full"],
+        "full_to_decimated_render_ratio": ms["full"] / ms["decimated"],
+    }
+
+
 BUSY_SECONDS = 300.0  # s: the busy neighbours end by themselves after this, whatever happens
 
 
@@ -168,7 +201,8 @@ def run_bench(
     if what == "frame":
         from demo.rollout import load_inputs
 
-        return {**_frame_cost(load_inputs(Path(scenario))), "cpu_count": os.cpu_count()}
+        inputs = load_inputs(Path(scenario))
+        return {**_frame_cost(inputs), **_arm_render_ab(inputs), "cpu_count": os.cpu_count()}
     if what == "busy":
         return {**_closed_loop_busy(Path(scenario)), "cpu_count": os.cpu_count()}
     if what == "profile":
@@ -210,7 +244,9 @@ def run_bench(
         figures.update(_closed_loop(path))
         from demo.rollout import load_inputs
 
-        figures.update(_frame_cost(load_inputs(path)))
+        inputs = load_inputs(path)
+        figures.update(_frame_cost(inputs))
+        figures.update(_arm_render_ab(inputs))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
         figures["closed_loop_vs_bare_physics"] = (

@@ -1,9 +1,11 @@
 """The closed loop end to end with the shipped models: short, seeded, physical outcomes."""
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from demo.episode import run_episode
 from demo.rollout import load_inputs
@@ -37,11 +39,13 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
 
 
 @pytest.mark.needs_models
-@pytest.mark.skipif(not fork_available(gui=False), reason="no os.fork here")
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork here")
 def test_the_twin_forked_at_the_reaction_is_the_twin_simulated_from_the_start(tmp_path):
     """run_pair forks the open-loop twin off the closed run when it reacts (demo.twin): the
     forked twin's record and log equal those of the open-loop run simulated on its own."""
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    torch.set_num_threads(inputs.scenario.monitor.inference_threads)  # as the monitor does
+    assert fork_available(gui=False)
     pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
     assert pair.closed.reaction_t is not None and pair.open.policy == "none"
     alone, arrays, _ = run_episode(inputs, 0, "none")
