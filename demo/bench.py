@@ -29,11 +29,10 @@ def _monitored_rtf(inputs: RunInputs, episode: int = 0) -> float:
     return result.sim_seconds / (time.perf_counter() - t)
 
 
-def _closed_loop(scenario_path: Path, episodes: int = 1) -> dict:
+def _closed_loop(inputs: RunInputs, episodes: int = 1) -> dict:
     """Sim seconds per wall second of an episode with the full monitor, and without one."""
-    from demo.rollout import build_rollout, load_inputs
+    from demo.rollout import build_rollout
 
-    inputs = load_inputs(scenario_path)
     with_monitor, without = [], []
     for episode in range(episodes):
         with_monitor.append(_monitored_rtf(inputs, episode))
@@ -153,11 +152,8 @@ class BusyNeighbours:
             p.wait()
 
 
-def _closed_loop_busy(scenario_path: Path) -> dict:
+def _closed_loop_busy(inputs: RunInputs) -> dict:
     """The closed loop's speed beside two busy processes, against idle, in the same run."""
-    from demo.rollout import load_inputs
-
-    inputs = load_inputs(scenario_path)
     idle = _monitored_rtf(inputs)
     with BusyNeighbours(2):
         busy = _monitored_rtf(inputs)
@@ -194,17 +190,18 @@ def run_bench(
 ) -> dict:
     """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
     scenario's episodes with and without the monitor), ``frame`` (render and VLM ms per camera
-    frame), ``busy`` (the closed loop idle and
-    beside two busy processes) or ``all``."""
-    if what == "closed_loop":
-        return {**_closed_loop(Path(scenario)), "cpu_count": os.cpu_count()}
-    if what == "frame":
-        from demo.rollout import load_inputs
+    frame), ``busy`` (the closed loop idle and beside two busy processes) or ``all``."""
+    from demo.rollout import load_inputs
 
+    if what in ("closed_loop", "frame", "busy"):
         inputs = load_inputs(Path(scenario))
-        return {**_frame_cost(inputs), **_arm_render_ab(inputs), "cpu_count": os.cpu_count()}
-    if what == "busy":
-        return {**_closed_loop_busy(Path(scenario)), "cpu_count": os.cpu_count()}
+        if what == "closed_loop":
+            figures = _closed_loop(inputs)
+        elif what == "frame":
+            figures = {**_frame_cost(inputs), **_arm_render_ab(inputs)}
+        else:
+            figures = _closed_loop_busy(inputs)
+        return {**figures, "cpu_count": os.cpu_count()}
     if what == "profile":
         from demo.profiling import profile_episode
 
@@ -235,24 +232,21 @@ def run_bench(
     }
     path = Path(scenario)
     if path.exists():
-        from demo.scenario import load_scenario
-
-        loaded = load_scenario(path)
-        camera = loaded.camera
+        inputs = load_inputs(path)
+        camera = inputs.scenario.camera
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
-        figures.update(_closed_loop(path))
-        from demo.rollout import load_inputs
-
-        inputs = load_inputs(path)
+        figures.update(_closed_loop(inputs))
         figures.update(_frame_cost(inputs))
         figures.update(_arm_render_ab(inputs))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
         figures["closed_loop_vs_bare_physics"] = (
-            figures["closed_loop_rtf"] * loaded.rates.physics_hz / control["physics_steps_per_s"]
+            figures["closed_loop_rtf"]
+            * inputs.scenario.rates.physics_hz
+            / control["physics_steps_per_s"]
         )
-        figures.update(_closed_loop_busy(path))
+        figures.update(_closed_loop_busy(inputs))
         figures.update(_suite_throughput(path, suite_episodes))
     figures["cpu_count"] = os.cpu_count()
     return figures

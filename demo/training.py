@@ -303,10 +303,12 @@ def _train_vlm_stage(
     plan = task.training.vlm
     jobs = []
     counts = {}
+    arm_visuals = set()  # what the frames show (RobotConfig.visual), over the task's scenarios
     for index, path in enumerate(task_scenarios(task.name)):
         scenario = load_scenario(path)
         n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
         counts[path.stem] = n
+        arm_visuals.add(_arm_visual(scenario))
         jobs += [
             (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz)
             for i in range(n)
@@ -330,7 +332,7 @@ def _train_vlm_stage(
         "frames": int(len(labels)),
         "labels": label_counts,
         "camera_hz": plan.camera_hz,
-        "arm_visual": _arm_visual(scenario),  # what the frames show (RobotConfig.visual)
+        "arm_visual": ", ".join(sorted(arm_visuals)),
     }
     model, report = train_vlm(
         frames,

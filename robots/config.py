@@ -85,7 +85,7 @@ class RobotConfig:
     visual: Literal["decimated", "full"] = field(
         default="decimated",
         metadata={
-            "doc": "how the camera draws the arm: decimated (robots/assets/panda_camera, 6k "
+            "doc": "how the camera draws the arm: decimated (robots/assets/panda_camera, 6.5k "
             "triangles; the shipped VLMs see this) or full (pybullet_data's textured meshes, "
             "102k triangles, frames cost about 7x; needs VLMs trained on it)"
         },

@@ -2,7 +2,7 @@
 
 PyBullet's CPU renderer (``ER_TINY_RENDERER``) spends a frame's time on triangles, not pixels:
 pybullet_data's Panda has 102k triangles in its textured visual meshes. The decimated copies in
-``robots/assets/panda_camera`` (made once by :mod:`robots.mesh_decimation`) keep 6k of them, in
+``robots/assets/panda_camera`` (made once by :mod:`robots.mesh_decimation`) keep 6.5k of them, in
 the arm's three paints as plain colours, and an 80x80 frame of the pouring scene costs a
 seventh. The camera-grade model is the default (``RobotConfig.visual``); the shipped VLMs are
 trained on its frames, so a scenario that draws the full meshes needs models trained with it.
