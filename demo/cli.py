@@ -48,7 +48,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from demo.rollout import load_inputs
     from demo.runner import run_scenario
 
-    inputs = load_inputs(args.scenario, args.seed, args.gui)
+    inputs = load_inputs(args.scenario, args.seed, args.gui, split=args.split)
     scenario, task = inputs.scenario, inputs.task
     episodes = args.episodes or scenario.episodes
     out = Path(args.out) / scenario.name
@@ -88,7 +88,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     results = Path(args.results)
     if results.exists() and not args.resume:
         raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
-    jobs = plan_jobs(paths, args.episodes, args.policy, str(Path(args.out) / "logs"))
+    jobs = plan_jobs(paths, args.episodes, args.policy, str(Path(args.out) / "logs"), args.split)
     done = done_keys(results) if args.resume else set()
     todo = [j for j in jobs if j.key not in done]
     print(
@@ -125,7 +125,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from demo.evaluation import evaluate, format_table
 
-    result = evaluate(args.task, workers=args.workers, progress=not args.quiet)
+    split = args.split or "dev"
+    result = evaluate(args.task, workers=args.workers, progress=not args.quiet, split=split)
     print(json.dumps(result) if args.json else format_table(result))
     return 0
 
@@ -237,6 +238,17 @@ def _cmd_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_split(parser: argparse.ArgumentParser) -> None:
+    from demo.seeds import SPLITS
+
+    parser.add_argument(
+        "--split",
+        choices=SPLITS,
+        help="seed stream: dev (tuning may look at it) or test (reported figures); "
+        "default: the scenario file's (dev)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from skills.supervisor import POLICIES
 
@@ -254,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario YAML file")
     run.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
     run.add_argument("--seed", type=int, help="override the scenario's seed")
+    _add_split(run)
     run.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
     run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     run.add_argument("--video", metavar="PATH", help="MP4 of episode 0's closed loop")
@@ -268,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
     suite.add_argument("--results", default="out/suite.jsonl", help="JSON-lines results file")
     suite.add_argument("--resume", action="store_true", help="skip episodes already done")
+    _add_split(suite)
     suite.add_argument("--backend", choices=("local", "ray"), default="local")
     suite.add_argument("--out", default="out", help="directory for episode logs")
     suite.add_argument("--json", action="store_true", help="print the table as JSON")
@@ -286,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("task", help="task name")
     ev.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_split(ev)
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
 

@@ -83,6 +83,7 @@ def run_episode(
         anomaly=scenario.anomaly_type,
         episode=episode,
         seed=scenario.seed,
+        split=scenario.split,
         policy=policy,
         status=outcome.status,
         reason=outcome.reason,

@@ -1,10 +1,14 @@
 """``moe-demo eval TASK``: the paper's Table I on a held-out evaluation set.
 
 The evaluation set runs the task's scenarios open loop (policy ``none``) with seeds of their
-own (``default_rng([EVAL_SEED, scenario index, episode])``: disjoint from the training stream
-and from the scenarios' seeds). Every method is scored after the 8-tick majority filter (reset
-at each skill, as in the monitor): GMR alone, VLM alone, the MoE (winner takes all, paper eq. 8)
-and the confidence-weighted vote. The weighted rule is recomputed offline from the logged expert
+own (``default_rng([EVAL_SEED + scenario index, episode])``: disjoint from the training stream
+and from the scenarios' seeds). That set is ``--split dev``: the README's earlier tables were
+read from it, so choices were made looking at it. ``--split test`` draws the same counts from
+the test stream (:mod:`demo.seeds`), which reported figures use.
+
+Every method is scored after the 8-tick majority filter (reset at each skill, as in the
+monitor): GMR alone, VLM alone, the MoE (winner takes all, paper eq. 8) and the
+confidence-weighted vote. The weighted rule is recomputed offline from the logged expert
 outputs, which do not depend on the fusion rule in open loop.
 
 Scores: frame-wise accuracy, precision, recall, F1, segmental F1@50 and the detection delay
@@ -21,6 +25,7 @@ import numpy as np
 from demo.episode import filtered_predictions, run_episode
 from demo.parallel import parallel_map
 from demo.rollout import load_inputs
+from demo.seeds import Split
 from demo.task import load_task
 from demo.training import task_scenarios
 from detectors import ExpertOutput, get_fusion, majority_filter_per_skill, metrics
@@ -69,10 +74,11 @@ class EvalJob:
     scenario_path: str
     scenario_index: int
     episode: int
+    split: Split = "dev"
 
 
 def _run(job: EvalJob) -> dict:
-    inputs = load_inputs(job.scenario_path, seed=EVAL_SEED + job.scenario_index)
+    inputs = load_inputs(job.scenario_path, seed=EVAL_SEED + job.scenario_index, split=job.split)
     scenario = inputs.scenario
     _, arrays, _ = run_episode(inputs, job.episode, policy="none")
     keep = {k: v for k, v in arrays.items() if not k.startswith("feature/")}
@@ -132,15 +138,20 @@ def score(runs: list[dict]) -> list[dict]:
 
 
 def evaluate(
-    task_name: str, workers: int = 2, progress: bool = True, episodes: dict[str, int] | None = None
+    task_name: str,
+    workers: int = 2,
+    progress: bool = True,
+    episodes: dict[str, int] | None = None,
+    split: Split = "dev",
 ) -> dict:
-    """Build the evaluation set, run it open loop, score every method overall and per anomaly."""
+    """Build the evaluation set of a split, run it open loop, score every method overall and
+    per anomaly."""
     task = load_task(task_name)
     plan = episodes or EVAL_EPISODES.get(task_name, {})
     jobs = []
     for index, path in enumerate(task_scenarios(task_name)):
         n = plan.get(path.stem, 5)
-        jobs += [EvalJob(str(path), index, e) for e in range(n)]
+        jobs += [EvalJob(str(path), index, e, split) for e in range(n)]
     runs = list(parallel_map(_run, jobs, workers, f"eval {task_name}", progress))
     per_anomaly = {}
     for anomaly in sorted({r["anomaly"] for r in runs}):
@@ -152,6 +163,7 @@ def evaluate(
     )
     return {
         "task": task.name,
+        "split": split,
         "episodes": len(runs),
         "episodes_per_scenario": {k: v for k, v in plan.items() if v},
         "skill_executions": {
@@ -186,7 +198,8 @@ def format_table(result: dict) -> str:
     header = ["method", "Acc", "Pre", "Rec", "F1", "F1@50", "Del s", "missed"]
     se = result["skill_executions"]
     lines = [
-        f"{result['task']}: {result['episodes']} open-loop episodes "
+        f"{result['task']}, {result.get('split', 'dev')} split: {result['episodes']} open-loop "
+        "episodes "
         f"({se['successful']} successful, {se['unsuccessful']} unsuccessful skill "
         f"executions); ours (paper)",
         table(rows, header),

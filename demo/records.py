@@ -22,7 +22,7 @@ from demo.errors import UserError
 from robots.task_world import HarmFigure
 
 RECORD_FORMAT = "moe-demo/episode-record"
-RECORD_VERSION = 1
+RECORD_VERSION = 2  # 2: records name their seed split (version 1 lines read as dev)
 
 
 class RecordFormatError(UserError):
@@ -44,6 +44,7 @@ class EpisodeRecord:
     anomaly: str
     episode: int
     seed: int
+    split: str
     policy: str
     status: str
     reason: str
@@ -68,6 +69,7 @@ class EpisodeRecord:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
+        data = {"split": "dev"} | data  # version 1 had no split: every run was on dev seeds
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:
@@ -111,6 +113,7 @@ class JobRecord:
     requested_policy: str | None
     job_wall_seconds: float
     pair: EpisodePair | None = None
+    split: str = "dev"
     error: str | None = None
     traceback: str | None = None
     format: str = field(default=RECORD_FORMAT)
@@ -122,8 +125,8 @@ class JobRecord:
 
     @property
     def key(self) -> tuple:
-        """What identifies the job (for ``--resume``): scenario file, episode, policy."""
-        return (self.scenario_path, self.episode, self.requested_policy)
+        """What identifies the job (for ``--resume``): scenario file, episode, policy, split."""
+        return (self.scenario_path, self.episode, self.requested_policy, self.split)
 
     def to_json(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pair"}
@@ -134,7 +137,8 @@ class JobRecord:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], source: str = "results") -> JobRecord:
-        if data.get("format") != RECORD_FORMAT or data.get("format_version") != RECORD_VERSION:
+        readable = data.get("format_version") in (1, RECORD_VERSION)
+        if data.get("format") != RECORD_FORMAT or not readable:
             raise RecordFormatError(
                 f"{source}: a line of format {data.get('format')!r} version "
                 f"{data.get('format_version')!r}, not {RECORD_FORMAT!r} version "
@@ -148,6 +152,7 @@ class JobRecord:
             requested_policy=data["requested_policy"],
             job_wall_seconds=data["job_wall_seconds"],
             pair=pair,
+            split=data.get("split", "dev"),
             error=data.get("error"),
             traceback=data.get("traceback"),
         )

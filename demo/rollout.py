@@ -9,9 +9,10 @@ Every command builds its episodes here (``run``, ``suite``, ``train``'s data col
   only when someone looks (a VLM expert, kept frames, or an explicit ``camera_period``):
   a frame costs about 5 ms here (``moe-demo bench frame``).
 
-The episode's generator is ``numpy.random.default_rng([scenario.seed, episode])``: the same
-scenario, seed and episode give the same world, the same anomaly and the same log, which is
-what makes the open-loop twin (same episode, policy ``none``) a fair comparison.
+The episode's generator comes from the scenario's seed, its split and the episode index
+(:mod:`demo.seeds`; dev: ``numpy.random.default_rng([scenario.seed, episode])``): the same
+scenario, seed, split and episode give the same world, the same anomaly and the same log,
+which is what makes the open-loop twin (same episode, policy ``none``) a fair comparison.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from demo.errors import UserError
 from demo.models import TaskModels, load_models, models_dir
 from demo.recorder import EpisodeRecorder
 from demo.scenario import MonitorSettings, Scenario, load_scenario_and_task
+from demo.seeds import Split, episode_generator
 from demo.task import TaskDefinition
 from detectors import GMRExpert, Monitor, VLMExpert
 from robots.registry import world_type
@@ -49,9 +51,14 @@ class RunInputs:
 
 
 def load_inputs(
-    path: str | Path, seed: int | None = None, gui: bool = False, need_models: bool = True
+    path: str | Path,
+    seed: int | None = None,
+    gui: bool = False,
+    need_models: bool = True,
+    split: Split | None = None,
 ) -> RunInputs:
-    """A scenario file with its task and the models its monitor needs.
+    """A scenario file with its task and the models its monitor needs; ``seed`` and ``split``
+    (dev or test, :mod:`demo.seeds`) override the file's.
 
     Raises:
         ConfigError: The file, or the task it names, does not fit the schema.
@@ -62,6 +69,8 @@ def load_inputs(
         raise ConfigError(str(path), "task", "missing: name the task (e.g. pouring) to run it")
     if seed is not None:
         scenario = replace(scenario, seed=seed)
+    if split is not None:
+        scenario = replace(scenario, split=split)
     if gui:
         scenario = replace(scenario, world=replace(scenario.world, gui=True))
     models = TaskModels(task.name, {})
@@ -76,8 +85,8 @@ def load_inputs(
 
 
 def episode_rng(scenario: Scenario, episode: int) -> np.random.Generator:
-    """The one generator of an episode, from the scenario seed and the episode index."""
-    return np.random.default_rng([scenario.seed, episode])
+    """The one generator of an episode: the scenario's seed and split, the episode index."""
+    return episode_generator(scenario.seed, episode, scenario.split)
 
 
 def build_world(scenario: Scenario, task: TaskDefinition, rng: np.random.Generator) -> TaskWorld:

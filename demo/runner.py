@@ -52,10 +52,12 @@ def run_pair(
     :func:`demo.twin.fork_available`; else simulated after it), and is the closed run itself
     when the policy never reacted.
 
-    Logs go to ``log_dir/SCENARIO_epNNN_POLICY.npz`` (the twin's with policy ``none``).
+    Logs go to ``log_dir/SCENARIO_epNNN_POLICY.npz`` (the twin's with policy ``none``;
+    ``SCENARIO_test_epNNN_POLICY.npz`` on the test split, so the splits never share a file).
     """
     policy = policy or inputs.scenario.supervisor.type
-    stem = f"{inputs.scenario.name}_ep{episode:03d}"
+    split = "" if inputs.scenario.split == "dev" else f"_{inputs.scenario.split}"
+    stem = f"{inputs.scenario.name}{split}_ep{episode:03d}"
 
     def log(policy: str) -> Path | None:
         return None if log_dir is None else log_dir / f"{stem}_{policy}.npz"

@@ -2,8 +2,8 @@
 
 Sections: ``task`` (a task name or file), ``world``, ``rates``, ``robot``, ``controller``,
 ``sensors``, ``camera``, ``randomisation``, ``anomaly`` (``type:`` picks the injector),
-``monitor``, ``supervisor``, plus ``name``, ``episodes``, ``seed`` and ``models``. Every field
-is documented in ``scenarios/README.md``.
+``monitor``, ``supervisor``, ``expect``, plus ``name``, ``episodes``, ``seed``, ``split`` and
+``models``. Every field is documented in ``scenarios/README.md``.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from demo.config import ConfigError, from_dict, from_registered, load_yaml
+from demo.seeds import SEED_MAX, Split
 from demo.task import TaskDefinition, load_task
 from detectors import fusion_names
 from robots.config import (
@@ -67,6 +68,29 @@ class MonitorSettings:
 
 
 @dataclass(frozen=True)
+class Expectations:
+    """Goals a suite checks its figures against (each optional; ``moe-demo suite`` prints the
+    figures whose 95 % Wilson interval does not clear their goal).
+
+    A minimum is cleared when the interval's lower bound reaches it, a maximum when the upper
+    bound stays at or under it: the episodes must show the goal is met, not merely allow it.
+    """
+
+    prevention_rate: float | None = field(
+        default=None,
+        metadata={"min": 0.0, "max": 1.0, "doc": "minimum prevention rate (harm-bound pairs)"},
+    )
+    false_alarm_rate: float | None = field(
+        default=None,
+        metadata={"min": 0.0, "max": 1.0, "doc": "maximum false-alarm rate (nominal pairs)"},
+    )
+    task_success_rate: float | None = field(
+        default=None,
+        metadata={"min": 0.0, "max": 1.0, "doc": "minimum closed-loop task success rate"},
+    )
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One runnable scenario: the simulated setup, the anomaly, the monitor and the reaction."""
 
@@ -74,7 +98,19 @@ class Scenario:
     task: str = field(default="", metadata={"doc": "task name (scenarios/tasks/NAME.yaml) or path"})
     episodes: int = field(default=1, metadata={"min": 1, "max": 100000, "doc": "episodes per run"})
     seed: int = field(
-        default=0, metadata={"min": 0, "doc": "episode i draws from default_rng([seed, i])"}
+        default=0,
+        metadata={
+            "min": 0,
+            "max": SEED_MAX,
+            "doc": "episode i of the dev split draws from default_rng([seed, i]) (demo/seeds.py)",
+        },
+    )
+    split: Split = field(
+        default="dev",
+        metadata={
+            "doc": "seed stream: dev (tuning may look at it) or test (reported figures only; "
+            "default_rng([seed, i, 0x74657374])); the commands' --split sets it"
+        },
     )
     models: str = field(default="", metadata={"doc": "model directory; default models/TASK"})
     world: WorldConfig = field(default_factory=WorldConfig, metadata={"doc": "physics engine"})
@@ -95,6 +131,9 @@ class Scenario:
     )
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    expect: Expectations = field(
+        default_factory=Expectations, metadata={"doc": "goals the suite checks (optional)"}
+    )
 
     def __post_init__(self) -> None:
         if self.camera is not None:

@@ -35,13 +35,18 @@ def _default(f: dataclasses.Field) -> str:
     )
 
 
+def _number(value: float) -> str:
+    """A bound as written: integers in full (2147483647, not 2.14748e+09)."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
 def _bounds(f: dataclasses.Field) -> str:
     m = f.metadata
     parts = []
     if "min" in m:
-        parts.append(("> " if m.get("exclusive_min") else ">= ") + f"{m['min']:g}")
+        parts.append(("> " if m.get("exclusive_min") else ">= ") + _number(m["min"]))
     if "max" in m:
-        parts.append(f"<= {m['max']:g}")
+        parts.append(f"<= {_number(m['max'])}")
     if "length" in m:
         parts.append(f"{m['length']} values")
     return ", ".join(parts)

@@ -20,6 +20,7 @@ from demo.records import JobRecord, append_record, read_records
 from demo.rollout import RunInputs, load_inputs
 from demo.runner import run_pair, summarize
 from demo.scenario import load_scenario
+from demo.seeds import Split
 
 
 @dataclass(frozen=True)
@@ -28,28 +29,29 @@ class Job:
     episode: int
     policy: str | None
     log_dir: str | None
+    split: Split = "dev"
 
     @property
     def key(self) -> tuple:
         """What identifies a finished job in the results file (for ``--resume``)."""
-        return (self.scenario_path, self.episode, self.policy)
+        return (self.scenario_path, self.episode, self.policy, self.split)
 
 
-_CACHE: dict[str, RunInputs] = {}
+_CACHE: dict[tuple[str, str], RunInputs] = {}
 
 
-def _load(path: str) -> RunInputs:
+def _load(path: str, split: Split) -> RunInputs:
     """Scenario, task and models, cached per worker process (models load once)."""
-    if path not in _CACHE:
-        _CACHE[path] = load_inputs(path)
-    return _CACHE[path]
+    if (path, split) not in _CACHE:
+        _CACHE[path, split] = load_inputs(path, split=split)
+    return _CACHE[path, split]
 
 
 def run_job(job: Job) -> JobRecord:
     """Run one pair; never raises (a crash becomes a record)."""
     t0 = time.perf_counter()
     try:
-        inputs = _load(job.scenario_path)
+        inputs = _load(job.scenario_path, job.split)
         log_dir = Path(job.log_dir) if job.log_dir else None
         pair, _ = run_pair(inputs, job.episode, job.policy, log_dir)
         return JobRecord(
@@ -59,6 +61,7 @@ def run_job(job: Job) -> JobRecord:
             job.policy,
             time.perf_counter() - t0,
             pair=pair,
+            split=job.split,
         )
     except Exception as err:  # noqa: BLE001 - the suite records any failure and goes on
         return JobRecord(
@@ -69,6 +72,7 @@ def run_job(job: Job) -> JobRecord:
             time.perf_counter() - t0,
             error=f"{type(err).__name__}: {err}",
             traceback=traceback.format_exc(limit=5),
+            split=job.split,
         )
 
 
@@ -86,13 +90,19 @@ def done_keys(results: Path) -> set[tuple]:
 
 
 def plan_jobs(
-    paths: Sequence[str], episodes: int | None, policy: str | None, log_dir: str | None
+    paths: Sequence[str],
+    episodes: int | None,
+    policy: str | None,
+    log_dir: str | None,
+    split: Split | None = None,
 ) -> list[Job]:
+    """Every (scenario, episode) job, in the order of ``paths``, on ``split`` (default: each
+    scenario file's own, dev unless it says otherwise)."""
     jobs = []
     for path in paths:
         scenario = load_scenario(path)  # validates every file before anything runs
         n = episodes or scenario.episodes
-        jobs += [Job(str(path), e, policy, log_dir) for e in range(n)]
+        jobs += [Job(str(path), e, policy, log_dir, split or scenario.split) for e in range(n)]
     return jobs
 
 

@@ -42,6 +42,7 @@ def _run(
         anomaly="overshoot" if anomalous else "none",
         episode=0,
         seed=1,
+        split="dev",
         policy=policy,
         status=status,
         reason="",
@@ -129,7 +130,7 @@ def test_a_suite_line_round_trips_through_its_typed_record(tmp_path):
     append_record(results, record)
     (back,) = read_records(results)
     assert back == record and back.pair.open.harm_figures == (SPILL,)
-    assert back.key == ("scenarios/s.yaml", 3, "retreat")
+    assert back.key == ("scenarios/s.yaml", 3, "retreat", "dev")
 
 
 def test_a_results_line_of_another_format_version_is_refused_with_what_to_do(tmp_path):
@@ -164,6 +165,19 @@ def test_resume_skips_finished_jobs_but_retries_crashed_ones(tmp_path):
     keys = done_keys(results)
     assert Job("a.yaml", 0, None, None).key in keys
     assert Job("a.yaml", 1, None, None).key not in keys
+    assert Job("a.yaml", 0, None, None, "test").key not in keys  # another seed stream
+
+
+def test_a_version_1_line_reads_as_the_dev_split(tmp_path):
+    pair = _pair(_run(False, False), _run(False, False))
+    line = JobRecord("s", "s.yaml", 0, None, 1.0, pair=pair).to_json() | {"format_version": 1}
+    for run in ("closed", "open"):
+        del line[run]["split"]
+    del line["split"]
+    results = tmp_path / "r.jsonl"
+    results.write_text(json.dumps(line) + "\n")
+    (back,) = read_records(results)
+    assert back.split == "dev" and back.pair.closed.split == "dev"
 
 
 def test_missing_models_exit_2_with_the_command_that_builds_them(tmp_path, capsys):

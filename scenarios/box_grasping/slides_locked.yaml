@@ -4,3 +4,5 @@ name: box_grasping_slides_locked
 seed: 1300
 anomaly:
   type: slides_locked
+expect:
+  prevention_rate: 0.95

@@ -5,3 +5,5 @@ name: pouring_glass_moved
 seed: 600
 anomaly:
   type: glass_moved
+expect:
+  prevention_rate: 0.95

@@ -2,6 +2,11 @@
 name: pouring_nominal
 task: pouring
 episodes: 20
+# Goals the suite checks (issue 16): rates over this scenario's nominal episodes and, in the
+# scenarios that extend this file, over their harm-bound ones.
+expect:
+  false_alarm_rate: 0.02
+  task_success_rate: 0.97
 seed: 100
 rates:
   physics_hz: 1000

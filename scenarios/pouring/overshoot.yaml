@@ -5,3 +5,5 @@ seed: 200
 anomaly:
   type: overshoot
   distance: [0.07, 0.1]
+expect:
+  prevention_rate: 0.95

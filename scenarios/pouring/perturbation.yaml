@@ -11,3 +11,5 @@ anomaly:
   duration: [0.8, 1.5]
   rise_time: [0.3, 0.6]
   pushes: 2
+expect:
+  prevention_rate: 0.9

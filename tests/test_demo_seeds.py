@@ -1,0 +1,54 @@
+"""The dev and test seed streams never share an episode, nor meet training or evaluation."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demo.evaluation import EVAL_SEED
+from demo.rollout import episode_rng, load_inputs
+from demo.scenario import load_scenario
+from demo.seeds import SEED_MAX, TEST_WORD, episode_entropy, padded_words
+from demo.task import load_task
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted(p for p in (REPO / "scenarios").glob("*/*.yaml") if p.parent.name != "tasks")
+EPISODES = range(200)  # four times the 50-episode suite
+
+
+def _stream(seeds, split):
+    return {padded_words(episode_entropy(s, e, split)) for s in seeds for e in EPISODES}
+
+
+def test_dev_test_training_and_evaluation_streams_are_disjoint():
+    scenario_seeds = {load_scenario(p).seed for p in SCENARIOS}
+    eval_seeds = {EVAL_SEED + i for i in range(20)}
+    dev = _stream(scenario_seeds | eval_seeds, "dev")
+    test = _stream(scenario_seeds | eval_seeds, "test")
+    training = set()
+    for task in ("pouring", "box_grasping"):
+        seed = load_task(task).training.seed
+        # demo/training.py: (seed, stage, i) and (seed, 2, scenario index, i), i < 3 x count
+        training |= {padded_words((seed, stage, i)) for stage in range(4) for i in range(300)}
+        training |= {padded_words((seed, 2, k, i)) for k in range(20) for i in range(300)}
+    assert len(dev) == len(scenario_seeds | eval_seeds) * len(EPISODES)
+    assert not dev & test
+    assert not (dev | test) & training
+
+
+def test_the_streams_draw_different_worlds_and_the_dev_stream_is_the_scenario_files():
+    path = REPO / "scenarios/pouring/nominal.yaml"
+    dev = load_inputs(path, need_models=False).scenario
+    test = load_inputs(path, need_models=False, split="test").scenario
+    assert dev.split == "dev" and test.split == "test"
+    same = np.random.default_rng([dev.seed, 3]).random(4)
+    assert np.array_equal(episode_rng(dev, 3).random(4), same)
+    assert not np.array_equal(episode_rng(test, 3).random(4), same)
+    assert episode_entropy(dev.seed, 3, "test")[-1] == TEST_WORD
+
+
+def test_a_seed_beyond_one_word_or_an_unknown_split_is_refused():
+    with pytest.raises(ValueError, match="seed"):
+        episode_entropy(SEED_MAX + 1, 0)
+    with pytest.raises(ValueError, match="split"):
+        episode_entropy(1, 0, "validation")
