@@ -31,12 +31,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict, log_dir: Path | None) -> None:
-    from demo.report import harm_text, prevention_table
+    from demo.report import harm_text, prevention_table, rate_text
 
     print(prevention_table([summary]))
     harm = "; ".join(f"{name} {harm_text(h)}" for name, h in summary["harm"].items())
     print(
-        f"task success {summary['task_success_rate']:.0%}"
+        f"task success {rate_text(summary['task_success_ci'])}"
         + (f", open loop / closed loop: {harm}" if harm else "")
         + f", {summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
     )
@@ -45,6 +45,7 @@ def _print_summary(summary: dict, log_dir: Path | None) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from demo.expectations import judge, unmet_text
     from demo.rollout import load_inputs
     from demo.runner import run_scenario
 
@@ -68,16 +69,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         fps = scenario.camera.rate_hz if scenario.camera else 10.0  # frames per second
         harm = [(f.name, f.unit) for f in pairs[0].closed.harm_figures]
         write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps, harm)
+    verdicts = judge(scenario.expect, summary)
+    summary["expect"] = [v.to_json() for v in verdicts]
     if args.json:
         print(json.dumps(summary))
     else:
         _print_summary(summary, out)
         if args.video:
             print(f"video: {args.video}")
+    report = unmet_text(verdicts)
+    if report:
+        print(report, file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
+    from demo.expectations import unmet_text
     from demo.records import read_records
     from demo.report import prevention_table
     from demo.suite import done_keys, plan_jobs, run_jobs, suite_table
@@ -98,14 +105,37 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     )
     for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
         pass
-    planned = {j.scenario_path for j in jobs}
-    table = suite_table([r for r in read_records(results) if r.scenario_path in planned])
+    planned = {(j.scenario_path, j.split) for j in jobs}
+    records = [r for r in read_records(results) if (r.scenario_path, r.split) in planned]
+    table = suite_table(records)
+    verdicts = _judge_goals(sorted({path for path, _ in planned}), table)
     if args.json:
         print(json.dumps(table))
     else:
+        splits = ", ".join(sorted({split for _, split in planned}))
         print(prevention_table(table))
-        print(f"results: {results}")
+        print(f"results: {results} ({splits} split)")
+    report = unmet_text(verdicts)
+    if report:
+        print(report, file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _judge_goals(paths: Sequence[str], summaries: Sequence[dict]) -> list:
+    """Every stated goal of the scenario files against their rows of the table (each row
+    gains its verdicts under ``expect``)."""
+    from demo.expectations import judge
+    from demo.scenario import load_scenario
+
+    by_name = {row["scenario"]: row for row in summaries}
+    verdicts = []
+    for path in paths:
+        scenario = load_scenario(path)
+        row = by_name.get(scenario.name)
+        if row is not None:
+            row["expect"] = [v.to_json() for v in judge(scenario.expect, row)]
+            verdicts += judge(scenario.expect, row)
+    return verdicts
 
 
 def _cmd_train(args: argparse.Namespace) -> int:

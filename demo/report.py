@@ -27,14 +27,34 @@ def harm_text(harm: dict) -> str:
     return f"{harm['open']:.0f} / {harm['closed']:.0f} {harm['unit']}"
 
 
+def rate_text(data: dict | None) -> str:
+    """``"12/13 92% [67-99]"`` from a summary's ``*_ci`` entry; ``-`` when nothing was counted."""
+    if data is None:
+        return "-"
+    low, high = data["ci95"]
+    return f"{data['k']}/{data['n']} {100 * data['rate']:.0f}% [{100 * low:.0f}-{100 * high:.0f}]"
+
+
+def delay_text(spread: dict | None, quartiles: bool = False) -> str:
+    """A delay's median (s), with its quartiles if asked: ``-0.28 [-0.35, 0.10]``."""
+    if spread is None:
+        return "-"
+    text = f"{spread['median']:.2f}"
+    return text + f" [{spread['q25']:.2f}, {spread['q75']:.2f}]" if quartiles else text
+
+
 def prevention_table(summaries: Sequence[dict]) -> str:
-    """The suite's table: one row per scenario. ``harm open / closed`` shows each harm figure
-    its world declares (summed amounts, or peaks), ``stop s`` the longest time from a decision
-    to the hazard's end (pouring: the last outflow)."""
+    """The suite's table: one row per scenario.
+
+    ``prevention`` is prevented of harm-bound pairs, ``false alarms`` stopped of nominal pairs,
+    each with its 95 % Wilson interval in brackets. Delays are medians over the anomalous
+    twins (s, negative: before the ground-truth onset), the MoE's with its quartiles.
+    ``harm open / closed`` shows each harm figure its world declares (summed amounts, or
+    peaks), ``stop s`` the longest time from a decision to the hazard's end (pouring: the
+    last outflow)."""
     rows = []
     for s in summaries:
-        d = s["detection_delay_s"]
-        rate = s["prevention_rate"]
+        spreads = s.get("detection_delay", {})
         harm = [harm_text(h) for h in s["harm"].values() if h["open"] or h["closed"]]
         stop = s.get("hazard_stop_s")
         rows.append(
@@ -43,12 +63,11 @@ def prevention_table(summaries: Sequence[dict]) -> str:
                 s["episodes"],
                 s["anomalous"],
                 s["harm_bound"],
-                s["prevented"],
-                "-" if rate is None else f"{100 * rate:.0f}%",
-                s["false_alarms"],
-                fmt(d.get("moe")),
-                fmt(d.get("gmr")),
-                fmt(d.get("vlm")),
+                rate_text(s.get("prevention_ci")),
+                rate_text(s.get("false_alarm_ci")),
+                delay_text(spreads.get("moe"), quartiles=True),
+                delay_text(spreads.get("gmr")),
+                delay_text(spreads.get("vlm")),
                 f"{s['missed'].get('moe', 0)}",
                 "; ".join(harm) or "-",
                 "-" if not stop else f"{stop['max']:.2f}",
@@ -62,10 +81,9 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "episodes",
             "anomalous",
             "harm-bound",
-            "prevented",
-            "prevention",
-            "false alarms",
-            "delay MoE s",
+            "prevented [95% CI]",
+            "false alarms [95% CI]",
+            "delay MoE s [IQR]",
             "delay GMR s",
             "delay VLM s",
             "missed MoE",

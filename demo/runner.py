@@ -15,7 +15,10 @@ Definitions (DESIGN.md):
 * ``false_alarms``: pairs whose twin is not anomalous but whose closed-loop supervisor acted;
   rate over the non-anomalous pairs;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
-  ground-truth onset), negative when early; ``missed`` counts anomalous twins never flagged;
+  ground-truth onset), negative when early; ``detection_delay`` their median, quartiles and
+  range; ``missed`` counts anomalous twins never flagged;
+* every rate also as ``*_ci``: k of n with its 95 % Wilson interval (:mod:`demo.stats`);
+  ``nominal_success_ci`` is the closed-loop task success over the non-anomalous pairs;
 * ``harm``: per harm figure the world declares, its sum (amounts) or maximum (peaks) over the
   open-loop and the closed-loop runs;
 * ``hazard_stop_s``: over closed-loop runs that reacted while the hazard was active (pouring:
@@ -36,6 +39,7 @@ import numpy as np
 from demo.episode import METHODS, run_episode
 from demo.records import EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
+from demo.stats import spread, wilson
 from demo.twin import TwinFork, fork_available
 
 
@@ -128,6 +132,11 @@ def _hazard_stop_s(pairs: list[EpisodePair]) -> dict | None:
     return {"mean": float(np.mean(stops)), "max": float(np.max(stops)), "n": len(stops)}
 
 
+def _ci(k: int, n: int) -> dict | None:
+    rate = wilson(k, n)
+    return None if rate is None else rate.to_json()
+
+
 def summarize(
     scenario: str, pairs: Iterable[EpisodePair], wall_seconds: float | None = None
 ) -> dict:
@@ -143,6 +152,7 @@ def summarize(
         if p.closed.status == "halted" or (p.policy == "none" and p.closed.false_alarm)
     ]
     delays: dict[str, float | None] = {}
+    delay_spread: dict[str, dict | None] = {}
     missed: dict[str, int] = {}
     for method in METHODS:
         values = []
@@ -156,6 +166,7 @@ def summarize(
             else:
                 values.append(alarm - p.open.gt_onset_t)
         delays[method] = float(np.mean(values)) if values else None
+        delay_spread[method] = spread(values)
     runs = [r for p in pairs for r in ((p.closed, p.open) if p.twin_is_separate else (p.closed,))]
     n = len(pairs)
     return {
@@ -168,8 +179,13 @@ def summarize(
         "false_alarms": len(false_alarms),
         "false_alarm_rate": len(false_alarms) / len(nominal) if nominal else None,
         "detection_delay_s": delays,
+        "detection_delay": delay_spread,
         "missed": missed,
         "task_success_rate": sum(p.closed.success for p in pairs) / n if n else None,
+        "prevention_ci": _ci(len(prevented), len(harm_bound)),
+        "false_alarm_ci": _ci(len(false_alarms), len(nominal)),
+        "task_success_ci": _ci(sum(p.closed.success for p in pairs), n),
+        "nominal_success_ci": _ci(sum(p.closed.success for p in nominal), len(nominal)),
         "harm": _harm(pairs),
         "hazard_stop_s": _hazard_stop_s(pairs),
         "diverged": sum(p.closed.status == "diverged" for p in pairs),

@@ -92,6 +92,11 @@ def test_prevention_and_false_alarms_are_counted_against_the_twin():
     spill = s["harm"]["spilled_ml"]
     assert (spill["open"], spill["closed"], spill["unit"]) == (70, 10, "ml")
     assert s["task_success_rate"] == 0.75
+    prevention, false_alarms = s["prevention_ci"], s["false_alarm_ci"]
+    assert (prevention["k"], prevention["n"], false_alarms["k"], false_alarms["n"]) == (1, 2, 1, 2)
+    assert 0.0 < prevention["ci95"][0] < 0.5 < prevention["ci95"][1] < 1.0
+    assert s["nominal_success_ci"]["k"] == 1 and s["nominal_success_ci"]["n"] == 2
+    assert s["detection_delay"]["moe"]["median"] == pytest.approx(0.0)
 
 
 def test_hazard_stop_counts_only_reactions_while_the_hazard_acts():

@@ -7,3 +7,6 @@ seed: 650
 anomaly:
   type: glass_moved
   progress: [0.3, 0.45]
+expect:
+  # no prevention goal: the stream leaves the moving glass before any stop can take effect
+  prevention_rate: null
