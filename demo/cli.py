@@ -1,7 +1,8 @@
 """The ``moe-demo`` command line.
 
-Exit status: 0 on success, 2 on bad input (a malformed scenario, a missing file or model), with
-one line on stderr naming the file, the key and what was expected (or the command to run).
+Exit status: 0 on success (``replay``: 1 when a replayed decision differs), 2 on bad input (a
+malformed scenario, a missing file or model), with one line on stderr naming the file, the key
+and what was expected (or the command to run).
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.policy,
         out,
         video_episode=0 if args.video else None,
+        log_frames=args.log_frames,
     )
     if args.video:
         import numpy as np
@@ -95,7 +97,8 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     results = Path(args.results)
     if results.exists() and not args.resume:
         raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
-    jobs = plan_jobs(paths, args.episodes, args.policy, str(Path(args.out) / "logs"), args.split)
+    log_dir = str(Path(args.out) / "logs")
+    jobs = plan_jobs(paths, args.episodes, args.policy, log_dir, args.split, args.log_frames)
     done = done_keys(results) if args.resume else set()
     todo = [j for j in jobs if j.key not in done]
     print(
@@ -176,6 +179,15 @@ def _cmd_facts(args: argparse.Namespace) -> int:
             by_scenario[record.scenario].append(record.pair)
     print(format_facts(by_scenario))
     return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from demo.replay import replay
+
+    reports = [replay(path, args.models) for path in args.episodes]
+    for report in reports:
+        print(json.dumps(report.to_json()) if args.json else report.text())
+    return 1 if any(r.total for r in reports) else 0
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -302,6 +314,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--video", metavar="PATH", help="MP4 of episode 0's closed loop")
     run.add_argument("--out", default="out", help="directory for episode logs (default out)")
     run.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    run.add_argument(
+        "--log-frames",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="keep the monitor's frames and settings in each log, for moe-demo replay (default on)",
+    )
     run.set_defaults(func=_cmd_run)
 
     suite = sub.add_parser("suite", help="many scenarios in parallel, results as JSON lines")
@@ -315,6 +333,11 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--backend", choices=("local", "ray"), default="local")
     suite.add_argument("--out", default="out", help="directory for episode logs")
     suite.add_argument("--json", action="store_true", help="print the table as JSON")
+    suite.add_argument(
+        "--log-frames",
+        action="store_true",
+        help="keep the monitor's frames in each log, for moe-demo replay (default off)",
+    )
     suite.add_argument("--quiet", action="store_true", help="no progress bar")
     suite.set_defaults(func=_cmd_suite)
 
@@ -338,6 +361,15 @@ def build_parser() -> argparse.ArgumentParser:
     facts.add_argument("results", help="a suite's JSON-lines results file")
     facts.add_argument("--scenario", nargs="*", help="only these scenario names")
     facts.set_defaults(func=_cmd_facts)
+
+    replay = sub.add_parser(
+        "replay",
+        help="run the monitor offline over recorded episodes; exit 1 if a decision differs",
+    )
+    replay.add_argument("episodes", nargs="+", help="episode logs (.npz) recorded with frames")
+    replay.add_argument("--models", help="model directory (default: the one the run used)")
+    replay.add_argument("--json", action="store_true", help="one JSON object per log")
+    replay.set_defaults(func=_cmd_replay)
 
     schema = sub.add_parser("schema", help="print the scenario/task file reference (Markdown)")
     schema.set_defaults(func=_cmd_schema)

@@ -8,11 +8,14 @@ marks an anomaly.
 
 from __future__ import annotations
 
+import json
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from demo.models import models_dir
 from demo.records import EpisodeRecord
 from demo.rollout import RunInputs, build_rollout
 from demo.twin import TwinFork
@@ -41,6 +44,22 @@ def write_log(path: Path, arrays: dict[str, np.ndarray], preds: dict[str, np.nda
     np.savez_compressed(path, **arrays, **{f"pred/{m}": p for m, p in preds.items()})
 
 
+def _log_meta(inputs: RunInputs, episode: int, policy: str) -> dict[str, np.ndarray]:
+    """``meta``: what rebuilds the run's monitor offline (a JSON string in the log)."""
+    scenario = inputs.scenario
+    meta = {
+        "scenario": scenario.name,
+        "task": inputs.task.name,
+        "episode": episode,
+        "seed": scenario.seed,
+        "split": scenario.split,
+        "policy": policy,
+        "monitor": asdict(scenario.monitor),
+        "models": str(models_dir(inputs.task.name, scenario.models)),
+    }
+    return {"meta": np.array(json.dumps(meta))}
+
+
 def run_episode(
     inputs: RunInputs,
     episode: int,
@@ -48,8 +67,12 @@ def run_episode(
     log_path: Path | None = None,
     keep_frames: bool = False,
     twin: TwinFork | None = None,
+    log_frames: bool = False,
 ) -> tuple[EpisodeRecord, dict[str, np.ndarray], list]:
     """Run one episode closed loop (or open loop with ``policy="none"``).
+
+    With ``log_frames`` the log also holds every frame the monitor saw and the run's monitor
+    settings (:mod:`demo.recorder`), which ``moe-demo replay`` needs.
 
     With ``twin``, the run forks into its open-loop twin when the policy first reacts
     (:mod:`demo.twin`); in the child this returns the twin's record (policy ``none``, its log
@@ -61,11 +84,19 @@ def run_episode(
     wall0 = time.perf_counter()
     scenario, task, models = inputs.scenario, inputs.task, inputs.models
     with build_rollout(
-        scenario, task, models, episode, policy=policy, keep_frames=keep_frames, on_reaction=twin
+        scenario,
+        task,
+        models,
+        episode,
+        policy=policy,
+        keep_frames=keep_frames or log_frames,
+        on_reaction=twin,
     ) as rollout:
         outcome = rollout.run()
         world = rollout.world
         arrays = rollout.recorder.arrays()
+        if log_frames:
+            arrays |= rollout.recorder.frame_arrays()
         harm, figures = world.harm(), world.harm_figures()
         harmed, hazard_end = world.harmed(), world.hazard_end_t()
         success = world.success() and outcome.status == "success"
@@ -101,6 +132,7 @@ def run_episode(
         wall_seconds=wall,
     )
     if log_path is not None:
-        write_log(log_path, arrays, preds)
+        meta = _log_meta(inputs, episode, policy) if log_frames else {}
+        write_log(log_path, arrays | meta, preds)
         record.log = str(log_path)
     return record, arrays, rollout.recorder.frames

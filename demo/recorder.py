@@ -2,7 +2,8 @@
 
 The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
 
-* ``t`` (s since the episode began), ``skill`` (index into the task's skills), ``progress``
+* ``t`` (s since the episode began), ``skill`` (index into ``skill_names``, the task's skill
+  ids in order; ``skill_descriptions`` holds their descriptions), ``progress``
   (of the running skill, in [0, 1]), ``phase`` (index into :data:`PHASES`), ``ground_truth``
   (0/1, from simulator state);
 * ``moe/raw``, ``moe/anomaly`` (filtered), ``moe/confidence``, ``moe/expert`` (index into the
@@ -10,7 +11,11 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
   (e.g. ``gmr/force/D_M``);
 * ``world/KEY``: the world's :meth:`robots.task_world.TaskWorld.log_values`;
 * ``feature/GROUP``: each feature group, shape (T, n);
-* ``pred/METHOD``: each method's filtered decision (added when the log is written).
+* ``pred/METHOD``: each method's filtered decision (added when the log is written);
+* with frames logged (``moe-demo run`` by default, ``suite --log-frames``): ``frames``
+  (N, H, W, 3) uint8, every frame the monitor saw, and ``frame_tick`` (N,) the tick it
+  arrived at; ``meta``: a JSON string naming the scenario, episode, split, policy, the
+  monitor's settings and the model directory, so ``moe-demo replay`` can rebuild the monitor.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ class EpisodeRecorder:
         self.rows: list[dict[str, float]] = []
         self.features: dict[str, list[np.ndarray]] = {}
         self.frames: list[tuple[int, np.ndarray]] = []
+        self.descriptions: dict[str, str] = {}  # skill id -> the description the monitor saw
 
     def __call__(self, tick: Tick) -> None:
         row: dict[str, float] = {
@@ -59,6 +65,7 @@ class EpisodeRecorder:
         for key, value in self.world.log_values().items():
             row[f"world/{key}"] = float(value)
         self.rows.append(row)
+        self.descriptions.setdefault(tick.skill, tick.observation.description)
         for name, value in tick.observation.features.items():
             self.features.setdefault(name, []).append(np.asarray(value, float))
         if self.keep_frames and tick.observation.frame is not None:
@@ -70,4 +77,13 @@ class EpisodeRecorder:
         out = {k: np.array([row.get(k, np.nan) for row in self.rows]) for k in keys}
         for name, values in self.features.items():
             out[f"feature/{name}"] = np.asarray(values)
+        out["skill_names"] = np.array(self.skills)
+        out["skill_descriptions"] = np.array([self.descriptions.get(s, "") for s in self.skills])
         return out
+
+    def frame_arrays(self) -> dict[str, np.ndarray]:
+        """The kept frames as ``frames`` (N, H, W, 3) uint8 and ``frame_tick`` (N,) int."""
+        if not self.frames:
+            return {"frames": np.zeros((0, 0, 0, 3), np.uint8), "frame_tick": np.zeros(0, int)}
+        ticks, frames = zip(*self.frames, strict=True)
+        return {"frames": np.stack(frames), "frame_tick": np.asarray(ticks, int)}

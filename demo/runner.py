@@ -49,6 +49,7 @@ def run_pair(
     policy: str | None = None,
     log_dir: Path | None = None,
     keep_frames: bool = False,
+    log_frames: bool = False,
 ) -> tuple[EpisodePair, list]:
     """Run an episode closed loop and open loop; returns the pair and the closed run's frames.
 
@@ -67,11 +68,15 @@ def run_pair(
         return None if log_dir is None else log_dir / f"{stem}_{policy}.npz"
 
     if policy == "none":
-        closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames)
+        closed, _, frames = run_episode(
+            inputs, episode, policy, log(policy), keep_frames, log_frames=log_frames
+        )
         return EpisodePair(closed, closed), frames
     twin = TwinFork(log("none"), fork=fork_available(inputs.scenario.world.gui))
     try:
-        closed, _, frames = run_episode(inputs, episode, policy, log(policy), keep_frames, twin)
+        closed, _, frames = run_episode(
+            inputs, episode, policy, log(policy), keep_frames, twin, log_frames
+        )
         if twin.in_child:
             twin.send_and_exit(closed)  # the child's run is the twin
         open_ = twin.receive()
@@ -83,7 +88,7 @@ def run_pair(
     if not twin.reacted:
         return EpisodePair(closed, _as_open_twin(closed, log("none"))), frames
     if open_ is None:  # no fork here, or the child failed: simulate the twin from the start
-        open_, _, _ = run_episode(inputs, episode, "none", log("none"))
+        open_, _, _ = run_episode(inputs, episode, "none", log("none"), log_frames=log_frames)
     return EpisodePair(closed, open_), frames
 
 
@@ -203,6 +208,7 @@ def run_scenario(
     log_dir: Path | None,
     on_pair: Callable[[EpisodePair], None] | None = None,
     video_episode: int | None = None,
+    log_frames: bool = False,
 ) -> tuple[dict, list[EpisodePair], list]:
     """Run ``episodes`` pairs in this process; returns the summary, the pairs and frames of the
     ``video_episode``'s closed-loop run."""
@@ -210,7 +216,12 @@ def run_scenario(
     pairs, frames = [], []
     for episode in range(episodes):
         pair, kept = run_pair(
-            inputs, episode, policy, log_dir, keep_frames=episode == video_episode
+            inputs,
+            episode,
+            policy,
+            log_dir,
+            keep_frames=episode == video_episode,
+            log_frames=log_frames,
         )
         if episode == video_episode:
             frames = kept

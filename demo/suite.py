@@ -30,6 +30,7 @@ class Job:
     policy: str | None
     log_dir: str | None
     split: Split = "dev"
+    log_frames: bool = False
 
     @property
     def key(self) -> tuple:
@@ -53,7 +54,7 @@ def run_job(job: Job) -> JobRecord:
     try:
         inputs = _load(job.scenario_path, job.split)
         log_dir = Path(job.log_dir) if job.log_dir else None
-        pair, _ = run_pair(inputs, job.episode, job.policy, log_dir)
+        pair, _ = run_pair(inputs, job.episode, job.policy, log_dir, log_frames=job.log_frames)
         return JobRecord(
             inputs.scenario.name,
             job.scenario_path,
@@ -95,6 +96,7 @@ def plan_jobs(
     policy: str | None,
     log_dir: str | None,
     split: Split | None = None,
+    log_frames: bool = False,
 ) -> list[Job]:
     """Every (scenario, episode) job, in the order of ``paths``, on ``split`` (default: each
     scenario file's own, dev unless it says otherwise)."""
@@ -102,7 +104,8 @@ def plan_jobs(
     for path in paths:
         scenario = load_scenario(path)  # validates every file before anything runs
         n = episodes or scenario.episodes
-        jobs += [Job(str(path), e, policy, log_dir, split or scenario.split) for e in range(n)]
+        split_ = split or scenario.split
+        jobs += [Job(str(path), e, policy, log_dir, split_, log_frames) for e in range(n)]
     return jobs
 
 

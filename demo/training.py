@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from demo.models import TaskModels, models_dir, save_dmps
+from demo.monitor_manifest import write_manifest
 from demo.parallel import parallel_map
 from demo.rollout import Rollout, build_rollout, build_world
 from demo.scenario import Scenario, load_scenario
@@ -274,6 +275,7 @@ def train_task(
     }
     save_dmps(directory / "dmps.json", dmps, provenance)
     save_gmr_expert(gmr, directory / "gmr.npz", provenance)
+    write_manifest(task, scenario, directory)  # what a client's monitor needs to be fed
     log(
         f"DMPs and GMR from {plan.kinesthetic_demos} demonstrations "
         f"+ {plan.autonomous_runs} autonomous runs -> {directory}"

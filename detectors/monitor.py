@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -86,6 +87,44 @@ class Monitor:
         self.filter = MajorityFilter(window)
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
+        self.manifest = None  # a detectors.manifest.MonitorManifest, when built from a directory
+
+    @classmethod
+    def from_directory(
+        cls,
+        directory: str | Path,
+        experts: Sequence[str] | None = None,
+        inference_threads: int | None = 1,
+    ) -> Monitor:
+        """The task's monitor from a model directory (``models/TASK``), every skill included,
+        with the fusion, window and tie order it was evaluated with
+        (:func:`detectors.manifest.build_from_directory`)."""
+        from detectors.manifest import build_from_directory
+
+        return build_from_directory(directory, experts, inference_threads)
+
+    def expects(self) -> dict[str, dict]:
+        """What to feed each skill's observations: per skill id, its feature groups (shape,
+        and with a manifest unit, frame and meaning), its description, the VLM's expected
+        states and the frame shape. From the manifest when built from a directory, else from
+        the experts' models (shapes only)."""
+        if self.manifest is not None:
+            return self.manifest.expects()
+        out: dict[str, dict] = {}
+        gmr_models = getattr(self.experts.get("gmr"), "models", {})
+        for skill, model in gmr_models.items():
+            groups = (*model.spec.inputs, *model.spec.output_groups)
+            out.setdefault(skill, {})["features"] = {
+                g: {"shape": [int(model.group_dims[g])]} for g in groups
+            }
+        vlm = self.experts.get("vlm")
+        for skill, table in getattr(vlm, "expected", {}).items():
+            out.setdefault(skill, {})["expected_states"] = [
+                [lo, hi, sorted(c)] for lo, hi, c in table.intervals
+            ]
+        for entry in out.values():
+            entry["frame_shape"] = self.frame_shape
+        return out
 
     def reset(self, skill: str) -> None:
         """Start a skill execution (ValueError if an expert does not know ``skill``)."""

@@ -21,6 +21,22 @@ from skills.robot import Robot
 
 FEATURE_SIZES = {"pos_rel": 3, "rot_rel": 3, "force": 3, "torque": 3, "progress": 1}
 
+# What a client must hand the monitor per group: (unit, frame, meaning). "object" stands for
+# the skill's feature frame (its ``feature_object``, else its ``object``), named per skill in
+# the model directory's monitor.json.
+FEATURE_DOCS = {
+    "pos_rel": ("m", "object", "TCP position in the skill's feature frame"),
+    "rot_rel": (
+        "rad",
+        "object",
+        "rotation vector 2 log(q_ref^-1 q_rel) of the TCP orientation in the feature frame, "
+        "from the skill's reference orientation q_ref (its first keyframe)",
+    ),
+    "force": ("N", "base", "external force on the tool (wrist F/T sensor, low-passed)"),
+    "torque": ("Nm", "base", "external torque on the tool"),
+    "progress": ("1", "-", "skill progress in [0, 1], monotone"),
+}
+
 
 def compute_features(
     robot: Robot,

@@ -1,0 +1,161 @@
+"""A model directory's ``monitor.json``: what a monitor built from it expects, skill by skill.
+
+``moe-demo train TASK`` writes it beside the models (``gmr.npz``, ``vlm.pt``), so that a
+client with only the directory can build the task's monitor and learn what to feed it::
+
+    monitor = Monitor.from_directory("models/pouring")
+    monitor.expects()["pour"]["features"]["force"]
+    # {'shape': [3], 'unit': 'N', 'frame': 'base', 'doc': 'external force on the tool ...'}
+
+The file holds, per skill in execution order: its id; the description the VLM was trained
+with (its text input); the VLM's expected states g(progress); the feature groups the GMR
+reads, each with its shape, unit, frame and meaning; the reference orientation q_ref (xyzw)
+that ``rot_rel`` is measured from. Beside the skills: the monitor's settings (experts,
+fusion, majority-filter window, tie order, GMR alpha, tick rate) and the camera's frame size
+and rate. Frames named ``object`` are the skill's feature frame (``feature_frame``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from detectors.io import FormatVersionError, check_format
+
+MANIFEST_FILE = "monitor.json"
+MANIFEST_FORMAT = "moe-demo/monitor"
+MANIFEST_VERSION = 1
+
+
+@dataclass(frozen=True)
+class MonitorManifest:
+    """The parsed ``monitor.json`` (keys as in the module docstring)."""
+
+    task: str
+    settings: Mapping[str, Any]
+    camera: Mapping[str, Any] | None
+    skills: Sequence[Mapping[str, Any]]
+    path: Path
+
+    @property
+    def skill_ids(self) -> tuple[str, ...]:
+        return tuple(s["id"] for s in self.skills)
+
+    def skill(self, skill_id: str) -> Mapping[str, Any]:
+        for s in self.skills:
+            if s["id"] == skill_id:
+                return s
+        raise ValueError(f"{self.path}: no skill {skill_id!r}; skills: {list(self.skill_ids)}")
+
+    def frame_shape(self) -> tuple[int, int, int] | None:
+        """(H, W, 3) of the frames the VLM was trained on, or None without a camera."""
+        if not self.camera:
+            return None
+        return (int(self.camera["height"]), int(self.camera["width"]), 3)
+
+    def expects(self) -> dict[str, dict]:
+        """Per skill id: description, feature groups, expected states, q_ref, camera."""
+        return {
+            s["id"]: {
+                "description": s["description"],
+                "features": {k: dict(v) for k, v in s["features"].items()},
+                "feature_frame": s["feature_frame"],
+                "expected_states": [list(row) for row in s["expected_states"]],
+                "reference_orientation": list(s["reference_orientation"]),
+                "frame_shape": self.frame_shape(),
+            }
+            for s in self.skills
+        }
+
+
+def load_manifest(directory: str | Path) -> MonitorManifest:
+    """Read ``DIRECTORY/monitor.json``.
+
+    Raises:
+        FormatVersionError: The file is missing, unreadable or of another format version
+            (the message names the command that writes it).
+    """
+    path = Path(directory) / MANIFEST_FILE
+    hint = "moe-demo train TASK (or python -m demo.monitor_manifest TASK for existing models)"
+    if not path.is_file():
+        raise FormatVersionError(f"{path}: no such file; write it with `{hint}`")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise FormatVersionError(
+            f"{path}: not readable JSON ({err}); rewrite it with `{hint}`"
+        ) from None
+    check_format(data, MANIFEST_FORMAT, MANIFEST_VERSION, path, "monitor manifest", hint)
+    return MonitorManifest(
+        data["task"], data["monitor"], data.get("camera"), tuple(data["skills"]), path
+    )
+
+
+def build_from_directory(
+    directory: str | Path,
+    experts: Sequence[str] | None = None,
+    inference_threads: int | None = 1,
+):
+    """The task's monitor from a model directory, every skill included.
+
+    Args:
+        directory: A model directory with ``monitor.json``, ``gmr.npz`` and ``vlm.pt``.
+        experts: Which experts (default: the manifest's, e.g. ``("gmr", "vlm")``).
+        inference_threads: torch intra-op threads for the VLM (one per process is right for
+            per-frame inference: torch's default of one per core spins against other
+            processes); None leaves torch's setting alone.
+
+    Returns:
+        A :class:`detectors.Monitor` whose :meth:`~detectors.Monitor.expects` describes its
+        inputs.
+    """
+    from detectors.gmr_expert import GMRExpert
+    from detectors.io import load_gmr_expert
+    from detectors.monitor import Monitor
+    from detectors.vlm import ExpectedStates, VLMExpert
+    from detectors.vlm_model import VLMModel
+
+    directory = Path(directory)
+    manifest = load_manifest(directory)
+    settings = manifest.settings
+    names = tuple(experts) if experts is not None else tuple(settings["experts"])
+    unknown = sorted(set(names) - {"gmr", "vlm"})
+    if unknown:
+        raise ValueError(f"experts: unknown {unknown}; a model directory holds gmr and vlm")
+    hint = f"moe-demo train {manifest.task}"
+    built: dict[str, Any] = {}
+    if "gmr" in names:
+        loaded = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint)
+        built["gmr"] = GMRExpert(loaded.models, alpha=float(settings["alpha"]))
+        built["gmr"].provenance = loaded.provenance
+    if "vlm" in names:
+        if inference_threads is not None:
+            import torch
+
+            torch.set_num_threads(int(inference_threads))
+        model = VLMModel.load(directory / "vlm.pt", rebuild_hint=hint)
+        tables = {
+            s["id"]: ExpectedStates.from_table(
+                [(lo, hi, set(c)) for lo, hi, c in s["expected_states"]], model.class_names
+            )
+            for s in manifest.skills
+            if s["expected_states"]
+        }
+        built["vlm"] = VLMExpert(model, tables)
+    order = [n for n in settings["tie_order"] if n in built]
+    order += [n for n in built if n not in order]
+    monitor = Monitor(
+        built,
+        fusion=settings["fusion"],
+        window=int(settings["window"]),
+        tie_order=order,
+        frame_shape=manifest.frame_shape() if "vlm" in built else None,
+    )
+    monitor.manifest = manifest
+    return monitor
+
+
+__all__ = ["MANIFEST_FILE", "MonitorManifest", "build_from_directory", "load_manifest"]

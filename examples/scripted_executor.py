@@ -1,0 +1,146 @@
+"""A task executor of its own, watched by the monitor through its public API alone.
+
+This is what plugging the monitor into your robot looks like. The executor here is not the
+project's (no DMPs, no ``skills.executor``): it drives the simulated Panda through a task's
+keyframes (``scenarios/tasks/TASK.yaml``) along minimum-jerk segments, under the arm's
+Cartesian impedance controller. The monitor is built from a model directory and knows nothing
+of this loop: each tick the executor measures the arm, computes the features that
+``monitor.expects()`` lists (in the units and frames it names), hands over a camera frame when
+one is due, and stops the arm when the decision says anomaly.
+
+    .venv/bin/python examples/scripted_executor.py scenarios/pouring/nominal.yaml
+    .venv/bin/python examples/scripted_executor.py scenarios/pouring/overshoot.yaml --seed 3
+    .venv/bin/python examples/scripted_executor.py scenarios/box_grasping/nominal.yaml
+
+The scenario file gives the simulated scene only (its anomaly, randomisation, rates and
+camera); the monitor is ``Monitor.from_directory("models/TASK")``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from demo.rollout import build_world, episode_rng, load_inputs
+from detectors import Monitor, Observation
+from skills.keyframes import ReferenceMotion
+from skills.quaternion import pose_in_frame, quat_conjugate, quat_multiply, quat_to_rotvec
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+@dataclass
+class SkillLog:
+    """What the monitor said during one skill."""
+
+    ticks: int = 0
+    frames: int = 0
+    judged_by: set = field(default_factory=set)  # experts that gave a non-abstaining answer
+    alarm_t: float | None = None
+
+
+def features_for(robot, spec: dict, progress: float) -> dict[str, np.ndarray]:
+    """The feature groups one skill's monitor reads, from the arm's measurements.
+
+    ``spec`` is ``monitor.expects()[skill]``: ``pos_rel`` (m) and ``rot_rel`` (rad, rotation
+    vector from the skill's reference orientation) are the TCP pose in the skill's feature
+    frame, ``force`` (N) the external force in the base frame, ``progress`` in [0, 1].
+    """
+    p, q = robot.tcp_pose()
+    p_obj, q_obj = robot.object_pose(spec["feature_frame"])
+    p_rel, q_rel = pose_in_frame(p, q, p_obj, q_obj)
+    q_ref = np.asarray(spec["reference_orientation"])
+    measured = {
+        "pos_rel": p_rel,
+        "rot_rel": quat_to_rotvec(quat_multiply(quat_conjugate(q_ref), q_rel)),
+        "force": robot.wrench()[:3],
+        "torque": robot.wrench()[3:],
+        "progress": np.array([progress]),
+    }
+    return {name: measured[name] for name in spec["features"]}
+
+
+def run(scenario_path: str, seed: int | None = None, quiet: bool = False) -> dict:
+    """Execute the task once under the monitor; returns per-skill logs, harm and the stop."""
+    inputs = load_inputs(scenario_path, seed=seed, need_models=False)
+    scenario, task = inputs.scenario, inputs.task
+    monitor = Monitor.from_directory(MODELS / task.name)
+    expects = monitor.expects()
+    world = build_world(scenario, task, episode_rng(scenario, 0))
+    robot = world.robot
+    steps_per_tick = scenario.rates.control_steps_per_monitor
+    camera_period = scenario.camera.period if scenario.camera else None
+    logs = {skill.id: SkillLog() for skill in task.skills}
+    stopped = None
+    next_frame_t = 0.0
+    try:
+        for skill in task.skills:
+            robot.set_gains(np.asarray(skill.stiffness))
+            keys = [(k.t, np.asarray(k.position, float), k.quaternion()) for k in skill.keyframes]
+            motion = ReferenceMotion.from_keyframes(
+                robot.tcp_pose(), keys, robot.object_pose(skill.object)
+            )
+            times = np.arange(round(motion.duration / robot.control_period) + 1)
+            positions, quaternions, twists = motion.sample_many(times * robot.control_period)
+            monitor.reset(skill.id)
+            log = logs[skill.id]
+            for i in range(len(times)):
+                robot.command(positions[i], quaternions[i], twists[i])
+                robot.step()
+                if (i + 1) % steps_per_tick:
+                    continue
+                t = robot.time()
+                progress = min(1.0, (i + 1) / (len(times) - 1))
+                world.on_tick(skill.id, progress)  # the scene's scripted events (anomalies)
+                frame = None
+                if camera_period is not None and t + 1e-9 >= next_frame_t:
+                    frame, next_frame_t = robot.render(), t + camera_period
+                    log.frames += 1
+                obs = Observation(
+                    t=t,
+                    skill=skill.id,
+                    description=expects[skill.id]["description"],
+                    progress=progress,
+                    features=features_for(robot, expects[skill.id], progress),
+                    frame=frame,
+                )
+                decision = monitor.step(obs)
+                log.ticks += 1
+                log.judged_by |= {n for n, o in decision.experts.items() if o.confidence > 0}
+                if decision.anomaly:
+                    log.alarm_t = t
+                    stopped = (skill.id, t, decision.expert)
+                    break
+            if stopped:
+                break
+        # Stopped or done: hold the last commanded pose at rest for a second (your robot's
+        # own stop), while what is in flight lands.
+        robot.command(positions[i], quaternions[i], np.zeros(6))
+        for _ in range(round(1.0 / robot.control_period)):
+            robot.step()
+        harm, success = world.harm(), world.success()
+    finally:
+        world.close()
+    if not quiet:
+        for skill_id, log in logs.items():
+            print(
+                f"{skill_id:12s} {log.ticks:4d} ticks, {log.frames:3d} frames, judged by "
+                f"{sorted(log.judged_by)}, alarm: {log.alarm_t}"
+            )
+        print(f"stopped: {stopped}; task success: {success}; harm: {harm}")
+    return {"skills": logs, "stopped": stopped, "harm": harm, "success": success}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", help="scenario YAML file (the simulated scene)")
+    parser.add_argument("--seed", type=int, help="override the scenario's seed")
+    args = parser.parse_args()
+    run(args.scenario, args.seed)
+
+
+if __name__ == "__main__":
+    main()

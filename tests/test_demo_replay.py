@@ -1,0 +1,57 @@
+"""moe-demo replay: a recorded episode run offline through the monitor reproduces every logged
+decision, and a swapped model shows up as mismatches."""
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from demo.cli import main
+from demo.episode import run_episode
+from demo.replay import replay
+from demo.rollout import load_inputs
+from detectors import load_gmr_expert, save_gmr_expert
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def locked_slides_log(tmp_path_factory):
+    """An open-loop box-grasping episode whose slides lock (alarm about 4.2 s), with frames."""
+    inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    torch.set_num_threads(inputs.scenario.monitor.inference_threads)
+    path = tmp_path_factory.mktemp("replay") / "locked.npz"
+    run_episode(inputs, 0, "none", path, log_frames=True)
+    return path
+
+
+@pytest.mark.needs_models
+def test_a_replayed_episode_reproduces_every_logged_decision(locked_slides_log):
+    log = np.load(locked_slides_log)
+    assert list(log["skill_names"]) == ["approach", "push_down", "move_closer", "rotate"]
+    assert log["frames"].dtype == np.uint8 and len(log["frames"]) == len(log["frame_tick"]) > 50
+    report = replay(locked_slides_log)
+    assert report.ticks == len(log["t"]) and report.total == 0
+    assert report.replayed_first_alarm_t == report.logged_first_alarm_t is not None
+
+
+@pytest.mark.needs_models
+def test_a_swapped_gmr_shows_as_mismatches_and_exit_status_1(locked_slides_log, tmp_path):
+    models = tmp_path / "models"
+    shutil.copytree(REPO / "models/box_grasping", models)
+    gmr = load_gmr_expert(models / "gmr.npz")
+    for model in gmr.models.values():
+        model.d_max_ = model.d_max_ * 0.5  # thresholds halved: alarms come earlier
+    save_gmr_expert(gmr, models / "gmr.npz", gmr.provenance)
+    report = replay(locked_slides_log, models)
+    assert report.mismatches["gmr/confidence"] > 0 and report.first_mismatch_t is not None
+    assert main(["replay", str(locked_slides_log), "--models", str(models)]) == 1
+
+
+def test_a_log_without_frames_is_refused_with_how_to_record_one(tmp_path, capsys):
+    path = tmp_path / "old.npz"
+    np.savez(path, t=np.arange(3.0))
+    assert main(["replay", str(path)]) == 2
+    assert "moe-demo run SCENARIO" in capsys.readouterr().err

@@ -1,0 +1,42 @@
+"""The example executor (examples/scripted_executor.py) runs from the repository and the
+monitor watches every skill of both tasks through the public API alone."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location(
+        "scripted", REPO / "examples/scripted_executor.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.needs_models
+def test_the_example_monitors_every_box_grasping_skill_and_grasps_the_box():
+    result = _example().run(str(REPO / "scenarios/box_grasping/nominal.yaml"), quiet=True)
+    assert result["stopped"] is None and result["success"]
+    assert result["harm"]["peak_force"] < 80.0  # N, the damage limit
+    for skill, log in result["skills"].items():
+        assert log.ticks >= 20 and log.frames >= 10, skill
+        assert log.judged_by == {"gmr", "vlm"}, skill
+
+
+@pytest.mark.needs_models
+def test_the_example_pours_unstopped_and_stops_an_overshooting_pour_before_a_drop_spills():
+    example = _example()
+    nominal = example.run(str(REPO / "scenarios/pouring/nominal.yaml"), quiet=True)
+    assert nominal["stopped"] is None and nominal["success"]
+    assert {s: log.judged_by for s, log in nominal["skills"].items()} == {
+        "approach": {"gmr", "vlm"},
+        "pour": {"gmr", "vlm"},
+    }
+    overshoot = example.run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
+    assert overshoot["stopped"] is not None
+    assert overshoot["harm"]["spilled_ml"] == 0.0
