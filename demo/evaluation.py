@@ -11,9 +11,22 @@ monitor): GMR alone, VLM alone, the MoE (winner takes all, paper eq. 8) and the
 confidence-weighted vote. The weighted rule is recomputed offline from the logged expert
 outputs, which do not depend on the fusion rule in open loop.
 
-Scores: frame-wise accuracy, precision, recall, F1, segmental F1@50 and the detection delay
-(first filtered alarm minus the first ground-truth anomaly tick, negative when early; misses
-counted beside it), over all monitor ticks of the evaluation set, as percentages.
+Scores: frame-wise accuracy, precision, recall, F1, two readings of F1@50 and the detection
+delay (first filtered alarm minus the first ground-truth anomaly tick, negative when early;
+misses counted beside it), over all monitor ticks of the evaluation set, as percentages.
+
+The two F1@50 readings (:mod:`detectors.metrics`):
+
+* ``f1_50``: MS-TCN's segmental F1, every predicted run a segment (a broken alarm scores one
+  TP and FPs for its other runs);
+* ``f1_50_iou``: the paper's ("an anomaly detected if the frame-wise IoU of anomaly ground
+  truth and detection is larger than 50 %"), one case per skill execution, since the paper
+  counts and filters skill executions: a failed execution is a TP when the IoU of its
+  anomalous ticks and its alarmed ticks exceeds 0.5; a successful execution with any alarm
+  is an FP. The paper's F1@50 is printed beside this reading.
+
+``runs`` is the mean number of separate alarm runs per flagged anomalous execution (1: one
+unbroken alarm).
 """
 
 from __future__ import annotations
@@ -117,9 +130,12 @@ def score(runs: list[dict]) -> list[dict]:
     truths = [r["arrays"]["ground_truth"] > 0.5 for r in runs]
     preds = [method_predictions(r) for r in runs]
     dt = runs[0]["dt"]
+    cases = [r["arrays"]["skill"] for r in runs]  # one case per skill execution
     for method in ("moe", "gmr", "vlm", "weighted"):
         p = [pr[method] for pr in preds]
         fs = metrics.frame_scores(truths, p)
+        per_case = metrics.case_f1(truths, p, cases, 0.5)
+        runs_ = metrics.runs_per_anomaly(truths, p, cases)
         delay = metrics.detection_delay(truths, p, dt)
         mean = delay["mean_s"]
         rows.append(
@@ -130,6 +146,10 @@ def score(runs: list[dict]) -> list[dict]:
                 "rec": 100 * fs["rec"],
                 "f1": 100 * fs["f1"],
                 "f1_50": 100 * metrics.segmental_f1(truths, p, 0.5),
+                "f1_50_iou": 100 * per_case["f1"],
+                "cases": {k: per_case[k] for k in ("tp", "fp", "fn", "tn")},
+                "runs": None if np.isnan(runs_["mean"]) else runs_["mean"],
+                "runs_max": runs_["max"],
                 "delay_s": None if mean is None or np.isnan(mean) else float(mean),
                 "missed": int(delay["missed"]),
             }
@@ -184,18 +204,34 @@ def format_table(result: dict) -> str:
     names = {"moe": "MoE", "gmr": "GMR", "vlm": "VLM (CondNET)", "weighted": "weighted vote"}
     for row in result["rows"]:
         ref = paper.get(row["method"], {})
+        # the paper's F1@50 beside the reading it used (IoU per anomaly case)
+        paper_f1_50 = f" ({fmt(ref['f1_50'], 1)})" if "f1_50" in ref else ""
         rows.append(
             [names[row["method"]]]
             + [
                 f"{fmt(row[k], 1)}" + (f" ({fmt(ref[k], 1)})" if k in ref else "")
-                for k in ("acc", "pre", "rec", "f1", "f1_50")
+                for k in ("acc", "pre", "rec", "f1")
             ]
             + [
+                f"{fmt(row['f1_50_iou'], 1)}{paper_f1_50}",
+                fmt(row["f1_50"], 1),
+                fmt(row["runs"]),
                 f"{fmt(row['delay_s'])}" + (f" ({fmt(ref['delay_s'])})" if ref else ""),
                 row["missed"],
             ]
         )
-    header = ["method", "Acc", "Pre", "Rec", "F1", "F1@50", "Del s", "missed"]
+    header = [
+        "method",
+        "Acc",
+        "Pre",
+        "Rec",
+        "F1",
+        "F1@50 IoU",
+        "F1@50 seg",
+        "runs",
+        "Del s",
+        "missed",
+    ]
     se = result["skill_executions"]
     lines = [
         f"{result['task']}, {result.get('split', 'dev')} split: {result['episodes']} open-loop "
@@ -204,7 +240,11 @@ def format_table(result: dict) -> str:
         f"executions); ours (paper)",
         table(rows, header),
         "",
-        "per anomaly type (F1 / delay s):",
+        "F1@50 IoU: the paper's reading (an anomalous skill execution detected when the IoU of "
+        "its anomaly and its alarm exceeds 50 %); F1@50 seg: MS-TCN's segmental F1; runs: "
+        "alarm runs per flagged anomalous execution",
+        "",
+        "per anomaly type (F1 / F1@50 IoU / runs / delay s):",
     ]
     per_rows = []
     for anomaly, block in result["per_anomaly"].items():
@@ -212,7 +252,8 @@ def format_table(result: dict) -> str:
         per_rows.append(
             [anomaly, block["episodes"]]
             + [
-                f"{fmt(by[m]['f1'], 1)} / {fmt(by[m]['delay_s'])}"
+                f"{fmt(by[m]['f1'], 1)} / {fmt(by[m]['f1_50_iou'], 1)} / {fmt(by[m]['runs'], 1)}"
+                f" / {fmt(by[m]['delay_s'])}"
                 for m in ("moe", "gmr", "vlm", "weighted")
             ]
         )

@@ -13,7 +13,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["frame_scores", "segmental_f1", "detection_delay", "segments"]
+__all__ = [
+    "case_f1",
+    "detection_delay",
+    "frame_scores",
+    "runs_per_anomaly",
+    "segmental_f1",
+    "segments",
+]
 
 
 def _episodes(truth: Sequence, pred: Sequence) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -109,6 +116,66 @@ def segmental_f1(truth: Sequence, pred: Sequence, overlap: float = 0.5) -> float
         a, b, c = _segment_counts(t, p, overlap)
         tp, fp, fn = tp + a, fp + b, fn + c
     return _f1(_ratio(tp, tp + fp), _ratio(tp, tp + fn))
+
+
+def _cases(truth: Sequence, pred: Sequence, cases: Sequence):
+    """Per case (the ticks of one case id within one episode): its truth and prediction."""
+    eps = _episodes(truth, pred)
+    if len(cases) != len(eps):
+        raise ValueError(f"{len(eps)} episodes but case ids for {len(cases)}")
+    for n, ((t, p), c) in enumerate(zip(eps, cases, strict=True)):
+        c = np.asarray(c)
+        if c.shape != t.shape:
+            raise ValueError(f"episode {n}: case ids of shape {c.shape}, labels {t.shape}")
+        for case in np.unique(c):
+            mask = c == case
+            yield t[mask], p[mask]
+
+
+def case_f1(truth: Sequence, pred: Sequence, cases: Sequence, overlap: float = 0.5) -> dict:
+    """F1@overlap as the paper reads it: an anomaly case is detected when the frame-wise IoU of
+    its ground truth and the detection exceeds ``overlap``.
+
+    The unit is one case: the ticks of one case id (our evaluation: one skill execution, which
+    the monitor filters on its own) within one episode. A case whose ground truth marks an
+    anomaly is a TP when ``|gt & pred| / |gt | pred| > overlap``, else an FN; a case without
+    one is an FP if anything in it was predicted anomalous, else a TN. Unlike MS-TCN's
+    segmental F1 (:func:`segmental_f1`), an alarm broken into several runs is not punished;
+    an alarm far longer or shorter than the anomaly is.
+
+    Returns:
+        ``{"f1", "tp", "fp", "fn", "tn"}``: F1 as a fraction in [0, 1] and the case counts.
+    """
+    if not 0.0 <= overlap < 1.0:
+        raise ValueError(f"overlap must be in [0, 1), got {overlap}")
+    tp = fp = fn = tn = 0
+    for t, p in _cases(truth, pred, cases):
+        if t.any():
+            iou = np.sum(t & p) / np.sum(t | p)
+            tp, fn = (tp + 1, fn) if iou > overlap else (tp, fn + 1)
+        elif p.any():
+            fp += 1
+        else:
+            tn += 1
+    f1 = _ratio(2 * tp, 2 * tp + fp + fn)
+    return {"f1": f1, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
+
+
+def runs_per_anomaly(truth: Sequence, pred: Sequence, cases: Sequence) -> dict:
+    """How broken the alarms are: predicted anomaly runs per anomalous case.
+
+    Returns:
+        ``mean`` runs per anomalous case that was flagged at all (1.0 is one unbroken alarm),
+        ``max``, ``flagged`` and ``anomalous`` case counts.
+    """
+    counts = [len(segments(p)) for t, p in _cases(truth, pred, cases) if t.any()]
+    flagged = [n for n in counts if n > 0]
+    return {
+        "mean": float(np.mean(flagged)) if flagged else math.nan,
+        "max": max(flagged, default=0),
+        "flagged": len(flagged),
+        "anomalous": len(counts),
+    }
 
 
 def detection_delay(truth: Sequence, pred: Sequence, dt: float) -> dict:
