@@ -178,6 +178,35 @@ def _cmd_facts(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ponr(args: argparse.Namespace) -> int:
+    from demo.ponr import scenario_ponr
+    from demo.report import fmt, table
+    from demo.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)  # validates the file before anything runs
+    n = args.episodes or scenario.episodes
+    split = args.split or scenario.split
+    rows = scenario_ponr(args.scenario, n, split, args.workers, progress=not args.quiet)
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "split": split, "episodes": rows}))
+        return 0
+    keys = (
+        "gt_onset_t",
+        "harm_onset_t",
+        "point_of_no_return_t",
+        "moe_decision_t",
+        "margin_s",
+    )
+    print(f"{scenario.name}, {split} split: point of no return per episode (s)")
+    print(
+        table(
+            [[r["episode"], *(fmt(r[k]) for k in keys), r["moe_prevented"]] for r in rows],
+            ["episode", "onset", "harm", "no return", "MoE decision", "margin", "prevented"],
+        )
+    )
+    return 0
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from demo.schema import schema_markdown
 
@@ -338,6 +367,17 @@ def build_parser() -> argparse.ArgumentParser:
     facts.add_argument("results", help="a suite's JSON-lines results file")
     facts.add_argument("--scenario", nargs="*", help="only these scenario names")
     facts.set_defaults(func=_cmd_facts)
+
+    ponr = sub.add_parser(
+        "ponr", help="the point of no return of each episode, and the MoE's margin against it"
+    )
+    ponr.add_argument("scenario", help="scenario YAML file (an anomaly scenario)")
+    ponr.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
+    ponr.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    _add_split(ponr)
+    ponr.add_argument("--json", action="store_true", help="print one JSON object")
+    ponr.add_argument("--quiet", action="store_true", help="no progress bar")
+    ponr.set_defaults(func=_cmd_ponr)
 
     schema = sub.add_parser("schema", help="print the scenario/task file reference (Markdown)")
     schema.set_defaults(func=_cmd_schema)

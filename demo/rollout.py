@@ -27,6 +27,7 @@ import numpy as np
 from demo.config import ConfigError
 from demo.errors import UserError
 from demo.models import TaskModels, load_models, models_dir
+from demo.oracle import make_oracle
 from demo.recorder import EpisodeRecorder
 from demo.scenario import MonitorSettings, Scenario, load_scenario_and_task
 from demo.seeds import Split, episode_generator
@@ -113,8 +114,14 @@ def build_world(scenario: Scenario, task: TaskDefinition, rng: np.random.Generat
         raise UserError(f"scenario {scenario.name}: cannot build its world: {err}") from None
 
 
-def build_monitor(settings: MonitorSettings, task: TaskDefinition, models: TaskModels) -> Monitor:
-    """The mixture-of-experts monitor named by the scenario's ``monitor`` section.
+def build_monitor(
+    settings: MonitorSettings,
+    task: TaskDefinition,
+    models: TaskModels,
+    world: TaskWorld | None = None,
+) -> Monitor:
+    """The mixture-of-experts monitor named by the scenario's ``monitor`` section (an
+    ``oracle`` expert reads ``world``'s truth, :mod:`demo.oracle`).
 
     With a VLM expert, torch's intra-op threads are set to ``settings.inference_threads`` (a
     process-wide setting, made here once for every command): one 80x80 frame takes about 1 ms
@@ -131,6 +138,8 @@ def build_monitor(settings: MonitorSettings, task: TaskDefinition, models: TaskM
             experts["gmr"] = GMRExpert(models.gmr.models, alpha=settings.alpha)
         elif name == "vlm":
             experts["vlm"] = VLMExpert(models.vlm, expected_state_tables(task.skills))
+        elif name == "oracle":
+            experts["oracle"] = make_oracle(settings.oracle, world)
     order = [n for n in settings.tie_order if n in experts]
     order += [n for n in experts if n not in order]
     return Monitor(experts, fusion=settings.fusion, window=settings.window, tie_order=order)
@@ -195,7 +204,7 @@ def build_rollout(
     )
     world = build_world(scenario, task, rng if rng is not None else episode_rng(scenario, episode))
     try:
-        mon = build_monitor(scenario.monitor, task, models) if monitor else None
+        mon = build_monitor(scenario.monitor, task, models, world) if monitor else None
         if camera_period == AUTO:
             looks = (mon is not None and "vlm" in scenario.monitor.experts) or keep_frames
             camera_period = scenario.camera.period if scenario.camera and looks else None

@@ -29,7 +29,23 @@ from robots.config import (
 from robots.registry import world_type
 from skills.supervisor import SupervisorConfig
 
-ExpertName = Literal["gmr", "vlm"]
+ExpertName = Literal["gmr", "vlm", "oracle"]
+
+
+@dataclass(frozen=True)
+class OracleSettings:
+    """The oracle expert (``monitor.experts: [oracle]``, demo/oracle.py): a perfect detector
+    for bounds on prevention, not a monitor to deploy."""
+
+    kind: Literal["onset", "harm", "at_time"] = field(
+        default="onset",
+        metadata={
+            "doc": "onset: latency s after the ground-truth onset; harm: after the harm itself "
+            "(first spilled particle, force past the limit); at_time: at latency s of "
+            "episode time (a forced decision, as moe-demo ponr uses)"
+        },
+    )
+    latency: float = field(default=0.0, metadata={"min": 0.0, "doc": "s"})
 
 
 @dataclass(frozen=True)
@@ -46,6 +62,9 @@ class MonitorSettings:
     tie_order: tuple[ExpertName, ...] = field(
         default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}
     )
+    oracle: OracleSettings = field(
+        default_factory=OracleSettings, metadata={"doc": "the oracle expert, if named"}
+    )
     inference_threads: int = field(
         default=1,
         metadata={
@@ -58,7 +77,7 @@ class MonitorSettings:
 
     def __post_init__(self) -> None:
         if not self.experts:
-            raise ValueError("experts: name at least one expert (gmr, vlm)")
+            raise ValueError("experts: name at least one expert (gmr, vlm, oracle)")
         if len(set(self.experts)) != len(self.experts):
             raise ValueError(f"experts: each expert once, got {list(self.experts)}")
         if self.fusion not in fusion_names():

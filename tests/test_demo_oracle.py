@@ -1,0 +1,75 @@
+"""The oracle expert fires exactly its latency after the truth it reads, and the point of no
+return is found by bisection on a forced decision time."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from demo.oracle import OracleExpert
+from demo.ponr import bisect_point_of_no_return, forced_decision
+from demo.rollout import load_inputs
+from demo.runner import run_pair
+from demo.scenario import OracleSettings
+from detectors import Observation
+
+REPO = Path(__file__).resolve().parents[1]
+TICK = 0.02  # s, the pouring monitor's 50 Hz
+
+
+def _obs(t):
+    return Observation(t, "pour", "", 0.5, {})
+
+
+def test_the_oracle_fires_its_latency_after_the_onset_and_stays_fired():
+    state = {"anomalous": False}
+    oracle = OracleExpert(lambda: state["anomalous"], latency=0.3)
+    fired = []
+    for i in range(200):
+        t = i * TICK
+        state["anomalous"] = 1.0 <= t < 1.1  # a short anomaly: the oracle latches its onset
+        if i == 100:
+            oracle.reset("another skill")  # the onset belongs to the episode
+        out = oracle.step(_obs(t))
+        assert out.confidence in (0.0, 1.0)
+        fired.append(out.anomaly)
+    first = fired.index(True) * TICK
+    assert first == pytest.approx(1.3, abs=1e-9) and all(fired[fired.index(True) :])
+
+
+def test_an_at_time_oracle_fires_at_its_time_whatever_happens():
+    oracle = OracleExpert(None, latency=0.5)
+    assert [oracle.step(_obs(t)).anomaly for t in (0.0, 0.48, 0.5, 0.52)] == [0, 0, 1, 1]
+    with pytest.raises(ValueError, match="latency"):
+        OracleExpert(None, latency=-0.1)
+
+
+def test_bisection_finds_a_known_point_of_no_return_within_a_tick():
+    calls = []
+
+    def prevented(t):
+        calls.append(t)
+        return t <= 2.37  # s: deciding later spills
+
+    found = bisect_point_of_no_return(prevented, 0.0, 10.0, TICK)
+    assert 2.37 - TICK <= found <= 2.37 and len(calls) <= 12
+    assert bisect_point_of_no_return(lambda t: False, 0.0, 10.0, TICK) is None
+    assert bisect_point_of_no_return(lambda t: True, 0.0, 10.0, TICK) == 10.0
+
+
+@pytest.mark.needs_models
+def test_a_zero_latency_oracle_stops_the_locked_slides_at_their_onset():
+    inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    monitor = replace(
+        inputs.scenario.monitor,
+        experts=("oracle",),
+        tie_order=("oracle",),
+        window=1,
+        oracle=OracleSettings("onset", 0.0),
+    )
+    oracle_inputs = replace(inputs, scenario=replace(inputs.scenario, monitor=monitor))
+    pair, _ = run_pair(oracle_inputs, 0)
+    assert pair.open.harmed and not pair.closed.harmed  # > 80 N open loop, not closed loop
+    assert pair.closed.first_alarm_t["moe"] == pytest.approx(pair.open.gt_onset_t, abs=1e-9)
+    forced = forced_decision(inputs, 1.0).scenario.monitor
+    assert forced.experts == ("oracle",) and forced.oracle.kind == "at_time"
