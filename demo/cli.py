@@ -178,6 +178,39 @@ def _cmd_facts(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from demo.records import read_records
+    from demo.suite import done_keys, run_jobs
+    from demo.sweep import format_sweep, grid, plan_sweep, plot_sweep, sweep_table
+
+    if not args.set:
+        raise UserError("sweep: name at least one --set KEY=V1,V2,...")
+    results = Path(args.results)
+    if results.exists() and not args.resume:
+        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    points = grid(args.set)
+    log_dir = str(Path(args.out) / "logs")
+    jobs = plan_sweep(args.scenarios, points, args.episodes, args.policy, log_dir, args.split)
+    done = done_keys(results) if args.resume else set()
+    todo = [j for j in jobs if j.key not in done]
+    print(
+        f"{len(points)} grid points, {len(todo)} of {len(jobs)} episodes to run "
+        f"({len(jobs) - len(todo)} already in {results}), {args.workers} workers",
+        file=sys.stderr,
+    )
+    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
+        pass
+    keys = {j.key for j in jobs}
+    rows = sweep_table([r for r in read_records(results) if r.key in keys])
+    png = plot_sweep(rows, results.with_suffix(".png"))
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(format_sweep(rows))
+        print(f"results: {results}\npicture: {png}")
+    return 0
+
+
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import scenario_ponr
     from demo.report import fmt, table
@@ -367,6 +400,26 @@ def build_parser() -> argparse.ArgumentParser:
     facts.add_argument("results", help="a suite's JSON-lines results file")
     facts.add_argument("--scenario", nargs="*", help="only these scenario names")
     facts.set_defaults(func=_cmd_facts)
+
+    sweep = sub.add_parser("sweep", help="a grid over scenario fields, run as a suite")
+    sweep.add_argument("scenarios", nargs="+", help="scenario files")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=V1,V2",
+        help="a field by its dotted path and the values to try (repeat for a grid)",
+    )
+    sweep.add_argument("--episodes", type=int, help="episodes per scenario and grid point")
+    sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    sweep.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
+    sweep.add_argument("--results", default="out/sweep.jsonl", help="JSON-lines results file")
+    sweep.add_argument("--resume", action="store_true", help="skip episodes already done")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument("--out", default="out", help="directory for episode logs")
+    _add_split(sweep)
+    sweep.add_argument("--json", action="store_true", help="print the table as JSON")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
 
     ponr = sub.add_parser(
         "ponr", help="the point of no return of each episode, and the MoE's margin against it"

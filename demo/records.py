@@ -114,6 +114,7 @@ class JobRecord:
     job_wall_seconds: float
     pair: EpisodePair | None = None
     split: str = "dev"
+    overrides: dict = field(default_factory=dict)  # a sweep's grid point, by dotted key
     error: str | None = None
     traceback: str | None = None
     format: str = field(default=RECORD_FORMAT)
@@ -125,8 +126,15 @@ class JobRecord:
 
     @property
     def key(self) -> tuple:
-        """What identifies the job (for ``--resume``): scenario file, episode, policy, split."""
-        return (self.scenario_path, self.episode, self.requested_policy, self.split)
+        """What identifies the job (for ``--resume``): scenario file, episode, policy, split
+        and grid point."""
+        return (
+            self.scenario_path,
+            self.episode,
+            self.requested_policy,
+            self.split,
+            overrides_key(self.overrides),
+        )
 
     def to_json(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pair"}
@@ -153,9 +161,15 @@ class JobRecord:
             job_wall_seconds=data["job_wall_seconds"],
             pair=pair,
             split=data.get("split", "dev"),
+            overrides=data.get("overrides", {}),
             error=data.get("error"),
             traceback=data.get("traceback"),
         )
+
+
+def overrides_key(overrides: dict) -> str:
+    """A sweep's grid point as a canonical string (``--resume`` compares these)."""
+    return json.dumps(sorted([k, v] for k, v in overrides.items()))
 
 
 def append_record(path: Path, record: JobRecord) -> None:

@@ -29,7 +29,7 @@ from demo.errors import UserError
 from demo.models import TaskModels, load_models, models_dir
 from demo.oracle import make_oracle
 from demo.recorder import EpisodeRecorder
-from demo.scenario import MonitorSettings, Scenario, load_scenario_and_task
+from demo.scenario import MonitorSettings, Overrides, Scenario, load_scenario_and_task
 from demo.seeds import Split, episode_generator
 from demo.task import TaskDefinition
 from detectors import GMRExpert, Monitor, VLMExpert
@@ -57,15 +57,17 @@ def load_inputs(
     gui: bool = False,
     need_models: bool = True,
     split: Split | None = None,
+    overrides: Overrides = (),
 ) -> RunInputs:
     """A scenario file with its task and the models its monitor needs; ``seed`` and ``split``
-    (dev or test, :mod:`demo.seeds`) override the file's.
+    (dev or test, :mod:`demo.seeds`) override the file's, as ``overrides`` do any field by its
+    dotted path (:func:`demo.scenario.apply_overrides`).
 
     Raises:
         ConfigError: The file, or the task it names, does not fit the schema.
         MissingModelsError: Trained models are missing (the message names the command).
     """
-    scenario, task = load_scenario_and_task(path)
+    scenario, task = load_scenario_and_task(path, overrides)
     if task is None:
         raise ConfigError(str(path), "task", "missing: name the task (e.g. pouring) to run it")
     if seed is not None:

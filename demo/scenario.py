@@ -8,9 +8,10 @@ Sections: ``task`` (a task name or file), ``world``, ``rates``, ``robot``, ``con
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from demo.config import ConfigError, from_dict, from_registered, load_yaml
 from demo.seeds import SEED_MAX, Split
@@ -171,17 +172,42 @@ class Scenario:
         return "none" if self.anomaly is None else str(self.anomaly.type)
 
 
-def load_scenario_and_task(path: str | Path) -> tuple[Scenario, TaskDefinition | None]:
+Overrides = tuple[tuple[str, Any], ...]  # (dotted key, value), e.g. ("monitor.window", 4)
+
+
+def apply_overrides(data: dict, overrides: Overrides, source: str) -> dict:
+    """``data`` with each dotted key set to its value (sections made as needed), as if the
+    file had said so; the schema then validates the result like any file."""
+    out = copy.deepcopy(data)
+    for key, value in overrides:
+        parts = key.split(".")
+        node = out
+        for depth, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                where = ".".join(parts[: depth + 1])
+                raise ConfigError(source, key, f"{where} is a value, not a section")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def load_scenario_and_task(
+    path: str | Path, overrides: Overrides = ()
+) -> tuple[Scenario, TaskDefinition | None]:
     """Load and validate a scenario YAML file and the task it names (None if it names none).
 
     The ``anomaly`` section is checked against the anomalies of the task's world (a pouring
     scenario cannot name ``box_missed``), and a ``skill`` it names must be one of the task's.
+    ``overrides`` set fields by their dotted path before validation (``moe-demo sweep``).
 
     Raises:
         ConfigError: The scenario or its task file does not fit its schema.
     """
     source = str(path)
-    data = load_yaml(path)
+    data = apply_overrides(load_yaml(path), overrides, source)
     anomaly = data.pop("anomaly", None)
     scenario = from_dict(Scenario, data, source)
     task = load_task(scenario.task, relative_to=Path(path)) if scenario.task else None
@@ -200,6 +226,6 @@ def load_scenario_and_task(path: str | Path) -> tuple[Scenario, TaskDefinition |
     return replace(scenario, anomaly=config), task
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def load_scenario(path: str | Path, overrides: Overrides = ()) -> Scenario:
     """Load and validate a scenario YAML file (:func:`load_scenario_and_task` without the task)."""
-    return load_scenario_and_task(path)[0]
+    return load_scenario_and_task(path, overrides)[0]

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from demo.parallel import parallel_map, single_threaded
-from demo.records import JobRecord, append_record, read_records
+from demo.records import JobRecord, append_record, overrides_key, read_records
 from demo.rollout import RunInputs, load_inputs
 from demo.runner import run_pair, summarize
-from demo.scenario import load_scenario
+from demo.scenario import Overrides, load_scenario
 from demo.seeds import Split
 
 
@@ -30,28 +30,36 @@ class Job:
     policy: str | None
     log_dir: str | None
     split: Split = "dev"
+    overrides: Overrides = ()  # a sweep's grid point: (dotted key, value) pairs
 
     @property
     def key(self) -> tuple:
         """What identifies a finished job in the results file (for ``--resume``)."""
-        return (self.scenario_path, self.episode, self.policy, self.split)
+        return (
+            self.scenario_path,
+            self.episode,
+            self.policy,
+            self.split,
+            overrides_key(dict(self.overrides)),
+        )
 
 
-_CACHE: dict[tuple[str, str], RunInputs] = {}
+_CACHE: dict[tuple, RunInputs] = {}
 
 
-def _load(path: str, split: Split) -> RunInputs:
+def _load(path: str, split: Split, overrides: Overrides) -> RunInputs:
     """Scenario, task and models, cached per worker process (models load once)."""
-    if (path, split) not in _CACHE:
-        _CACHE[path, split] = load_inputs(path, split=split)
-    return _CACHE[path, split]
+    key = (path, split, overrides_key(dict(overrides)))
+    if key not in _CACHE:
+        _CACHE[key] = load_inputs(path, split=split, overrides=overrides)
+    return _CACHE[key]
 
 
 def run_job(job: Job) -> JobRecord:
     """Run one pair; never raises (a crash becomes a record)."""
     t0 = time.perf_counter()
     try:
-        inputs = _load(job.scenario_path, job.split)
+        inputs = _load(job.scenario_path, job.split, job.overrides)
         log_dir = Path(job.log_dir) if job.log_dir else None
         pair, _ = run_pair(inputs, job.episode, job.policy, log_dir)
         return JobRecord(
@@ -62,6 +70,7 @@ def run_job(job: Job) -> JobRecord:
             time.perf_counter() - t0,
             pair=pair,
             split=job.split,
+            overrides=dict(job.overrides),
         )
     except Exception as err:  # noqa: BLE001 - the suite records any failure and goes on
         return JobRecord(
@@ -73,6 +82,7 @@ def run_job(job: Job) -> JobRecord:
             error=f"{type(err).__name__}: {err}",
             traceback=traceback.format_exc(limit=5),
             split=job.split,
+            overrides=dict(job.overrides),
         )
 
 

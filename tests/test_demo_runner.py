@@ -135,7 +135,7 @@ def test_a_suite_line_round_trips_through_its_typed_record(tmp_path):
     append_record(results, record)
     (back,) = read_records(results)
     assert back == record and back.pair.open.harm_figures == (SPILL,)
-    assert back.key == ("scenarios/s.yaml", 3, "retreat", "dev")
+    assert back.key == ("scenarios/s.yaml", 3, "retreat", "dev", "[]")
 
 
 def test_a_results_line_of_another_format_version_is_refused_with_what_to_do(tmp_path):
