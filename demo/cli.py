@@ -190,6 +190,68 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 1 if any(r.total for r in reports) else 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from demo.records import read_records
+    from demo.suite import done_keys, run_jobs
+    from demo.sweep import format_sweep, grid, plan_sweep, plot_sweep, sweep_table
+
+    if not args.set:
+        raise UserError("sweep: name at least one --set KEY=V1,V2,...")
+    results = Path(args.results)
+    if results.exists() and not args.resume:
+        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    points = grid(args.set)
+    log_dir = str(Path(args.out) / "logs")
+    jobs = plan_sweep(args.scenarios, points, args.episodes, args.policy, log_dir, args.split)
+    done = done_keys(results) if args.resume else set()
+    todo = [j for j in jobs if j.key not in done]
+    print(
+        f"{len(points)} grid points, {len(todo)} of {len(jobs)} episodes to run "
+        f"({len(jobs) - len(todo)} already in {results}), {args.workers} workers",
+        file=sys.stderr,
+    )
+    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
+        pass
+    keys = {j.key for j in jobs}
+    rows = sweep_table([r for r in read_records(results) if r.key in keys])
+    png = plot_sweep(rows, results.with_suffix(".png"))
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(format_sweep(rows))
+        print(f"results: {results}\npicture: {png}")
+    return 0
+
+
+def _cmd_ponr(args: argparse.Namespace) -> int:
+    from demo.ponr import scenario_ponr
+    from demo.report import fmt, table
+    from demo.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)  # validates the file before anything runs
+    n = args.episodes or scenario.episodes
+    split = args.split or scenario.split
+    rows = scenario_ponr(args.scenario, n, split, args.workers, progress=not args.quiet)
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "split": split, "episodes": rows}))
+        return 0
+    keys = (
+        "gt_onset_t",
+        "harm_onset_t",
+        "point_of_no_return_t",
+        "moe_decision_t",
+        "margin_s",
+    )
+    print(f"{scenario.name}, {split} split: point of no return per episode (s)")
+    print(
+        table(
+            [[r["episode"], *(fmt(r[k]) for k in keys), r["moe_prevented"]] for r in rows],
+            ["episode", "onset", "harm", "no return", "MoE decision", "margin", "prevented"],
+        )
+    )
+    return 0
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from demo.schema import schema_markdown
 
@@ -370,6 +432,37 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--models", help="model directory (default: the one the run used)")
     replay.add_argument("--json", action="store_true", help="one JSON object per log")
     replay.set_defaults(func=_cmd_replay)
+
+    sweep = sub.add_parser("sweep", help="a grid over scenario fields, run as a suite")
+    sweep.add_argument("scenarios", nargs="+", help="scenario files")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=V1,V2",
+        help="a field by its dotted path and the values to try (repeat for a grid)",
+    )
+    sweep.add_argument("--episodes", type=int, help="episodes per scenario and grid point")
+    sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    sweep.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
+    sweep.add_argument("--results", default="out/sweep.jsonl", help="JSON-lines results file")
+    sweep.add_argument("--resume", action="store_true", help="skip episodes already done")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument("--out", default="out", help="directory for episode logs")
+    _add_split(sweep)
+    sweep.add_argument("--json", action="store_true", help="print the table as JSON")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    ponr = sub.add_parser(
+        "ponr", help="the point of no return of each episode, and the MoE's margin against it"
+    )
+    ponr.add_argument("scenario", help="scenario YAML file (an anomaly scenario)")
+    ponr.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
+    ponr.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    _add_split(ponr)
+    ponr.add_argument("--json", action="store_true", help="print one JSON object")
+    ponr.add_argument("--quiet", action="store_true", help="no progress bar")
+    ponr.set_defaults(func=_cmd_ponr)
 
     schema = sub.add_parser("schema", help="print the scenario/task file reference (Markdown)")
     schema.set_defaults(func=_cmd_schema)
