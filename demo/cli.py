@@ -22,9 +22,15 @@ EXIT_BAD_INPUT = 2
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
+    from demo.config import load_yaml
     from demo.scenario import load_scenario_and_task
+    from demo.task import load_task
 
     for path in args.scenarios:
+        if "skills" in load_yaml(path):  # a task file (scenarios/tasks/*.yaml)
+            task = load_task(path)
+            print(f"{path}: ok (task {task.name}, skills {', '.join(s.id for s in task.skills)})")
+            continue
         scenario, _ = load_scenario_and_task(path)  # the task, if named, is validated too
         print(f"{path}: ok ({scenario.name}, {scenario.episodes} episodes, seed {scenario.seed})")
     return 0
@@ -288,8 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    check = sub.add_parser("check", help="validate scenario files")
-    check.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    check = sub.add_parser("check", help="validate scenario and task files")
+    check.add_argument("scenarios", nargs="+", help="scenario or task YAML files")
     check.set_defaults(func=_cmd_check)
 
     run = sub.add_parser("run", help="run a scenario closed loop against its open-loop twin")

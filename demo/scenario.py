@@ -8,6 +8,7 @@ Sections: ``task`` (a task name or file), ``world``, ``rates``, ``robot``, ``con
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -131,6 +132,13 @@ class Scenario:
     )
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    descriptions: Mapping[str, str] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "skill id -> the text the monitor is given instead of the task file's "
+            "description (a user's own wording); the skills' motions are unchanged"
+        },
+    )
     expect: Expectations = field(
         default_factory=Expectations, metadata={"doc": "goals the suite checks (optional)"}
     )
@@ -166,6 +174,8 @@ def load_scenario_and_task(path: str | Path) -> tuple[Scenario, TaskDefinition |
     anomaly = data.pop("anomaly", None)
     scenario = from_dict(Scenario, data, source)
     task = load_task(scenario.task, relative_to=Path(path)) if scenario.task else None
+    if task is not None and scenario.descriptions:
+        task = _with_descriptions(task, scenario.descriptions, source)
     if anomaly is None:
         return scenario, task
     if task is None:
@@ -179,6 +189,22 @@ def load_scenario_and_task(path: str | Path) -> tuple[Scenario, TaskDefinition |
             source, "anomaly.skill", f"unknown skill {skill!r}; task {task.name} has {skills}"
         )
     return replace(scenario, anomaly=config), task
+
+
+def _with_descriptions(
+    task: TaskDefinition, descriptions: Mapping[str, str], source: str
+) -> TaskDefinition:
+    """The task with the scenario's skill descriptions in place of its own."""
+    skills = [s.id for s in task.skills]
+    for skill in descriptions:
+        if skill not in skills:
+            raise ConfigError(
+                source, f"descriptions.{skill}", f"unknown skill; task {task.name} has {skills}"
+            )
+    renamed = tuple(
+        replace(s, description=descriptions.get(s.id, s.description)) for s in task.skills
+    )
+    return replace(task, skills=renamed)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -201,6 +201,17 @@ class RandomisationConfig:
         default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m, +- range of object x and y"}
     )
     object_yaw_deg: float = field(default=0.0, metadata={"min": 0.0, "max": 180.0})
+    object_offset: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata={
+            "length": 2,
+            "doc": "m, a fixed shift of the object's x and y from the task file's position "
+            "(before the +- range): a held-out placement",
+        },
+    )
+    object_yaw_offset_deg: float = field(
+        default=0.0, metadata={"doc": "deg, a fixed turn of the object (box grasping)"}
+    )
     fill_level: Sampled = field(
         default=0.8, metadata={"min": 0.0, "max": 1.0, "doc": "bottle fill fraction (pouring)"}
     )

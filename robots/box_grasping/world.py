@@ -99,12 +99,12 @@ class BoxGraspingWorld(TaskWorld):
         self.lip_bottom = hz - cfg.lip_thickness
 
         # Randomisation, in a fixed order so that a seed fixes the episode.
-        xy = np.asarray(cfg.box_position, float)
+        xy = np.asarray(cfg.box_position, float) + np.asarray(r.object_offset)
         if r.object_position > 0.0:
             xy = xy + rng.uniform(-r.object_position, r.object_position, 2)
-        yaw = 0.0
+        yaw = float(np.radians(r.object_yaw_offset_deg))
         if r.object_yaw_deg > 0.0:
-            yaw = float(np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)))
+            yaw += float(np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)))
         friction = sample(r.friction, rng)
         jitter = np.zeros(3)
         if r.colour_jitter > 0.0:

@@ -90,10 +90,11 @@ class PlannedPush(NamedTuple):
     duration: float  # s
     yaw: float  # rad, base frame
     rise_time: float  # s
+    elevation: float = 0.0  # rad above the horizontal
 
 
 class Perturbation(PouringInjector):
-    """A person pushes the arm: ``pushes`` horizontal forces on the TCP during the skill.
+    """A person pushes the arm: ``pushes`` forces on the TCP during the skill.
 
     Ground truth: anomalous while a push's force acts (``ExternalForce.active``); after a push
     has begun, any spilled particle makes the rest of the episode anomalous.
@@ -111,6 +112,9 @@ class Perturbation(PouringInjector):
                     sample(config.duration, rng),
                     np.radians(sample(config.direction_deg, rng)),
                     sample(config.rise_time, rng),
+                    # drawn last: a fixed elevation (the default) draws nothing, so the
+                    # scenario files' episodes are what they were
+                    np.radians(sample(config.elevation_deg, rng)),
                 )
             )
             p += sample(config.gap, rng)
@@ -125,7 +129,12 @@ class Perturbation(PouringInjector):
             push = self.pushes[self.pushes_started]
             if progress < push.progress:
                 break
-            f = (push.force * np.cos(push.yaw), push.force * np.sin(push.yaw), 0.0)
+            level = push.force * np.cos(push.elevation)
+            f = (
+                level * np.cos(push.yaw),
+                level * np.sin(push.yaw),
+                push.force * np.sin(push.elevation),
+            )
             world.robot.disturbances.append(ExternalForce(t, push.duration, f, ramp=push.rise_time))
             self.push_start_time = self.push_start_time if self.pushes_started else t
             self.pushes_started += 1

@@ -95,11 +95,12 @@ class DrippingConfig:
 
 @dataclass(frozen=True)
 class PerturbationConfig:
-    """A person pushes the arm: a horizontal force on the TCP during a skill.
+    """A person pushes the arm: a force on the TCP during a skill.
 
     ``pushes`` pushes of ``force`` N for ``duration`` s each, the first when skill ``skill``
     reaches ``progress``, the second ``gap`` of progress later; each push in a horizontal
-    direction ``direction_deg`` (base frame yaw) drawn per push. A push's force rises linearly
+    direction ``direction_deg`` (base frame yaw) and ``elevation_deg`` (0: horizontal) drawn
+    per push. A push's force rises linearly
     over ``rise_time`` s to its full value (and falls over the same time at its end).
     """
 
@@ -112,6 +113,14 @@ class PerturbationConfig:
         default=0.05, metadata={"min": 0.0, "max": 5.0, "doc": "s, force ramp at start and end"}
     )
     direction_deg: Sampled = field(default=(-180.0, 180.0))
+    elevation_deg: Sampled = field(
+        default=0.0,
+        metadata={
+            "min": -90.0,
+            "max": 90.0,
+            "doc": "deg above the horizontal (-90: straight down), drawn per push",
+        },
+    )
     pushes: int = field(default=1, metadata={"min": 1, "max": 2})
     gap: Sampled = field(default=(0.2, 0.3), metadata={"min": 0.0, "max": 1.0})
 

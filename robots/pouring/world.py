@@ -78,7 +78,8 @@ class PouringWorld(TaskWorld):
         glass_rgba = _jitter(cfg.glass_rgb, r.colour_jitter, rng)
         bottle_rgba = _jitter(cfg.bottle_rgb, r.colour_jitter, rng)
         liquid_rng = np.random.default_rng(rng.integers(2**63))
-        self.glass_home = np.array((*(np.asarray(cfg.glass_position) + offset), self.table_z))
+        xy = np.asarray(cfg.glass_position) + np.asarray(r.object_offset) + offset
+        self.glass_home = np.array((*xy, self.table_z))
         self.glass_base = self.glass_home.copy()  # where the glass stands now (m, base frame)
         # The anomaly draws its parameters here, after the scene's randomisation: moving this
         # line would change every episode.
