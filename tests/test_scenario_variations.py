@@ -12,9 +12,9 @@ from robots.pouring.anomalies import Perturbation
 from robots.pouring.config import PerturbationConfig
 
 
-def _scenario(tmp_path, text):
+def _scenario(tmp_path, *lines):
     path = tmp_path / "variation.yaml"
-    path.write_text("extends: " + str(NOMINAL) + "\n" + text)
+    path.write_text("\n".join([f"extends: {NOMINAL}", *lines]) + "\n")
     return path
 
 
