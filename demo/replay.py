@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demo.config import from_dict
 from demo.errors import UserError
 from demo.models import load_models
 from demo.rollout import build_monitor
@@ -119,13 +120,7 @@ def replay(path: str | Path, models_dir: str | Path | None = None, atol: float =
     meta = json.loads(str(log["meta"]))
     task = load_task(meta["task"])
     directory = Path(models_dir or meta["models"])
-    settings = MonitorSettings(
-        **{
-            k: tuple(v) if isinstance(v, list) else v
-            for k, v in meta["monitor"].items()
-            if k in MonitorSettings.__dataclass_fields__
-        }
-    )
+    settings = from_dict(MonitorSettings, meta["monitor"], f"{path}: meta")
     models = load_models(
         task.name,
         directory,
