@@ -135,20 +135,34 @@ def _quad_form(mom: list[float], mu: list[float], e: list[float]) -> float:
 
     Blocks of up to 3 dimensions (force, position: the common case) use a closed-form LDL^T in
     plain Python, which is several times faster than a NumPy call on such tiny matrices.
+
+    Returns NaN when ``Sigma`` is not positive definite (a pivot <= 0 or NaN). A conditional
+    covariance always is, so that only happens when float64 broke down, e.g. on features so
+    large that ``M - mu mu^T`` cancels to noise; the caller refuses NaN instead of reading a
+    meaningless distance (possibly 0, "normal").
     """
     n = len(e)
     if n == 1:
-        return e[0] * e[0] / (mom[0] - mu[0] * mu[0])
+        a = mom[0] - mu[0] * mu[0]
+        if not a > 0.0:
+            return math.nan
+        return e[0] * e[0] / a
     if n == 2:
         a = mom[0] - mu[0] * mu[0]
+        if not a > 0.0:
+            return math.nan
         b = mom[1] - mu[0] * mu[1]
         d = mom[2] - mu[1] * mu[1]
         l10 = b / a
         d1 = d - l10 * b
+        if not d1 > 0.0:
+            return math.nan
         y1 = e[1] - l10 * e[0]
         return e[0] * e[0] / a + y1 * y1 / d1
     if n == 3:
         a = mom[0] - mu[0] * mu[0]
+        if not a > 0.0:
+            return math.nan
         b = mom[1] - mu[0] * mu[1]
         c = mom[2] - mu[0] * mu[2]
         d = mom[3] - mu[1] * mu[1]
@@ -156,8 +170,12 @@ def _quad_form(mom: list[float], mu: list[float], e: list[float]) -> float:
         g = mom[5] - mu[2] * mu[2]
         l10, l20 = b / a, c / a
         d1 = d - l10 * b
+        if not d1 > 0.0:
+            return math.nan
         l21 = (f - l20 * b) / d1
         d2 = g - l20 * c - l21 * l21 * d1
+        if not d2 > 0.0:
+            return math.nan
         y1 = e[1] - l10 * e[0]
         y2 = e[2] - l20 * e[0] - l21 * y1
         return e[0] * e[0] / a + y1 * y1 / d1 + y2 * y2 / d2
@@ -167,7 +185,12 @@ def _quad_form(mom: list[float], mu: list[float], e: list[float]) -> float:
     cov.T[iu] = mom
     mu_a, e_a = np.asarray(mu), np.asarray(e)
     cov -= np.outer(mu_a, mu_a)
-    return float(e_a @ np.linalg.solve(cov, e_a))
+    try:
+        chol = np.linalg.cholesky(cov)  # fails exactly when cov is not positive definite
+    except np.linalg.LinAlgError:
+        return math.nan
+    y = np.linalg.solve(chol, e_a)
+    return float(y @ y)
 
 
 @dataclass
@@ -371,7 +394,9 @@ class GMRModel:
             x_out: Measured outputs ``xi_O``, shape (d_out,), modalities in spec order.
 
         Returns:
-            The per-modality Mahalanobis distances (eq. 3) and ``k = argmax_k h_k(x)``.
+            The per-modality Mahalanobis distances (eq. 3) and ``k = argmax_k h_k(x)``. A
+            distance is NaN (or inf) when float64 arithmetic broke down on this input, e.g. a
+            feature of 1e200 whose square overflows; it is never silently 0.
         """
         k, q, x0, y0, rows, do, blocks, phi, xx, xc_col, xc = self._fast
         np.subtract(x_in, x0, out=xc)  # xc is a view into phi
@@ -388,7 +413,9 @@ class GMRModel:
             mu = r[start : start + n]
             e = [xo[start + i] - y0[start + i] - mu[i] for i in range(n)]
             d2 = _quad_form(r[do + off : do + off + n * (n + 1) // 2], mu, e)
-            d_m.append(math.sqrt(d2) if d2 > 0.0 else 0.0)
+            # d2 >= 0 for a positive-definite covariance; NaN (a numerical breakdown, e.g. an
+            # overflowed input) stays NaN so that the expert refuses it.
+            d_m.append(math.sqrt(d2) if d2 >= 0.0 else math.nan)
         return GMRStep(d_m=d_m, k=kstar)
 
     def condition(self, x_in: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

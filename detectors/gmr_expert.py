@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,6 +48,19 @@ def gmr_confidence(epsilon: float, alpha: float) -> tuple[bool, float]:
     return False, paper_sigma(alpha * (epsilon - 1.0))
 
 
+class _Plan(NamedTuple):
+    """What :meth:`GMRExpert.step` needs for one skill, computed once in the constructor."""
+
+    model: GMRModel
+    inputs: tuple[tuple[str, tuple[int]], ...]  # (group, expected shape), in spec order
+    outputs: tuple[tuple[str, tuple[int]], ...]
+    keys: tuple[tuple[str, str, str, str], ...]  # details keys per modality, preformatted
+    d_max: list[list[float]]  # thresholds D_max^k per component and modality
+
+
+MISSING_POLICIES = ("error", "abstain")
+
+
 class GMRExpert:
     """Per-skill GMR anomaly expert.
 
@@ -54,30 +68,46 @@ class GMRExpert:
         models: Fitted :class:`GMRModel` per skill id.
         alpha: The paper's confidence scale alpha >= 0 (eq. 5).
         name: Expert name reported in decisions.
+        missing: What a tick without one of the model's feature groups means. ``"error"``
+            (default): a ValueError naming the missing and the given groups, since a misspelt
+            key would otherwise switch the expert off without a word. ``"abstain"``: confidence
+            0, for executors whose ticks may legitimately lack features (e.g. a sensor that
+            reports at a lower rate).
+
+    A skill without a model is unknown to the expert (``reset`` raises ValueError); that is the
+    caller's choice of experts, not a missing feature.
     """
 
-    def __init__(self, models: Mapping[str, GMRModel], alpha: float, name: str = "gmr") -> None:
+    def __init__(
+        self,
+        models: Mapping[str, GMRModel],
+        alpha: float,
+        name: str = "gmr",
+        missing: str = "error",
+    ) -> None:
         if not alpha >= 0.0 or not math.isfinite(alpha):
             raise ValueError(f"alpha must be a finite number >= 0, got {alpha}")
+        if missing not in MISSING_POLICIES:
+            raise ValueError(f"missing must be one of {list(MISSING_POLICIES)}, got {missing!r}")
         for skill, model in models.items():
-            if model.d_max_ is None:
-                raise ValueError(f"GMR model of skill {skill!r} has no thresholds: calibrate it")
+            _check_thresholds(skill, model)
         self.models = dict(models)
         self.alpha = float(alpha)
         self.name = name
+        self.missing = missing
         self.provenance: dict = {}  # filled by detectors.io.load_gmr_expert
-        # Per skill: (model, input groups with dims, output groups with dims, modality names,
-        # details key names), so that step() does no string formatting.
         self._plan = {s: self._make_plan(m) for s, m in self.models.items()}
 
     @staticmethod
-    def _make_plan(model: GMRModel) -> tuple:
-        ins = tuple((g, model.group_dims[g]) for g in model.spec.inputs)
-        outs = tuple((g, model.group_dims[g]) for g in model.spec.output_groups)
+    def _make_plan(model: GMRModel) -> _Plan:
+        # Shapes and details keys are built here so that step() does no string formatting and
+        # compares each group's shape against a ready tuple.
+        ins = tuple((g, (model.group_dims[g],)) for g in model.spec.inputs)
+        outs = tuple((g, (model.group_dims[g],)) for g in model.spec.output_groups)
         keys = tuple(
             (f"{m}/D_M", f"{m}/D_max", f"{m}/epsilon", f"{m}/confidence") for m in model.modalities
         )
-        return model, ins, outs, keys, model.d_max_.tolist()
+        return _Plan(model, ins, outs, keys, model.d_max_.tolist())
 
     @classmethod
     def fit(
@@ -87,6 +117,7 @@ class GMRExpert:
         alpha: float,
         seed: int = 0,
         name: str = "gmr",
+        missing: str = "error",
     ) -> GMRExpert:
         """Fit one model per skill from its demonstrations.
 
@@ -96,18 +127,19 @@ class GMRExpert:
             alpha: Confidence scale (eq. 5).
             seed: Seed of every skill's k-means initialisation.
             name: Expert name.
+            missing: ``"error"`` or ``"abstain"`` on a missing feature group (see the class).
         """
-        missing = sorted(set(specs) - set(demos))
-        if missing:
-            raise ValueError(f"no demonstrations for skills {missing}; have {sorted(demos)}")
+        missing_skills = sorted(set(specs) - set(demos))
+        if missing_skills:
+            raise ValueError(f"no demonstrations for skills {missing_skills}; have {sorted(demos)}")
         models = {s: fit_gmr(demos[s], spec, seed=seed) for s, spec in specs.items()}
-        return cls(models, alpha=alpha, name=name)
+        return cls(models, alpha=alpha, name=name, missing=missing)
 
     @property
     def skills(self) -> tuple[str, ...]:
         return tuple(self.models)
 
-    def _plan_for(self, skill: str) -> tuple:
+    def _plan_for(self, skill: str) -> _Plan:
         plan = self._plan.get(skill)
         if plan is None:
             raise ValueError(
@@ -124,18 +156,24 @@ class GMRExpert:
         """Judge one tick from ``obs.features``.
 
         Returns:
-            An abstention (confidence 0) when a needed feature group is missing this tick.
+            The expert's answer; an abstention (confidence 0) when a needed feature group is
+            missing and the expert was built with ``missing="abstain"``.
 
         Raises:
-            ValueError: Unknown skill, or a feature group of the wrong shape or with NaN/inf.
+            ValueError: Unknown skill; a needed feature group missing (``missing="error"``);
+                a group of another shape than the model's ``group_dims`` or with NaN, inf or
+                non-numbers; features so large that the distance, epsilon or confidence is not
+                a finite number (never read as "normal").
         """
         model, ins, outs, keys, d_max = self._plan_for(obs.skill)
         feats = obs.features
         try:
             x_in = _gather(feats, ins)
             x_out = _gather(feats, outs)
-        except KeyError:
-            return ExpertOutput.abstain()
+        except ValueError as err:
+            raise ValueError(f"GMR expert {self.name!r}, skill {obs.skill!r}: {err}") from None
+        if x_in is None or x_out is None:
+            return self._without(obs, ins + outs)
         res = model.step(x_in, x_out)
         k = res.k
         anomaly, best_any, best_anom = False, 0.0, 0.0
@@ -143,6 +181,9 @@ class GMRExpert:
         for (k_dm, k_dmax, k_eps, k_c), d_m, dmax in zip(keys, res.d_m, d_max[k], strict=True):
             eps = d_m / dmax
             p, c = gmr_confidence(eps, self.alpha)
+            # Also False for NaN: a NaN distance must never pass as "within the threshold".
+            if not (0.0 <= eps < math.inf and 0.0 <= c <= 1.0):
+                self._refuse_non_finite(obs, k_dm.split("/")[0], d_m, eps, c, x_in, x_out)
             details[k_dm], details[k_dmax], details[k_eps], details[k_c] = d_m, dmax, eps, c
             best_any = c if c > best_any else best_any
             if p:
@@ -152,22 +193,92 @@ class GMRExpert:
             anomaly=anomaly, confidence=best_anom if anomaly else best_any, details=details
         )
 
+    def _without(
+        self, obs: Observation, groups: tuple[tuple[str, tuple[int]], ...]
+    ) -> ExpertOutput:
+        """A tick lacking some of the model's feature groups: abstain or raise, as configured."""
+        if self.missing == "abstain":
+            return ExpertOutput.abstain()
+        absent = [g for g, _ in groups if obs.features.get(g) is None]
+        raise ValueError(
+            f"GMR expert {self.name!r}, skill {obs.skill!r}: feature groups {absent} missing; "
+            f"the observation has {sorted(obs.features)}, the model needs "
+            f"{[g for g, _ in groups]}. Check the keys' spelling, or build the expert with "
+            "missing='abstain' if ticks without these features are expected"
+        )
 
-def _gather(feats: Mapping[str, np.ndarray], groups: tuple[tuple[str, int], ...]) -> np.ndarray:
-    """Concatenate feature groups, checking shape and finiteness (KeyError if one is missing)."""
-    parts = [feats[g] for g, _ in groups]
+    def _refuse_non_finite(
+        self,
+        obs: Observation,
+        modality: str,
+        d_m: float,
+        eps: float,
+        c: float,
+        x_in: np.ndarray,
+        x_out: np.ndarray,
+    ) -> None:
+        largest = float(max(np.abs(x_in).max(), np.abs(x_out).max()))
+        raise ValueError(
+            f"GMR expert {self.name!r}, skill {obs.skill!r}: modality {modality!r} gave a "
+            f"non-finite result (D_M = {d_m}, epsilon = {eps}, confidence = {c}); the largest "
+            f"feature magnitude is {largest:.3g}, too large for the model's float64 "
+            "arithmetic. Expected finite features of physical size (SI units: m, rad, N)"
+        )
+
+
+def _check_thresholds(skill: str, model: GMRModel) -> None:
+    """Every ``D_max^k`` must be a finite positive number (epsilon divides by it)."""
+    if model.d_max_ is None:
+        raise ValueError(f"GMR model of skill {skill!r} has no thresholds: calibrate it")
+    d_max = np.asarray(model.d_max_)
+    if not (np.isfinite(d_max).all() and (d_max > 0).all()):
+        raise ValueError(
+            f"GMR model of skill {skill!r}: thresholds D_max must be finite and > 0, got "
+            f"{d_max.tolist()}; refit or recalibrate the model"
+        )
+
+
+def _gather(
+    feats: Mapping[str, np.ndarray], groups: tuple[tuple[str, tuple[int]], ...]
+) -> np.ndarray | None:
+    """Concatenate feature groups, checking each group's shape, dtype and finiteness.
+
+    Returns:
+        The float64 vector, or None if a group is missing from ``feats``.
+
+    Raises:
+        ValueError: A group of another shape than expected, non-numeric, or with NaN/inf.
+    """
+    parts = []
+    for g, shape in groups:
+        a = feats.get(g)
+        if a is None:
+            return None
+        # Fast path: an ndarray of the right shape and a real number dtype (the common case).
+        if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind not in "fiu":
+            a = _checked_group(g, a, shape)
+        parts.append(a)
+    x = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    if not np.isfinite(x).all():
+        bad = next(g for (g, _), a in zip(groups, parts, strict=True) if not np.isfinite(a).all())
+        raise ValueError(f"feature group {bad!r} contains NaN, inf or non-numbers: {feats[bad]}")
+    return x if x.dtype == np.float64 else x.astype(float)
+
+
+def _checked_group(g: str, value: object, shape: tuple[int]) -> np.ndarray:
+    """Slow path of :func:`_gather`: convert an array-like group and say what is wrong with it."""
     try:
-        x = np.concatenate(parts) if len(parts) > 1 else np.asarray(parts[0], dtype=float)
-        ok = x.ndim == 1 and x.shape[0] == sum(d for _, d in groups) and np.isfinite(x).all()
-    except (ValueError, TypeError):
-        ok = False
-    if ok:
-        return x if x.dtype == np.float64 else x.astype(float)
-    # Slow path, only on bad input: find the offending group and name it.
-    for (g, d), part in zip(groups, parts, strict=True):
-        a = np.asarray(part)
-        if a.shape != (d,):
-            raise ValueError(f"feature group {g!r}: expected shape ({d},), got {a.shape}")
-        if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
-            raise ValueError(f"feature group {g!r} contains NaN, inf or non-numbers: {a}")
-    raise ValueError(f"feature groups {[g for g, _ in groups]} could not be combined")
+        a = np.asarray(value)
+    except (ValueError, TypeError) as exc:  # e.g. a ragged list
+        raise ValueError(f"feature group {g!r} is not an array of numbers ({exc})") from None
+    if a.dtype.kind not in "fiu":
+        raise ValueError(
+            f"feature group {g!r} contains NaN, inf or non-numbers: dtype {a.dtype} ({a}); "
+            "expected real numbers"
+        )
+    if a.shape != shape:
+        raise ValueError(
+            f"feature group {g!r}: expected shape {shape}, got {a.shape} (the skill's GMR model "
+            f"was fitted on {shape[0]} values in this group)"
+        )
+    return a

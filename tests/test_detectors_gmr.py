@@ -168,7 +168,12 @@ def test_any_modality_rule_and_confidence_choice():
 def test_bad_input():
     ex = _expert()
     pos, f = np.zeros(3), np.zeros(3)
-    assert ex.step(Observation(0, "push", "", 0.0, {"pos": pos})).confidence == 0.0  # abstain
+    # A missing group is an error by default (issue 19: a typo must not switch the expert off);
+    # an expert built with missing="abstain" abstains as every expert did before.
+    with pytest.raises(ValueError, match=r"feature groups \['force'\] missing"):
+        ex.step(Observation(0, "push", "", 0.0, {"pos": pos}))
+    lenient = GMRExpert(ex.models, alpha=ex.alpha, missing="abstain")
+    assert lenient.step(Observation(0, "push", "", 0.0, {"pos": pos})).confidence == 0.0
     with pytest.raises(ValueError, match=r"'force'.*expected shape \(3,\), got \(2,\)"):
         ex.step(_obs(pos, np.zeros(2)))
     with pytest.raises(ValueError, match="'pos' contains NaN"):
