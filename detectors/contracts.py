@@ -3,7 +3,9 @@
 Any executor (ours in ``skills/``, or a user's own) builds one :class:`Observation` per monitor
 tick and hands it to :meth:`detectors.Monitor.step`, which answers with a :class:`Decision`.
 Experts answer with an :class:`ExpertOutput`; an expert without input this tick abstains with
-``confidence == 0``.
+``confidence == 0``. An expert whose input has grown too old (a camera that stopped sending
+frames) abstains and says so with ``details["stale"] == 1.0``; the :class:`Decision` lists such
+experts in :attr:`Decision.stale`.
 """
 
 from __future__ import annotations
@@ -54,6 +56,20 @@ class ExpertOutput:
         """The answer of an expert that has nothing to judge this tick."""
         return ExpertOutput(anomaly=False, confidence=0.0, details={"abstained": 1.0})
 
+    @staticmethod
+    def stale_abstain(age: float) -> ExpertOutput:
+        """The answer of an expert whose last input is ``age`` seconds old, too old to hold."""
+        return ExpertOutput(
+            anomaly=False,
+            confidence=0.0,
+            details={"abstained": 1.0, "stale": 1.0, "input_age_s": float(age)},
+        )
+
+    @property
+    def stale(self) -> bool:
+        """True if the expert abstained because its input is too old (``details["stale"]``)."""
+        return self.details.get("stale", 0.0) > 0.0
+
 
 @dataclass(frozen=True)
 class Decision:
@@ -65,6 +81,8 @@ class Decision:
         confidence: Confidence of the deciding expert (or of the fused vote).
         expert: Name of the expert that decided.
         experts: Every expert's output this tick, by name.
+        stale: Names of the experts that abstained because their input is too old (e.g. no
+            camera frame for longer than the VLM expert's ``max_frame_age``); empty normally.
     """
 
     anomaly: bool
@@ -72,3 +90,4 @@ class Decision:
     confidence: float
     expert: str
     experts: Mapping[str, ExpertOutput]
+    stale: tuple[str, ...] = ()

@@ -101,12 +101,15 @@ class Monitor:
 
         Raises:
             ValueError: NaN/inf or non-numeric features, progress outside [0, 1], a frame that
-                is not (H, W, 3) uint8 (or not ``frame_shape``), an unknown skill.
+                is not (H, W, 3) uint8 (or not ``frame_shape``), an unknown skill, an expert's
+                own refusal (e.g. a missing feature group, a frame smaller than the VLM's
+                input), an expert confidence that is not a number in [0, 1].
         """
         if obs.skill != self.skill:
             self.reset(obs.skill)
         self._validate(obs)
         outs = {name: ex.step(obs) for name, ex in self.experts.items()}
+        stale = _check_outputs(outs)
         raw, conf, who = self._fuse(outs, self.tie_order)
         return Decision(
             anomaly=self.filter(raw),
@@ -114,6 +117,7 @@ class Monitor:
             confidence=float(conf),
             expert=who,
             experts=outs,
+            stale=stale,
         )
 
     def _validate(self, obs: Observation) -> None:
@@ -128,3 +132,21 @@ class Monitor:
                 raise ValueError(f"feature group {g!r} contains NaN, inf or non-numbers: {a}")
         if obs.frame is not None:
             check_frame(obs.frame, self.frame_shape)
+
+
+def _check_outputs(outs: Mapping[str, ExpertOutput]) -> tuple[str, ...]:
+    """Refuse an expert confidence outside [0, 1] (or NaN); return the names of stale experts.
+
+    The experts here check their own numbers; this guards the fusion against any third-party
+    expert, since a NaN confidence would lose every comparison and pass as "not confident".
+    """
+    stale = ()
+    for name, out in outs.items():
+        c = out.confidence
+        if not 0.0 <= c <= 1.0:  # also False for NaN
+            raise ValueError(
+                f"expert {name!r} returned confidence {c}; expected a number in [0, 1]"
+            )
+        if out.stale:
+            stale += (name,)
+    return stale

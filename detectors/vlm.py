@@ -12,10 +12,22 @@ interval holds two classes, which halves the confidence there so other experts d
 Between camera frames the last output holds: it judges the frame against ``g`` at the progress
 at which the frame was taken, which is what the image shows. Before the first frame of a skill
 the expert abstains (confidence 0).
+
+How long an output may hold is ``max_frame_age`` (seconds). With the default ``None`` it holds
+until the next frame, however late (the behaviour the shipped scenario results were made with).
+With a number, a held output older than that, or no frame at all for that long since the skill
+began, makes the expert abstain and say so (``details["stale"] == 1.0``, listed in
+``Decision.stale``): a camera that stopped sending frames must not leave a verdict standing for
+ever. Recommended: three camera periods (:data:`RECOMMENDED_FRAME_PERIODS`), e.g. 0.24 s for a
+12.5 Hz camera: one or two dropped frames still hold, a third flags the camera.
+
+Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
+classifier would see an upscaled image with detail it never saw in training.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -26,6 +38,8 @@ from detectors.vlm_model import CLASS_NAMES, VLMModel
 
 # Tolerance on progress outside [0, 1] (a DMP phase mapped to progress can round past 1).
 _PROGRESS_TOL = 1e-6
+# The recommended max_frame_age, in camera periods (see the module docstring).
+RECOMMENDED_FRAME_PERIODS = 3
 
 
 @dataclass(frozen=True)
@@ -101,11 +115,23 @@ class VLMExpert:
         model: The trained classifier.
         expected: Per skill id, its expected states g(s).
         name: Expert name reported in decisions.
+        max_frame_age: Longest time (s) a frame's verdict holds on ticks without a new frame;
+            older, the expert abstains as stale. ``None`` (default): holds until the next frame.
+            Recommended: ``RECOMMENDED_FRAME_PERIODS`` camera periods (0.24 s at 12.5 Hz).
     """
 
     def __init__(
-        self, model: VLMModel, expected: Mapping[str, ExpectedStates], name: str = "vlm"
+        self,
+        model: VLMModel,
+        expected: Mapping[str, ExpectedStates],
+        name: str = "vlm",
+        max_frame_age: float | None = None,
     ) -> None:
+        if max_frame_age is not None and not 0.0 < max_frame_age < math.inf:
+            raise ValueError(
+                f"max_frame_age must be a positive number of seconds or None, got "
+                f"{max_frame_age}; recommended: {RECOMMENDED_FRAME_PERIODS} camera periods"
+            )
         self.model = model
         self.expected = {
             s: g
@@ -121,9 +147,15 @@ class VLMExpert:
                     f"classes {list(model.class_names)}"
                 )
         self.name = name
+        self.max_frame_age = None if max_frame_age is None else float(max_frame_age)
+        # The smallest frame side the model takes without upscaling. A stand-in model without
+        # an ``img_size`` (a test double) sets no minimum.
+        self.min_frame_side = int(getattr(model, "img_size", 0))
         self._keys = tuple(f"p_{c}" for c in model.class_names)
         self._last: ExpertOutput | None = None
         self._skill: str | None = None
+        self._last_t: float | None = None  # time of the held frame, s
+        self._start_t: float | None = None  # time of the skill's first tick, s
 
     @property
     def skills(self) -> tuple[str, ...]:
@@ -142,20 +174,30 @@ class VLMExpert:
         """Start a skill: forget the held output (abstain until its first frame)."""
         self._table(skill)
         self._skill, self._last = skill, None
+        self._last_t = self._start_t = None
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Classify ``obs.frame`` if there is one, else repeat the last output of this skill.
 
+        Returns:
+            The verdict on the latest frame; an abstention before the skill's first frame, or
+            a stale abstention (``details["stale"]``) once the latest frame is older than
+            ``max_frame_age``.
+
         Raises:
             ValueError: Unknown skill, progress outside [0, 1], a frame that is not
-                (H, W, 3) uint8.
+                (H, W, 3) uint8 or is smaller than the model's input, time running backwards
+                (with ``max_frame_age``).
         """
         g = self._table(obs.skill)
         if obs.skill != self._skill:  # a skill change without reset(): never reuse its output
             self.reset(obs.skill)
+        if self._start_t is None:
+            self._start_t = obs.t
         if obs.frame is None:
-            return self._last if self._last is not None else ExpertOutput.abstain()
+            return self._held(obs.t)
         check_frame(obs.frame)
+        self._check_size(obs.frame)
         expected = g(obs.progress)
         probs = self.model.predict_proba(obs.frame, obs.description)
         anomaly, conf = vlm_decision(probs, expected, self.model.class_names)
@@ -163,7 +205,33 @@ class VLMExpert:
         details["n_expected"] = float(len(expected))
         details["progress"] = float(obs.progress)
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)
+        self._last_t = obs.t
         return self._last
+
+    def _held(self, t: float) -> ExpertOutput:
+        """The answer on a tick without a frame: the held verdict, an abstention, or stale."""
+        if self.max_frame_age is None:  # today's behaviour, exactly
+            return self._last if self._last is not None else ExpertOutput.abstain()
+        since = self._last_t if self._last is not None else self._start_t
+        age = t - since
+        if age < 0.0:
+            raise ValueError(
+                f"VLM expert {self.name!r}: tick time t = {t} s is before the latest frame or "
+                f"skill start at {since} s; expected t not to decrease within a skill"
+            )
+        if age > self.max_frame_age:
+            return ExpertOutput.stale_abstain(age)
+        return self._last if self._last is not None else ExpertOutput.abstain()
+
+    def _check_size(self, frame: np.ndarray) -> None:
+        side = self.min_frame_side
+        if frame.shape[0] < side or frame.shape[1] < side:
+            raise ValueError(
+                f"VLM expert {self.name!r}: frame of {frame.shape[0]} x {frame.shape[1]} pixels "
+                f"is smaller than the model's {side} x {side} input; expected frames of at "
+                f"least {side} x {side} (set the camera's width and height), since an upscaled "
+                "frame shows the classifier detail it never saw in training"
+            )
 
 
 def check_frame(frame: object, shape: tuple[int, int, int] | None = None) -> None:
@@ -178,4 +246,10 @@ def check_frame(frame: object, shape: tuple[int, int, int] | None = None) -> Non
         raise ValueError(f"frame must have shape {tuple(shape)}, got {frame.shape}")
 
 
-__all__ = ["ExpectedStates", "VLMExpert", "check_frame", "vlm_decision"]
+__all__ = [
+    "RECOMMENDED_FRAME_PERIODS",
+    "ExpectedStates",
+    "VLMExpert",
+    "check_frame",
+    "vlm_decision",
+]
