@@ -14,7 +14,7 @@ from detectors.filters import MajorityFilter, majority_filter, majority_filter_p
 from detectors.fusion import fusion_names, get_fusion, register_fusion
 from detectors.gmr import GMRModel, GMRSpec, fit_gmr
 from detectors.gmr_expert import GMRExpert
-from detectors.io import FormatVersionError, load_gmr_expert, save_gmr_expert
+from detectors.io import FormatVersionError, ModelFileError, load_gmr_expert, save_gmr_expert
 from detectors.monitor import Expert, Monitor
 from detectors.vlm import ExpectedStates, VLMExpert
 from detectors.vlm_model import CLASS_NAMES, VLMModel
@@ -31,6 +31,7 @@ __all__ = [
     "GMRModel",
     "GMRSpec",
     "MajorityFilter",
+    "ModelFileError",
     "Monitor",
     "Observation",
     "VLMExpert",

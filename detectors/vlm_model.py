@@ -30,10 +30,19 @@ import numpy as np
 import torch
 from torch import nn
 
-from detectors.io import FormatVersionError, check_format
+from detectors.io import (
+    CHECKSUM_KEY,
+    check_format,
+    contents_sha256,
+    corrupted_file_error,
+    missing_file_error,
+    unreadable_file_error,
+    verify_checksum,
+)
 
 VLM_FORMAT = "moe-demo/vlm"
-VLM_FORMAT_VERSION = 1
+# 2: the header carries "sha256", the checksum of the weights and header (version 1 had none).
+VLM_FORMAT_VERSION = 2
 CLASS_NAMES: tuple[str, ...] = ("pre", "effect", "unsatisfied")
 PAD, UNK = "<pad>", "<unk>"
 
@@ -270,52 +279,83 @@ class VLMModel:
 
     # ------------------------------------------------------------------------------------ I/O
     def save(self, path: str | Path) -> None:
-        """Write weights, vocabulary, normalisation, classes and provenance (one torch file)."""
-        torch.save(
-            {
-                "format": VLM_FORMAT,
-                "format_version": VLM_FORMAT_VERSION,
-                "arch": self.arch,
-                "state_dict": self.net.state_dict(),
-                "vocab": self.tokenizer.vocab,
-                "max_len": self.tokenizer.max_len,
-                "img_size": self.img_size,
-                "mean": self.mean.tolist(),
-                "std": self.std.tolist(),
-                "class_names": list(self.class_names),
-                "provenance": _plain(self.provenance),
-            },
-            Path(path),
-        )
+        """Write weights, vocabulary, normalisation, classes, provenance and their checksum.
+
+        One torch file; its header's ``sha256`` is :func:`detectors.io.contents_sha256` of the
+        other header entries and every tensor of the state dict (see :func:`_blob_sha256`).
+        """
+        blob = {
+            "format": VLM_FORMAT,
+            "format_version": VLM_FORMAT_VERSION,
+            "arch": self.arch,
+            "state_dict": self.net.state_dict(),
+            "vocab": self.tokenizer.vocab,
+            "max_len": self.tokenizer.max_len,
+            "img_size": self.img_size,
+            "mean": self.mean.tolist(),
+            "std": self.std.tolist(),
+            "class_names": list(self.class_names),
+            "provenance": _plain(self.provenance),
+        }
+        blob[CHECKSUM_KEY] = _blob_sha256(blob)
+        torch.save(blob, Path(path))
 
     @classmethod
     def load(cls, path: str | Path, rebuild_hint: str = "moe-demo train TASK") -> VLMModel:
-        """Read a file written by :meth:`save`.
+        """Read a file written by :meth:`save`, verifying its checksum.
 
         Raises:
             FormatVersionError: The file is not a VLM file of this format version; the message
                 names ``rebuild_hint``, the command that rebuilds it.
+            ModelFileError: (a FormatVersionError) The file does not exist, cannot be read,
+                fails its checksum or does not fit the network it describes.
         """
-        path = Path(path)
+        path, what = Path(path), "VLM weights"
+        if not path.exists():
+            raise missing_file_error(path, what, rebuild_hint)
         try:
             blob = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:  # a pickle of another layout, a truncated file, ...
-            raise FormatVersionError(
-                f"{path}: not readable as VLM weights ({exc}); rebuild with `{rebuild_hint}`"
+            raise unreadable_file_error(path, what, rebuild_hint, exc) from exc
+        check_format(blob, VLM_FORMAT, VLM_FORMAT_VERSION, path, what, rebuild_hint)
+        try:
+            digest = _blob_sha256(blob)
+        except (KeyError, TypeError, AttributeError, RuntimeError) as exc:
+            raise corrupted_file_error(
+                path, what, rebuild_hint, f"its state dict is not a mapping of tensors ({exc})"
             ) from exc
-        check_format(blob, VLM_FORMAT, VLM_FORMAT_VERSION, path, "VLM weights", rebuild_hint)
-        net = ConditionNet(**blob["arch"])
-        net.load_state_dict(blob["state_dict"])
-        return cls(
-            net,
-            WordTokenizer(blob["vocab"], blob["max_len"]),
-            img_size=blob["img_size"],
-            mean=blob["mean"],
-            std=blob["std"],
-            arch=blob["arch"],
-            class_names=blob["class_names"],
-            provenance=blob["provenance"],
-        )
+        verify_checksum(blob, digest, path, what, rebuild_hint)
+        try:
+            net = ConditionNet(**blob["arch"])
+            net.load_state_dict(blob["state_dict"])
+            return cls(
+                net,
+                WordTokenizer(blob["vocab"], blob["max_len"]),
+                img_size=blob["img_size"],
+                mean=blob["mean"],
+                std=blob["std"],
+                arch=blob["arch"],
+                class_names=blob["class_names"],
+                provenance=blob["provenance"],
+            )
+        # The checksum matched, so the writer itself wrote something inconsistent.
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise corrupted_file_error(
+                path, what, rebuild_hint, f"its contents are inconsistent ({exc})"
+            ) from exc
+
+
+def _blob_sha256(blob: Mapping) -> str:
+    """Checksum of a VLM file's contents: its header (all but the tensors and the checksum)
+    and every state-dict tensor's raw bytes, in name order (see ``contents_sha256``)."""
+    header = {k: v for k, v in blob.items() if k not in ("state_dict", CHECKSUM_KEY)}
+    blocks = []
+    for name, t in blob["state_dict"].items():
+        t = t.detach().cpu().contiguous()
+        # Bytes through a uint8 view: works for every dtype, also those numpy lacks (bfloat16).
+        raw = t.reshape(-1).view(torch.uint8).numpy().tobytes()
+        blocks.append((name, str(t.dtype), tuple(t.shape), raw))
+    return contents_sha256(header, blocks)
 
 
 def _plain(obj: object) -> object:

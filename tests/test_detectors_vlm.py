@@ -21,6 +21,7 @@ from detectors import (
     train_vlm,
 )
 from detectors.bench import random_vlm
+from detectors.io import GMR_FORMAT_VERSION
 from detectors.vlm import vlm_decision
 
 G = ExpectedStates.from_table(
@@ -128,7 +129,8 @@ def test_gmr_save_load_roundtrip_and_format_version(tmp_path):
     o = Observation(0, "s", "", 0.5, {"p": np.ones(2), "f": np.ones(3)})
     assert again.step(o) == ex.step(o) and again.provenance == {"seed": 3}
     data = dict(np.load(path))
-    data["meta"] = np.array(str(data["meta"]).replace('"format_version": 1', '"format_version": 9'))
+    version = f'"format_version": {GMR_FORMAT_VERSION}'  # the version in force, not a literal
+    data["meta"] = np.array(str(data["meta"]).replace(version, '"format_version": 9'))
     with open(path, "wb") as fh:
         np.savez(fh, **data)
     with pytest.raises(FormatVersionError, match="version 9.*moe-demo train TASK"):
