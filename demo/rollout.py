@@ -139,7 +139,11 @@ def build_monitor(
         if name == "gmr":
             experts["gmr"] = GMRExpert(models.gmr.models, alpha=settings.alpha)
         elif name == "vlm":
-            experts["vlm"] = VLMExpert(models.vlm, expected_state_tables(task.skills))
+            experts["vlm"] = VLMExpert(
+                models.vlm,
+                expected_state_tables(task.skills),
+                max_frame_age=settings.max_frame_age,
+            )
         elif name == "oracle":
             experts["oracle"] = make_oracle(settings.oracle, world)
     order = [n for n in settings.tie_order if n in experts]

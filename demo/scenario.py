@@ -64,6 +64,16 @@ class MonitorSettings:
     tie_order: tuple[ExpertName, ...] = field(
         default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}
     )
+    max_frame_age: float | None = field(
+        default=None,
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "s a VLM verdict may hold without a new frame before the VLM abstains and "
+            "the decision says it is stale (null: no limit; about 3 camera periods is a good "
+            "limit)",
+        },
+    )
     oracle: OracleSettings = field(
         default_factory=OracleSettings, metadata={"doc": "the oracle expert, if named"}
     )

@@ -9,7 +9,7 @@ A file is replaced only if all of that holds; a file already at version 2 is lef
 
 Usage::
 
-    python scripts/migrate_models_to_v2.py models/pouring models/box_grasping
+    python -m demo.migrate_models models/pouring models/box_grasping
 
 Retraining (``moe-demo train TASK``) also gives version-2 files, but other numbers.
 """
