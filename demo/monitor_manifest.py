@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from demo.models import models_dir
-from demo.scenario import Scenario
+from demo.scenario import Scenario, nominal_scenario
 from demo.task import TaskDefinition, load_task
 from detectors.io import load_gmr_expert
 from detectors.manifest import MANIFEST_FILE, MANIFEST_FORMAT, MANIFEST_VERSION
@@ -85,8 +85,6 @@ def write_manifest(task: TaskDefinition, scenario: Scenario, directory: Path) ->
 
 
 def main(argv: list[str] | None = None) -> None:
-    from demo.training import nominal_scenario
-
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
     parser.add_argument("--models", help="model directory (default models/TASK)")

@@ -31,6 +31,8 @@ from robots.config import (
 from robots.registry import world_type
 from skills.supervisor import SupervisorConfig
 
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
 ExpertName = Literal["gmr", "vlm", "oracle"]
 
 
@@ -265,3 +267,10 @@ def _with_descriptions(
 def load_scenario(path: str | Path, overrides: Overrides = ()) -> Scenario:
     """Load and validate a scenario YAML file (:func:`load_scenario_and_task` without the task)."""
     return load_scenario_and_task(path, overrides)[0]
+
+
+def nominal_scenario(task: str) -> Scenario:
+    """``scenarios/TASK/nominal.yaml``, the base every scenario of the task extends (or the
+    schema's defaults if the task has none): the settings a task's models are made with."""
+    path = SCENARIOS_DIR / task / "nominal.yaml"
+    return load_scenario(path) if path.exists() else Scenario(name=f"{task}_nominal", task=task)

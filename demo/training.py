@@ -30,14 +30,13 @@ from demo.models import TaskModels, models_dir, save_dmps
 from demo.monitor_manifest import write_manifest
 from demo.parallel import parallel_map
 from demo.rollout import Rollout, build_rollout, build_world
-from demo.scenario import Scenario, load_scenario
+from demo.scenario import SCENARIOS_DIR, Scenario, load_scenario, nominal_scenario
 from demo.task import TaskDefinition, load_task
 from detectors import CLASS_NAMES, GMRExpert, VLMTrainConfig, save_gmr_expert, train_vlm
 from skills.demonstration import perform_reference
 from skills.dmp import CartesianDMP
 from skills.executor import Tick
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 DMP_SUBSTEP = 0.005  # s: 0.2 mm RMS against 1 ms substeps, at half the cost
 
 
@@ -45,11 +44,6 @@ def task_scenarios(task: str) -> list[Path]:
     """The task's scenario files, nominal first."""
     paths = sorted((SCENARIOS_DIR / task).glob("*.yaml"))
     return sorted(paths, key=lambda p: p.stem != "nominal")
-
-
-def nominal_scenario(task: str) -> Scenario:
-    path = SCENARIOS_DIR / task / "nominal.yaml"
-    return load_scenario(path) if path.exists() else Scenario(name=f"{task}_nominal", task=task)
 
 
 # --- stage 1 and 2: demonstrations ------------------------------------------------------------

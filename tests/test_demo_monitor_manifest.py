@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from demo.monitor_manifest import manifest_data
+from demo.scenario import nominal_scenario
 from demo.task import load_task
-from demo.training import nominal_scenario
 from detectors import Monitor, Observation
 from detectors.io import FormatVersionError
 

@@ -2,6 +2,7 @@
 monitor watches every skill of both tasks through the public API alone."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ def _example():
         "scripted", REPO / "examples/scripted_executor.py"
     )
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up by name
     spec.loader.exec_module(module)
     return module
 
