@@ -104,7 +104,9 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     if results.exists() and not args.resume:
         raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
     log_dir = str(Path(args.out) / "logs")
-    jobs = plan_jobs(paths, args.episodes, args.policy, log_dir, args.split, args.log_frames)
+    jobs = plan_jobs(
+        paths, args.episodes, args.policy, log_dir, args.split, args.log_frames, args.oracle_latency
+    )
     done = done_keys(results) if args.resume else set()
     todo = [j for j in jobs if j.key not in done]
     print(
@@ -401,6 +403,14 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--backend", choices=("local", "ray"), default="local")
     suite.add_argument("--out", default="out", help="directory for episode logs")
     suite.add_argument("--json", action="store_true", help="print the table as JSON")
+    suite.add_argument(
+        "--oracle-latency",
+        type=float,
+        metavar="S",
+        help="also run each episode with the oracle alone, S s after the ground-truth onset "
+        "(0: the best any detector could do); the table adds its prevention and the MoE's "
+        "fraction of it",
+    )
     suite.add_argument(
         "--log-frames",
         action="store_true",

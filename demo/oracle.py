@@ -66,3 +66,20 @@ def make_oracle(settings: Any, world: Any) -> OracleExpert:
         raise ValueError("the oracle expert needs the world it reads (build it in a rollout)")
     truth = {"onset": getattr(world, "ground_truth", None), "harm": getattr(world, "harmed", None)}
     return OracleExpert(truth.get(settings.kind), settings.latency)
+
+
+def with_oracle(inputs: Any, kind: str = "onset", latency: float = 0.0, window: int = 1) -> Any:
+    """The same run inputs with the monitor replaced by the oracle alone (default: zero
+    latency after the ground-truth onset, unfiltered: the best any detector could do)."""
+    from dataclasses import replace
+
+    from demo.scenario import OracleSettings
+
+    monitor = replace(
+        inputs.scenario.monitor,
+        experts=("oracle",),
+        tie_order=("oracle",),
+        window=window,
+        oracle=OracleSettings(kind=kind, latency=latency),
+    )
+    return replace(inputs, scenario=replace(inputs.scenario, monitor=monitor))

@@ -19,12 +19,12 @@ decision; positive: the MoE decided in time with that much to spare).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 
 from demo.episode import run_episode
+from demo.oracle import with_oracle
 from demo.rollout import RunInputs, load_inputs
 from demo.runner import run_pair
-from demo.scenario import OracleSettings
 
 
 def bisect_point_of_no_return(
@@ -49,29 +49,12 @@ def bisect_point_of_no_return(
 
 def forced_decision(inputs: RunInputs, at_t: float) -> RunInputs:
     """The same scenario with its monitor replaced by a decision forced at ``at_t`` s."""
-    scenario = inputs.scenario
-    monitor = replace(
-        scenario.monitor,
-        experts=("oracle",),
-        tie_order=("oracle",),
-        window=1,
-        oracle=OracleSettings(kind="at_time", latency=at_t),
-    )
-    return replace(inputs, scenario=replace(scenario, monitor=monitor))
+    return with_oracle(inputs, "at_time", at_t)
 
 
 def harm_onset(inputs: RunInputs, episode: int) -> tuple[float | None, float | None]:
     """The open-loop twin's ground-truth onset and the time its harm first appears (s)."""
-    scenario = inputs.scenario
-    monitor = replace(
-        scenario.monitor,
-        experts=("oracle",),
-        tie_order=("oracle",),
-        window=1,
-        oracle=OracleSettings(kind="harm", latency=0.0),
-    )
-    probe = replace(inputs, scenario=replace(scenario, monitor=monitor))
-    record, _, _ = run_episode(probe, episode, "none")
+    record, _, _ = run_episode(with_oracle(inputs, "harm", 0.0), episode, "none")
     return record.gt_onset_t, record.first_alarm_t.get("moe")
 
 

@@ -85,6 +85,7 @@ class EpisodePair:
 
     closed: EpisodeRecord
     open: EpisodeRecord
+    oracle: EpisodeRecord | None = None  # the same episode closed loop with the oracle expert
 
     @property
     def policy(self) -> str:
@@ -96,11 +97,17 @@ class EpisodePair:
         return self.closed.policy != "none"
 
     def to_json(self) -> dict[str, Any]:
-        return {"closed": self.closed.to_json(), "open": self.open.to_json()}
+        data = {"closed": self.closed.to_json(), "open": self.open.to_json()}
+        if self.oracle is not None:
+            data["oracle"] = self.oracle.to_json()
+        return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodePair:
-        return cls(EpisodeRecord.from_json(data["closed"]), EpisodeRecord.from_json(data["open"]))
+        oracle = EpisodeRecord.from_json(data["oracle"]) if data.get("oracle") else None
+        return cls(
+            EpisodeRecord.from_json(data["closed"]), EpisodeRecord.from_json(data["open"]), oracle
+        )
 
 
 @dataclass

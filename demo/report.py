@@ -74,6 +74,13 @@ def prevention_table(summaries: Sequence[dict]) -> str:
                 s.get("crashed", 0) + s.get("diverged", 0),
             ]
         )
+    if any("oracle_prevention_ci" in s for s in summaries):  # suite --oracle-latency
+        for row, s in zip(rows, summaries, strict=True):
+            ratio = s.get("moe_vs_oracle")
+            row += [rate_text(s.get("oracle_prevention_ci")), fmt(ratio)]
+        oracle_header = ["oracle prevented", "MoE / oracle"]
+    else:
+        oracle_header = []
     return table(
         rows,
         [
@@ -90,5 +97,6 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "harm open / closed",
             "stop s",
             "crashed",
+            *oracle_header,
         ],
     )

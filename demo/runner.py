@@ -21,6 +21,9 @@ Definitions (DESIGN.md):
   ``nominal_success_ci`` is the closed-loop task success over the non-anomalous pairs;
 * ``harm``: per harm figure the world declares, its sum (amounts) or maximum (peaks) over the
   open-loop and the closed-loop runs;
+* with oracle runs (``suite --oracle-latency``): ``oracle_prevention_ci``, what the oracle
+  alone prevented of the harm-bound pairs, and ``moe_vs_oracle``, the MoE's prevented count
+  over the oracle's;
 * ``hazard_stop_s``: over closed-loop runs that reacted while the hazard was active (pouring:
   the bottle pouring), the time from the supervisor's decision to the hazard's end (the last
   outflow): mean, max, count.
@@ -37,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from demo.episode import METHODS, run_episode
+from demo.oracle import with_oracle
 from demo.records import EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
 from demo.stats import spread, wilson
@@ -50,8 +54,13 @@ def run_pair(
     log_dir: Path | None = None,
     keep_frames: bool = False,
     log_frames: bool = False,
+    oracle_latency: float | None = None,
 ) -> tuple[EpisodePair, list]:
     """Run an episode closed loop and open loop; returns the pair and the closed run's frames.
+
+    With ``oracle_latency`` (s) the episode also runs closed loop with the oracle expert alone
+    (unfiltered, firing that long after the ground-truth onset, :func:`demo.oracle.with_oracle`),
+    under the same policy: the pair's ``oracle`` record, what a perfect detector prevents.
 
     The open-loop twin is forked from the closed run when its policy first reacts (where
     :func:`demo.twin.fork_available`; else simulated after it), and is the closed run itself
@@ -67,6 +76,40 @@ def run_pair(
     def log(policy: str) -> Path | None:
         return None if log_dir is None else log_dir / f"{stem}_{policy}.npz"
 
+    pair, frames = _closed_and_open(inputs, episode, policy, log, keep_frames, log_frames)
+    if oracle_latency is not None and policy != "none":
+        pair.oracle = _oracle_run(inputs, episode, policy, pair.open, oracle_latency, log)
+    return pair, frames
+
+
+def _oracle_run(
+    inputs: RunInputs,
+    episode: int,
+    policy: str,
+    twin: EpisodeRecord,
+    latency: float,
+    log: Callable[[str], Path | None],
+) -> EpisodeRecord:
+    """The episode closed loop with the oracle alone. An oracle of the ground-truth onset never
+    fires in an episode whose twin never turned anomalous, so there it is that twin (never
+    reacting, as the twin) and costs no simulation."""
+    if not twin.anomalous:
+        return replace(twin, policy=policy, wall_seconds=0.0, log=None)
+    record, _, _ = run_episode(
+        with_oracle(inputs, "onset", latency), episode, policy, log("oracle")
+    )
+    return record
+
+
+def _closed_and_open(
+    inputs: RunInputs,
+    episode: int,
+    policy: str,
+    log: Callable[[str], Path | None],
+    keep_frames: bool,
+    log_frames: bool,
+) -> tuple[EpisodePair, list]:
+    """The closed run and its open-loop twin (forked at the reaction, or the run itself)."""
     if policy == "none":
         closed, _, frames = run_episode(
             inputs, episode, policy, log(policy), keep_frames, log_frames=log_frames
@@ -137,6 +180,20 @@ def _hazard_stop_s(pairs: list[EpisodePair]) -> dict | None:
     return {"mean": float(np.mean(stops)), "max": float(np.max(stops)), "n": len(stops)}
 
 
+def _oracle_figures(harm_bound: list[EpisodePair]) -> dict:
+    """With oracle runs: what the oracle prevented (k of the harm-bound pairs that have one)
+    and the MoE's prevention as a fraction of it (``moe_vs_oracle``)."""
+    judged = [p for p in harm_bound if p.oracle is not None]
+    if not judged:
+        return {}
+    by_oracle = sum(not p.oracle.harmed for p in judged)
+    by_moe = sum(not p.closed.harmed for p in judged)
+    return {
+        "oracle_prevention_ci": _ci(by_oracle, len(judged)),
+        "moe_vs_oracle": by_moe / by_oracle if by_oracle else None,
+    }
+
+
 def _ci(k: int, n: int) -> dict | None:
     rate = wilson(k, n)
     return None if rate is None else rate.to_json()
@@ -188,6 +245,7 @@ def summarize(
         "missed": missed,
         "task_success_rate": sum(p.closed.success for p in pairs) / n if n else None,
         "prevention_ci": _ci(len(prevented), len(harm_bound)),
+        **_oracle_figures(harm_bound),
         "false_alarm_ci": _ci(len(false_alarms), len(nominal)),
         "task_success_ci": _ci(sum(p.closed.success for p in pairs), n),
         "nominal_success_ci": _ci(sum(p.closed.success for p in nominal), len(nominal)),

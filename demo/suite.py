@@ -32,6 +32,7 @@ class Job:
     split: Split = "dev"
     log_frames: bool = False
     overrides: Overrides = ()  # a sweep's grid point: (dotted key, value) pairs
+    oracle_latency: float | None = None  # s; also run the episode with the oracle alone
 
     @property
     def key(self) -> tuple:
@@ -62,7 +63,14 @@ def run_job(job: Job) -> JobRecord:
     try:
         inputs = _load(job.scenario_path, job.split, job.overrides)
         log_dir = Path(job.log_dir) if job.log_dir else None
-        pair, _ = run_pair(inputs, job.episode, job.policy, log_dir, log_frames=job.log_frames)
+        pair, _ = run_pair(
+            inputs,
+            job.episode,
+            job.policy,
+            log_dir,
+            log_frames=job.log_frames,
+            oracle_latency=job.oracle_latency,
+        )
         return JobRecord(
             inputs.scenario.name,
             job.scenario_path,
@@ -107,6 +115,7 @@ def plan_jobs(
     log_dir: str | None,
     split: Split | None = None,
     log_frames: bool = False,
+    oracle_latency: float | None = None,
 ) -> list[Job]:
     """Every (scenario, episode) job, in the order of ``paths``, on ``split`` (default: each
     scenario file's own, dev unless it says otherwise)."""
@@ -115,7 +124,10 @@ def plan_jobs(
         scenario = load_scenario(path)  # validates every file before anything runs
         n = episodes or scenario.episodes
         split_ = split or scenario.split
-        jobs += [Job(str(path), e, policy, log_dir, split_, log_frames) for e in range(n)]
+        jobs += [
+            Job(str(path), e, policy, log_dir, split_, log_frames, oracle_latency=oracle_latency)
+            for e in range(n)
+        ]
     return jobs
 
 

@@ -73,3 +73,27 @@ def test_a_zero_latency_oracle_stops_the_locked_slides_at_their_onset():
     assert pair.closed.first_alarm_t["moe"] == pytest.approx(pair.open.gt_onset_t, abs=1e-9)
     forced = forced_decision(inputs, 1.0).scenario.monitor
     assert forced.experts == ("oracle",) and forced.oracle.kind == "at_time"
+
+
+def test_the_suite_table_sets_the_moe_against_the_oracle():
+    from demo.records import EpisodePair, EpisodeRecord
+    from demo.report import prevention_table
+    from demo.runner import summarize
+
+    def run(policy, harmed, anomalous=True):
+        return EpisodeRecord(
+            "s", "pouring", "pouring", "overshoot", 0, 1, "dev", policy, "halted", "",
+            1.0, anomalous, 2.0, {"moe": 1.5}, False, {}, (), harmed, False, None, 10.0, 1.0,
+        )  # fmt: skip
+
+    pairs = [
+        EpisodePair(run("retreat", False), run("none", True), oracle=run("retreat", False)),
+        EpisodePair(run("retreat", True), run("none", True), oracle=run("retreat", False)),
+        EpisodePair(run("retreat", True), run("none", True), oracle=run("retreat", True)),
+    ]
+    s = summarize("s", pairs)
+    assert s["oracle_prevention_ci"]["k"] == 2 and s["oracle_prevention_ci"]["n"] == 3
+    assert s["moe_vs_oracle"] == pytest.approx(0.5)  # the MoE prevented 1 of the oracle's 2
+    assert "MoE / oracle" in prevention_table([s]).splitlines()[0]
+    back = EpisodePair.from_json(pairs[0].to_json())
+    assert back.oracle == pairs[0].oracle
