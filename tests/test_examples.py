@@ -31,14 +31,16 @@ def test_the_example_monitors_every_box_grasping_skill_and_grasps_the_box():
 
 
 @pytest.mark.needs_models
-def test_the_example_pours_unstopped_and_stops_an_overshooting_pour_before_a_drop_spills():
-    example = _example()
-    nominal = example.run(str(REPO / "scenarios/pouring/nominal.yaml"), quiet=True)
+def test_the_example_monitors_both_pouring_skills_and_stops_an_overshoot_before_a_spill():
+    overshoot = _example().run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
+    assert overshoot["stopped"] is not None and overshoot["stopped"][0] == "pour"
+    assert overshoot["harm"]["spilled_ml"] == 0.0  # ml: stopped before a drop left the glass
+    for skill, log in overshoot["skills"].items():
+        assert log.ticks >= 50 and log.judged_by == {"gmr", "vlm"}, skill
+
+
+@pytest.mark.slow
+@pytest.mark.needs_models
+def test_the_example_pours_a_nominal_pour_unstopped():
+    nominal = _example().run(str(REPO / "scenarios/pouring/nominal.yaml"), quiet=True)
     assert nominal["stopped"] is None and nominal["success"]
-    assert {s: log.judged_by for s, log in nominal["skills"].items()} == {
-        "approach": {"gmr", "vlm"},
-        "pour": {"gmr", "vlm"},
-    }
-    overshoot = example.run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
-    assert overshoot["stopped"] is not None
-    assert overshoot["harm"]["spilled_ml"] == 0.0
