@@ -95,27 +95,17 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     from demo.expectations import unmet_text
     from demo.records import read_records
     from demo.report import prevention_table
-    from demo.suite import done_keys, plan_jobs, run_jobs, suite_table
+    from demo.suite import plan_jobs, suite_table
 
     paths = args.paths or sorted(
         str(p) for p in Path("scenarios").glob("*/*.yaml") if p.parent.name != "tasks"
     )
-    results = Path(args.results)
-    if results.exists() and not args.resume:
-        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    results = _results_file(args)
     log_dir = str(Path(args.out) / "logs")
     jobs = plan_jobs(
         paths, args.episodes, args.policy, log_dir, args.split, args.log_frames, args.oracle_latency
     )
-    done = done_keys(results) if args.resume else set()
-    todo = [j for j in jobs if j.key not in done]
-    print(
-        f"{len(todo)} of {len(jobs)} episodes to run ({len(jobs) - len(todo)} already in "
-        f"{results}), {args.workers} workers",
-        file=sys.stderr,
-    )
-    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
-        pass
+    _run_unfinished(jobs, results, args)
     planned = {(j.scenario_path, j.split) for j in jobs}
     records = [r for r in read_records(results) if (r.scenario_path, r.split) in planned]
     table = suite_table(records)
@@ -147,6 +137,29 @@ def _judge_goals(paths: Sequence[str], summaries: Sequence[dict]) -> list:
             row["expect"] = [v.to_json() for v in judge(scenario.expect, row)]
             verdicts += judge(scenario.expect, row)
     return verdicts
+
+
+def _results_file(args: argparse.Namespace) -> Path:
+    """The suite's (or sweep's) results file; an existing one only with ``--resume``."""
+    results = Path(args.results)
+    if results.exists() and not args.resume:
+        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    return results
+
+
+def _run_unfinished(jobs: Sequence, results: Path, args: argparse.Namespace) -> None:
+    """Run the jobs not yet in ``results`` (with ``--resume``), appending each as it ends."""
+    from demo.suite import done_keys, run_jobs
+
+    done = done_keys(results) if args.resume else set()
+    todo = [j for j in jobs if j.key not in done]
+    print(
+        f"{len(todo)} of {len(jobs)} episodes to run ({len(jobs) - len(todo)} already in "
+        f"{results}), {args.workers} workers",
+        file=sys.stderr,
+    )
+    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
+        pass
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -200,26 +213,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from demo.records import read_records
-    from demo.suite import done_keys, run_jobs
     from demo.sweep import format_sweep, grid, plan_sweep, plot_sweep, sweep_table
 
     if not args.set:
         raise UserError("sweep: name at least one --set KEY=V1,V2,...")
-    results = Path(args.results)
-    if results.exists() and not args.resume:
-        raise UserError(f"{results} exists: pass --resume to continue it, or --results NEW.jsonl")
+    results = _results_file(args)
     points = grid(args.set)
     log_dir = str(Path(args.out) / "logs")
     jobs = plan_sweep(args.scenarios, points, args.episodes, args.policy, log_dir, args.split)
-    done = done_keys(results) if args.resume else set()
-    todo = [j for j in jobs if j.key not in done]
-    print(
-        f"{len(points)} grid points, {len(todo)} of {len(jobs)} episodes to run "
-        f"({len(jobs) - len(todo)} already in {results}), {args.workers} workers",
-        file=sys.stderr,
-    )
-    for _ in run_jobs(todo, results, args.workers, progress=not args.quiet, backend=args.backend):
-        pass
+    print(f"{len(points)} grid points", file=sys.stderr)
+    _run_unfinished(jobs, results, args)
     keys = {j.key for j in jobs}
     rows = sweep_table([r for r in read_records(results) if r.key in keys])
     png = plot_sweep(rows, results.with_suffix(".png"))

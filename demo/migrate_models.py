@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from detectors import GMRExpert, GMRModel, GMRSpec, VLMModel, load_gmr_expert, save_gmr_expert
-from detectors.vlm_model import ConditionNet, WordTokenizer
+from detectors import GMRExpert, VLMModel, load_gmr_expert, save_gmr_expert
+from detectors.io import gmr_expert_from_arrays
 
 GMR_ARRAYS = ("priors", "means", "covariances", "d_max")
 
@@ -42,22 +42,9 @@ def read_gmr_v1(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
 
 
 def gmr_expert_v1(meta: dict, arrays: dict[str, np.ndarray]) -> GMRExpert:
-    """The expert the version-1 reader built from that header and those arrays."""
-    models = {}
-    for skill, s in meta["skills"].items():
-        i = s["index"]
-        models[skill] = GMRModel.from_gmm(
-            GMRSpec.from_dict(s["spec"]),
-            s["group_dims"],
-            arrays[f"s{i}_priors"],
-            arrays[f"s{i}_means"],
-            arrays[f"s{i}_covariances"],
-            d_max=arrays[f"s{i}_d_max"],
-            empty_components=s["empty_components"],
-        )
-    expert = GMRExpert(models, alpha=meta["alpha"], name=meta["name"])
-    expert.provenance = meta["provenance"]
-    return expert
+    """The expert the version-1 reader built from that header and those arrays (version 2
+    only added the checksum: the layout is the same)."""
+    return gmr_expert_from_arrays(meta, arrays)
 
 
 def read_vlm_v1(path: Path) -> dict:
@@ -68,18 +55,8 @@ def read_vlm_v1(path: Path) -> dict:
 
 
 def vlm_model_v1(blob: dict) -> VLMModel:
-    net = ConditionNet(**blob["arch"])
-    net.load_state_dict(blob["state_dict"])
-    return VLMModel(
-        net,
-        WordTokenizer(blob["vocab"], blob["max_len"]),
-        img_size=blob["img_size"],
-        mean=blob["mean"],
-        std=blob["std"],
-        arch=blob["arch"],
-        class_names=blob["class_names"],
-        provenance=blob["provenance"],
-    )
+    """The model the version-1 reader built from that file's contents (the same layout)."""
+    return VLMModel.from_blob(blob)
 
 
 # ---------------------------------------------------------------------------- bit identity

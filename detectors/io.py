@@ -203,8 +203,6 @@ def load_gmr_expert(path: str | Path, rebuild_hint: str = "moe-demo train TASK")
         ModelFileError: The file does not exist, is unreadable, lacks an array or fails its
             checksum.
     """
-    from detectors.gmr import GMRModel, GMRSpec
-    from detectors.gmr_expert import GMRExpert
 
     path, what = Path(path), "GMR model"
     meta, arrays = _read_npz(path, what, rebuild_hint)
@@ -222,23 +220,32 @@ def load_gmr_expert(path: str | Path, rebuild_hint: str = "moe-demo train TASK")
     digest = contents_sha256(_without_checksum(meta), numpy_blocks(arrays))
     verify_checksum(meta, digest, path, what, rebuild_hint)
     try:
-        models = {}
-        for skill, s in meta["skills"].items():
-            i = s["index"]
-            models[skill] = GMRModel.from_gmm(
-                GMRSpec.from_dict(s["spec"]),
-                s["group_dims"],
-                arrays[f"s{i}_priors"],
-                arrays[f"s{i}_means"],
-                arrays[f"s{i}_covariances"],
-                d_max=arrays[f"s{i}_d_max"],
-                empty_components=s["empty_components"],
-            )
-        expert = GMRExpert(models, alpha=meta["alpha"], name=meta["name"])
-        expert.provenance = meta["provenance"]
+        expert = gmr_expert_from_arrays(meta, arrays)
     # The checksum matched, so the writer itself wrote something inconsistent.
     except (KeyError, TypeError, ValueError) as exc:
         raise corrupted_file_error(
             path, what, rebuild_hint, f"its contents are inconsistent ({exc})"
         ) from exc
+    return expert
+
+
+def gmr_expert_from_arrays(meta: Mapping, arrays: Mapping[str, np.ndarray]) -> GMRExpert:
+    """The expert a GMR file's header and arrays describe (its layout: :func:`save_gmr_expert`)."""
+    from detectors.gmr import GMRModel, GMRSpec
+    from detectors.gmr_expert import GMRExpert
+
+    models = {}
+    for skill, s in meta["skills"].items():
+        i = s["index"]
+        models[skill] = GMRModel.from_gmm(
+            GMRSpec.from_dict(s["spec"]),
+            s["group_dims"],
+            arrays[f"s{i}_priors"],
+            arrays[f"s{i}_means"],
+            arrays[f"s{i}_covariances"],
+            d_max=arrays[f"s{i}_d_max"],
+            empty_components=s["empty_components"],
+        )
+    expert = GMRExpert(models, alpha=meta["alpha"], name=meta["name"])
+    expert.provenance = meta["provenance"]
     return expert

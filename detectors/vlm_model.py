@@ -301,6 +301,22 @@ class VLMModel:
         torch.save(blob, Path(path))
 
     @classmethod
+    def from_blob(cls, blob: dict) -> VLMModel:
+        """The model a weights file's contents describe (its layout: :meth:`save`)."""
+        net = ConditionNet(**blob["arch"])
+        net.load_state_dict(blob["state_dict"])
+        return cls(
+            net,
+            WordTokenizer(blob["vocab"], blob["max_len"]),
+            img_size=blob["img_size"],
+            mean=blob["mean"],
+            std=blob["std"],
+            arch=blob["arch"],
+            class_names=blob["class_names"],
+            provenance=blob["provenance"],
+        )
+
+    @classmethod
     def load(cls, path: str | Path, rebuild_hint: str = "moe-demo train TASK") -> VLMModel:
         """Read a file written by :meth:`save`, verifying its checksum.
 
@@ -326,18 +342,7 @@ class VLMModel:
             ) from exc
         verify_checksum(blob, digest, path, what, rebuild_hint)
         try:
-            net = ConditionNet(**blob["arch"])
-            net.load_state_dict(blob["state_dict"])
-            return cls(
-                net,
-                WordTokenizer(blob["vocab"], blob["max_len"]),
-                img_size=blob["img_size"],
-                mean=blob["mean"],
-                std=blob["std"],
-                arch=blob["arch"],
-                class_names=blob["class_names"],
-                provenance=blob["provenance"],
-            )
+            return cls.from_blob(blob)
         # The checksum matched, so the writer itself wrote something inconsistent.
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise corrupted_file_error(
