@@ -6,7 +6,9 @@ Layout of ``models/TASK/`` (written by ``moe-demo train TASK``):
   version and provenance,
 * ``gmr.npz``: the GMR expert (:func:`detectors.save_gmr_expert`),
 * ``vlm.pt``: the VLM classifier (:meth:`detectors.VLMModel.save`),
-* ``provenance.json``: how they were made (task, seeds, counts, versions, timings).
+* ``provenance.json``: how they were made (task, seeds, counts, versions, timings);
+* ``monitor.json``: what a monitor built from the directory expects, skill by skill
+  (:mod:`detectors.manifest`, written by :mod:`demo.monitor_manifest`).
 """
 
 from __future__ import annotations
