@@ -52,7 +52,7 @@ def _print_summary(summary: dict, log_dir: Path | None) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from demo.expectations import judge, unmet_text
+    from demo.expectations import judge
     from demo.rollout import load_inputs
     from demo.runner import run_scenario
 
@@ -85,14 +85,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _print_summary(summary, out)
         if args.video:
             print(f"video: {args.video}")
-    report = unmet_text(verdicts)
-    if report:
-        print(report, file=sys.stderr if args.json else sys.stdout)
+    _print_goals(verdicts, args.json)
     return 0
 
 
 def _cmd_suite(args: argparse.Namespace) -> int:
-    from demo.expectations import unmet_text
     from demo.records import read_records
     from demo.report import prevention_table
     from demo.suite import plan_jobs, suite_table
@@ -116,9 +113,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         splits = ", ".join(sorted({split for _, split in planned}))
         print(prevention_table(table))
         print(f"results: {results} ({splits} split)")
-    report = unmet_text(verdicts)
-    if report:
-        print(report, file=sys.stderr if args.json else sys.stdout)
+    _print_goals(verdicts, args.json)
     return 0
 
 
@@ -134,9 +129,19 @@ def _judge_goals(paths: Sequence[str], summaries: Sequence[dict]) -> list:
         scenario = load_scenario(path)
         row = by_name.get(scenario.name)
         if row is not None:
-            row["expect"] = [v.to_json() for v in judge(scenario.expect, row)]
-            verdicts += judge(scenario.expect, row)
+            judged = judge(scenario.expect, row)
+            row["expect"] = [v.to_json() for v in judged]
+            verdicts += judged
     return verdicts
+
+
+def _print_goals(verdicts: Sequence, as_json: bool) -> None:
+    """The goals not met, after the table (on stderr when stdout carries JSON)."""
+    from demo.expectations import unmet_text
+
+    report = unmet_text(verdicts)
+    if report:
+        print(report, file=sys.stderr if as_json else sys.stdout)
 
 
 def _results_file(args: argparse.Namespace) -> Path:
@@ -213,7 +218,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from demo.records import read_records
-    from demo.sweep import format_sweep, grid, plan_sweep, plot_sweep, sweep_table
+    from demo.suite import suite_table
+    from demo.sweep import format_sweep, grid, plan_sweep, plot_sweep
 
     if not args.set:
         raise UserError("sweep: name at least one --set KEY=V1,V2,...")
@@ -224,7 +230,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{len(points)} grid points", file=sys.stderr)
     _run_unfinished(jobs, results, args)
     keys = {j.key for j in jobs}
-    rows = sweep_table([r for r in read_records(results) if r.key in keys])
+    rows = suite_table([r for r in read_records(results) if r.key in keys])
     png = plot_sweep(rows, results.with_suffix(".png"))
     if args.json:
         print(json.dumps(rows))

@@ -28,7 +28,6 @@ from typing import Any
 
 from detectors import ExpertOutput, Observation
 
-KINDS = ("onset", "harm", "at_time")
 _EPS = 1e-9  # s: a tick at exactly onset + latency fires
 
 

@@ -19,6 +19,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 
 
@@ -63,22 +65,16 @@ def wilson(k: int, n: int, z: float = Z_95) -> Rate | None:
 
 
 def spread(values: Sequence[float]) -> dict | None:
-    """Median, quartiles and range of delays (s) or other values; None when there are none."""
+    """Median, quartiles (linear interpolation) and range of delays (s) or other values;
+    None when there are none."""
     if not values:
         return None
-    ordered = sorted(values)
-
-    def quantile(q: float) -> float:
-        position = q * (len(ordered) - 1)
-        lo = math.floor(position)
-        hi = min(lo + 1, len(ordered) - 1)
-        return ordered[lo] + (ordered[hi] - ordered[lo]) * (position - lo)
-
+    median, q25, q75 = np.quantile(values, (0.5, 0.25, 0.75)).tolist()
     return {
-        "n": len(ordered),
-        "median": quantile(0.5),
-        "q25": quantile(0.25),
-        "q75": quantile(0.75),
-        "min": ordered[0],
-        "max": ordered[-1],
+        "n": len(values),
+        "median": median,
+        "q25": q25,
+        "q75": q75,
+        "min": float(min(values)),
+        "max": float(max(values)),
     }

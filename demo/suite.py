@@ -116,16 +116,18 @@ def plan_jobs(
     split: Split | None = None,
     log_frames: bool = False,
     oracle_latency: float | None = None,
+    overrides: Overrides = (),
 ) -> list[Job]:
     """Every (scenario, episode) job, in the order of ``paths``, on ``split`` (default: each
-    scenario file's own, dev unless it says otherwise)."""
+    scenario file's own, dev unless it says otherwise), with a sweep's grid point
+    ``overrides`` applied (each file is validated with it before anything runs)."""
     jobs = []
     for path in paths:
-        scenario = load_scenario(path)  # validates every file before anything runs
+        scenario = load_scenario(path, overrides)  # ConfigError names the file and the key
         n = episodes or scenario.episodes
         split_ = split or scenario.split
         jobs += [
-            Job(str(path), e, policy, log_dir, split_, log_frames, oracle_latency=oracle_latency)
+            Job(str(path), e, policy, log_dir, split_, log_frames, tuple(overrides), oracle_latency)
             for e in range(n)
         ]
     return jobs
@@ -150,12 +152,14 @@ def run_jobs(
 
 
 def suite_table(records: Sequence[JobRecord]) -> list[dict]:
-    """One summary per scenario (the suite's table); crashed jobs are counted, not summarised."""
-    by_scenario: dict[str, list[JobRecord]] = {}
+    """One summary per scenario (the suite's table), and per grid point in a sweep (the row's
+    ``overrides``); crashed jobs are counted, not summarised."""
+    groups: dict[tuple[str, str], list[JobRecord]] = {}
     for rec in records:
-        by_scenario.setdefault(rec.scenario, []).append(rec)
+        groups.setdefault((rec.scenario, overrides_key(rec.overrides)), []).append(rec)
     rows = []
-    for name, recs in sorted(by_scenario.items()):
+    for (name, _), recs in sorted(groups.items()):
         summary = summarize(name, [r.pair for r in recs if not r.crashed])
-        rows.append(summary | {"crashed": sum(r.crashed for r in recs)})
+        point = {"overrides": recs[0].overrides} if recs[0].overrides else {}
+        rows.append(summary | point | {"crashed": sum(r.crashed for r in recs)})
     return rows

@@ -21,10 +21,7 @@ from pathlib import Path
 import yaml
 
 from demo.errors import UserError
-from demo.records import JobRecord, overrides_key
-from demo.runner import summarize
-from demo.scenario import load_scenario
-from demo.suite import Job
+from demo.suite import Job, plan_jobs
 
 
 def split_values(text: str) -> list[str]:
@@ -85,13 +82,8 @@ def plan_sweep(
     jobs = []
     for path in paths:
         for point in points:
-            scenario = load_scenario(path, point)  # ConfigError names the file and the key
-            n = episodes or scenario.episodes
             logs = None if log_dir is None else str(Path(log_dir) / _slug(point))
-            jobs += [
-                Job(str(path), e, policy, logs, split or scenario.split, overrides=tuple(point))
-                for e in range(n)
-            ]
+            jobs += plan_jobs([path], episodes, policy, logs, split, overrides=point)
     return jobs
 
 
@@ -99,20 +91,6 @@ def _slug(point: Sequence[tuple[str, object]]) -> str:
     """A directory name for a grid point: ``monitor.window=4_rates.monitor_hz=25``."""
     text = "_".join(f"{k}={v}" for k, v in point)
     return "".join(c if c.isalnum() or c in "._=-" else "-" for c in text) or "default"
-
-
-def sweep_table(records: Sequence[JobRecord]) -> list[dict]:
-    """One summary per (scenario, grid point), with the point under ``overrides``."""
-    groups: dict[tuple[str, str], list[JobRecord]] = {}
-    for record in records:
-        groups.setdefault((record.scenario, overrides_key(record.overrides)), []).append(record)
-    rows = []
-    for (name, _), recs in sorted(groups.items()):
-        summary = summarize(name, [r.pair for r in recs if not r.crashed])
-        rows.append(
-            summary | {"overrides": recs[0].overrides, "crashed": sum(r.crashed for r in recs)}
-        )
-    return rows
 
 
 def point_text(overrides: dict) -> str:
@@ -125,7 +103,7 @@ def format_sweep(rows: Sequence[dict]) -> str:
     body = [
         [
             r["scenario"],
-            point_text(r["overrides"]),
+            point_text(r.get("overrides", {})),
             r["episodes"],
             rate_text(r.get("prevention_ci")),
             rate_text(r.get("false_alarm_ci")),
@@ -154,7 +132,7 @@ def plot_sweep(rows: Sequence[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    points = sorted({point_text(r["overrides"]) for r in rows})
+    points = sorted({point_text(r.get("overrides", {})) for r in rows})
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for ax, key, title in (
         (axes[0], "prevention_ci", "prevented (harm-bound episodes)"),
@@ -166,7 +144,7 @@ def plot_sweep(rows: Sequence[dict], path: Path) -> Path:
                 ci = r.get(key)
                 if r["scenario"] != name or ci is None:
                     continue
-                xs.append(points.index(point_text(r["overrides"])))
+                xs.append(points.index(point_text(r.get("overrides", {}))))
                 ys.append(100 * ci["rate"])
                 lo.append(100 * (ci["rate"] - ci["ci95"][0]))
                 hi.append(100 * (ci["ci95"][1] - ci["rate"]))
