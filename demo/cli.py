@@ -47,6 +47,14 @@ def _print_summary(summary: dict, log_dir: Path | None) -> None:
         + (f", open loop / closed loop: {harm}" if harm else "")
         + f", {summary['sim_seconds']:.1f} sim s in {summary['wall_seconds']:.1f} wall s"
     )
+    if summary.get("retries", {}).get("total"):  # the recover policy retried
+        outcomes = summary["outcomes"]
+        cost = summary["recovery_time_s"]
+        print(
+            f"recover: {summary['retries']['total']} retries; outcomes "
+            + ", ".join(f"{k} {v}" for k, v in outcomes.items())
+            + ("" if cost is None else f"; recovery cost {cost['median']:.1f} s median")
+        )
     if log_dir is not None:
         print(f"episode logs: {log_dir}/")
 
@@ -91,7 +99,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_suite(args: argparse.Namespace) -> int:
     from demo.records import read_records
-    from demo.report import prevention_table
+    from demo.report import outcome_table, prevention_table
     from demo.suite import plan_jobs, suite_table
 
     paths = args.paths or sorted(
@@ -112,6 +120,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     else:
         splits = ", ".join(sorted({split for _, split in planned}))
         print(prevention_table(table))
+        print(f"\nTask outcomes\n{outcome_table(table)}")
         print(f"results: {results} ({splits} split)")
     _print_goals(verdicts, args.json)
     return 0
@@ -119,15 +128,16 @@ def _cmd_suite(args: argparse.Namespace) -> int:
 
 def _judge_goals(paths: Sequence[str], summaries: Sequence[dict]) -> list:
     """Every stated goal of the scenario files against their rows of the table (each row
-    gains its verdicts under ``expect``)."""
+    gains its verdicts under ``expect``). The goals were set for the scenario's own policy:
+    rows of other policies (``--policy``) are not judged."""
     from demo.expectations import judge
     from demo.scenario import load_scenario
 
-    by_name = {row["scenario"]: row for row in summaries}
+    by_name = {(row["scenario"], row.get("policy")): row for row in summaries}
     verdicts = []
     for path in paths:
         scenario = load_scenario(path)
-        row = by_name.get(scenario.name)
+        row = by_name.get((scenario.name, scenario.supervisor.type))
         if row is not None:
             judged = judge(scenario.expect, row)
             row["expect"] = [v.to_json() for v in judged]
@@ -359,6 +369,19 @@ def _cmd_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _policy_list(text: str) -> tuple[str, ...]:
+    """``--policy retreat,recover``: supervisor policies, each one of skills.supervisor's."""
+    from skills.supervisor import POLICIES
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in POLICIES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown policy {', '.join(unknown) or repr(text)}; valid: {', '.join(POLICIES)}"
+        )
+    return names
+
+
 def _add_split(parser: argparse.ArgumentParser) -> None:
     from demo.seeds import SPLITS
 
@@ -405,7 +428,12 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("paths", nargs="*", help="scenario files (default: all)")
     suite.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     suite.add_argument("--episodes", type=int, help="episodes per scenario")
-    suite.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
+    suite.add_argument(
+        "--policy",
+        type=_policy_list,
+        help="override the supervisor policy; several, comma-separated (e.g. retreat,recover), "
+        "run each episode under each beside the same open-loop twin",
+    )
     suite.add_argument("--results", default="out/suite.jsonl", help="JSON-lines results file")
     suite.add_argument("--resume", action="store_true", help="skip episodes already done")
     _add_split(suite)

@@ -25,16 +25,18 @@ METHODS = ("moe", "gmr", "vlm")
 
 
 def filtered_predictions(arrays: dict[str, np.ndarray], window: int) -> dict[str, np.ndarray]:
-    """Each method's decision after the majority filter (restarted at every skill, as the
-    monitor does): the MoE's as the monitor filtered it, each expert's own P filtered alike."""
+    """Each method's decision after the majority filter (restarted at every skill execution,
+    retries included, as the monitor does): the MoE's as the monitor filtered it, each
+    expert's own P filtered alike."""
     out = {}
     if "moe/anomaly" in arrays:
         out["moe"] = arrays["moe/anomaly"] > 0.5
+    executions = arrays.get("execution", arrays["skill"])  # logs before retries: per skill
     for name in ("gmr", "vlm"):
         key = f"{name}/anomaly"
         if key in arrays:
             raw = np.nan_to_num(arrays[key]) > 0.5
-            out[name] = majority_filter_per_skill(raw, arrays["skill"], window)
+            out[name] = majority_filter_per_skill(raw, executions, window)
     return out
 
 
@@ -130,6 +132,7 @@ def run_episode(
         hazard_end_t=hazard_end,
         sim_seconds=sim_seconds,
         wall_seconds=wall,
+        retries=outcome.retries,
     )
     if log_path is not None:
         meta = _log_meta(inputs, episode, policy) if log_frames else {}

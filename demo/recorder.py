@@ -4,8 +4,10 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
 
 * ``t`` (s since the episode began), ``skill`` (index into ``skill_names``, the task's skill
   ids in order; ``skill_descriptions`` holds their descriptions), ``progress``
-  (of the running skill, in [0, 1]), ``phase`` (index into :data:`PHASES`), ``ground_truth``
-  (0/1, from simulator state);
+  (of the running skill, in [0, 1]), ``phase`` (index into :data:`PHASES`), ``attempt`` (the
+  running skill's try: 0 the first, k its k-th retry under ``recover``), ``execution`` (the
+  monitored skill execution the tick belongs to: the monitor's filter restarts with each),
+  ``ground_truth`` (0/1, from simulator state);
 * ``moe/raw``, ``moe/anomaly`` (filtered), ``moe/confidence``, ``moe/expert`` (index into the
   experts, -1 if none); per expert ``NAME/anomaly``, ``NAME/confidence`` and its details
   (e.g. ``gmr/force/D_M``);
@@ -25,7 +27,7 @@ import numpy as np
 from robots.task_world import TaskWorld
 from skills.executor import Tick
 
-PHASES = ("skill", "reaction", "settle")
+PHASES = ("skill", "reaction", "settle", "recovery")  # skills.executor.Phase
 
 
 class EpisodeRecorder:
@@ -46,6 +48,8 @@ class EpisodeRecorder:
             "skill": float(self.skills.index(tick.skill)),
             "progress": tick.progress,
             "phase": float(PHASES.index(tick.phase)),
+            "attempt": float(tick.attempt),
+            "execution": float(tick.execution),
             "ground_truth": float(self.world.ground_truth()),
         }
         decision = tick.decision

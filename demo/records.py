@@ -35,7 +35,8 @@ class EpisodeRecord:
 
     Times are s since the episode began; ``first_alarm_t`` holds each method's first filtered
     alarm (None: never); ``harm`` the world's harm figures (and any extra values it reports),
-    ``harm_figures`` their declarations.
+    ``harm_figures`` their declarations; ``reaction_t`` the supervisor's first reaction;
+    ``retries`` the skill retries of the ``recover`` policy (0 under any other).
     """
 
     scenario: str
@@ -61,15 +62,27 @@ class EpisodeRecord:
     sim_seconds: float
     wall_seconds: float
     log: str | None = None
+    retries: int = 0
+
+    @property
+    def outcome(self) -> str:
+        """``success`` (the task done: the world's criterion and every skill finished),
+        ``aborted_after_retries`` (the recover policy gave up, at its safe pose) or ``failed``
+        (anything else: halted, timed out, diverged, or finished without the task done)."""
+        if self.success:
+            return "success"
+        return "aborted_after_retries" if self.status == "aborted" else "failed"
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
         data["harm_figures"] = [asdict(f) for f in self.harm_figures]
+        data["outcome"] = self.outcome  # derived; written for readers of the JSON
         return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
-        data = {"split": "dev"} | data  # version 1 had no split: every run was on dev seeds
+        # version 1 had no split (every run was on dev seeds); before recover, no retries
+        data = {"split": "dev", "retries": 0} | data
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:

@@ -137,7 +137,10 @@ def replay(path: str | Path, models_dir: str | Path | None = None, atol: float =
         **{f"{n}/confidence": [] for n in names},
         **{f"{n}/anomaly": [] for n in names},
     }
-    for obs in observations(log):
+    executions = log.get("execution", log["skill"])  # retries start executions of their own
+    for i, obs in enumerate(observations(log)):
+        if i == 0 or executions[i] != executions[i - 1]:
+            monitor.reset(obs.skill)  # as the executor did
         d = monitor.step(obs)
         columns["moe/anomaly"].append(float(d.anomaly))
         columns["moe/raw"].append(float(d.raw))

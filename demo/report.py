@@ -52,6 +52,7 @@ def prevention_table(summaries: Sequence[dict]) -> str:
     ``harm open / closed`` shows each harm figure its world declares (summed amounts, or
     peaks), ``stop s`` the longest time from a decision to the hazard's end (pouring: the
     last outflow)."""
+    several = len({s.get("policy") for s in summaries}) > 1  # e.g. suite --policy retreat,recover
     rows = []
     for s in summaries:
         spreads = s.get("detection_delay", {})
@@ -60,6 +61,7 @@ def prevention_table(summaries: Sequence[dict]) -> str:
         rows.append(
             [
                 s["scenario"],
+                *([s.get("policy")] if several else []),
                 s["episodes"],
                 s["anomalous"],
                 s["harm_bound"],
@@ -85,6 +87,7 @@ def prevention_table(summaries: Sequence[dict]) -> str:
         rows,
         [
             "scenario",
+            *(["policy"] if several else []),
             "episodes",
             "anomalous",
             "harm-bound",
@@ -98,5 +101,48 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "stop s",
             "crashed",
             *oracle_header,
+        ],
+    )
+
+
+def outcome_table(summaries: Sequence[dict]) -> str:
+    """Task outcomes, one row per scenario and policy: task success closed loop and of the
+    open-loop twins (k/n, 95 % Wilson interval), the closed runs' outcomes (success / aborted
+    after retries / failed), the recover policy's retries (total, most in one run) and what a
+    recovery cost in time (s more than the twin: median [max], over the runs that reacted and
+    still succeeded)."""
+    rows = []
+    for s in summaries:
+        outcomes = s.get("outcomes", {})
+        retries = s.get("retries") or {}
+        cost = s.get("recovery_time_s")
+        rows.append(
+            [
+                s["scenario"],
+                s.get("policy") or "-",
+                s["episodes"],
+                rate_text(s.get("task_success_ci")),
+                rate_text(s.get("open_task_success_ci")),
+                " / ".join(
+                    str(outcomes.get(k, 0)) for k in ("success", "aborted_after_retries", "failed")
+                ),
+                f"{retries.get('total', 0)} ({retries.get('max', 0)})",
+                "-" if cost is None else f"{cost['median']:.1f} [{cost['max']:.1f}]",
+                "; ".join(harm_text(h) for h in s["harm"].values() if h["open"] or h["closed"])
+                or "-",
+            ]
+        )
+    return table(
+        rows,
+        [
+            "scenario",
+            "policy",
+            "episodes",
+            "task success [95% CI]",
+            "open loop [95% CI]",
+            "success / aborted / failed",
+            "retries (max)",
+            "recovery s [max]",
+            "harm open / closed",
         ],
     )

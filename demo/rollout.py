@@ -224,6 +224,7 @@ def build_rollout(
             hooks_post=[*([recorder] if recorder else []), *hooks_post],
             time_limit=time_limit,
             on_reaction=on_reaction,
+            reperceive=world.reperceive,
         )
         executor = TaskExecutor(
             world.robot,

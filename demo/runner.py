@@ -12,8 +12,8 @@ Definitions (DESIGN.md):
 * ``harm_bound``: the twin caused harm (a harm figure of its world past its limit: spilled,
   or a force past the damage limit);
 * ``prevented``: harm-bound pairs whose closed-loop run caused none; rate over harm-bound;
-* ``false_alarms``: pairs whose twin is not anomalous but whose closed-loop supervisor acted;
-  rate over the non-anomalous pairs;
+* ``false_alarms``: pairs whose twin is not anomalous but whose closed-loop supervisor acted
+  (under ``recover`` the run may still finish the task); rate over the non-anomalous pairs;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
   ground-truth onset), negative when early; ``detection_delay`` their median, quartiles and
   range; ``missed`` counts anomalous twins never flagged;
@@ -26,7 +26,12 @@ Definitions (DESIGN.md):
   over the oracle's;
 * ``hazard_stop_s``: over closed-loop runs that reacted while the hazard was active (pouring:
   the bottle pouring), the time from the supervisor's decision to the hazard's end (the last
-  outflow): mean, max, count.
+  outflow): mean, max, count;
+* task outcomes: ``task_success_ci`` (closed loop) beside ``open_task_success_ci`` (the twins),
+  ``outcomes`` (closed runs by :attr:`demo.records.EpisodeRecord.outcome`), ``retries`` (the
+  recover policy's: total, most in one run), and ``recovery_time_s``: over closed runs that
+  reacted and still succeeded, their episode time minus their twin's (the same episode run
+  through without stopping), i.e. what a recovery cost in time (median, quartiles, range).
 """
 
 from __future__ import annotations
@@ -194,6 +199,20 @@ def _oracle_figures(harm_bound: list[EpisodePair]) -> dict:
     }
 
 
+def _task_outcomes(pairs: list[EpisodePair]) -> dict:
+    """Closed runs by outcome, the retries they made and what a recovery cost in time."""
+    outcomes = {name: 0 for name in ("success", "aborted_after_retries", "failed")}
+    for p in pairs:
+        outcomes[p.closed.outcome] += 1
+    retries = [p.closed.retries for p in pairs]
+    recovered = [p for p in pairs if p.closed.reaction_t is not None and p.closed.success]
+    return {
+        "outcomes": outcomes,
+        "retries": {"total": sum(retries), "max": max(retries, default=0)},
+        "recovery_time_s": spread([p.closed.sim_seconds - p.open.sim_seconds for p in recovered]),
+    }
+
+
 def _ci(k: int, n: int) -> dict | None:
     rate = wilson(k, n)
     return None if rate is None else rate.to_json()
@@ -211,7 +230,7 @@ def summarize(
     false_alarms = [
         p
         for p in nominal
-        if p.closed.status == "halted" or (p.policy == "none" and p.closed.false_alarm)
+        if p.closed.reaction_t is not None or (p.policy == "none" and p.closed.false_alarm)
     ]
     delays: dict[str, float | None] = {}
     delay_spread: dict[str, dict | None] = {}
@@ -233,6 +252,7 @@ def summarize(
     n = len(pairs)
     return {
         "scenario": scenario,
+        "policy": pairs[0].policy if pairs else None,
         "episodes": n,
         "anomalous": len(anomalous),
         "harm_bound": len(harm_bound),
@@ -249,6 +269,8 @@ def summarize(
         "false_alarm_ci": _ci(len(false_alarms), len(nominal)),
         "task_success_ci": _ci(sum(p.closed.success for p in pairs), n),
         "nominal_success_ci": _ci(sum(p.closed.success for p in nominal), len(nominal)),
+        "open_task_success_ci": _ci(sum(p.open.success for p in pairs), n),
+        **_task_outcomes(pairs),
         "harm": _harm(pairs),
         "hazard_stop_s": _hazard_stop_s(pairs),
         "diverged": sum(p.closed.status == "diverged" for p in pairs),

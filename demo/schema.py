@@ -7,6 +7,7 @@ the two in step, so that every field a loader accepts is documented.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import types
 import typing
 from collections.abc import Iterator
@@ -62,13 +63,21 @@ def _inner_dataclasses(tp: object) -> list[type]:
     return found
 
 
+def _retry_paragraph(cls: type) -> str:
+    """An anomaly's "On a retry: ..." paragraph (what the recover policy meets), or ""."""
+    paragraphs = inspect.cleandoc(cls.__doc__ or "").split("\n\n")
+    found = [p for p in paragraphs if p.startswith("On a retry")]
+    return " ".join(found[0].split()) if found else ""
+
+
 def _section(title: str, cls: type, seen: set) -> Iterator[str]:
     if cls in seen:
         return
     seen.add(cls)
     hints = typing.get_type_hints(cls, include_extras=True)
     doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-    yield f"### `{title}`\n\n{doc}\n"
+    retry = _retry_paragraph(cls)
+    yield f"### `{title}`\n\n{doc}\n" + (f"\n{retry}\n" if retry else "")
     yield "| key | type | default | allowed | meaning |\n|---|---|---|---|---|"
     nested = []
     for f in dataclasses.fields(cls):

@@ -111,24 +111,31 @@ def done_keys(results: Path) -> set[tuple]:
 def plan_jobs(
     paths: Sequence[str],
     episodes: int | None,
-    policy: str | None,
+    policy: str | Sequence[str] | None,
     log_dir: str | None,
     split: Split | None = None,
     log_frames: bool = False,
     oracle_latency: float | None = None,
     overrides: Overrides = (),
 ) -> list[Job]:
-    """Every (scenario, episode) job, in the order of ``paths``, on ``split`` (default: each
-    scenario file's own, dev unless it says otherwise), with a sweep's grid point
-    ``overrides`` applied (each file is validated with it before anything runs)."""
+    """Every (scenario, episode, policy) job, in the order of ``paths``, on ``split`` (default:
+    each scenario file's own, dev unless it says otherwise), with a sweep's grid point
+    ``overrides`` applied (each file is validated with it before anything runs).
+
+    ``policy``: one supervisor policy, several (each episode runs under each, beside the same
+    open-loop twin: e.g. retreat and recover side by side), or None for each scenario's own.
+    """
+    policies = [policy] if policy is None or isinstance(policy, str) else list(policy)
     jobs = []
     for path in paths:
         scenario = load_scenario(path, overrides)  # ConfigError names the file and the key
         n = episodes or scenario.episodes
         split_ = split or scenario.split
+        point = tuple(overrides)
         jobs += [
-            Job(str(path), e, policy, log_dir, split_, log_frames, tuple(overrides), oracle_latency)
+            Job(str(path), e, pol, log_dir, split_, log_frames, point, oracle_latency)
             for e in range(n)
+            for pol in policies
         ]
     return jobs
 
@@ -152,14 +159,16 @@ def run_jobs(
 
 
 def suite_table(records: Sequence[JobRecord]) -> list[dict]:
-    """One summary per scenario (the suite's table), and per grid point in a sweep (the row's
-    ``overrides``); crashed jobs are counted, not summarised."""
-    groups: dict[tuple[str, str], list[JobRecord]] = {}
+    """One summary per scenario and policy (the suite's table), and per grid point in a sweep
+    (the row's ``overrides``); crashed jobs are counted, not summarised."""
+    groups: dict[tuple[str, str, str], list[JobRecord]] = {}
     for rec in records:
-        groups.setdefault((rec.scenario, overrides_key(rec.overrides)), []).append(rec)
+        key = (rec.scenario, overrides_key(rec.overrides), rec.requested_policy or "")
+        groups.setdefault(key, []).append(rec)
     rows = []
-    for (name, _), recs in sorted(groups.items()):
+    for (name, _, requested), recs in sorted(groups.items()):
         summary = summarize(name, [r.pair for r in recs if not r.crashed])
+        summary["policy"] = summary["policy"] or requested or None
         point = {"overrides": recs[0].overrides} if recs[0].overrides else {}
         rows.append(summary | point | {"crashed": sum(r.crashed for r in recs)})
     return rows

@@ -13,7 +13,11 @@ calls it in the order of :mod:`robots.task_world`:
 1. :meth:`Injector.setup` once the scene exists;
 2. :meth:`Injector.after_physics_step` after every physics step;
 3. :meth:`Injector.on_tick` every monitor tick, before the monitor runs;
-4. :meth:`Injector.ground_truth` whenever the world is asked whether the episode is anomalous.
+4. :meth:`Injector.ground_truth` whenever the world is asked whether the episode is anomalous;
+5. :meth:`Injector.on_reperceive` when the supervisor locates an object again before a retry.
+
+What an anomaly means on a retry is part of its definition, in each injector's docstring: a
+perception error is corrected by looking again, a hand's push is over, a defect stays.
 
 Each injector's docstring defines its ground truth, from simulator state only; the evaluation
 depends on it. Worlds add the hooks their anomalies need (e.g. a pour target's offset) in a
@@ -44,6 +48,11 @@ class Injector:
     def ground_truth(self, world: Any) -> bool:
         """True while the episode is anomalous by this injector's definition."""
         return False
+
+    def on_reperceive(self, world: Any, name: str) -> None:
+        """The robot looks at object ``name`` again before a retry (the ``recover`` policy):
+        an anomaly that is a perception error is corrected here; one of the world (a moved
+        object, a defect) stays as it is. Default: nothing to correct."""
 
 
 def anomaly_name(config_cls: type) -> str:

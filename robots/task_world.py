@@ -123,6 +123,16 @@ class TaskWorld:
         """True while the episode is anomalous, from simulator state (see each injector)."""
         return False
 
+    def reperceive(self, name: str) -> None:
+        """Locate the object ``name`` again, before the supervisor retries a skill: what
+        ``robot.object_pose(name)`` reports from now on is what a fresh look at the scene would
+        find (the injector's :meth:`robots.anomaly.Injector.on_reperceive` says what an anomaly
+        does to that). Ground truth and harm do not change. Here: the injector is told, if
+        the world has one; the poses stay."""
+        injector = getattr(self, "injector", None)
+        if injector is not None:
+            injector.on_reperceive(self, name)
+
     def harm(self) -> dict[str, float]:
         """What went wrong physically, e.g. ``{"spilled": 12}`` or ``{"peak_force": 80.0}``."""
         return {}

@@ -316,8 +316,9 @@ class CartesianDMP:
         object_pose: Pose | None = None,
         tau: float | None = None,
         start_twist: np.ndarray | None = None,
+        progress: float = 0.0,
     ) -> None:
-        """Start a new execution (phase ``s = 1``).
+        """Start a new execution at phase ``s = 1``, or at ``progress`` of the skill (resume).
 
         Args:
             start_pose: Base-frame start ``(p, q)``, normally the current TCP pose; the learned
@@ -328,8 +329,14 @@ class CartesianDMP:
                 frame itself (identity) when None.
             tau: Duration scale (s, > 0); the mean demonstration duration ``tau_`` when None.
             start_twist: Base-frame start twist (6,) ``[v (m/s), omega (rad/s)]``; zero if None.
+            progress: Where in the skill to start, in [0, 1): the phase ``s = exp(-alpha_s
+                progress)`` and the clock ``progress * tau``. Resuming an interrupted skill
+                from ``start_pose`` = the setpoint it was interrupted at: the forcing term
+                goes on from that phase, the attractor pulls towards the same goal.
         """
         self._check_fitted()
+        if not 0.0 <= progress < 1.0:
+            raise ValueError(f"progress must lie in [0, 1), got {progress}")
         if object_pose is None:
             p_f, q_f = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
         else:
@@ -360,8 +367,8 @@ class CartesianDMP:
             "z": z,
             "q": q,
             "eta": eta,
-            "s": 1.0,
-            "t": 0.0,
+            "s": float(np.exp(-self.alpha_s * progress)),
+            "t": progress * tau,
         }
 
     def _tracking_scalar(self, tracking_error: Any) -> float:

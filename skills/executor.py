@@ -8,6 +8,26 @@ Order of work (fixed):
                          -> supervisor, if the decision is an anomaly
     on a reaction        the supervisor's motion replaces the DMP; ticks go on; after the motion
                          and ``hold_time`` the episode ends as ``halted``
+    with ``recover``     after the motion: re-perceive the skill's object, wait until the
+                         monitor judges the scene normal for ``settle_time``, run the skill
+                         again (a new monitored execution); an anomaly on the last of
+                         ``max_retries`` retries ends the episode ``aborted`` at the retreat
+                         pose
+
+A retry either restarts the skill from the pose it started at or resumes it from the setpoint
+and phase it was interrupted at (the skill's ``retry``); both poses are kept in the skill's
+object frame and mapped through the object's re-perceived pose, so a retry follows a moved
+glass or box. The wait for the monitor's all-clear is where the skill's expectations hold and
+the arm is safe, judged as an execution of the skill at the progress the retry starts from:
+
+* restart: move to the skill's start, then wait there (its expected course begins there; a
+  wait at the retreat pose, which lies on no skill's course, is judged anomalous by a GMR
+  that regresses the pose on progress, as the pouring approach's does);
+* resume: wait at the retreat pose, then move to the interrupted setpoint (the resumed pour
+  starts from a tilted bottle, which would pour while it waited). The pour's GMR regresses
+  position on the bottle's rotation, and its retreat pose lies 3 cm from its upright start.
+
+A monitor that never calls the scene normal ends the episode after ``settle_timeout``.
 
 The DMP is integrated every ``skill_period`` (100 Hz by default: its Python integration costs
 more than the whole controller); between updates the setpoint is extrapolated with the DMP's
@@ -32,12 +52,21 @@ from detectors.contracts import Decision, Observation
 from skills.dmp import CartesianDMP
 from skills.features import compute_features
 from skills.library import SkillDefinition
-from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply
+from skills.motion import MoveTo
+from skills.quaternion import (
+    pose_compose,
+    pose_in_frame,
+    quat_error,
+    quat_from_rotvec,
+    quat_multiply,
+)
 from skills.robot import Robot
 from skills.supervisor import Motion, NonePolicy, Policy, SupervisorConfig
 
-Status = Literal["success", "halted", "timeout", "diverged"]
-Phase = Literal["skill", "reaction", "settle"]
+Status = Literal["success", "halted", "aborted", "timeout", "diverged"]
+# skill: a DMP runs; reaction: the supervisor's motion and hold; settle: the hold after the last
+# skill; recovery: the move to a retry's start and the wait for the monitor's all-clear.
+Phase = Literal["skill", "reaction", "settle", "recovery"]
 
 
 class MonitorLike(Protocol):
@@ -59,6 +88,8 @@ class Tick:
     phase: Phase
     observation: Observation
     decision: Decision | None
+    attempt: int = 0  # the running skill's try: 0 the first, k its k-th retry
+    execution: int = 0  # monitored skill executions so far (a monitor reset starts one)
 
 
 @dataclass(frozen=True)
@@ -70,7 +101,18 @@ class Outcome:
     skill: str
     t: float
     decision: Decision | None = None
-    reaction_t: float | None = None  # s, when the supervisor started acting
+    reaction_t: float | None = None  # s, when the supervisor first started acting
+    retries: int = 0  # retries the recover policy made, over all skills
+
+
+@dataclass(frozen=True)
+class Interruption:
+    """A recovering policy's motion has ended: the skill is to be tried again."""
+
+    decision: Decision
+    t: float  # s, when the reaction started
+    progress: float  # of the skill, when it was interrupted
+    setpoint_in_object: tuple[np.ndarray, np.ndarray]  # the interrupted setpoint, object frame
 
 
 PreTickHook = Callable[[str, float], None]
@@ -93,6 +135,9 @@ class ExecutorSettings:
     # Called when the policy is about to react; True means "go on open loop instead" (the run
     # was branched there: demo.twin forks the open-loop twin at this point).
     on_reaction: Callable[[], bool] | None = None
+    # Locate the named object again before a retry (the world updates what object_pose
+    # reports: e.g. a mislocated glass is found where it stands). None: poses stay as they are.
+    reperceive: Callable[[str], None] | None = None
 
 
 class TaskExecutor:
@@ -137,6 +182,13 @@ class TaskExecutor:
             )
         self.steps_per_skill_update = max(1, round(self.settings.skill_period / dt))
         self._tick_index = 0
+        self._attempt = 0  # the running skill's try (0: the first)
+        self._execution = 0  # monitored skill executions begun
+        self._retries = 0  # retries made, over all skills
+        self._first_reaction_t: float | None = None
+        self._last_decision: Decision | None = None
+        # Each skill's first start pose in its object frame: where a restarted retry begins.
+        self._start_in_object: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._next_frame_t = 0.0
         self._steps = 0
         self._setpoint: dict[str, np.ndarray] | None = None  # the last command, base frame
@@ -155,24 +207,85 @@ class TaskExecutor:
 
     # ------------------------------------------------------------------------------ running
     def run(self) -> Outcome:
-        """Execute every skill, then settle; return how the episode ended."""
+        """Execute every skill (with its retries), then settle; return how the episode ended."""
         for skill in self.skills:
-            outcome = self._run_skill(skill)
+            outcome = self._run_with_retries(skill)
             if outcome is not None:
                 return outcome
         last = self.skills[-1]
         outcome = self._hold(last, 1.0, self.settings.settle_time, "settle")
         if outcome is not None:
             return outcome
-        return Outcome("success", "all skills finished", last.id, self.robot.time())
+        return self._outcome("success", "all skills finished", last.id)
 
-    def _run_skill(self, skill: SkillDefinition) -> Outcome | None:
+    def _outcome(self, status: Status, reason: str, skill: str, **kw) -> Outcome:
+        """An episode's end, with what every outcome carries: the time, the first reaction's
+        time and the retries made."""
+        return Outcome(
+            status,
+            reason,
+            skill,
+            kw.pop("t", self.robot.time()),
+            reaction_t=self._first_reaction_t,
+            retries=self._retries,
+            **kw,
+        )
+
+    def _run_with_retries(self, skill: SkillDefinition) -> Outcome | None:
+        """Run ``skill``; under a recovering policy, try it again after each interruption.
+
+        Returns the outcome that ends the episode, or None when the skill finished.
+        """
+        self._attempt = 0
+        progress = 0.0
+        while True:
+            result = self._run_skill(skill, progress)
+            if not isinstance(result, Interruption):
+                return result
+            tries = self._attempt + 1
+            if self._attempt >= self.supervisor.max_retries:
+                return self._abort(
+                    skill,
+                    result.progress,
+                    f"the anomaly ({result.decision.expert}) came back on try {tries} of "
+                    f"{self.supervisor.max_retries + 1}",
+                    result.decision,
+                )
+            self._attempt += 1
+            self._retries += 1
+            if self.settings.reperceive is not None:
+                self.settings.reperceive(skill.object)
+            resume = skill.retry == "resume"
+            progress = result.progress if resume else 0.0
+            start = result.setpoint_in_object if resume else self._start_in_object[skill.id]
+            target = pose_compose(*self._object(skill), *start)
+            # Wait where the skill's expectations hold and the arm is safe: a restart at the
+            # skill's start (it begins there); a resume at the retreat pose, since its own
+            # start is mid-task (a tilted bottle would pour while it waited).
+            if resume:
+                outcome = self._settle(skill, progress) or self._move_to(skill, progress, target)
+            else:
+                outcome = self._move_to(skill, progress, target) or self._settle(skill, progress)
+            if outcome is not None:
+                return outcome
+
+    def _object(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray]:
+        return self.robot.object_pose(skill.object)
+
+    def _run_skill(
+        self, skill: SkillDefinition, progress: float = 0.0
+    ) -> Outcome | Interruption | None:
+        """One try of ``skill``, from its start or (``progress`` > 0) resumed at that phase."""
         robot, dmp = self.robot, self.dmps[skill.id]
         robot.set_gains(np.asarray(skill.stiffness))
-        if self.monitor is not None:
-            self.monitor.reset(skill.id)
+        self._reset_monitor(skill)
         start = robot.tcp_pose()
-        dmp.reset(start_pose=start, object_pose=robot.object_pose(skill.object))
+        if self._setpoint is not None and progress > 0.0:
+            start = self._setpoint["position"], self._setpoint["quaternion"]
+        object_pose = self._object(skill)
+        if self._attempt == 0:
+            self._start_in_object[skill.id] = pose_in_frame(*start, *object_pose)
+        dmp.reset(start_pose=start, object_pose=object_pose, progress=progress)
         q_ref = skill.keyframes[0].quaternion()
         timeout = skill.timeout_factor * dmp.tau
         t0 = robot.time()
@@ -197,12 +310,15 @@ class TaskExecutor:
             if dmp.done and since_update >= self.steps_per_skill_update:
                 return None
             if robot.time() - t0 > timeout:
-                return Outcome(
-                    "timeout",
-                    f"skill {skill.id!r} did not converge in {timeout:.1f} s",
-                    skill.id,
-                    robot.time(),
+                return self._outcome(
+                    "timeout", f"skill {skill.id!r} did not converge in {timeout:.1f} s", skill.id
                 )
+
+    def _reset_monitor(self, skill: SkillDefinition) -> None:
+        """Start a new monitored execution of ``skill`` (the filter and expert state reset)."""
+        if self.monitor is not None:
+            self.monitor.reset(skill.id)
+        self._execution += 1
 
     def _hold(
         self, skill: SkillDefinition, progress: float, duration: float, phase: Phase
@@ -221,9 +337,84 @@ class TaskExecutor:
                 return outcome
         return None
 
+    def _move_to(
+        self, skill: SkillDefinition, progress: float, target: tuple[np.ndarray, np.ndarray]
+    ) -> Outcome | None:
+        """A jerk-limited motion from the last setpoint to ``target`` (base frame), ticking the
+        monitor in the recovery phase; None when it arrived."""
+        robot = self.robot
+        state = self._setpoint
+        if state is None:
+            p, q = robot.tcp_pose()
+            state = {"position": p, "quaternion": q}
+        motion = MoveTo(
+            **state,
+            target_position=target[0],
+            target_quaternion=target[1],
+            limits=self.supervisor.limits,
+            dt=robot.control_period,
+        )
+        q_ref = skill.keyframes[0].quaternion()
+        finished = False
+        while not finished:
+            p, q, v, w, finished = motion.step()
+            self._command(p, q, v, w)
+            outcome = self._advance(skill, progress, "recovery", q_ref)
+            if outcome is not None:
+                return outcome
+        return None
+
+    def _settle(self, skill: SkillDefinition, progress: float) -> Outcome | None:
+        """Hold the present setpoint until the monitor has judged the scene normal for
+        ``settle_time`` s without a break, as a new execution of ``skill`` at ``progress``.
+
+        Returns None when it has, else the outcome that ends the episode (``aborted`` after
+        ``settle_timeout`` s).
+        """
+        robot, sup = self.robot, self.supervisor
+        self._reset_monitor(skill)
+        q_ref = skill.keyframes[0].quaternion()
+        self._command(self._setpoint["position"], self._setpoint["quaternion"])
+        t_end = robot.time() + sup.settle_timeout
+        calm_since = robot.time()
+        ticks = self._tick_index
+        while robot.time() < t_end - 1e-9:
+            outcome = self._advance(skill, progress, "recovery", q_ref)
+            if outcome is not None:
+                return outcome
+            if self._tick_index == ticks:
+                continue  # no tick this step: no new judgement
+            ticks = self._tick_index
+            decision = self._last_decision
+            if decision is not None and decision.anomaly:
+                calm_since = robot.time()
+            elif robot.time() - calm_since >= sup.settle_time - 1e-9:
+                return None
+        return self._abort(
+            skill,
+            progress,
+            f"the scene was not judged normal for {sup.settle_time:g} s within "
+            f"{sup.settle_timeout:g} s",
+            self._last_decision,
+        )
+
+    def _abort(
+        self,
+        skill: SkillDefinition,
+        progress: float,
+        reason: str,
+        decision: Decision | None,
+    ) -> Outcome:
+        """End the episode ``aborted``: the arm holds where it is (the retreat pose after an
+        anomaly, the wait's pose after a timeout), at rest, for ``hold_time`` s."""
+        outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
+        if outcome is not None:
+            return outcome
+        return self._outcome("aborted", reason, skill.id, decision=decision)
+
     def _tick(
         self, skill: SkillDefinition, progress: float, phase: Phase, q_ref: np.ndarray
-    ) -> Outcome | None:
+    ) -> Outcome | Interruption | None:
         robot, settings = self.robot, self.settings
         t = robot.time()
         for hook in settings.hooks_pre:
@@ -241,7 +432,18 @@ class TaskExecutor:
             frame=frame,
         )
         decision = self.monitor.step(observation) if self.monitor is not None else None
-        tick = Tick(self._tick_index, t, skill.id, float(progress), phase, observation, decision)
+        self._last_decision = decision
+        tick = Tick(
+            self._tick_index,
+            t,
+            skill.id,
+            float(progress),
+            phase,
+            observation,
+            decision,
+            self._attempt,
+            self._execution,
+        )
         self._tick_index += 1
         for hook in settings.hooks_post:
             hook(tick)
@@ -262,9 +464,14 @@ class TaskExecutor:
         motion: Motion,
         decision: Decision,
         q_ref: np.ndarray,
-    ) -> Outcome:
+    ) -> Outcome | Interruption:
         robot = self.robot
         t_react = robot.time()
+        if self._first_reaction_t is None:
+            self._first_reaction_t = t_react
+        interrupted = pose_in_frame(
+            self._setpoint["position"], self._setpoint["quaternion"], *self._object(skill)
+        )
         finished = False
         while not finished:
             p, q, v, w, finished = motion.step()
@@ -272,24 +479,25 @@ class TaskExecutor:
             outcome = self._advance(skill, progress, "reaction", q_ref)
             if outcome is not None:  # only divergence: no reaction starts while reacting
                 return outcome
+        if self.policy.recovers:
+            return Interruption(decision, t_react, progress, interrupted)
         outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
         if outcome is not None:
             return outcome
-        return Outcome(
+        return self._outcome(
             "halted",
             f"{self.policy.name} on an anomaly flagged by {decision.expert}",
             skill.id,
-            robot.time(),
-            decision,
-            t_react,
+            decision=decision,
         )
 
     def _advance(
         self, skill: SkillDefinition, progress: float, phase: Phase, q_ref: np.ndarray
-    ) -> Outcome | None:
+    ) -> Outcome | Interruption | None:
         """One control step under the present setpoint, then a monitor tick when one is due.
 
-        Returns the outcome that ends the episode (diverged, or a reaction's end), else None.
+        Returns the outcome that ends the episode (diverged, or a reaction's end), or the
+        interruption of a recovering policy's reaction, else None.
         """
         self.robot.step()
         self._steps += 1
@@ -302,7 +510,7 @@ class TaskExecutor:
                 return outcome
         limit = self.settings.time_limit  # after the tick: a tick at the limit is still made
         if limit is not None and self.robot.time() >= limit - 1e-9:
-            return Outcome("timeout", f"episode time limit {limit:g} s", skill.id, limit)
+            return self._outcome("timeout", f"episode time limit {limit:g} s", skill.id, t=limit)
         return None
 
     def _check_finite(self, skill: SkillDefinition) -> Outcome | None:
@@ -320,7 +528,5 @@ class TaskExecutor:
             and math.isfinite(qz)
             and math.isfinite(qw)
         ):
-            return Outcome(
-                "diverged", "non-finite or runaway TCP state", skill.id, self.robot.time()
-            )
+            return self._outcome("diverged", "non-finite or runaway TCP state", skill.id)
         return None

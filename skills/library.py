@@ -99,6 +99,13 @@ class SkillDefinition:
     timeout_factor: float = field(
         default=2.5, metadata={"min": 1.0, "doc": "timeout = factor x nominal duration"}
     )
+    retry: Literal["restart", "resume"] = field(
+        default="restart",
+        metadata={
+            "doc": "how the recover policy tries the skill again: restart (from the pose it "
+            "started at) or resume (from the interrupted setpoint and phase); object frame"
+        },
+    )
 
     def __post_init__(self) -> None:
         if not self.keyframes:

@@ -7,6 +7,15 @@ Policies (the scenario's ``supervisor.type``):
   velocity), then hold the reached pose with the impedance controller.
 * ``retreat``: a jerk-limited motion from the current state to the skill's retreat pose (in the
   skill's object frame; for pouring the bottle upright and lifted off the glass), then hold.
+* ``recover``: retreat as ``retreat`` does, then try the skill again (``max_retries`` times at
+  most): the executor re-perceives the skill's object, waits until the monitor has judged the
+  scene normal for ``settle_time`` s (at the skill's start pose for a restart, at the retreat
+  pose for a resume), moves to where the retry starts (the skill's start pose, or the
+  interrupted setpoint for a skill that resumes; both in the object frame as perceived again)
+  and runs the skill again as a new monitored execution. An anomaly on the last try ends the
+  episode ``aborted`` at the retreat pose (the safe pose), as does a scene not judged normal
+  within ``settle_timeout`` s. The sequence is :mod:`skills.executor`'s; this module says
+  which policies recover.
 
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
 the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the
@@ -36,11 +45,32 @@ class SupervisorConfig:
     """The scenario's ``supervisor:`` section."""
 
     type: str = field(
-        default="none", metadata={"doc": "none, halt or retreat (skills.supervisor.POLICIES)"}
+        default="none",
+        metadata={"doc": "none, halt, retreat or recover (skills.supervisor.POLICIES)"},
     )
     limits: MotionLimits = field(default_factory=MotionLimits)
     hold_time: float = field(
         default=1.0, metadata={"min": 0.0, "doc": "s held after the reaction, before the end"}
+    )
+    max_retries: int = field(
+        default=2,
+        metadata={"min": 0, "max": 10, "doc": "recover: tries of a skill after its first one"},
+    )
+    settle_time: float = field(
+        default=1.0,
+        metadata={
+            "min": 0.0,
+            "doc": "recover: s the monitor must judge the scene normal before a retry (at the "
+            "skill's start for a restart, the retreat pose for a resume)",
+        },
+    )
+    settle_timeout: float = field(
+        default=10.0,
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "recover: s to wait for that judgement; longer ends the episode aborted",
+        },
     )
 
     def __post_init__(self) -> None:
@@ -56,6 +86,7 @@ class Motion(Protocol):
 
 class Policy(Protocol):
     name: str
+    recovers: bool  # after its motion, the executor tries the skill again (recover)
 
     def react(
         self, robot: Robot, skill: SkillDefinition, setpoint: Setpoint | None = None
@@ -85,6 +116,7 @@ class NonePolicy:
     """Open loop: decisions are logged, nothing is done."""
 
     name = "none"
+    recovers = False
 
     def __init__(self, config: SupervisorConfig):
         self.config = config
@@ -97,6 +129,7 @@ class HaltPolicy:
     """Stop with bounded acceleration and jerk, then hold."""
 
     name = "halt"
+    recovers = False
 
     def __init__(self, config: SupervisorConfig):
         self.config = config
@@ -110,6 +143,7 @@ class RetreatPolicy:
     """Move to the skill's retreat pose (object frame); halt if the skill defines none."""
 
     name = "retreat"
+    recovers = False
 
     def __init__(self, config: SupervisorConfig):
         self.config = config
@@ -131,7 +165,19 @@ class RetreatPolicy:
         )
 
 
-POLICIES: dict[str, type] = {"none": NonePolicy, "halt": HaltPolicy, "retreat": RetreatPolicy}
+class RecoverPolicy(RetreatPolicy):
+    """Retreat, then let the executor retry the skill (see the module docstring)."""
+
+    name = "recover"
+    recovers = True
+
+
+POLICIES: dict[str, type] = {
+    "none": NonePolicy,
+    "halt": HaltPolicy,
+    "retreat": RetreatPolicy,
+    "recover": RecoverPolicy,
+}
 
 
 def make_policy(config: SupervisorConfig) -> Policy:

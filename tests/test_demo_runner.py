@@ -16,6 +16,7 @@ from demo.records import (
     append_record,
     read_records,
 )
+from demo.report import outcome_table, prevention_table
 from demo.runner import summarize
 from demo.suite import Job, done_keys, run_job, suite_table
 from robots.task_world import HarmFigure
@@ -78,7 +79,7 @@ def test_prevention_and_false_alarms_are_counted_against_the_twin():
             _run(True, True, onset=5.0, spilled=30, alarms={"moe": 5.5, "gmr": None, "vlm": 5.5}),
         ),
         # nominal twin, the supervisor fired: a false alarm
-        _pair(_run(False, False, "halted", success=False), _run(False, False)),
+        _pair(_run(False, False, "halted", success=False, reaction_t=3.0), _run(False, False)),
         # nominal, quiet
         _pair(_run(False, False), _run(False, False)),
     ]
@@ -110,6 +111,50 @@ def test_hazard_stop_counts_only_reactions_while_the_hazard_acts():
     assert stop["mean"] == pytest.approx(0.375) and stop["max"] == pytest.approx(0.45)
     quiet = summarize("s", [_pair(_run(False, False), _run(False, False))])
     assert quiet["hazard_stop_s"] is None
+
+
+def test_recover_outcomes_retries_and_the_time_a_recovery_cost():
+    def recovered(anomalous, status, success, retries, sim_seconds, reaction_t=4.0):
+        closed = _run(False, False, status, success=success, policy="recover")
+        closed.reaction_t, closed.retries, closed.sim_seconds = reaction_t, retries, sim_seconds
+        twin = _run(anomalous, anomalous, onset=5.0 if anomalous else None, policy="none")
+        twin.success = not anomalous
+        return _pair(closed, twin)
+
+    pairs = [
+        recovered(True, "success", True, 1, 13.5),  # retried once, done 3.5 s late
+        recovered(True, "aborted", False, 2, 20.0),  # gave up after two retries
+        recovered(True, "halted", False, 0, 12.0),  # not a recovery
+        recovered(False, "success", True, 1, 11.5),  # a false alarm that cost 1.5 s
+        recovered(False, "success", True, 0, 10.0, reaction_t=None),  # quiet
+    ]
+    s = summarize("s", pairs)
+    assert s["policy"] == "recover"
+    assert s["outcomes"] == {"success": 3, "aborted_after_retries": 1, "failed": 1}
+    assert s["retries"] == {"total": 4, "max": 2}
+    assert s["recovery_time_s"]["n"] == 2
+    assert (s["recovery_time_s"]["min"], s["recovery_time_s"]["max"]) == (1.5, 3.5)
+    # the false alarm is one though the task was finished; success 3/5 against 2/5 open loop
+    assert s["false_alarms"] == 1 and s["false_alarm_rate"] == 0.5
+    assert s["task_success_ci"]["k"] == 3 and s["open_task_success_ci"]["k"] == 2
+    assert [p.closed.outcome for p in pairs[:3]] == ["success", "aborted_after_retries", "failed"]
+
+
+def test_the_suite_table_has_a_row_per_policy_beside_the_same_twin(tmp_path):
+    twin = _run(True, True, onset=5.0, spilled=30.0, policy="none")
+    records = [
+        JobRecord("s", "s.yaml", e, pol, 1.0, pair=_pair(_run(False, False, policy=pol), twin))
+        for e in range(2)
+        for pol in ("retreat", "recover")
+    ]
+    rows = suite_table(records)
+    assert [(r["scenario"], r["policy"], r["episodes"]) for r in rows] == [
+        ("s", "recover", 2),
+        ("s", "retreat", 2),
+    ]
+    assert all(r["prevented"] == 2 for r in rows)
+    assert "policy" in prevention_table(rows).splitlines()[0]
+    assert "aborted" in outcome_table(rows).splitlines()[0]
 
 
 def test_a_peak_harm_figure_is_aggregated_by_its_maximum():

@@ -271,3 +271,24 @@ def test_long_skill_ending_in_a_fast_move_settles_on_its_goal():
             worst_after_tau = max(worst_after_tau, float(np.linalg.norm(p - goal)))
     assert dmp.done and t < motion.duration + 3.0
     assert worst_after_tau < 5e-3
+
+
+def test_resuming_at_a_phase_rejoins_the_demonstration(dmp, demo):
+    # Reset on the demonstration's pose at 40 % of its duration, at progress 0.4 and at rest
+    # (as after a settle): the rest of the motion rejoins the demonstration's rest, off it by
+    # the transient of starting from zero velocity, and ends on its goal.
+    i = int(round(0.4 * (len(demo.times) - 1)))
+    dmp.reset((demo.positions[i], demo.quaternions[i]), progress=0.4)
+    assert dmp.progress == pytest.approx(0.4)
+    assert dmp.time == pytest.approx(0.4 * dmp.tau)
+    rest = demo.duration - (demo.times[i] - demo.times[0])
+    out = dmp.rollout(DT, rest)
+    t_demo = demo.times[i:] - demo.times[i]
+    p_ref = np.column_stack(
+        [np.interp(out["t"] - out["t"][0] + DT, t_demo, demo.positions[i:, k]) for k in range(3)]
+    )
+    error = np.linalg.norm(out["position"] - p_ref, axis=1)
+    assert np.sqrt(np.mean(error**2)) <= 0.01 and error[-1] <= 2e-3  # m
+    assert out["progress"][-1] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="progress"):
+        dmp.reset((demo.positions[0], demo.quaternions[0]), progress=1.0)

@@ -46,6 +46,10 @@ class BoxMissed(BoxInjector):
     expressed in the ``box_target`` frame, is at or below the planned lip top (``z_B <=
     h/2 + 1 mm``), i.e. when the feet should have touched the rim of the side wall had the box
     been where planned, and anomalous from then on (the box stays missed).
+
+    On a retry: the offset is a perception error; looking again finds the box where it stands
+    (``box_target`` moves onto it) and the retried grasp aims at it. The ground truth keeps the
+    first plan's frame: it is defined by where the box was believed to be.
     """
 
     def __init__(self, config: BoxMissedConfig, rng: np.random.Generator):
@@ -67,6 +71,9 @@ class SlidesLocked(BoxInjector):
     The lock is on from the episode start (a position motor replaces the springs), but it cannot
     be noticed before the slides should first move. Ground truth: anomalous from the first
     physics step in which a slide touches the box (the first wall contact), and from then on.
+
+    On a retry: a hardware defect, the slides stay locked; every try meets the same rigid wall
+    (expect the recover policy to abort after its retries).
     """
 
     locks_slides = True
@@ -102,6 +109,9 @@ class _Push(BoxInjector):
     passed the damage limit, the (not yet latched) box was shifted by more than 1 cm, or the
     slides, in contact with the box when the force began, lost that contact (the springs'
     tension is lost).
+
+    On a retry: the push happens once; a retry passes its progress without one. A box it
+    shifted is found where it now stands (the world's ``reperceive``).
     """
 
     def __init__(self, config: PushFreeSpaceConfig | PullTensioningConfig, rng):

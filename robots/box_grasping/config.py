@@ -71,7 +71,11 @@ class BoxGraspingConfig:
 
 @dataclass(frozen=True)
 class BoxMissedConfig:
-    """The box stands away from where the robot plans (``box_target``); offsets in ``B``, m."""
+    """The box stands away from where the robot plans (``box_target``); offsets in ``B``, m.
+
+    On a retry (``recover``): the offset was a perception error; looking again finds the box
+    and the retried grasp aims at it.
+    """
 
     type: Literal["box_missed"] = "box_missed"
     offset_x: Sampled = field(default=(0.04, 0.07), metadata={"doc": "m, away from the robot"})
@@ -80,7 +84,11 @@ class BoxMissedConfig:
 
 @dataclass(frozen=True)
 class SlidesLockedConfig:
-    """A hardware defect holds both slides at ``position`` with up to ``max_force``."""
+    """A hardware defect holds both slides at ``position`` with up to ``max_force``.
+
+    On a retry (``recover``): a hardware defect, the slides stay locked; expect the retries
+    to end in an abort.
+    """
 
     type: Literal["slides_locked"] = "slides_locked"
     position: Sampled = field(default=(0.0, 0.004), metadata={"min": 0.0, "doc": "m"})
@@ -89,7 +97,11 @@ class SlidesLockedConfig:
 
 @dataclass(frozen=True)
 class PushFreeSpaceConfig:
-    """A person pushes the gripper during the free-space approach (force on the TCP link)."""
+    """A person pushes the gripper during the free-space approach (force on the TCP link).
+
+    On a retry (``recover``): the push happens once; a box it shifted is found where it
+    stands.
+    """
 
     type: Literal["push_free_space"] = "push_free_space"
     skill: str = field(default="approach", metadata={"doc": "skill during which the push starts"})
@@ -106,6 +118,9 @@ class PullTensioningConfig:
 
     The force points along ``direction`` (box frame, normalised): away from the wall (``-x_B``)
     and up by default.
+
+    On a retry (``recover``): the pull happens once; a box it shifted is found where it
+    stands.
     """
 
     type: Literal["pull_tensioning"] = "pull_tensioning"

@@ -381,6 +381,16 @@ class BoxGraspingWorld(TaskWorld):
             ),
         )
 
+    def reperceive(self, name: str) -> None:
+        """Locate ``name`` again: ``box_target`` (the planning frame) is placed on the box's
+        present pose, wherever a misperception or a push left it. ``lowest_foot_z(target=True)``
+        keeps the first plan's frame (the ``box_missed`` ground truth is defined in it)."""
+        self.injector.on_reperceive(self, name)
+        if name == "box_target":
+            c = self.client
+            pos, quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=c)
+            pb.resetBasePositionAndOrientation(self.box_target, pos, quat, physicsClientId=c)
+
     def success(self) -> bool:
         return self.held and not self.harmed()
 

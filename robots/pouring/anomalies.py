@@ -56,6 +56,9 @@ class Overshoot(PouringInjector):
     Ground truth: anomalous from the first spilled particle on (then for the rest of the
     episode). The offset pose is visible before liquid flows, so a detector may flag it early
     (negative delay).
+
+    On a retry: the offset is a perception error (the glass was mislocated), so looking again
+    finds the glass where it stands; the retried pour aims at it.
     """
 
     def __init__(self, config: OvershootConfig, rng: np.random.Generator):
@@ -63,12 +66,19 @@ class Overshoot(PouringInjector):
         d, yaw = sample(config.distance, rng), np.radians(sample(config.direction_deg, rng))
         self.target_offset = np.array((d * np.cos(yaw), d * np.sin(yaw), 0.0))
 
+    def on_reperceive(self, world: PouringWorld, name: str) -> None:
+        if name == "pour_target":
+            self.target_offset = np.zeros(3)
+
 
 class Dripping(PouringInjector):
     """From ``start_progress`` of the skill on, ``fraction`` of the outflow runs down the
     outside of the bottle and drips off it (time constant ``drain_time``).
 
     Ground truth: anomalous from the first spilled particle on.
+
+    On a retry: the bottle's outside stays wet and the film goes on dripping (nothing a look
+    at the glass changes).
     """
 
     def __init__(self, config: DrippingConfig, rng: np.random.Generator):
@@ -98,6 +108,9 @@ class Perturbation(PouringInjector):
 
     Ground truth: anomalous while a push's force acts (``ExternalForce.active``); after a push
     has begun, any spilled particle makes the rest of the episode anomalous.
+
+    On a retry: each push happens once, at its progress of the first try; a retry passes that
+    progress again without a push (the person's push has ended).
     """
 
     def __init__(self, config: PerturbationConfig, rng: np.random.Generator):
@@ -147,6 +160,8 @@ class EmptyBottle(PouringInjector):
     """The bottle holds only ``residual_ml`` of juice (at most its sampled fill).
 
     Ground truth: anomalous from the start of the episode (the bottle is grasped at t = 0).
+
+    On a retry: the bottle stays empty; a retried pour pours nothing again (expect an abort).
     """
 
     def __init__(self, config: EmptyBottleConfig, rng: np.random.Generator):
@@ -169,7 +184,11 @@ class GlassMoved(PouringInjector):
     """A person slides the glass ``distance`` along ``direction_deg`` over ``duration``
     (minimum jerk), from ``progress`` of the skill on; the slide stops at the robot.
 
-    Ground truth: anomalous from the physics step the glass starts moving on.
+    Ground truth: anomalous from the physics step the glass starts moving on (and for the
+    rest of the episode).
+
+    On a retry: the glass is found where the person left it (the pouring world's
+    ``reperceive``); it does not move again.
     """
 
     MOVE_BLOCK_DEPTH = 0.002  # m: how far the sliding glass may cut into the robot

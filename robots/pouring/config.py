@@ -68,6 +68,9 @@ class OvershootConfig:
     ``pour_target`` (the frame the robot plans its pour in) is the glass pose shifted
     horizontally by ``distance`` along ``direction_deg`` (glass frame; 90 = +y, the direction
     the stream pours). The glass itself stays where it is.
+
+    On a retry (``recover``): the offset was a perception error; looking again finds the
+    glass and the retried pour aims at it.
     """
 
     type: Literal["overshoot"] = "overshoot"
@@ -84,6 +87,8 @@ class DrippingConfig:
     nominal pour) that drips at the rate ``V_film / drain_time`` from the lowest point of the
     bottle's outside: the lip while it points down, the bottom edge once the bottle is tilted
     back, which is outside the glass.
+
+    On a retry (``recover``): the bottle's outside stays wet; the film goes on dripping.
     """
 
     type: Literal["dripping"] = "dripping"
@@ -102,6 +107,9 @@ class PerturbationConfig:
     direction ``direction_deg`` (base frame yaw) and ``elevation_deg`` (0: horizontal) drawn
     per push. A push's force rises linearly
     over ``rise_time`` s to its full value (and falls over the same time at its end).
+
+    On a retry (``recover``): each push happens once; the retried skill passes its progress
+    without one.
     """
 
     type: Literal["perturbation"] = "perturbation"
@@ -127,7 +135,10 @@ class PerturbationConfig:
 
 @dataclass(frozen=True)
 class EmptyBottleConfig:
-    """The bottle holds only ``residual_ml`` of juice instead of its sampled fill."""
+    """The bottle holds only ``residual_ml`` of juice instead of its sampled fill.
+
+    On a retry (``recover``): the bottle stays empty; expect the retries to end in an abort.
+    """
 
     type: Literal["empty_bottle"] = "empty_bottle"
     residual_ml: Sampled = field(default=0.0, metadata={"min": 0.0, "max": 50.0})
@@ -144,6 +155,9 @@ class GlassMovedConfig:
     starts near progress 0.16), sideways (the arm reaches in from -x and the hand hangs just
     beyond the rim on +x). A slide stops where the glass would cut into the robot (a person
     does not push a glass through a robot).
+
+    On a retry (``recover``): the glass is found where the person left it and does not move
+    again.
     """
 
     type: Literal["glass_moved"] = "glass_moved"

@@ -177,6 +177,17 @@ class PouringWorld(TaskWorld):
             return True
         return self.injector.ground_truth(self)
 
+    def reperceive(self, name: str) -> None:
+        """Locate ``name`` again: the pour target is placed on the glass where it stands now
+        (``glass_base``: a glass a person slid is found where it was left), plus the offset
+        the injector still reports (zero once a mislocation is corrected)."""
+        self.injector.on_reperceive(self, name)
+        if name == "pour_target":
+            target = self.glass_base + self.injector.target_offset
+            pb.resetBasePositionAndOrientation(
+                self.target_id, target.tolist(), (0, 0, 0, 1), physicsClientId=self.world.client
+            )
+
     def vlm_label(self, skill: str, progress: float) -> str:
         """The VLM's training label; the rules: :func:`robots.pouring.labels.vlm_label`."""
         return labels.vlm_label(self, skill, progress)

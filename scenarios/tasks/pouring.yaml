@@ -69,6 +69,9 @@ skills:
       min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
+    # A retried pour goes on from where it was interrupted: a pour restarted from upright
+    # would find juice in the glass where its start expects none (the VLM's `pre`).
+    retry: resume
 training:
   kinesthetic_demos: 4   # the paper: 4 kinesthetic demonstrations for the GMR
   autonomous_runs: 0

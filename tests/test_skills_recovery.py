@@ -1,0 +1,162 @@
+"""The recover policy on the fake robot: retreat, re-perceive, settle, retry, abort."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from detectors.contracts import Decision, ExpertOutput
+from skills.executor import ExecutorSettings, TaskExecutor
+from skills.fake_robot import FakeRobot
+from skills.quaternion import pose_compose
+from skills.supervisor import SupervisorConfig, make_policy
+from tests.test_skills_executor import OBJECT, SKILL, START, _fitted_dmp
+
+GOAL_IN_OBJECT = np.array((0.0, 0.0, 0.2))  # SKILL's last keyframe, m
+MOVED = (OBJECT[0] + np.array((0.05, -0.04, 0.0)), OBJECT[1])  # the object, 6.4 cm away
+
+
+class Monitor:
+    """Says "anomaly" when ``alarm(observation)`` is true; counts the executions it was
+    reset for."""
+
+    def __init__(self, alarm):
+        self.alarm = alarm
+        self.resets = []
+
+    def reset(self, skill):
+        self.resets.append(skill)
+
+    def step(self, obs):
+        flag = bool(self.alarm(obs))
+        return Decision(flag, flag, 0.9, "scripted", {"scripted": ExpertOutput(flag, 0.9)})
+
+
+class TickLog:
+    def __init__(self):
+        self.ticks = []
+
+    def __call__(self, tick):
+        self.ticks.append(tick)
+
+    def column(self, name):
+        return np.array([getattr(t, name) for t in self.ticks])
+
+
+def _run(alarm, skill=SKILL, moved=False, max_retries=2, settle_time=0.3, settle_timeout=3.0):
+    robot = FakeRobot(position=START[0], orientation=START[1], objects={"target": OBJECT})
+    monitor = Monitor(alarm)
+    log = TickLog()
+
+    def reperceive(name):  # a fresh look finds the object where it now stands
+        if moved:
+            robot.objects[name] = MOVED
+
+    config = SupervisorConfig(
+        type="recover",
+        hold_time=0.2,
+        max_retries=max_retries,
+        settle_time=settle_time,
+        settle_timeout=settle_timeout,
+    )
+    executor = TaskExecutor(
+        robot,
+        [skill],
+        {skill.id: _fitted_dmp(skill)},
+        monitor,
+        make_policy(config),
+        config,
+        ExecutorSettings(
+            control_steps_per_tick=50,  # 20 Hz at 1 kHz
+            settle_time=0.3,
+            hooks_post=[log],
+            reperceive=reperceive,
+        ),
+    )
+    return executor.run(), robot, monitor, log
+
+
+def _in_window(t0, t1):
+    return lambda obs: t0 <= obs.t < t1
+
+
+def test_a_retry_after_a_moved_object_reaches_the_new_goal():
+    # An alarm at 0.45-0.5 s; the object is found 6.4 cm away when looked at again.
+    outcome, robot, _, log = _run(_in_window(0.45, 0.5), moved=True)
+    assert outcome.status == "success" and outcome.retries == 1
+    assert outcome.reaction_t == pytest.approx(0.45, abs=0.051)
+    new_goal = pose_compose(*MOVED, GOAL_IN_OBJECT, OBJECT[1])[0]
+    assert np.linalg.norm(robot.tcp_pose()[0] - new_goal) < 2e-3  # m: the DMP's 1 mm + settle
+    assert np.linalg.norm(robot.tcp_pose()[0] - (OBJECT[0] + GOAL_IN_OBJECT)) > 0.06
+
+
+def test_the_retry_waits_until_the_scene_was_normal_for_the_settle_time():
+    # The anomaly lasts until 1.5 s (a push that goes on): the retry's first skill tick comes
+    # no earlier than 1.5 s + settle_time, and only at the retry's start pose.
+    outcome, robot, _, log = _run(_in_window(0.45, 1.5), settle_time=0.3)
+    assert outcome.status == "success" and outcome.retries == 1
+    t, phase, attempt = log.column("t"), log.column("phase"), log.column("attempt")
+    retry_skill = (phase == "skill") & (attempt == 1)
+    assert t[retry_skill][0] >= 1.5 + 0.3 - 1e-9
+    recovery = t[phase == "recovery"]
+    assert recovery[0] > 0.45 and recovery[-1] < t[retry_skill][0]
+
+
+def test_max_retries_is_honoured_and_the_abort_ends_at_the_safe_pose():
+    # The anomaly comes back on every try, once a third of the skill has passed.
+    outcome, robot, monitor, log = _run(lambda obs: obs.progress >= 0.3, max_retries=2)
+    assert outcome.status == "aborted" and outcome.retries == 2
+    assert "try 3 of 3" in outcome.reason
+    attempts = log.column("attempt")[log.column("phase") == "skill"]
+    assert sorted(set(attempts.tolist())) == [0, 1, 2]
+    # The retreat pose (object frame) is the safe pose: reached, and at rest.
+    retreat = OBJECT[0] + np.asarray(SKILL.retreat.position)
+    assert np.linalg.norm(robot.tcp_pose()[0] - retreat) < 2e-3
+    assert np.linalg.norm(robot.tcp_twist()[:3]) < 5e-3  # m/s
+
+
+def test_no_retries_means_the_first_anomaly_aborts():
+    outcome, *_ = _run(_in_window(0.45, 0.5), max_retries=0)
+    assert outcome.status == "aborted" and outcome.retries == 0
+
+
+def test_a_scene_that_does_not_settle_aborts_after_the_timeout():
+    outcome, robot, _, log = _run(_in_window(0.45, 100.0), settle_timeout=1.0)
+    assert outcome.status == "aborted" and "not judged normal" in outcome.reason
+    recovery_t = log.column("t")[log.column("phase") == "recovery"]
+    assert recovery_t[-1] - recovery_t[0] < 1.0 + 2.0  # s: the move there, then 1 s of waiting
+
+
+def test_every_try_is_a_new_monitored_execution_and_the_log_marks_it():
+    outcome, _, monitor, log = _run(_in_window(0.45, 0.5))
+    assert outcome.status == "success"
+    execution, attempt, phase = log.column("execution"), log.column("attempt"), log.column("phase")
+    # The first try; the wait at the retry's start; the retry: each begins with a reset.
+    assert len(monitor.resets) == 3 == execution.max()
+    assert np.all(np.diff(execution) >= 0) and np.all(np.diff(attempt) >= 0)
+    skill_ticks = phase == "skill"
+    assert set(attempt[skill_ticks & (execution == 1)].tolist()) == {0}
+    assert set(execution[skill_ticks & (attempt == 1)].tolist()) == {3}
+    assert set(phase[execution == 2].tolist()) == {"recovery"}
+
+
+def test_a_resumed_skill_goes_on_from_its_phase():
+    skill = replace(SKILL, retry="resume")
+    outcome, robot, _, log = _run(_in_window(0.45, 0.5), skill=skill)
+    assert outcome.status == "success"
+    progress, attempt, phase = log.column("progress"), log.column("attempt"), log.column("phase")
+    interrupted = progress[(attempt == 0) & (phase == "skill")][-1]
+    assert interrupted > 0.2
+    retried = progress[(attempt == 1) & (phase == "skill")]
+    assert retried[0] >= interrupted - 1e-9  # no restart from 0
+    assert np.linalg.norm(robot.tcp_pose()[0] - (OBJECT[0] + GOAL_IN_OBJECT)) < 2e-3
+
+
+def test_restart_goes_back_to_the_start_pose_in_the_new_object_frame():
+    outcome, robot, _, log = _run(_in_window(0.45, 0.5), moved=True)
+    first_retry_tick = np.flatnonzero(
+        (log.column("attempt") == 1) & (log.column("phase") == "skill")
+    )[0]
+    p = log.ticks[first_retry_tick].observation.features["pos_rel"]
+    start_rel = START[0] - OBJECT[0]  # where the skill began, object frame
+    np.testing.assert_allclose(p, start_rel, atol=5e-3)
