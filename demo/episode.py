@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from demo.models import models_dir
+from demo.presentation import VideoFrames
 from demo.records import EpisodeRecord
 from demo.rollout import RunInputs, build_rollout
 from demo.twin import TwinFork
@@ -68,7 +69,8 @@ def run_episode(
     keep_frames: bool = False,
     twin: TwinFork | None = None,
     log_frames: bool = False,
-) -> tuple[EpisodeRecord, dict[str, np.ndarray], list]:
+    presentation_fps: float | None = None,
+) -> tuple[EpisodeRecord, dict[str, np.ndarray], VideoFrames]:
     """Run one episode closed loop (or open loop with ``policy="none"``).
 
     With ``log_frames`` the log also holds every frame the monitor saw and the run's monitor
@@ -78,8 +80,12 @@ def run_episode(
     (:mod:`demo.twin`); in the child this returns the twin's record (policy ``none``, its log
     at ``twin.log_path``, the wall time since the fork).
 
+    With ``presentation_fps`` a wide view of the scene is rendered at that rate for a video
+    (:mod:`demo.presentation`); the log is the same as without.
+
     Returns:
-        The record, the per-tick log arrays, and the kept frames ``[(tick, frame)]``.
+        The record, the per-tick log arrays, and the frames for a video: the kept monitor
+        frames and the presentation frames, each ``[(tick, frame)]``.
     """
     wall0 = time.perf_counter()
     scenario, task, models = inputs.scenario, inputs.task, inputs.models
@@ -91,6 +97,7 @@ def run_episode(
         policy=policy,
         keep_frames=keep_frames or log_frames,
         on_reaction=twin,
+        presentation_fps=presentation_fps,
     ) as rollout:
         outcome = rollout.run()
         world = rollout.world
@@ -135,4 +142,5 @@ def run_episode(
         meta = _log_meta(inputs, episode, policy) if log_frames else {}
         write_log(log_path, arrays | meta, preds)
         record.log = str(log_path)
-    return record, arrays, rollout.recorder.frames
+    presentation = rollout.presentation.frames if rollout.presentation else []
+    return record, arrays, VideoFrames(rollout.recorder.frames, presentation)

@@ -28,6 +28,7 @@ from demo.config import ConfigError
 from demo.errors import UserError
 from demo.models import TaskModels, load_models, models_dir
 from demo.oracle import make_oracle
+from demo.presentation import PresentationCamera
 from demo.recorder import EpisodeRecorder
 from demo.scenario import MonitorSettings, Overrides, Scenario, load_scenario_and_task
 from demo.seeds import Split, episode_generator
@@ -160,6 +161,7 @@ class Rollout:
     monitor: Monitor | None
     recorder: EpisodeRecorder | None
     supervisor: SupervisorConfig
+    presentation: PresentationCamera | None = None  # its .frames: the demo video's picture
 
     def run(self) -> Outcome:
         return self.executor.run()
@@ -189,6 +191,7 @@ def build_rollout(
     hooks_post: Sequence[PostTickHook] = (),
     time_limit: float | None = None,
     on_reaction: Callable[[], bool] | None = None,
+    presentation_fps: float | None = None,
 ) -> Rollout:
     """Assemble one episode of ``scenario``.
 
@@ -204,6 +207,8 @@ def build_rollout(
         hooks_post: More post-tick hooks (after the recorder), e.g. a data collector.
         time_limit: s; end the episode there (status ``timeout``), e.g. for a quick check.
         on_reaction: The executor's branch hook (``ExecutorSettings.on_reaction``).
+        presentation_fps: Also render the wide view of :mod:`demo.presentation` at this rate
+            (the last post-tick hook; it leaves the episode unchanged), for the demo video.
     """
     supervisor = (
         scenario.supervisor if policy is None else replace(scenario.supervisor, type=policy)
@@ -217,11 +222,20 @@ def build_rollout(
         recorder = (
             EpisodeRecorder(world, [s.id for s in task.skills], keep_frames) if record else None
         )
+        presentation = (
+            PresentationCamera.for_world(world, task.world.type, presentation_fps)
+            if presentation_fps is not None
+            else None
+        )
         settings = ExecutorSettings(
             control_steps_per_tick=scenario.rates.control_steps_per_monitor,
             camera_period=camera_period,
             hooks_pre=[world.on_tick],
-            hooks_post=[*([recorder] if recorder else []), *hooks_post],
+            hooks_post=[
+                *([recorder] if recorder else []),
+                *hooks_post,
+                *([presentation] if presentation else []),
+            ],
             time_limit=time_limit,
             on_reaction=on_reaction,
         )
@@ -237,4 +251,4 @@ def build_rollout(
     except BaseException:
         world.close()
         raise
-    return Rollout(world, executor, mon, recorder, supervisor)
+    return Rollout(world, executor, mon, recorder, supervisor, presentation)

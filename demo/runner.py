@@ -41,6 +41,7 @@ import numpy as np
 
 from demo.episode import METHODS, run_episode
 from demo.oracle import with_oracle
+from demo.presentation import VideoFrames
 from demo.records import EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
 from demo.stats import spread, wilson
@@ -55,8 +56,11 @@ def run_pair(
     keep_frames: bool = False,
     log_frames: bool = False,
     oracle_latency: float | None = None,
-) -> tuple[EpisodePair, list]:
-    """Run an episode closed loop and open loop; returns the pair and the closed run's frames.
+    presentation_fps: float | None = None,
+) -> tuple[EpisodePair, VideoFrames]:
+    """Run an episode closed loop and open loop; returns the pair and the closed run's frames
+    (``keep_frames``: the monitor's; ``presentation_fps``: the wide view's at that rate,
+    :mod:`demo.presentation`).
 
     With ``oracle_latency`` (s) the episode also runs closed loop with the oracle expert alone
     (unfiltered, firing that long after the ground-truth onset, :func:`demo.oracle.with_oracle`),
@@ -76,7 +80,9 @@ def run_pair(
     def log(policy: str) -> Path | None:
         return None if log_dir is None else log_dir / f"{stem}_{policy}.npz"
 
-    pair, frames = _closed_and_open(inputs, episode, policy, log, keep_frames, log_frames)
+    pair, frames = _closed_and_open(
+        inputs, episode, policy, log, keep_frames, log_frames, presentation_fps
+    )
     if oracle_latency is not None and policy != "none":
         pair.oracle = _oracle_run(inputs, episode, policy, pair.open, oracle_latency, log)
     return pair, frames
@@ -108,17 +114,24 @@ def _closed_and_open(
     log: Callable[[str], Path | None],
     keep_frames: bool,
     log_frames: bool,
-) -> tuple[EpisodePair, list]:
+    presentation_fps: float | None = None,
+) -> tuple[EpisodePair, VideoFrames]:
     """The closed run and its open-loop twin (forked at the reaction, or the run itself)."""
     if policy == "none":
         closed, _, frames = run_episode(
-            inputs, episode, policy, log(policy), keep_frames, log_frames=log_frames
+            inputs,
+            episode,
+            policy,
+            log(policy),
+            keep_frames,
+            log_frames=log_frames,
+            presentation_fps=presentation_fps,
         )
         return EpisodePair(closed, closed), frames
     twin = TwinFork(log("none"), fork=fork_available(inputs.scenario.world.gui))
     try:
         closed, _, frames = run_episode(
-            inputs, episode, policy, log(policy), keep_frames, twin, log_frames
+            inputs, episode, policy, log(policy), keep_frames, twin, log_frames, presentation_fps
         )
         if twin.in_child:
             twin.send_and_exit(closed)  # the child's run is the twin
@@ -267,11 +280,12 @@ def run_scenario(
     on_pair: Callable[[EpisodePair], None] | None = None,
     video_episode: int | None = None,
     log_frames: bool = False,
-) -> tuple[dict, list[EpisodePair], list]:
+    presentation_fps: float | None = None,
+) -> tuple[dict, list[EpisodePair], VideoFrames]:
     """Run ``episodes`` pairs in this process; returns the summary, the pairs and frames of the
-    ``video_episode``'s closed-loop run."""
+    ``video_episode``'s closed-loop run (with ``presentation_fps``, the wide view's too)."""
     t0 = time.perf_counter()
-    pairs, frames = [], []
+    pairs, frames = [], VideoFrames()
     for episode in range(episodes):
         pair, kept = run_pair(
             inputs,
@@ -280,6 +294,7 @@ def run_scenario(
             log_dir,
             keep_frames=episode == video_episode,
             log_frames=log_frames,
+            presentation_fps=presentation_fps if episode == video_episode else None,
         )
         if episode == video_episode:
             frames = kept

@@ -180,8 +180,7 @@ class PandaSim:
     def render(self) -> np.ndarray:
         if self.camera is None:
             raise RuntimeError("this scene has no camera; add a camera section to the scenario")
-        for hook in self._render_hooks:
-            hook()
+        self.before_frame()
         return self.camera.render()
 
     # --- beyond the protocol --------------------------------------------------------------
@@ -192,6 +191,12 @@ class PandaSim:
     def add_render_hook(self, hook: Callable[[], None]) -> None:
         """Call ``hook()`` before every frame (e.g. to move visual-only markers into place)."""
         self._render_hooks.append(hook)
+
+    def before_frame(self) -> None:
+        """Run the render hooks: call before any ``getCameraImage`` of this world (the monitor's
+        camera, or another, e.g. :mod:`demo.presentation`), so visual-only markers are in place."""
+        for hook in self._render_hooks:
+            hook()
 
     def hold_current_pose(self) -> None:
         """Command the present TCP pose at rest (e.g. after a reset)."""
