@@ -20,6 +20,8 @@ from demo.config import ConfigError
 from demo.errors import UserError
 
 EXIT_BAD_INPUT = 2
+# The supervisor policy of make demo's video episode (overshoot, episode 0).
+DEMO_VIDEO_POLICY = "retreat"
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -53,6 +55,7 @@ def _print_summary(summary: dict, log_dir: Path | None) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from demo.expectations import judge
+    from demo.presentation import FPS
     from demo.rollout import load_inputs
     from demo.runner import run_scenario
 
@@ -67,6 +70,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out,
         video_episode=0 if args.video else None,
         log_frames=args.log_frames,
+        presentation_fps=FPS if args.video else None,
     )
     if args.video:
         import numpy as np
@@ -74,9 +78,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from demo.video import write_video
 
         log = dict(np.load(pairs[0].closed.log)) if pairs[0].closed.log else {}
-        fps = scenario.camera.rate_hz if scenario.camera else 10.0  # frames per second
         harm = [(f.name, f.unit) for f in pairs[0].closed.harm_figures]
-        write_video(Path(args.video), frames, log, [s.id for s in task.skills], fps, harm)
+        write_video(Path(args.video), frames, log, [s.id for s in task.skills], harm)
     verdicts = judge(scenario.expect, summary)
     summary["expect"] = [v.to_json() for v in verdicts]
     if args.json:
@@ -300,6 +303,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     import numpy as np
 
     from demo.plots import plot_episode
+    from demo.presentation import FPS
     from demo.report import prevention_table
     from demo.rollout import load_inputs
     from demo.runner import run_pair
@@ -319,8 +323,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     records = list(run_jobs(jobs, results, args.workers, progress=True))
     print(prevention_table(suite_table(records)))
     inputs = load_inputs(paths[1])
-    scenario, task = inputs.scenario, inputs.task
-    pair, frames = run_pair(inputs, 0, None, out / "logs", keep_frames=True)
+    task = inputs.task
+    pair, frames = run_pair(
+        inputs, 0, DEMO_VIDEO_POLICY, out / "logs", keep_frames=True, presentation_fps=FPS
+    )
     figure = plot_episode(Path(pair.closed.log), out / "overshoot_closed_loop.png")
     plot_episode(Path(pair.open.log), out / "overshoot_open_loop.png")
     log = dict(np.load(pair.closed.log))
@@ -329,7 +335,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         frames,
         log,
         [s.id for s in task.skills],
-        scenario.camera.rate_hz,
         [(f.name, f.unit) for f in pair.closed.harm_figures],
     )
     print(f"results: {results}\nplot: {figure}\nvideo: {video}")

@@ -36,13 +36,13 @@ FPS = 12.5  # frames per second of the demo video: the pouring monitor camera's 
 # The view per task world type (``world: type:`` in a task file), as camera poses in the base
 # frame (m); ``rate_hz`` is replaced by the hook's fps.
 VIEWS: dict[str, CameraConfig] = {
-    # From the glass's +y side (the stream falls towards the camera), a little above the rim:
-    # the bottle, the stream and the glass large in the middle, the arm off to the left.
-    # From +x (the monitor's side) the hand, which hangs beside the glass, hides the stream.
+    # From the glass's +y side (the stream falls towards the camera) and above the rim: the
+    # bottle, the stream and the glass in the middle, clear of the arm, from the start pose
+    # to the pour. From +x (the monitor's side) the hand beside the glass hides the stream.
     "pouring": CameraConfig(
-        eye=(0.68, 0.62, 0.34),
-        target=(0.38, -0.03, 0.16),
-        fov_deg=32.0,
+        eye=(0.52, 0.74, 0.4),
+        target=(0.38, -0.04, 0.2),
+        fov_deg=36.0,
         width=640,
         height=480,
         rate_hz=FPS,
