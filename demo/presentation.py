@@ -7,15 +7,19 @@ that renders such a view with PyBullet's CPU renderer (``ER_TINY_RENDERER``) on 
 monitor tick at least ``1 / fps`` s after its last frame and keeps ``(tick index, rgb)``.
 
 It leaves the episode alone: rendering reads the simulation and never steps it, and the
-world's render hooks (the pouring world writes its visual-only liquid markers there) run
-before each of its frames as before the monitor's (:meth:`robots.sim_robot.PandaSim.
-before_frame`), so the markers are where the monitor's next frame puts them anyway. The log of
-an episode is bit for bit the same with and without it (``tests/test_demo_video.py``).
+world's render hooks (the pouring world writes its visual-only liquid markers there) run before
+each of its frames as before the monitor's (``PandaSim.before_frame``), so the markers are
+where the monitor's next frame puts them anyway. The log of an episode is bit for bit the same
+with and without it (``tests/test_demo_video.py`` over 1 s; checked over a whole overshoot
+pair, both the closed run's and the forked twin's ``.npz`` logs byte for byte).
 
-Cost: a 640x480 frame of the pouring scene, the arm drawn with the world's visual model (the
-decimated camera-grade meshes by default, :mod:`robots.visual_model`), takes about 30 ms on
-this 2-core machine (median of 20 mid-pour frames, 27-33 ms), 0.4 s per simulated second at
-12.5 fps; the monitor's camera and its 5 ms frames are unchanged.
+Cost (measured here on the shared 2-core machine, load about 3): a 640x480 frame of the pouring
+scene, the arm drawn with the world's visual model (the decimated camera-grade meshes by
+default, :mod:`robots.visual_model`), takes a median 165 ms (10-90 %: 130-190 ms; 150 frames of
+12 s of closed-loop pouring), about 2 s of wall time per simulated second at 12.5 fps, against
+0.7 s for the simulation and the monitor. The CPU renderer's cost is in the pixels at this size:
+an empty 640x480 frame costs 28 ms, the textured floor plane (mostly behind the table) about
+40 ms. A kept frame holds 0.9 MB. The monitor's camera and its 5 ms frames are unchanged.
 """
 
 from __future__ import annotations

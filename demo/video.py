@@ -8,7 +8,8 @@ Each video frame is a presentation frame (:mod:`demo.presentation`, 640x480) wit
 * a band along the top: sim time, skill and progress; the supervisor's phase (orange while
   it reacts), the try (``attempt`` column, when the log has one) and the harm figures; each
   expert's confidence;
-* the decision in the top right corner: ANOMALY (red) or nominal (green), from ``moe/anomaly``.
+* the decision in the top right corner: ANOMALY (red) if ``moe/anomaly`` was set at any tick
+  since the previous video frame, else nominal (green); below it the first alarm's time.
 
 Everything drawn comes from the episode's log (:mod:`demo.recorder`), by tick index.
 """
@@ -46,6 +47,7 @@ class Overlay:
     phase: str
     confidences: dict[str, float]  # expert -> C (NaN: abstained at this tick)
     anomaly: bool | None  # the filtered MoE decision; None without a monitor
+    first_alarm_t: float | None  # s, the first tick whose decision was an anomaly, if any yet
     harm: tuple[tuple[str, float, str], ...]  # (name, value, unit)
     attempt: int | None = None  # 0 for the first try; None when the log has no such column
 
@@ -55,21 +57,27 @@ def overlay_at(
     tick: int,
     skills: Sequence[str],
     harm: Sequence[tuple[str, str]] = (),
+    since: int | None = None,
 ) -> Overlay:
     """The overlay of ``tick`` from the episode's log; harm figures ``[(name, unit)]`` are read
-    from the ``world/NAME`` columns."""
+    from the ``world/NAME`` columns. The decision is an anomaly if it was at any tick after
+    ``since`` (the previous video frame's tick) up to ``tick``: a video frame stands for those
+    ticks, and an alarm of a few ticks shows in the video."""
 
     def value(key: str) -> float:
         return float(log[key][tick]) if key in log else float("nan")
 
     phase = value("phase")
+    alarms = np.flatnonzero(log["moe/anomaly"][: tick + 1] > 0.5) if "moe/anomaly" in log else []
+    first = since + 1 if since is not None else tick
     return Overlay(
         t=value("t"),
         skill=skills[int(value("skill"))],
         progress=value("progress"),
         phase=PHASES[int(phase)] if np.isfinite(phase) else "",
         confidences={e: value(f"{e}/confidence") for e in EXPERTS if f"{e}/confidence" in log},
-        anomaly=bool(value("moe/anomaly") > 0.5) if "moe/anomaly" in log else None,
+        anomaly=bool(len(alarms) and alarms[-1] >= first) if "moe/anomaly" in log else None,
+        first_alarm_t=float(log["t"][alarms[0]]) if len(alarms) else None,
         harm=tuple((name, value(f"world/{name}"), unit) for name, unit in harm),
         attempt=int(value("attempt")) if "attempt" in log else None,
     )
@@ -133,6 +141,10 @@ def compose_frame(picture: np.ndarray, inset: np.ndarray | None, overlay: Overla
         x0, y0 = w - tw - 24, 12
         cv2.rectangle(canvas, (x0 - 8, y0), (w - 14, y0 + th + 16), colour, -1)
         cv2.putText(canvas, label, (x0, y0 + th + 8), FONT, 0.9, WHITE, 2, cv2.LINE_AA)
+    if o.first_alarm_t is not None:
+        text = f"first alarm {o.first_alarm_t:.2f} s"
+        (tw, _), _ = cv2.getTextSize(text, FONT, 0.55, 1)
+        _text(canvas, text, (w - tw - 14, 72), 0.55, (90, 90, 255))
     return canvas
 
 
@@ -172,11 +184,14 @@ def write_video(
     h, w = frames.presentation[0][1].shape[:2]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
     monitor_ticks = [tick for tick, _ in frames.monitor]
+    previous = None
     try:
         for tick, picture in frames.presentation:
             k = bisect.bisect_right(monitor_ticks, tick) - 1  # the latest at or before the tick
             inset = frames.monitor[k][1] if k >= 0 else None
-            writer.write(compose_frame(picture, inset, overlay_at(log, tick, skills, harm)))
+            overlay = overlay_at(log, tick, skills, harm, since=previous)
+            writer.write(compose_frame(picture, inset, overlay))
+            previous = tick
     finally:
         writer.release()
     return path

@@ -79,12 +79,24 @@ def test_the_overlay_reads_the_log_and_shows_the_try_only_when_logged():
     )
     assert first.confidences == {"gmr": 0.8, "vlm": 0.6}
     assert first.harm[0][0] == "spilled_ml" and first.harm[0][2] == "ml"
+    assert first.first_alarm_t is None
     late = overlay_at(_log(10, attempt=True), 8, SKILLS, [("spilled_ml", "ml")])
     assert (late.skill, late.phase, late.anomaly, late.attempt) == ("pour", "reaction", True, 1)
+    assert late.first_alarm_t == pytest.approx(0.12)  # tick 5 of 50 Hz ticks from 0.02 s
     # "try 2" is drawn: the frame differs from the same state without the attempt column.
     picture = np.full((480, 640, 3), 128, np.uint8)
     without = compose_frame(picture, None, replace(late, attempt=None))
     assert not np.array_equal(compose_frame(picture, None, late), without)
+
+
+def test_a_video_frame_shows_an_alarm_raised_since_the_previous_frame():
+    log = _log(10)
+    log["moe/anomaly"][:] = 0.0
+    log["moe/anomaly"][5] = 1.0  # one tick
+    assert not overlay_at(log, 8, SKILLS).anomaly  # that tick alone
+    assert overlay_at(log, 8, SKILLS, since=4).anomaly  # the frame after tick 4's stands for 5-8
+    assert not overlay_at(log, 8, SKILLS, since=5).anomaly
+    assert not overlay_at(log, 4, SKILLS, since=0).anomaly  # not yet
 
 
 def test_the_decision_badge_is_red_on_an_anomaly_and_green_when_nominal():
