@@ -84,8 +84,6 @@ def overlay_at(
 
 
 def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float, colour, thick=1):
-    """Text with a dark outline, legible on any background."""
-    cv2.putText(img, text, org, FONT, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
     cv2.putText(img, text, org, FONT, scale, colour, thick, cv2.LINE_AA)
 
 
@@ -107,7 +105,7 @@ def compose_frame(picture: np.ndarray, inset: np.ndarray | None, overlay: Overla
     canvas = np.ascontiguousarray(picture[:, :, ::-1])
     h, w = canvas.shape[:2]
     band = canvas[:BAND]
-    band[:] = (band * 0.45).astype(np.uint8)  # a darkened band, the scene still shows through
+    band[:] = (band * 0.3).astype(np.uint8)  # a darkened band, the scene still shows through
     if inset is not None:
         top, left = inset_box(canvas.shape, inset.shape)
         ih, iw = inset.shape[0] * INSET_SCALE, inset.shape[1] * INSET_SCALE
