@@ -54,8 +54,8 @@ VIEWS: dict[str, CameraConfig] = {
     # From the box's +y side: the gripper coming down on the box's -x face (right), the box.
     "box_grasping": CameraConfig(
         eye=(0.62, 0.68, 0.36),
-        target=(0.53, 0.0, 0.15),
-        fov_deg=32.0,
+        target=(0.53, 0.0, 0.16),
+        fov_deg=40.0,
         width=640,
         height=480,
         rate_hz=FPS,
