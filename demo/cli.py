@@ -20,8 +20,11 @@ from demo.config import ConfigError
 from demo.errors import UserError
 
 EXIT_BAD_INPUT = 2
-# The supervisor policy of make demo's video episode (overshoot, episode 0).
-DEMO_VIDEO_POLICY = "retreat"
+# The supervisor policy of make demo's video episode (overshoot, episode 0): retreat, retry
+# at the glass perceived again, finish the pour.
+DEMO_VIDEO_POLICY = "recover"
+# make demo's table: each episode under these policies, beside its open-loop twin.
+DEMO_POLICIES = ("retreat", "recover")
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -309,12 +312,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """Pouring nominal + overshoot, closed loop vs open-loop twins; table, plot and video."""
+    """Pouring nominal + overshoot under retreat and recover against open-loop twins; tables,
+    plots and the video of one recovered overshoot."""
     import numpy as np
 
     from demo.plots import plot_episode
     from demo.presentation import FPS
-    from demo.report import prevention_table
+    from demo.report import outcome_table, prevention_table
     from demo.rollout import load_inputs
     from demo.runner import run_pair
     from demo.suite import plan_jobs, run_jobs, suite_table
@@ -324,24 +328,27 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     paths = ["scenarios/pouring/nominal.yaml", "scenarios/pouring/overshoot.yaml"]
     results = out / "demo.jsonl"
     results.unlink(missing_ok=True)
-    jobs = plan_jobs(paths, args.episodes, None, str(out / "logs"))
+    jobs = plan_jobs(paths, args.episodes, DEMO_POLICIES, str(out / "logs"))
     print(
-        f"Pouring, closed loop (monitor + retreat) against open-loop twins: "
-        f"{len(jobs)} episodes on {args.workers} workers",
+        f"Pouring, closed loop ({' and '.join(DEMO_POLICIES)}) against open-loop twins: "
+        f"{len(jobs)} runs on {args.workers} workers",
         file=sys.stderr,
     )
     records = list(run_jobs(jobs, results, args.workers, progress=True))
-    print(prevention_table(suite_table(records)))
+    table = suite_table(records)
+    print(prevention_table(table))
+    print(f"\nTask outcomes\n{outcome_table(table)}")
     inputs = load_inputs(paths[1])
     task = inputs.task
-    pair, frames = run_pair(
-        inputs, 0, DEMO_VIDEO_POLICY, out / "logs", keep_frames=True, presentation_fps=FPS
+    pair, frames = run_pair(  # its own directory: the suite's episode 0 logs stay as written
+        inputs, 0, DEMO_VIDEO_POLICY, out / "video", keep_frames=True, presentation_fps=FPS
     )
-    figure = plot_episode(Path(pair.closed.log), out / "overshoot_closed_loop.png")
+    name = f"overshoot_{DEMO_VIDEO_POLICY}"
+    figure = plot_episode(Path(pair.closed.log), out / f"{name}.png")
     plot_episode(Path(pair.open.log), out / "overshoot_open_loop.png")
     log = dict(np.load(pair.closed.log))
     video = write_video(
-        out / "overshoot_closed_loop.mp4",
+        out / f"{name}.mp4",
         frames,
         log,
         [s.id for s in task.skills],

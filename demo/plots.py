@@ -2,7 +2,8 @@
 
 Rows: for each GMR output modality, the Mahalanobis distance against its threshold; then for
 GMR, VLM and the MoE, the confidence and the filtered prediction against the ground truth. A
-dashed line marks where the supervisor acted.
+dotted line marks each reaction of the supervisor; under ``recover`` a shaded band each wait
+and move before a retry, and a dash-dotted line where each retry begins.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from demo.recorder import PHASES
 
 
 def _modalities(log: dict[str, np.ndarray]) -> list[str]:
@@ -32,7 +35,14 @@ def plot_episode(path: Path, out: Path | None = None) -> Path:
     n_rows = len(mods) + len(methods)
     fig, axes = plt.subplots(n_rows, 1, figsize=(8, 1.6 * n_rows + 0.6), sharex=True, squeeze=False)
     axes = axes[:, 0]
-    reaction = t[np.argmax(log["phase"] == 1)] if np.any(log["phase"] == 1) else None
+    phase = log["phase"]
+    reacting = phase == PHASES.index("reaction")
+    reactions = t[np.flatnonzero(reacting & (np.diff(phase, prepend=-1) != 0))]  # their starts
+    reaction = reactions[0] if len(reactions) else None
+    attempt = log.get("attempt", np.zeros_like(t))
+    resumed = (phase == PHASES.index("skill")) & (np.diff(phase, prepend=0) != 0)
+    retries = t[np.flatnonzero(resumed & (attempt > 0))]  # where each retried skill begins
+    recovery = phase == PHASES.index("recovery")  # the move and the wait before a retry
     for ax, mod in zip(axes, mods, strict=False):
         ax.plot(t, log[f"gmr/{mod}/D_M"], color="tab:blue", lw=1.2, label="$D_M$")
         ax.plot(t, log[f"gmr/{mod}/D_max"], color="black", lw=1.0, ls="--", label="$D_{M,max}^k$")
@@ -57,13 +67,28 @@ def plot_episode(path: Path, out: Path | None = None) -> Path:
         ax.set_ylabel(method.upper() if method != "moe" else "MoE")
         ax.legend(loc="upper left", fontsize=7)
     for ax in axes:
-        if reaction is not None:
-            ax.axvline(reaction, color="gray", ls=":", lw=1.2)
+        for x in reactions:
+            ax.axvline(x, color="gray", ls=":", lw=1.2)
+        for x in retries:
+            ax.axvline(x, color="tab:orange", ls="-.", lw=1.0)
+        if recovery.any():
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=recovery,
+                color="tab:orange",
+                alpha=0.12,
+                lw=0,
+                transform=ax.get_xaxis_transform(),
+            )
         skill_changes = t[np.flatnonzero(np.diff(log["skill"]) != 0) + 1]
         for x in skill_changes:
             ax.axvline(x, color="lightgray", lw=0.8)
     axes[-1].set_xlabel("time (s)")
     title = path.stem + ("  (dotted: supervisor acted)" if reaction is not None else "")
+    if len(retries):
+        title += f"  ({len(retries)} retr{'y' if len(retries) == 1 else 'ies'}: dash-dotted)"
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     out = out or path.with_suffix(".png")
