@@ -214,6 +214,14 @@ class TaskExecutor:
                 return outcome
         last = self.skills[-1]
         outcome = self._hold(last, 1.0, self.settings.settle_time, "settle")
+        if isinstance(outcome, Interruption):  # recover, after the last skill: nothing to retry
+            return self._hold(last, 1.0, self.supervisor.hold_time, "reaction") or self._outcome(
+                "halted",
+                f"{self.policy.name} on an anomaly flagged by {outcome.decision.expert} after "
+                "the last skill (nothing left to retry)",
+                last.id,
+                decision=outcome.decision,
+            )
         if outcome is not None:
             return outcome
         return self._outcome("success", "all skills finished", last.id)

@@ -160,3 +160,13 @@ def test_restart_goes_back_to_the_start_pose_in_the_new_object_frame():
     p = log.ticks[first_retry_tick].observation.features["pos_rel"]
     start_rel = START[0] - OBJECT[0]  # where the skill began, object frame
     np.testing.assert_allclose(p, start_rel, atol=5e-3)
+
+
+def test_an_anomaly_after_the_last_skill_ends_halted_with_nothing_to_retry():
+    # Where the final hold begins, from a quiet run (the fake robot is deterministic); then the
+    # same run with an alarm 0.1 s into that hold, when no skill is left to try again.
+    _, _, _, quiet = _run(lambda obs: False)
+    t_hold = quiet.column("t")[quiet.column("phase") == "settle"][0]
+    outcome, _, _, log = _run(lambda obs: obs.t >= t_hold + 0.1)
+    assert outcome.status == "halted" and "nothing left to retry" in outcome.reason
+    assert outcome.retries == 0 and outcome.reaction_t == pytest.approx(t_hold + 0.1, abs=0.051)
