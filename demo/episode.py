@@ -140,6 +140,7 @@ def run_episode(
         sim_seconds=sim_seconds,
         wall_seconds=wall,
         retries=outcome.retries,
+        reaction_expert=outcome.reaction_expert,
     )
     if log_path is not None:
         meta = _log_meta(inputs, episode, policy) if log_frames else {}

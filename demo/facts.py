@@ -27,6 +27,11 @@ def _expert(reason: str) -> str:
     return reason.rsplit(" by ", 1)[-1] if " by " in reason else "-"
 
 
+def _reaction_expert(pair: EpisodePair) -> str:
+    """The expert the closed run's first reaction followed (older records: from its reason)."""
+    return pair.closed.reaction_expert or _expert(pair.closed.reason)
+
+
 def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
     """Named one-line facts of one scenario's pairs (for :func:`format_facts`)."""
     reacted = [p for p in pairs if p.closed.reaction_t is not None]
@@ -37,10 +42,12 @@ def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
         if p.open.gt_onset_t is not None
     }
     early = [episode for episode, delay in delays.items() if delay < 0.0]
-    stops = [
+    stops = [  # not of runs that retried: their last outflow is the retry's
         p.closed.hazard_end_t - p.closed.reaction_t
         for p in reacted
-        if p.closed.hazard_end_t is not None and p.closed.hazard_end_t >= p.closed.reaction_t
+        if not p.closed.retries
+        and p.closed.hazard_end_t is not None
+        and p.closed.hazard_end_t >= p.closed.reaction_t
     ]
     bound = [p for p in pairs if p.open.harmed]
     missed = [p.open.episode for p in bound if p.closed.harmed]
@@ -49,12 +56,20 @@ def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
         "success open / closed": (
             f"{sum(p.open.success for p in pairs)} / {sum(p.closed.success for p in pairs)}"
         ),
-        "reacted": f"{len(reacted)} ({dict(Counter(_expert(p.closed.reason) for p in reacted))})",
+        "reacted": f"{len(reacted)} ({dict(Counter(_reaction_expert(p) for p in reacted))})",
         "reaction - onset s": _span(list(delays.values())),
         "reacted before the onset (episodes)": ", ".join(map(str, early)) or "-",
         "decision to hazard end s": f"{_span(stops)} over {len(stops)} runs",
         "harm-bound not prevented (episodes)": ", ".join(map(str, missed)) or "-",
     }
+    retried = [p for p in pairs if p.closed.retries]
+    if retried:  # the recover policy
+        outcomes = Counter(p.closed.outcome for p in pairs)
+        facts["outcomes (closed)"] = ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))
+        aborted = [p.closed for p in pairs if p.closed.outcome == "aborted_after_retries"]
+        facts["aborted (episode: reason)"] = (
+            "; ".join(f"{r.episode}: {r.reason}" for r in aborted) or "-"
+        )
     for figure in pairs[0].open.harm_figures if pairs else ():
         name = figure.name
         opened = [p.open.harm.get(name, 0.0) for p in bound]

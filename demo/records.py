@@ -63,6 +63,7 @@ class EpisodeRecord:
     wall_seconds: float
     log: str | None = None
     retries: int = 0
+    reaction_expert: str | None = None  # the expert whose decision the first reaction followed
 
     @property
     def outcome(self) -> str:
@@ -82,7 +83,7 @@ class EpisodeRecord:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
         # version 1 had no split (every run was on dev seeds); before recover, no retries
-        data = {"split": "dev", "retries": 0} | data
+        data = {"split": "dev", "retries": 0, "reaction_expert": None} | data
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:

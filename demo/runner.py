@@ -25,8 +25,8 @@ Definitions (DESIGN.md):
   alone prevented of the harm-bound pairs, and ``moe_vs_oracle``, the MoE's prevented count
   over the oracle's;
 * ``hazard_stop_s``: over closed-loop runs that reacted while the hazard was active (pouring:
-  the bottle pouring), the time from the supervisor's decision to the hazard's end (the last
-  outflow): mean, max, count;
+  the bottle pouring) and did not retry, the time from the supervisor's decision to the
+  hazard's end (the last outflow): mean, max, count;
 * task outcomes: ``task_success_ci`` (closed loop) beside ``open_task_success_ci`` (the twins),
   ``outcomes`` (closed runs by :attr:`demo.records.EpisodeRecord.outcome`), ``retries`` (the
   recover policy's: total, most in one run), and ``recovery_time_s``: over closed runs that
@@ -187,9 +187,12 @@ def _harm(pairs: list[EpisodePair]) -> dict[str, dict]:
 
 
 def _hazard_stop_s(pairs: list[EpisodePair]) -> dict | None:
-    """Decision-to-hazard-end times of the closed runs that reacted while the hazard acted."""
+    """Decision-to-hazard-end times of the closed runs that reacted while the hazard acted
+    (not of runs that retried: their last outflow is the retried pour's, not the hazard's)."""
     stops = []
     for p in pairs:
+        if p.closed.retries:
+            continue
         reaction, end = p.closed.reaction_t, p.closed.hazard_end_t
         if reaction is not None and end is not None and end >= reaction:
             stops.append(end - reaction)

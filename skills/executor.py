@@ -103,6 +103,7 @@ class Outcome:
     decision: Decision | None = None
     reaction_t: float | None = None  # s, when the supervisor first started acting
     retries: int = 0  # retries the recover policy made, over all skills
+    reaction_expert: str | None = None  # the expert that decided the first reaction
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,7 @@ class TaskExecutor:
         self._execution = 0  # monitored skill executions begun
         self._retries = 0  # retries made, over all skills
         self._first_reaction_t: float | None = None
+        self._first_reaction_expert: str | None = None
         self._last_decision: Decision | None = None
         # Each skill's first start pose in its object frame: where a restarted retry begins.
         self._start_in_object: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -236,6 +238,7 @@ class TaskExecutor:
             kw.pop("t", self.robot.time()),
             reaction_t=self._first_reaction_t,
             retries=self._retries,
+            reaction_expert=self._first_reaction_expert,
             **kw,
         )
 
@@ -476,7 +479,7 @@ class TaskExecutor:
         robot = self.robot
         t_react = robot.time()
         if self._first_reaction_t is None:
-            self._first_reaction_t = t_react
+            self._first_reaction_t, self._first_reaction_expert = t_react, decision.expert
         interrupted = pose_in_frame(
             self._setpoint["position"], self._setpoint["quaternion"], *self._object(skill)
         )
