@@ -1,7 +1,8 @@
-"""``moe-demo suite --backend ray`` gives the records the local pool gives.
+"""``moe-demo suite --backend ray`` gives the records the local pool gives, and a sweep runs
+through it.
 
-The Ray test starts a local Ray instance and runs only when the ``ray`` extra is installed
-(``pip install '.[ray]'``); without it, the backend must say how to get it.
+The Ray test starts a local Ray instance (Ray is in the ``dev`` extra, so ``make test`` runs
+it; about 35 s here); without Ray, the backend must say how to get it.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from demo.cli import main
 from demo.errors import UserError
 from demo.records import JobRecord, read_records
 from demo.suite import Job, done_keys, run_job, run_jobs
@@ -53,10 +55,17 @@ def test_ray_tasks_give_the_local_pool_records_and_resume_the_same(tmp_path):
     jobs = [Job(str(scenario), e, None, None) for e in (0, 1)] + [Job(str(broken), 0, None, None)]
 
     local = list(run_jobs(jobs, tmp_path / "local.jsonl", workers=1, progress=False))
+    sweep = tmp_path / "sweep.jsonl"
     try:
         remote = list(run_jobs(jobs, tmp_path / "ray.jsonl", workers=2, backend="ray"))
+        # A sweep through the same backend: one job per grid point, each with its point.
+        argv = ["sweep", str(scenario), "--set", "monitor.window=4,8", "--episodes", "1"]
+        argv += ["--backend", "ray", "--results", str(sweep), "--out", str(tmp_path), "--quiet"]
+        assert main(argv) == 0
     finally:
         ray.shutdown()
+    windows = sorted(r.overrides["monitor.window"] for r in read_records(sweep))
+    assert windows == [4, 8] and not any(r.crashed for r in read_records(sweep))
 
     assert sorted(map(_outcome, remote)) == sorted(map(_outcome, local))
     assert len(list(read_records(tmp_path / "ray.jsonl"))) == 3  # every record written as it came
