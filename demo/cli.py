@@ -256,6 +256,30 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bounds(args: argparse.Namespace) -> int:
+    from demo.bounds import bounds_table, moe_points, oracle_curves, plot_bounds
+    from demo.records import read_records
+
+    files = {"--sweep": Path(args.sweep), "--suite": Path(args.suite)}
+    for flag, path in files.items():
+        if not path.exists():
+            raise UserError(f"{flag} {path}: no such results file")
+    curves = oracle_curves(list(read_records(files["--sweep"])))
+    points = moe_points(list(read_records(files["--suite"])))
+    if not curves:
+        raise UserError(
+            f"--sweep {files['--sweep']}: no grid point sets monitor.oracle.latency "
+            "(moe-demo sweep ... --set monitor.oracle.latency=0,0.25,...)"
+        )
+    png = plot_bounds(curves, points, Path(args.out))
+    if args.json:
+        print(json.dumps({"oracle": curves, "moe": points}))
+    else:
+        print(bounds_table(curves, points))
+        print(f"picture: {png}")
+    return 0
+
+
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import scenario_ponr
     from demo.report import fmt, table
@@ -517,6 +541,19 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--json", action="store_true", help="print the table as JSON")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
+
+    bounds = sub.add_parser(
+        "bounds", help="the oracle's prevention against its latency, beside the MoE's"
+    )
+    bounds.add_argument(
+        "--sweep", required=True, help="results of an oracle sweep over monitor.oracle.latency"
+    )
+    bounds.add_argument(
+        "--suite", required=True, help="results of a suite of the MoE with --oracle-latency 0"
+    )
+    bounds.add_argument("--out", default="out/bounds.png", help="the picture (PNG)")
+    bounds.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bounds.set_defaults(func=_cmd_bounds)
 
     ponr = sub.add_parser(
         "ponr", help="the point of no return of each episode, and the MoE's margin against it"

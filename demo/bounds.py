@@ -1,0 +1,148 @@
+"""``moe-demo bounds``: how close the monitor's prevention comes to a perfect detector's.
+
+Two results files go in:
+
+* a latency sweep of the oracle alone (``moe-demo sweep ... --set "monitor.experts=[oracle]"
+  --set monitor.window=1 --set monitor.oracle.latency=0,0.1,...``): per scenario, what a
+  detector that knows the truth prevents when it fires ``latency`` s after the ground-truth
+  onset, through the same supervisor (unfiltered, so the latency is the decision's);
+* a suite of the same scenarios with the MoE and ``--oracle-latency 0`` (the MoE's pairs and,
+  beside each, the zero-latency oracle's run of the same episode).
+
+Out come, per scenario, the oracle's prevention against its latency with the MoE's operating
+point on the same axes (its median decision latency over the harm-bound twins, first filtered
+alarm minus onset, and its prevention), and the headline ratio: the MoE's prevented count over
+the zero-latency oracle's, on the same episodes.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from demo.records import JobRecord
+from demo.runner import summarize
+
+LATENCY_KEY = "monitor.oracle.latency"
+
+
+def oracle_curves(records: Sequence[JobRecord]) -> dict[str, list[tuple[float, dict]]]:
+    """Per scenario, ``[(latency s, prevention_ci)]`` sorted by latency, from a sweep whose
+    grid points set ``monitor.oracle.latency`` (other swept keys must be constant)."""
+    groups: dict[tuple[str, float], list] = defaultdict(list)
+    for rec in records:
+        if rec.crashed or LATENCY_KEY not in rec.overrides:
+            continue
+        groups[(rec.scenario, float(rec.overrides[LATENCY_KEY]))].append(rec.pair)
+    curves: dict[str, list[tuple[float, dict]]] = defaultdict(list)
+    for (name, latency), pairs in sorted(groups.items()):
+        ci = summarize(name, pairs)["prevention_ci"]
+        if ci is not None:
+            curves[name].append((latency, ci))
+    return dict(curves)
+
+
+def moe_points(records: Sequence[JobRecord]) -> dict[str, dict]:
+    """Per scenario of a suite run with ``--oracle-latency 0``: the MoE's median decision
+    latency (s, first filtered alarm minus ground-truth onset, over the harm-bound twins the
+    MoE flagged), its prevention, the zero-latency oracle's, and their ratio."""
+    groups: dict[str, list] = defaultdict(list)
+    for rec in records:
+        if not rec.crashed:
+            groups[rec.scenario].append(rec.pair)
+    out = {}
+    for name, pairs in sorted(groups.items()):
+        summary = summarize(name, pairs)
+        delays = [
+            p.open.first_alarm_t["moe"] - p.open.gt_onset_t
+            for p in pairs
+            if p.open.harmed and p.open.first_alarm_t.get("moe") is not None
+        ]
+        out[name] = {
+            "latency_s": float(np.median(delays)) if delays else None,
+            "prevention_ci": summary["prevention_ci"],
+            "oracle_prevention_ci": summary.get("oracle_prevention_ci"),
+            "moe_vs_oracle": summary.get("moe_vs_oracle"),
+        }
+    return out
+
+
+def bounds_table(curves: dict, points: dict) -> str:
+    """One row per scenario: the oracle's prevention at each swept latency, the MoE's latency,
+    prevention, the zero-latency oracle's on the MoE's episodes and their ratio."""
+    from demo.report import fmt, rate_text, table
+
+    latencies = sorted({lat for curve in curves.values() for lat, _ in curve})
+    rows = []
+    for name in sorted(set(curves) | set(points)):
+        by_latency = dict(curves.get(name, []))
+        moe = points.get(name, {})
+        rows.append(
+            [
+                name,
+                *(rate_text(by_latency.get(lat)) for lat in latencies),
+                fmt(moe.get("latency_s")),
+                rate_text(moe.get("prevention_ci")),
+                rate_text(moe.get("oracle_prevention_ci")),
+                fmt(moe.get("moe_vs_oracle")),
+            ]
+        )
+    header = [
+        "scenario",
+        *(f"oracle {lat:g} s" for lat in latencies),
+        "MoE latency s",
+        "MoE prevented",
+        "oracle 0 s, same episodes",
+        "MoE / oracle",
+    ]
+    return table(rows, header)
+
+
+def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> Path:
+    """One panel per scenario: the oracle's prevention (95 % intervals) against its latency,
+    and the MoE's operating point; a MoE latency left of ``left`` s (an alarm long before the
+    onset) is drawn at ``left`` with an arrow and its value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted(set(curves) | set(points))
+    cols = min(3, len(names)) or 1
+    rows = int(np.ceil(len(names) / cols)) or 1
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        curve = curves.get(name, [])
+        if curve:
+            xs = [lat for lat, _ in curve]
+            ys = [100 * ci["rate"] for _, ci in curve]
+            lo = [100 * (ci["rate"] - ci["ci95"][0]) for _, ci in curve]
+            hi = [100 * (ci["ci95"][1] - ci["rate"]) for _, ci in curve]
+            ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label="oracle")
+        moe = points.get(name, {})
+        ci, latency = moe.get("prevention_ci"), moe.get("latency_s")
+        if ci is not None and latency is not None:
+            x = max(latency, left)
+            err = [[100 * (ci["rate"] - ci["ci95"][0])], [100 * (ci["ci95"][1] - ci["rate"])]]
+            marker = "<" if latency < left else "s"
+            ax.errorbar([x], [100 * ci["rate"]], yerr=err, marker=marker, color="tab:red",
+                        capsize=3, ls="none", label="MoE")  # fmt: skip
+            if latency < left:
+                ax.annotate(f"{latency:.2f} s", (x, 100 * ci["rate"]), textcoords="offset points",
+                            xytext=(8, -12), fontsize=7, color="tab:red")  # fmt: skip
+        ax.set_title(name, fontsize=9)
+        ax.set_xlim(left - 0.08, 1.05)
+        ax.set_ylim(-3, 103)
+        ax.set_xlabel("decision latency after the onset (s)")
+        ax.set_ylabel("prevented (%)")
+        ax.legend(fontsize=7, loc="lower left")
+    for ax in list(axes.flat)[len(names) :]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
