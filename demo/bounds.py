@@ -101,10 +101,19 @@ def bounds_table(curves: dict, points: dict) -> str:
     return table(rows, header)
 
 
+def _rate_bars(ax, xs: Sequence[float], cis: Sequence[dict], **style) -> None:
+    """Rates (%) at ``xs`` with their 95 % Wilson intervals as error bars."""
+    ys = [100 * ci["rate"] for ci in cis]
+    low = [100 * (ci["rate"] - ci["ci95"][0]) for ci in cis]
+    high = [100 * (ci["ci95"][1] - ci["rate"]) for ci in cis]
+    ax.errorbar(xs, ys, yerr=[low, high], capsize=3, **style)
+
+
 def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> Path:
-    """One panel per scenario: the oracle's prevention (95 % intervals) against its latency,
-    and the MoE's operating point; a MoE latency left of ``left`` s (an alarm long before the
-    onset) is drawn at ``left`` with an arrow and its value."""
+    """One panel per scenario: the oracle's prevention (95 % intervals) against its latency
+    (the sweep; and at 0 s on the MoE's own episodes, the suite's oracle runs), and the MoE's
+    operating point; a MoE latency left of ``left`` s (an alarm long before the onset) is drawn
+    at ``left`` with an arrow and its value."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,19 +126,18 @@ def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> P
     for ax, name in zip(axes.flat, names, strict=False):
         curve = curves.get(name, [])
         if curve:
-            xs = [lat for lat, _ in curve]
-            ys = [100 * ci["rate"] for _, ci in curve]
-            lo = [100 * (ci["rate"] - ci["ci95"][0]) for _, ci in curve]
-            hi = [100 * (ci["ci95"][1] - ci["rate"]) for _, ci in curve]
-            ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label="oracle")
+            _rate_bars(ax, [lat for lat, _ in curve], [ci for _, ci in curve], marker="o",
+                       color="tab:blue", label="oracle (sweep)")  # fmt: skip
         moe = points.get(name, {})
+        zero = moe.get("oracle_prevention_ci")
+        if zero is not None:
+            _rate_bars(ax, [0.0], [zero], marker="D", mfc="none", color="tab:blue", ls="none",
+                       label="oracle 0 s, the MoE's episodes")  # fmt: skip
         ci, latency = moe.get("prevention_ci"), moe.get("latency_s")
         if ci is not None and latency is not None:
             x = max(latency, left)
-            err = [[100 * (ci["rate"] - ci["ci95"][0])], [100 * (ci["ci95"][1] - ci["rate"])]]
-            marker = "<" if latency < left else "s"
-            ax.errorbar([x], [100 * ci["rate"]], yerr=err, marker=marker, color="tab:red",
-                        capsize=3, ls="none", label="MoE")  # fmt: skip
+            _rate_bars(ax, [x], [ci], marker="<" if latency < left else "s", color="tab:red",
+                       ls="none", label="MoE")  # fmt: skip
             if latency < left:
                 ax.annotate(f"{latency:.2f} s", (x, 100 * ci["rate"]), textcoords="offset points",
                             xytext=(8, -12), fontsize=7, color="tab:red")  # fmt: skip
@@ -138,7 +146,7 @@ def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> P
         ax.set_ylim(-3, 103)
         ax.set_xlabel("decision latency after the onset (s)")
         ax.set_ylabel("prevented (%)")
-        ax.legend(fontsize=7, loc="lower left")
+        ax.legend(fontsize=7, loc="center right")
     for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
     fig.tight_layout()
