@@ -17,6 +17,7 @@ import numpy as np
 
 from demo.models import models_dir
 from demo.presentation import VideoFrames
+from demo.recorder import executions
 from demo.records import EpisodeRecord
 from demo.rollout import RunInputs, build_rollout
 from demo.twin import TwinFork
@@ -32,12 +33,12 @@ def filtered_predictions(arrays: dict[str, np.ndarray], window: int) -> dict[str
     out = {}
     if "moe/anomaly" in arrays:
         out["moe"] = arrays["moe/anomaly"] > 0.5
-    executions = arrays.get("execution", arrays["skill"])  # logs before retries: per skill
+    segments = executions(arrays)
     for name in ("gmr", "vlm"):
         key = f"{name}/anomaly"
         if key in arrays:
             raw = np.nan_to_num(arrays[key]) > 0.5
-            out[name] = majority_filter_per_skill(raw, executions, window)
+            out[name] = majority_filter_per_skill(raw, segments, window)
     return out
 
 

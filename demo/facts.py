@@ -42,13 +42,7 @@ def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
         if p.open.gt_onset_t is not None
     }
     early = [episode for episode, delay in delays.items() if delay < 0.0]
-    stops = [  # not of runs that retried: their last outflow is the retry's
-        p.closed.hazard_end_t - p.closed.reaction_t
-        for p in reacted
-        if not p.closed.retries
-        and p.closed.hazard_end_t is not None
-        and p.closed.hazard_end_t >= p.closed.reaction_t
-    ]
+    stops = [p.closed.hazard_stop_s for p in reacted if p.closed.hazard_stop_s is not None]
     bound = [p for p in pairs if p.open.harmed]
     missed = [p.open.episode for p in bound if p.closed.harmed]
     facts = {
@@ -62,8 +56,7 @@ def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
         "decision to hazard end s": f"{_span(stops)} over {len(stops)} runs",
         "harm-bound not prevented (episodes)": ", ".join(map(str, missed)) or "-",
     }
-    retried = [p for p in pairs if p.closed.retries]
-    if retried:  # the recover policy
+    if any(p.closed.retries for p in pairs):  # the recover policy
         outcomes = Counter(p.closed.outcome for p in pairs)
         facts["outcomes (closed)"] = ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))
         aborted = [p.closed for p in pairs if p.closed.outcome == "aborted_after_retries"]

@@ -30,6 +30,12 @@ from skills.executor import Tick
 PHASES = ("skill", "reaction", "settle", "recovery")  # skills.executor.Phase
 
 
+def executions(log: dict[str, np.ndarray]) -> np.ndarray:
+    """Each tick's monitored skill execution (the monitor's filter restarts with each); a log
+    written before retries existed has none, and there every skill was one execution."""
+    return log.get("execution", log["skill"])
+
+
 class EpisodeRecorder:
     """A post-tick hook that keeps every tick of an episode, for the ``.npz`` log."""
 

@@ -23,6 +23,7 @@ from robots.task_world import HarmFigure
 
 RECORD_FORMAT = "moe-demo/episode-record"
 RECORD_VERSION = 2  # 2: records name their seed split (version 1 lines read as dev)
+OUTCOMES = ("success", "aborted_after_retries", "failed")  # EpisodeRecord.outcome, in order
 
 
 class RecordFormatError(UserError):
@@ -73,6 +74,16 @@ class EpisodeRecord:
         if self.success:
             return "success"
         return "aborted_after_retries" if self.status == "aborted" else "failed"
+
+    @property
+    def hazard_stop_s(self) -> float | None:
+        """s from the supervisor's first reaction to the hazard's end (pouring: the last
+        outflow), for a run that reacted while the hazard acted and did not retry (a retried
+        run's last outflow is the retry's, not the hazard's); else None."""
+        reaction, end = self.reaction_t, self.hazard_end_t
+        if self.retries or reaction is None or end is None or end < reaction:
+            return None
+        return end - reaction
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)

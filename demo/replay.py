@@ -25,6 +25,7 @@ import numpy as np
 from demo.config import from_dict
 from demo.errors import UserError
 from demo.models import load_models
+from demo.recorder import executions
 from demo.rollout import build_monitor
 from demo.scenario import MonitorSettings
 from demo.task import load_task
@@ -137,9 +138,9 @@ def replay(path: str | Path, models_dir: str | Path | None = None, atol: float =
         **{f"{n}/confidence": [] for n in names},
         **{f"{n}/anomaly": [] for n in names},
     }
-    executions = log.get("execution", log["skill"])  # retries start executions of their own
+    segments = executions(log)  # retries start executions of their own
     for i, obs in enumerate(observations(log)):
-        if i == 0 or executions[i] != executions[i - 1]:
+        if i == 0 or segments[i] != segments[i - 1]:
             monitor.reset(obs.skill)  # as the executor did
         d = monitor.step(obs)
         columns["moe/anomaly"].append(float(d.anomaly))

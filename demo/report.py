@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from demo.records import OUTCOMES
+
 
 def fmt(value: object, digits: int = 2) -> str:
     if value is None:
@@ -25,6 +27,12 @@ def table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
 def harm_text(harm: dict) -> str:
     """``"5737 / 0 ml"``: a harm figure's open-loop and closed-loop aggregate with its unit."""
     return f"{harm['open']:.0f} / {harm['closed']:.0f} {harm['unit']}"
+
+
+def _harm_cell(summary: dict) -> str:
+    """Every harm figure of a summary that is not zero both ways, open / closed, or ``-``."""
+    figures = summary["harm"].values()
+    return "; ".join(harm_text(h) for h in figures if h["open"] or h["closed"]) or "-"
 
 
 def rate_text(data: dict | None) -> str:
@@ -56,7 +64,6 @@ def prevention_table(summaries: Sequence[dict]) -> str:
     rows = []
     for s in summaries:
         spreads = s.get("detection_delay", {})
-        harm = [harm_text(h) for h in s["harm"].values() if h["open"] or h["closed"]]
         stop = s.get("hazard_stop_s")
         rows.append(
             [
@@ -71,7 +78,7 @@ def prevention_table(summaries: Sequence[dict]) -> str:
                 delay_text(spreads.get("gmr")),
                 delay_text(spreads.get("vlm")),
                 f"{s['missed'].get('moe', 0)}",
-                "; ".join(harm) or "-",
+                _harm_cell(s),
                 "-" if not stop else f"{stop['max']:.2f}",
                 s.get("crashed", 0) + s.get("diverged", 0),
             ]
@@ -123,13 +130,10 @@ def outcome_table(summaries: Sequence[dict]) -> str:
                 s["episodes"],
                 rate_text(s.get("task_success_ci")),
                 rate_text(s.get("open_task_success_ci")),
-                " / ".join(
-                    str(outcomes.get(k, 0)) for k in ("success", "aborted_after_retries", "failed")
-                ),
+                " / ".join(str(outcomes.get(k, 0)) for k in OUTCOMES),
                 f"{retries.get('total', 0)} ({retries.get('max', 0)})",
                 "-" if cost is None else f"{cost['median']:.1f} [{cost['max']:.1f}]",
-                "; ".join(harm_text(h) for h in s["harm"].values() if h["open"] or h["closed"])
-                or "-",
+                _harm_cell(s),
             ]
         )
     return table(

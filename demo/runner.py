@@ -47,7 +47,7 @@ import numpy as np
 from demo.episode import METHODS, run_episode
 from demo.oracle import with_oracle
 from demo.presentation import VideoFrames
-from demo.records import EpisodePair, EpisodeRecord
+from demo.records import OUTCOMES, EpisodePair, EpisodeRecord
 from demo.rollout import RunInputs
 from demo.stats import spread, wilson
 from demo.twin import TwinFork, fork_available
@@ -187,15 +187,9 @@ def _harm(pairs: list[EpisodePair]) -> dict[str, dict]:
 
 
 def _hazard_stop_s(pairs: list[EpisodePair]) -> dict | None:
-    """Decision-to-hazard-end times of the closed runs that reacted while the hazard acted
-    (not of runs that retried: their last outflow is the retried pour's, not the hazard's)."""
-    stops = []
-    for p in pairs:
-        if p.closed.retries:
-            continue
-        reaction, end = p.closed.reaction_t, p.closed.hazard_end_t
-        if reaction is not None and end is not None and end >= reaction:
-            stops.append(end - reaction)
+    """Decision-to-hazard-end times of the closed runs that have one
+    (:attr:`demo.records.EpisodeRecord.hazard_stop_s`): mean, max, count."""
+    stops = [p.closed.hazard_stop_s for p in pairs if p.closed.hazard_stop_s is not None]
     if not stops:
         return None
     return {"mean": float(np.mean(stops)), "max": float(np.max(stops)), "n": len(stops)}
@@ -217,7 +211,7 @@ def _oracle_figures(harm_bound: list[EpisodePair]) -> dict:
 
 def _task_outcomes(pairs: list[EpisodePair]) -> dict:
     """Closed runs by outcome, the retries they made and what a recovery cost in time."""
-    outcomes = {name: 0 for name in ("success", "aborted_after_retries", "failed")}
+    outcomes = dict.fromkeys(OUTCOMES, 0)
     for p in pairs:
         outcomes[p.closed.outcome] += 1
     retries = [p.closed.retries for p in pairs]

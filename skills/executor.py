@@ -217,12 +217,13 @@ class TaskExecutor:
         last = self.skills[-1]
         outcome = self._hold(last, 1.0, self.settings.settle_time, "settle")
         if isinstance(outcome, Interruption):  # recover, after the last skill: nothing to retry
-            return self._hold(last, 1.0, self.supervisor.hold_time, "reaction") or self._outcome(
+            return self._end_at_rest(
+                last,
+                1.0,
                 "halted",
                 f"{self.policy.name} on an anomaly flagged by {outcome.decision.expert} after "
                 "the last skill (nothing left to retry)",
-                last.id,
-                decision=outcome.decision,
+                outcome.decision,
             )
         if outcome is not None:
             return outcome
@@ -255,9 +256,10 @@ class TaskExecutor:
                 return result
             tries = self._attempt + 1
             if self._attempt >= self.supervisor.max_retries:
-                return self._abort(
+                return self._end_at_rest(
                     skill,
                     result.progress,
+                    "aborted",
                     f"the anomaly ({result.decision.expert}) came back on try {tries} of "
                     f"{self.supervisor.max_retries + 1}",
                     result.decision,
@@ -351,26 +353,33 @@ class TaskExecutor:
     def _move_to(
         self, skill: SkillDefinition, progress: float, target: tuple[np.ndarray, np.ndarray]
     ) -> Outcome | None:
-        """A jerk-limited motion from the last setpoint to ``target`` (base frame), ticking the
-        monitor in the recovery phase; None when it arrived."""
-        robot = self.robot
-        state = self._setpoint
-        if state is None:
-            p, q = robot.tcp_pose()
-            state = {"position": p, "quaternion": q}
+        """A jerk-limited motion from the last setpoint (a reaction has set one) to ``target``
+        (base frame), ticking the monitor in the recovery phase; None when it arrived."""
         motion = MoveTo(
-            **state,
+            **self._setpoint,
             target_position=target[0],
             target_quaternion=target[1],
             limits=self.supervisor.limits,
-            dt=robot.control_period,
+            dt=self.robot.control_period,
         )
-        q_ref = skill.keyframes[0].quaternion()
+        return self._follow(motion, skill, progress, "recovery", skill.keyframes[0].quaternion())
+
+    def _follow(
+        self,
+        motion: Motion,
+        skill: SkillDefinition,
+        progress: float,
+        phase: Phase,
+        q_ref: np.ndarray,
+    ) -> Outcome | Interruption | None:
+        """Command ``motion`` step by step until it has finished, ticking the monitor in
+        ``phase``; None when it has, else what ended it (only divergence or the time limit:
+        no reaction starts outside the skill and settle phases)."""
         finished = False
         while not finished:
             p, q, v, w, finished = motion.step()
             self._command(p, q, v, w)
-            outcome = self._advance(skill, progress, "recovery", q_ref)
+            outcome = self._advance(skill, progress, phase, q_ref)
             if outcome is not None:
                 return outcome
         return None
@@ -401,27 +410,30 @@ class TaskExecutor:
                 calm_since = robot.time()
             elif robot.time() - calm_since >= sup.settle_time - 1e-9:
                 return None
-        return self._abort(
+        return self._end_at_rest(
             skill,
             progress,
+            "aborted",
             f"the scene was not judged normal for {sup.settle_time:g} s within "
             f"{sup.settle_timeout:g} s",
             self._last_decision,
         )
 
-    def _abort(
+    def _end_at_rest(
         self,
         skill: SkillDefinition,
         progress: float,
+        status: Status,
         reason: str,
         decision: Decision | None,
     ) -> Outcome:
-        """End the episode ``aborted``: the arm holds where it is (the retreat pose after an
-        anomaly, the wait's pose after a timeout), at rest, for ``hold_time`` s."""
+        """End the episode with ``status`` after the arm has held where the supervisor left it
+        (the retreat pose after a reaction, the wait's pose after a timeout), at rest, for
+        ``hold_time`` s."""
         outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
         if outcome is not None:
             return outcome
-        return self._outcome("aborted", reason, skill.id, decision=decision)
+        return self._outcome(status, reason, skill.id, decision=decision)
 
     def _tick(
         self, skill: SkillDefinition, progress: float, phase: Phase, q_ref: np.ndarray
@@ -483,23 +495,17 @@ class TaskExecutor:
         interrupted = pose_in_frame(
             self._setpoint["position"], self._setpoint["quaternion"], *self._object(skill)
         )
-        finished = False
-        while not finished:
-            p, q, v, w, finished = motion.step()
-            self._command(p, q, v, w)
-            outcome = self._advance(skill, progress, "reaction", q_ref)
-            if outcome is not None:  # only divergence: no reaction starts while reacting
-                return outcome
-        if self.policy.recovers:
-            return Interruption(decision, t_react, progress, interrupted)
-        outcome = self._hold(skill, progress, self.supervisor.hold_time, "reaction")
+        outcome = self._follow(motion, skill, progress, "reaction", q_ref)
         if outcome is not None:
             return outcome
-        return self._outcome(
+        if self.policy.recovers:
+            return Interruption(decision, t_react, progress, interrupted)
+        return self._end_at_rest(
+            skill,
+            progress,
             "halted",
             f"{self.policy.name} on an anomaly flagged by {decision.expert}",
-            skill.id,
-            decision=decision,
+            decision,
         )
 
     def _advance(
