@@ -80,7 +80,7 @@ def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
             return {}
         robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
         render = robot.render = _Timed(robot.render)
-        vlm = model.predict_proba = _Timed(model.predict_proba)
+        vlm = model.predict = _Timed(model.predict)
         rollout.run()
     n = min(len(render.seconds), len(vlm.seconds))
     render_ms, vlm_ms = 1e3 * np.array(render.seconds[:n]), 1e3 * np.array(vlm.seconds[:n])

@@ -67,7 +67,7 @@ def manifest_data(task: TaskDefinition, scenario: Scenario, directory: Path) -> 
             "fusion": monitor.fusion,
             "window": monitor.window,
             "tie_order": list(monitor.tie_order),
-            "alpha": monitor.alpha,
+            "alpha": gmr.alpha if monitor.alpha is None else monitor.alpha,
             "rate_hz": scenario.rates.monitor_hz,
         },
         "camera": None

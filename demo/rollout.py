@@ -138,7 +138,8 @@ def build_monitor(
     experts: dict[str, Any] = {}
     for name in settings.experts:
         if name == "gmr":
-            experts["gmr"] = GMRExpert(models.gmr.models, alpha=settings.alpha)
+            alpha = models.gmr.alpha if settings.alpha is None else settings.alpha
+            experts["gmr"] = GMRExpert(models.gmr.models, alpha=alpha)
         elif name == "vlm":
             experts["vlm"] = VLMExpert(
                 models.vlm,

@@ -61,7 +61,14 @@ class MonitorSettings:
         default="winner_takes_all",
         metadata={"doc": "a registered fusion rule (detectors.fusion_names())"},
     )
-    alpha: float = field(default=5.0, metadata={"min": 0.0, "doc": "GMR confidence scale"})
+    alpha: float | None = field(
+        default=None,
+        metadata={
+            "min": 0.0,
+            "doc": "GMR confidence scale (eq. 5); null: the model file's, which training "
+            "calibrates on held-out episodes",
+        },
+    )
     window: int = field(default=8, metadata={"min": 1, "max": 200, "doc": "majority filter"})
     tie_order: tuple[ExpertName, ...] = field(
         default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}

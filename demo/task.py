@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 from demo.config import ConfigError, Registered, load
 from robots.registry import WORLD_CONFIGS
@@ -30,6 +31,24 @@ class VLMDataSettings:
         metadata={
             "min": 1.0,
             "doc": "s, a guard on the VLM's training time; early stopping should end it first",
+        },
+    )
+    variety: Mapping[str, Mapping[str, Any]] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "what the VLM's data varies beyond the scenario files: scenario file stem "
+            "(or * for every file) -> {dotted scenario key: value}, applied to the scenario "
+            "before validation, e.g. {'*': {randomisation.object_position: 0.06}, overshoot: "
+            "{anomaly.distance: [0.03, 0.1]}} (a held-out scene is one the model has seen the "
+            "like of, not a new one)"
+        },
+    )
+    paraphrases: Mapping[str, tuple[str, ...]] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "skill id -> other wordings of its description; each VLM-data episode "
+            "labels its frames with one wording per skill, drawn uniformly from the task "
+            "file's description and these"
         },
     )
 
@@ -65,6 +84,11 @@ class TaskDefinition:
 
     def __post_init__(self) -> None:
         ids = [s.id for s in self.skills]
+        unknown = sorted(set(self.training.vlm.paraphrases) - set(ids))
+        if unknown:
+            raise ValueError(
+                f"training.vlm.paraphrases: unknown skill {unknown[0]!r}; skills: {ids}"
+            )
         if len(set(ids)) != len(ids):
             raise ValueError(f"skill ids must be unique, got {ids}")
         if not ids:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demo.config import ConfigError
 from demo.models import TaskModels, models_dir, save_dmps
 from demo.monitor_manifest import write_manifest
 from demo.parallel import parallel_map
@@ -33,11 +34,16 @@ from demo.rollout import Rollout, build_rollout, build_world
 from demo.scenario import SCENARIOS_DIR, Scenario, load_scenario, nominal_scenario
 from demo.task import TaskDefinition, load_task
 from detectors import CLASS_NAMES, GMRExpert, VLMTrainConfig, save_gmr_expert, train_vlm
+from detectors.calibration import fit_gmr_alpha, gmr_confidence_of, reliability
+from detectors.contracts import ExpertOutput
 from skills.demonstration import perform_reference
 from skills.dmp import CartesianDMP
 from skills.executor import Tick
+from skills.library import expected_state_tables
 
 DMP_SUBSTEP = 0.005  # s: 0.2 mm RMS against 1 ms substeps, at half the cost
+# The GMR's alpha before calibration (and with ``--no-vlm``, which collects no held-out ticks).
+DEFAULT_ALPHA = 2.0
 
 
 def task_scenarios(task: str) -> list[Path]:
@@ -151,22 +157,87 @@ def _arm_visual(scenario: Scenario) -> str:
     return f"decimated:{digest}"
 
 
+def wordings(task: TaskDefinition, seed: tuple) -> dict[str, str]:
+    """One description per skill for a VLM-data episode: the task file's or one of its
+    ``training.vlm.paraphrases``, drawn uniformly from a stream of the episode's own."""
+    rng = np.random.default_rng([*seed, 0x7465787])  # "text": independent of the episode's rng
+    out = {}
+    for skill in task.skills:
+        options = (skill.description, *task.training.vlm.paraphrases.get(skill.id, ()))
+        out[skill.id] = options[int(rng.integers(len(options)))]
+    return out
+
+
+def gmr_margin(output: ExpertOutput, modalities: Sequence[str]) -> float:
+    """``|epsilon - 1|`` of the modality that set the GMR's confidence (eq. 5 is monotone in
+    it): the largest excess among anomalous modalities, else the smallest epsilon's gap."""
+    eps = [output.details[f"{m}/epsilon"] for m in modalities]
+    if output.anomaly:
+        return max(e - 1.0 for e in eps if e > 1.0)
+    return 1.0 - max(eps)
+
+
 def _vlm_episode(args: tuple) -> dict:
-    scenario, task, dmps, seed, camera_hz = args
-    frames, labels, texts = [], [], []
-    descriptions = {s.id: s.description for s in task.skills}
+    scenario, task, dmps, seed, camera_hz, gmr = args
+    frames, labels, texts, frame_skill, frame_progress = [], [], [], [], []
+    gmr_rows: list[tuple[float, bool, bool]] = []  # (margin, verdict, ground truth) per tick
+    descriptions = wordings(task, seed)
     world = None
+    current = [None]
 
     def keep(tick: Tick) -> None:
         if tick.observation.frame is not None:
             frames.append(tick.observation.frame)
             labels.append(CLASS_NAMES.index(world.vlm_label(tick.skill, tick.progress)))
             texts.append(descriptions[tick.skill])
+            frame_skill.append(tick.skill)
+            frame_progress.append(tick.progress)
+        if gmr is not None and tick.phase == "skill" and tick.skill in gmr.skills:
+            if current[0] != tick.skill:
+                gmr.reset(tick.skill)
+                current[0] = tick.skill
+            out = gmr.step(tick.observation)
+            if out.confidence > 0.0:  # not an abstention
+                modalities = gmr.models[tick.skill].modalities
+                gmr_rows.append((gmr_margin(out, modalities), out.anomaly, world.ground_truth()))
 
     with _data_rollout(scenario, task, dmps, seed, 1.0 / camera_hz, keep) as rollout:
         world = rollout.world
         rollout.run()
-    return {"frames": np.asarray(frames, np.uint8), "labels": np.asarray(labels), "texts": texts}
+    return {
+        "frames": np.asarray(frames, np.uint8),
+        "labels": np.asarray(labels),
+        "texts": texts,
+        "skills": frame_skill,
+        "progress": np.asarray(frame_progress, float),
+        "gmr": np.asarray(gmr_rows, float).reshape(-1, 3),
+    }
+
+
+def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[Path, Scenario]]:
+    """The scenarios the VLM's data is collected in: the task's scenario files with the task
+    file's ``training.vlm.variety`` applied (``*`` to every file, a stem to its own).
+
+    Raises:
+        ConfigError: ``variety`` names a file the task does not have, or sets a key or value
+            the scenario schema refuses.
+    """
+    paths = task_scenarios(task.name)
+    variety = task.training.vlm.variety
+    stems = {p.stem for p in paths}
+    unknown = sorted(set(variety) - stems - {"*"})
+    if unknown:
+        raise ConfigError(
+            f"scenarios/tasks/{task.name}.yaml",
+            f"training.vlm.variety.{unknown[0]}",
+            f"no scenario file of that name; the task's files: {', '.join(sorted(stems))} "
+            "(or * for all)",
+        )
+    out = []
+    for path in paths:
+        overrides = {**variety.get("*", {}), **variety.get(path.stem, {})}
+        out.append((path, load_scenario(path, tuple(overrides.items()))))
+    return out
 
 
 def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) -> list:
@@ -253,7 +324,8 @@ def train_task(
     for run in autonomous:
         for skill, feats in run["features"].items():
             gmr_data[skill].append(feats)
-    gmr = fit_task_gmr(task, gmr_data, alpha=scenario.monitor.alpha, seed=plan.seed)
+    alpha = DEFAULT_ALPHA if scenario.monitor.alpha is None else scenario.monitor.alpha
+    gmr = fit_task_gmr(task, gmr_data, alpha=alpha, seed=plan.seed)
     provenance = {
         "task": task_name,
         "seed": plan.seed,
@@ -276,7 +348,10 @@ def train_task(
     )
 
     if vlm:
-        provenance["vlm"] = _train_vlm_stage(task, dmps, workers, progress, directory, log)
+        provenance["vlm"] = _train_vlm_stage(task, dmps, gmr, workers, progress, directory, log)
+        provenance["gmr_alpha"] = gmr.alpha  # chosen on the VLM's validation episodes
+        save_gmr_expert(gmr, directory / "gmr.npz", provenance)
+        write_manifest(task, scenario, directory)
     elif (directory / "provenance.json").exists():  # keep the record of the VLM left in place
         previous = json.loads((directory / "provenance.json").read_text())
         if "vlm" in previous:
@@ -286,9 +361,67 @@ def train_task(
     return TrainingReport(directory, provenance)
 
 
+def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAULT_ALPHA) -> dict:
+    """Choose the GMR's alpha on held-out ticks (the VLM's validation episodes) by the NLL of
+    "the verdict is right"; set it on ``gmr``; report the ECE at ``before`` and after."""
+    data = np.concatenate(rows) if rows else np.zeros((0, 3))
+    margin, verdict, truth = data[:, 0], data[:, 1] > 0.5, data[:, 2] > 0.5
+    correct = verdict == truth
+    alpha = fit_gmr_alpha(margin, correct)
+    rel_before = reliability(gmr_confidence_of(margin, before), correct)
+    rel_after = reliability(gmr_confidence_of(margin, alpha), correct)
+    gmr.alpha = float(alpha)
+    return {
+        "alpha": float(alpha),
+        "alpha_before": float(before),
+        "ticks": int(len(margin)),
+        "verdicts_right": float(correct.mean()) if len(correct) else float("nan"),
+        "ece_before": float(rel_before["ece"]),
+        "ece_after": float(rel_after["ece"]),
+        "reliability_before": rel_before,
+        "reliability_after": rel_after,
+    }
+
+
+def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -> dict:
+    """The VLM *expert's* confidence (eqs. 6-7 on g(s)) against whether its verdict is right
+    (the frame's label outside g(s) = anomaly), on held-out frames: with the temperature, and
+    with the temperature and the OOD weight."""
+    from detectors.calibration import in_distribution_weight
+    from detectors.vlm import vlm_decision
+
+    tables = expected_state_tables(task.skills)
+    frames = np.concatenate([e["frames"] for e in episodes]) if episodes else None
+    if frames is None or not len(frames):
+        return {}
+    texts = [t for e in episodes for t in e["texts"]]
+    skills = [k for e in episodes for k in e["skills"]]
+    progress = np.concatenate([e["progress"] for e in episodes])
+    labels = np.concatenate([e["labels"] for e in episodes])
+    probs = model.predict_proba_batch(frames, texts)
+    ood = model.ood_ratio_batch(frames, texts)
+    conf, conf_ood, correct = [], [], []
+    for p, k, s, y, r in zip(probs, skills, progress, labels, ood, strict=True):
+        expected = tables[k](float(s))
+        anomaly, c = vlm_decision(p, expected, model.class_names)
+        conf.append(c)
+        conf_ood.append(c * (1.0 if np.isnan(r) else in_distribution_weight(r, *model.ood_band)))
+        correct.append(anomaly == (model.class_names[int(y)] not in expected))
+    rel = reliability(np.asarray(conf), np.asarray(correct))
+    rel_ood = reliability(np.asarray(conf_ood), np.asarray(correct))
+    return {
+        "frames": int(len(conf)),
+        "ece": rel["ece"],
+        "reliability": rel,
+        "ece_with_ood": rel_ood["ece"],
+        "reliability_with_ood": rel_ood,
+    }
+
+
 def _train_vlm_stage(
     task: TaskDefinition,
     dmps: dict,
+    gmr: GMRExpert,
     workers: int,
     progress: bool,
     directory: Path,
@@ -300,13 +433,12 @@ def _train_vlm_stage(
     jobs = []
     counts = {}
     arm_visuals = set()  # what the frames show (RobotConfig.visual), over the task's scenarios
-    for index, path in enumerate(task_scenarios(task.name)):
-        scenario = load_scenario(path)
+    for index, (path, scenario) in enumerate(vlm_data_scenarios(task)):
         n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
         counts[path.stem] = n
         arm_visuals.add(_arm_visual(scenario))
         jobs += [
-            (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz)
+            (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)
             for i in range(n)
         ]
     episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
@@ -336,12 +468,31 @@ def _train_vlm_stage(
         labels,
         episode_ids,
         config,
-        vocab_descriptions=[s.description for s in task.skills],
+        vocab_descriptions=[
+            text for s in task.skills for text in (s.description, *plan.paraphrases.get(s.id, ()))
+        ],
         provenance={"task": task.name, **provenance},
     )
+    val_episodes = set(report["val_episodes"])
+    calibration = {
+        "vlm": report.get("calibration"),
+        "gmr": _calibrate_gmr(gmr, [e["gmr"] for i, e in enumerate(episodes) if i in val_episodes]),
+        "vlm_expert": _vlm_expert_reliability(
+            model, task, [e for i, e in enumerate(episodes) if i in val_episodes]
+        ),
+    }
     model.save(directory / "vlm.pt")
     summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc", "stopped_by")}
     log(f"VLM: held-out accuracy {report['val_acc']:.3f} (best epoch {report['best_epoch']})")
+    if calibration["vlm"]:
+        c = calibration["vlm"]
+        log(
+            f"VLM: temperature {c['temperature']:.2f}, held-out ECE {c['ece_before']:.3f} -> "
+            f"{c['ece_after']:.3f}"
+        )
+    g = calibration["gmr"]
+    log(f"GMR: alpha {g['alpha']:.2f}, held-out ECE {g['ece_before']:.3f} -> {g['ece_after']:.3f}")
+    (directory / "calibration.json").write_text(json.dumps(calibration, indent=1) + "\n")
     if report["stopped_by"] == "time_limit":
         log(
             f"warning: the VLM's training hit its wall-time limit ({plan.time_limit_s:g} s) "

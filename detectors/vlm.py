@@ -21,6 +21,13 @@ began, makes the expert abstain and say so (``details["stale"] == 1.0``, listed 
 ever. Recommended: three camera periods (:data:`RECOMMENDED_FRAME_PERIODS`), e.g. 0.24 s for a
 12.5 Hz camera: one or two dropped frames still hold, a third flags the camera.
 
+The classifier's probabilities are temperature-scaled (:mod:`detectors.calibration`). When the
+model carries a feature density, each frame also gets an out-of-distribution ratio
+(``details["ood"]``: 1 is the 99th percentile of held-out training-like frames), and the
+confidence is multiplied by :func:`~detectors.calibration.in_distribution_weight` of it (whole
+up to ``ood_band[0]``, none from ``ood_band[1]``): on a scene the VLM has not seen, the GMR
+decides. ``details["raw_confidence"]`` keeps eqs. 6-7's value.
+
 Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
 classifier would see an upscaled image with detail it never saw in training.
 """
@@ -33,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from detectors.calibration import in_distribution_weight
 from detectors.contracts import ExpertOutput, Observation
 from detectors.vlm_model import CLASS_NAMES, VLMModel
 
@@ -199,11 +207,22 @@ class VLMExpert:
         check_frame(obs.frame)
         self._check_size(obs.frame)
         expected = g(obs.progress)
-        probs = self.model.predict_proba(obs.frame, obs.description)
+        predict = getattr(self.model, "predict", None)
+        if predict is not None:
+            probs, ood = predict(obs.frame, obs.description)
+        else:  # a stand-in model with class probabilities only
+            probs, ood = self.model.predict_proba(obs.frame, obs.description), math.nan
         anomaly, conf = vlm_decision(probs, expected, self.model.class_names)
-        details = dict(zip(self._keys, probs.tolist(), strict=True))
+        details = dict(zip(self._keys, np.asarray(probs).tolist(), strict=True))
         details["n_expected"] = float(len(expected))
         details["progress"] = float(obs.progress)
+        if not math.isnan(ood):
+            # A frame unlike the training frames: the softmax's confidence says nothing there,
+            # so it is scaled down and the other experts decide.
+            weight = in_distribution_weight(ood, *self.model.ood_band)
+            details["ood"] = float(ood)
+            details["raw_confidence"] = float(conf)
+            conf *= weight
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)
         self._last_t = obs.t
         return self._last

@@ -21,6 +21,7 @@ standard deviation of the training frames, which are stored with the weights. Th
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -30,6 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from detectors.calibration import FeatureDensity, softmax
 from detectors.io import (
     CHECKSUM_KEY,
     check_format,
@@ -168,6 +170,10 @@ class ConditionNet(nn.Module):
 
     def forward_with_text(self, images: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(B, 3, S, S) normalised images and (B, d) text embeddings -> (B, C) logits."""
+        return self.head(self.hidden_with_text(images, text))
+
+    def hidden_with_text(self, images: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """(B, 2d) features the head classifies (its input): what the OOD score measures."""
         v = self.patch_norm(self.stem(images).flatten(2).transpose(1, 2)) + self.vis_pos
         b = v.shape[0]
         v = self.state_enc(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
@@ -184,7 +190,7 @@ class ConditionNet(nn.Module):
         # makes "does the scene match *this* description" a first-order feature, which the
         # additive attention path only learns slowly on small datasets.
         bilinear = self.out_norm(out[:, 2]) * self.out_norm(text)
-        return self.head(torch.cat([out[:, 0], bilinear], dim=-1))
+        return torch.cat([out[:, 0], bilinear], dim=-1)
 
     def forward(self, images: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         """(B, 3, S, S) normalised images and (B, L) token ids -> (B, C) logits."""
@@ -212,6 +218,13 @@ class VLMModel:
         arch: Keyword arguments that rebuild ``net`` (saved with the weights).
         class_names: Output classes in logit order.
         provenance: Free-form record of what made the model (scenario, seed, data, report).
+        temperature: Softmax temperature T fitted on held-out frames
+            (:func:`detectors.calibration.fit_temperature`); probabilities are
+            ``softmax(logits / T)``. 1: uncalibrated.
+        density: The training frames' feature density (:class:`FeatureDensity`), for the
+            out-of-distribution ratio of :meth:`predict`; None: no OOD score.
+        ood_band: ``(full, zero)``: the VLM expert keeps its whole confidence up to OOD ratio
+            ``full`` and none from ``zero`` on (:func:`in_distribution_weight`).
     """
 
     def __init__(
@@ -224,8 +237,18 @@ class VLMModel:
         arch: Mapping,
         class_names: Sequence[str] = CLASS_NAMES,
         provenance: Mapping | None = None,
+        temperature: float = 1.0,
+        density: FeatureDensity | None = None,
+        ood_band: tuple[float, float] = (1.0, 2.0),
     ) -> None:
+        if not 0.0 < temperature < math.inf:
+            raise ValueError(f"temperature must be a positive number, got {temperature}")
+        if not 0.0 < ood_band[0] < ood_band[1]:
+            raise ValueError(f"ood_band must be (full, zero) with 0 < full < zero, got {ood_band}")
         self.net = net.eval()
+        self.temperature = float(temperature)
+        self.density = density
+        self.ood_band = (float(ood_band[0]), float(ood_band[1]))
         self.tokenizer = tokenizer
         self.img_size = int(img_size)
         self.mean = np.asarray(mean, dtype=np.float32).reshape(3)
@@ -257,25 +280,59 @@ class VLMModel:
             self._text_cache[description] = emb
         return emb
 
-    def predict_proba(self, frame: np.ndarray, description: str) -> np.ndarray:
-        """``O(X | F, a_nl)`` for one uint8 (H, W, 3) RGB frame: shape (n_classes,)."""
+    def predict(self, frame: np.ndarray, description: str) -> tuple[np.ndarray, float]:
+        """``(O(X | F, a_nl), OOD ratio)`` for one uint8 (H, W, 3) RGB frame.
+
+        The probabilities (shape (n_classes,)) are temperature-scaled; the ratio is the frame's
+        feature-density score over its held-out reference (NaN without a density).
+        """
         with torch.inference_mode():
-            logits = self.net.forward_with_text(
+            hidden = self.net.hidden_with_text(
                 self.to_tensor(frame), self.text_embedding(description)
             )
-            return torch.softmax(logits, dim=-1)[0].numpy().astype(float)
+            logits = self.net.head(hidden) / self.temperature
+            probs = torch.softmax(logits, dim=-1)[0].numpy().astype(float)
+        if self.density is None:
+            return probs, math.nan
+        return probs, float(self.density.ratio(hidden.numpy())[0])
+
+    def predict_proba(self, frame: np.ndarray, description: str) -> np.ndarray:
+        """``O(X | F, a_nl)`` for one uint8 (H, W, 3) RGB frame: shape (n_classes,)."""
+        return self.predict(frame, description)[0]
+
+    def hidden_and_logits_batch(
+        self, frames: np.ndarray, descriptions: Sequence[str], batch_size: int = 256
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The head's input features (N, 2d) and the raw logits (N, C), not temperature-scaled
+        (what calibration fits on)."""
+        hidden, logits = [], []
+        with torch.inference_mode():
+            for s in range(0, len(frames), batch_size):
+                x = self.to_tensor(frames[s : s + batch_size])
+                text = self.net.encode_text(self.tokens(descriptions[s : s + batch_size]))
+                h = self.net.hidden_with_text(x, text)
+                hidden.append(h.numpy())
+                logits.append(self.net.head(h).numpy())
+        if not hidden:
+            d, c = 2 * int(self.arch["d_model"]), len(self.class_names)
+            return np.zeros((0, d)), np.zeros((0, c))
+        return np.concatenate(hidden).astype(float), np.concatenate(logits).astype(float)
 
     def predict_proba_batch(
         self, frames: np.ndarray, descriptions: Sequence[str], batch_size: int = 256
     ) -> np.ndarray:
         """Class probabilities for (N, H, W, 3) frames and N descriptions: shape (N, C)."""
-        out = []
-        with torch.inference_mode():
-            for s in range(0, len(frames), batch_size):
-                x = self.to_tensor(frames[s : s + batch_size])
-                tok = self.tokens(descriptions[s : s + batch_size])
-                out.append(torch.softmax(self.net(x, tok), dim=-1).numpy())
-        return np.concatenate(out).astype(float) if out else np.zeros((0, len(self.class_names)))
+        _, logits = self.hidden_and_logits_batch(frames, descriptions, batch_size)
+        return softmax(logits, self.temperature)
+
+    def ood_ratio_batch(
+        self, frames: np.ndarray, descriptions: Sequence[str], batch_size: int = 256
+    ) -> np.ndarray:
+        """(N,) OOD ratios (NaN without a density)."""
+        hidden, _ = self.hidden_and_logits_batch(frames, descriptions, batch_size)
+        if self.density is None:
+            return np.full(len(hidden), np.nan)
+        return self.density.ratio(hidden)
 
     # ------------------------------------------------------------------------------------ I/O
     def save(self, path: str | Path) -> None:
@@ -296,6 +353,9 @@ class VLMModel:
             "std": self.std.tolist(),
             "class_names": list(self.class_names),
             "provenance": _plain(self.provenance),
+            "temperature": self.temperature,
+            "ood": None if self.density is None else self.density.to_dict(),
+            "ood_band": list(self.ood_band),
         }
         blob[CHECKSUM_KEY] = _blob_sha256(blob)
         torch.save(blob, Path(path))
@@ -314,6 +374,10 @@ class VLMModel:
             arch=blob["arch"],
             class_names=blob["class_names"],
             provenance=blob["provenance"],
+            # Files written before calibration carry none of these: uncalibrated, no OOD score.
+            temperature=float(blob.get("temperature", 1.0)),
+            density=None if blob.get("ood") is None else FeatureDensity.from_dict(blob["ood"]),
+            ood_band=tuple(blob.get("ood_band", (1.0, 2.0))),
         )
 
     @classmethod

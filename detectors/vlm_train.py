@@ -27,6 +27,7 @@ import torch
 import torch.nn.functional as F
 from tqdm.auto import tqdm
 
+from detectors.calibration import FeatureDensity, fit_temperature, reliability, softmax
 from detectors.vlm_model import CLASS_NAMES, ConditionNet, VLMModel, WordTokenizer, resize_frames
 
 
@@ -52,6 +53,8 @@ class VLMTrainConfig:
         time_limit_s: Stop after this much wall time (None: no limit). A guard against a
             runaway, not a stopping rule: when it ends training, the weights depend on the
             machine's load, and the report's ``stopped_by`` says ``"time_limit"``.
+        calibrate: After training, fit the temperature on the held-out frames and the
+            feature density for the OOD score (:func:`calibrate_vlm`).
         progress: Show a tqdm progress bar.
     """
 
@@ -75,6 +78,7 @@ class VLMTrainConfig:
     consistency_weight: float = 0.1
     num_threads: int | None = None
     time_limit_s: float | None = None
+    calibrate: bool = True
     progress: bool = True
 
 
@@ -287,4 +291,58 @@ def train_vlm(
         class_names=class_names,
         provenance={**dict(provenance or {}), "train": summary, "config": report["config"]},
     )
+    if cfg.calibrate and len(va_idx) and len(tr_idx):
+        calibration = calibrate_vlm(model, frames, descriptions, labels, tr, va, cfg.seed)
+        report["calibration"] = calibration
+        model.provenance["calibration"] = {
+            k: v for k, v in calibration.items() if not k.startswith("reliability")
+        }
     return model, report
+
+
+def calibrate_vlm(
+    model: VLMModel,
+    frames: np.ndarray,
+    descriptions: Sequence[str],
+    labels: np.ndarray,
+    train_mask: np.ndarray,
+    val_mask: np.ndarray,
+    seed: int,
+    max_density_frames: int = 20000,
+) -> dict:
+    """Fit the model's temperature on the held-out frames and its feature density on the
+    training frames (reference: the held-out frames), in place; report both.
+
+    Returns:
+        ``temperature``, the held-out ``ece_before`` / ``ece_after`` of the top-label
+        probability, their reliability bins, and the OOD ``reference`` with the held-out
+        frames' ratio quantiles.
+    """
+    texts = list(descriptions)
+    val = np.flatnonzero(val_mask)
+    train = np.flatnonzero(train_mask)
+    if len(train) > max_density_frames:  # the density needs a few thousand frames, not all
+        train = np.sort(np.random.default_rng(seed).choice(train, max_density_frames, False))
+    h_val, z_val = model.hidden_and_logits_batch(frames[val], [texts[i] for i in val])
+    h_tr, _ = model.hidden_and_logits_batch(frames[train], [texts[i] for i in train])
+    y_val = np.asarray(labels)[val]
+    before = softmax(z_val)
+    temperature = fit_temperature(z_val, y_val)
+    after = softmax(z_val, temperature)
+    rel_before = reliability(before.max(1), before.argmax(1) == y_val)
+    rel_after = reliability(after.max(1), after.argmax(1) == y_val)
+    density = FeatureDensity.fit(h_tr, np.asarray(labels)[train], h_val, len(model.class_names))
+    model.temperature = float(temperature)
+    model.density = density
+    ratios = density.ratio(h_val)
+    return {
+        "temperature": float(temperature),
+        "ece_before": float(rel_before["ece"]),
+        "ece_after": float(rel_after["ece"]),
+        "n_val_frames": len(val),
+        "ood_reference": float(density.reference),
+        "ood_val_ratio_median": float(np.median(ratios)),
+        "ood_density_frames": len(train),
+        "reliability_before": rel_before,
+        "reliability_after": rel_after,
+    }

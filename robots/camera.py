@@ -19,6 +19,7 @@ class Camera:
         client: PyBullet client id.
         config: Pose, field of view, resolution and rate.
         eye_offset: Per-episode jitter of the eye position (m), from the randomiser.
+        target_offset: Per-episode jitter of the point looked at (m): turns the camera.
         light_direction: Direction of the light (base frame), for lighting randomisation.
     """
 
@@ -27,12 +28,16 @@ class Camera:
         client: int,
         config: CameraConfig,
         eye_offset: np.ndarray | None = None,
+        target_offset: np.ndarray | None = None,
         light_direction: tuple[float, float, float] = (0.4, -0.6, 1.0),
     ):
         self.client = client
         self.config = config
         eye = np.asarray(config.eye, float) + (0.0 if eye_offset is None else eye_offset)
-        self.view = pb.computeViewMatrix(eye.tolist(), config.target, config.up)
+        target = np.asarray(config.target, float) + (
+            0.0 if target_offset is None else target_offset
+        )
+        self.view = pb.computeViewMatrix(eye.tolist(), target.tolist(), config.up)
         self.projection = pb.computeProjectionMatrixFOV(
             config.fov_deg, config.width / config.height, config.near, config.far
         )

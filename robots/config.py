@@ -217,7 +217,18 @@ class RandomisationConfig:
     )
     friction: Sampled = field(default=0.8, metadata={"min": 0.0, "max": 5.0})
     wrench_noise: Sampled = field(default=0.0, metadata={"min": 0.0, "doc": "N, force std"})
-    camera_jitter: float = field(default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m"})
+    camera_jitter: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m, +- per axis of the camera's eye"}
+    )
+    camera_target_jitter: float = field(
+        default=0.0,
+        metadata={
+            "min": 0.0,
+            "max": 0.2,
+            "doc": "m, +- per axis of the point the camera looks at: turns the camera "
+            "(0.035 m at the pouring camera's 0.67 m range is about 3 deg)",
+        },
+    )
     colour_jitter: float = field(
         default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "RGB +- per object"}
     )

@@ -44,6 +44,7 @@ class PandaSim:
         camera: CameraConfig | None = None,
         rng: np.random.Generator | None = None,
         camera_eye_offset: np.ndarray | None = None,
+        camera_target_offset: np.ndarray | None = None,
     ):
         from robots.wrench import WristSensor  # local: keeps import cost off module load
 
@@ -65,7 +66,16 @@ class PandaSim:
             self._sensor_every * self.control_period,
             rng,
         )
-        self.camera = Camera(world.client, camera, eye_offset=camera_eye_offset) if camera else None
+        self.camera = (
+            Camera(
+                world.client,
+                camera,
+                eye_offset=camera_eye_offset,
+                target_offset=camera_target_offset,
+            )
+            if camera
+            else None
+        )
         self.objects: dict[str, int] = {}
         self.disturbances: list[ExternalForce] = []
         self.applied_force = np.zeros(3)  # N, the disturbance acting now (ground truth)

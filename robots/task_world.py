@@ -88,6 +88,12 @@ class TaskWorld:
             sensors = replace(sensors, force_noise_std=max(sensors.force_noise_std, noise))
         self.world = World(world, rates)
         eye_offset = rng.uniform(-r.camera_jitter, r.camera_jitter, 3) if r.camera_jitter else None
+        # Drawn only when asked for, so that files without it keep their random streams.
+        target_offset = (
+            rng.uniform(-r.camera_target_jitter, r.camera_target_jitter, 3)
+            if r.camera_target_jitter
+            else None
+        )
         self.robot = PandaSim(
             self.world,
             robot or self.default_robot_config(),
@@ -96,6 +102,7 @@ class TaskWorld:
             camera,
             rng=rng,
             camera_eye_offset=eye_offset,
+            camera_target_offset=target_offset,
         )
         if self.robot.camera is not None and r.light_jitter > 0.0:
             light = np.array(self.robot.camera.light_direction)

@@ -31,7 +31,6 @@ randomisation:
 monitor:
   experts: [gmr, vlm]
   fusion: winner_takes_all
-  alpha: 2.0
   window: 8
   tie_order: [vlm, gmr]
 supervisor:
