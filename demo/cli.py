@@ -280,6 +280,29 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibration(args: argparse.Namespace) -> int:
+    from demo.calibration_report import calibration_table, load_calibration, plot_calibration
+    from demo.models import models_dir
+    from demo.scenario import nominal_scenario
+
+    directory = (
+        Path(args.models)
+        if args.models
+        else models_dir(args.task, nominal_scenario(args.task).models)
+    )
+    try:
+        data = load_calibration(directory)
+    except FileNotFoundError as err:
+        raise UserError(str(err)) from None
+    if args.json:
+        print(json.dumps({k: v for k, v in data.items()}))
+        return 0
+    print(calibration_table(data))
+    out = Path(args.out or f"out/calibration_{args.task}.png")
+    print(f"picture: {plot_calibration(data, out, title=f'{args.task}: held-out episodes')}")
+    return 0
+
+
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import scenario_ponr
     from demo.report import fmt, table
@@ -554,6 +577,15 @@ def build_parser() -> argparse.ArgumentParser:
     bounds.add_argument("--out", default="out/bounds.png", help="the picture (PNG)")
     bounds.add_argument("--json", action="store_true", help="print the figures as JSON")
     bounds.set_defaults(func=_cmd_bounds)
+
+    calibration = sub.add_parser(
+        "calibration", help="the experts' reliability diagrams and ECEs, before and after"
+    )
+    calibration.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
+    calibration.add_argument("--models", help="model directory (default models/TASK)")
+    calibration.add_argument("--out", help="the picture (default out/calibration_TASK.png)")
+    calibration.add_argument("--json", action="store_true", help="print the record as JSON")
+    calibration.set_defaults(func=_cmd_calibration)
 
     ponr = sub.add_parser(
         "ponr", help="the point of no return of each episode, and the MoE's margin against it"

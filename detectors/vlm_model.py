@@ -314,8 +314,8 @@ class VLMModel:
                 hidden.append(h.numpy())
                 logits.append(self.net.head(h).numpy())
         if not hidden:
-            d, c = 2 * int(self.arch["d_model"]), len(self.class_names)
-            return np.zeros((0, d)), np.zeros((0, c))
+            d = int(self.net.head[0].normalized_shape[0])  # the head's input width
+            return np.zeros((0, d)), np.zeros((0, len(self.class_names)))
         return np.concatenate(hidden).astype(float), np.concatenate(logits).astype(float)
 
     def predict_proba_batch(

@@ -185,6 +185,59 @@ def test_vlm_learns_synthetic_frames():
     acc = (model.predict_proba_batch(f2, c2).argmax(1) == l2).mean()
     assert acc >= 0.95
     assert model.provenance["data"] == "synthetic"
+    # Calibrated on the held-out episodes: a temperature, an ECE no worse, and frames unlike
+    # any training frame (uniform noise) far outside the feature density.
+    cal = report["calibration"]
+    assert cal["temperature"] == model.temperature > 0.0
+    assert cal["ece_after"] <= cal["ece_before"] + 1e-9
+    noise = np.random.default_rng(5).integers(0, 256, f2.shape, dtype=np.uint8)
+    inside = model.ood_ratio_batch(f2, c2)
+    outside = model.ood_ratio_batch(noise, c2)
+    assert np.median(inside) < 1.5 < np.median(outside)
+
+
+def test_a_calibrated_vlm_file_keeps_its_temperature_and_density(tmp_path):
+    from detectors.calibration import FeatureDensity
+
+    model = random_vlm()
+    d = int(model.net.head[0].normalized_shape[0])  # the head's input width
+    rng = np.random.default_rng(0)
+    model.density = FeatureDensity(rng.normal(size=(3, d)), np.eye(d), 40.0)
+    model.temperature = 1.7
+    frame = rng.integers(0, 256, (80, 80, 3), dtype=np.uint8)
+    probs, ood = model.predict(frame, "pour the juice into the glass")
+    model.save(tmp_path / "vlm.pt")
+    again = VLMModel.load(tmp_path / "vlm.pt")
+    assert again.temperature == 1.7
+    p2, ood2 = again.predict(frame, "pour the juice into the glass")
+    np.testing.assert_allclose(p2, probs, atol=1e-6)
+    assert ood2 == pytest.approx(ood)
+    # The temperature spreads the probabilities and keeps the verdict.
+    model.temperature = 1.0
+    sharp = model.predict_proba(frame, "pour the juice into the glass")
+    assert sharp.argmax() == probs.argmax() and sharp.max() >= probs.max()
+
+
+class OODModel(FakeModel):
+    ood_band = (1.0, 2.0)
+
+    def __init__(self, ood):
+        super().__init__()
+        self.ood = ood
+
+    def predict(self, frame, description):
+        return self.probs, self.ood
+
+
+@pytest.mark.parametrize(("ood", "weight"), [(0.5, 1.0), (1.5, 0.5), (3.0, 0.0)])
+def test_the_vlm_expert_gives_up_its_confidence_on_unfamiliar_frames(ood, weight):
+    expert = VLMExpert(OODModel(ood), {"pour": G})
+    expert.reset("pour")
+    frame = np.zeros((64, 64, 3), np.uint8)
+    obs = Observation(t=0.0, skill="pour", description="d", progress=0.1, features={}, frame=frame)
+    out = expert.step(obs)
+    assert out.details["ood"] == ood and out.details["raw_confidence"] == pytest.approx(0.5)
+    assert out.confidence == pytest.approx(0.5 * weight)
 
 
 def test_vlm_training_says_when_its_wall_time_limit_ended_it():

@@ -1,0 +1,61 @@
+"""What the VLM's data varies (task file training.vlm.variety, paraphrases) and the GMR's
+calibration rows; no simulation."""
+
+from dataclasses import replace
+from types import MappingProxyType
+
+import pytest
+
+from demo.config import ConfigError
+from demo.task import VLMDataSettings, load_task
+from demo.training import gmr_margin, vlm_data_scenarios, wordings
+from detectors.contracts import ExpertOutput
+
+
+def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
+    task = load_task("pouring")
+    scenarios = dict((p.stem, s) for p, s in vlm_data_scenarios(task))
+    for name, scenario in scenarios.items():
+        assert scenario.randomisation.object_position == 0.07, name  # glass within +-7 cm
+        assert scenario.randomisation.camera_target_jitter == 0.03, name
+        assert scenario.randomisation.fill_level == (0.4, 0.9), name
+    assert scenarios["overshoot"].anomaly.distance == (0.03, 0.1)  # down to 3 cm
+    assert scenarios["glass_moved"].anomaly.distance == (0.1, 0.14)  # its own file's
+
+
+def _with_variety(task, variety):
+    vlm = replace(task.training.vlm, variety=MappingProxyType(variety))
+    return replace(task, training=replace(task.training, vlm=vlm))
+
+
+def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
+    task = load_task("pouring")
+    with pytest.raises(ConfigError, match="training.vlm.variety.overshot: no scenario file"):
+        vlm_data_scenarios(_with_variety(task, {"overshot": {"anomaly.distance": 0.05}}))
+    with pytest.raises(ConfigError, match="object_postion"):
+        vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_postion": 0.05}}))
+    with pytest.raises(ConfigError, match="<= 0.2"):
+        vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_position": 0.5}}))
+
+
+def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():
+    task = load_task("pouring")
+    pour = task.skill("pour")
+    options = {pour.description, *task.training.vlm.paraphrases["pour"]}
+    drawn = [wordings(task, (1, 2, 0, i))["pour"] for i in range(60)]
+    assert set(drawn) == options  # every wording is used (60 draws of 4: all appear)
+    assert drawn == [wordings(task, (1, 2, 0, i))["pour"] for i in range(60)]  # seeded
+
+
+def test_paraphrases_of_an_unknown_skill_are_refused():
+    task = load_task("pouring")
+    vlm = VLMDataSettings(paraphrases=MappingProxyType({"pur": ("tip it",)}))
+    with pytest.raises(ValueError, match="unknown skill 'pur'"):
+        replace(task, training=replace(task.training, vlm=vlm))
+
+
+def test_the_gmr_margin_is_the_distance_from_the_threshold_that_set_the_confidence():
+    normal = ExpertOutput(False, 0.9, {"force/epsilon": 0.3, "distance/epsilon": 0.8})
+    assert gmr_margin(normal, ["force", "distance"]) == pytest.approx(0.2)  # the nearest
+    alarm = ExpertOutput(True, 0.9, {"force/epsilon": 2.5, "distance/epsilon": 0.8})
+    assert gmr_margin(alarm, ["force", "distance"]) == pytest.approx(1.5)

@@ -1,0 +1,97 @@
+"""Calibration: temperature scaling, the GMR's alpha, ECE, and the VLM's OOD ratio (seeded)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from detectors.calibration import (
+    FeatureDensity,
+    expected_calibration_error,
+    fit_gmr_alpha,
+    fit_temperature,
+    gmr_confidence_of,
+    in_distribution_weight,
+    reliability,
+    softmax,
+)
+from detectors.gmr_expert import gmr_confidence
+
+
+def _calibrated_logits(n: int, temperature: float, rng: np.random.Generator):
+    """Logits whose softmax at ``temperature`` is the true class distribution, and labels
+    drawn from it: ``temperature`` is the right answer."""
+    z = rng.normal(0.0, 3.0, (n, 3))
+    p = softmax(z, temperature)
+    y = np.array([rng.choice(3, p=row) for row in p])
+    return z, y
+
+
+def test_temperature_scaling_recovers_an_overconfident_network():
+    rng = np.random.default_rng(0)
+    z, y = _calibrated_logits(20000, 2.5, rng)  # the network is 2.5x too sharp
+    t = fit_temperature(z, y)
+    assert t == pytest.approx(2.5, rel=0.05)
+    before = softmax(z)
+    after = softmax(z, t)
+    ece_before = expected_calibration_error(before.max(1), before.argmax(1) == y)
+    ece_after = expected_calibration_error(after.max(1), after.argmax(1) == y)
+    assert ece_before > 0.1  # an overconfident softmax is far off
+    assert ece_after < 0.02
+    assert np.array_equal(before.argmax(1), after.argmax(1))  # verdicts unchanged
+
+
+def test_ece_is_zero_for_confidences_that_are_frequencies_and_large_for_a_liar():
+    rng = np.random.default_rng(1)
+    conf = rng.uniform(0.0, 1.0, 50000)
+    right = rng.uniform(0.0, 1.0, 50000) < conf
+    assert expected_calibration_error(conf, right) < 0.01
+    assert expected_calibration_error(np.full(1000, 0.95), np.arange(1000) < 600) == (
+        pytest.approx(0.35)
+    )
+    rel = reliability(conf, right, bins=10)
+    assert sum(rel["count"]) == 50000 and len(rel["edges"]) == 11
+
+
+def test_gmr_alpha_is_the_one_that_made_the_verdicts():
+    rng = np.random.default_rng(2)
+    margin = rng.exponential(0.5, 20000)  # |epsilon - 1|
+    right = rng.uniform(0.0, 1.0, 20000) < gmr_confidence_of(margin, 3.0)
+    assert fit_gmr_alpha(margin, right) == pytest.approx(3.0, rel=0.08)
+
+
+def test_gmr_confidence_of_the_margin_is_eq5():
+    for eps in (0.2, 0.9, 1.0, 1.4, 3.0):
+        _, c = gmr_confidence(eps, 2.0)
+        assert gmr_confidence_of(abs(eps - 1.0), 2.0) == pytest.approx(c)
+
+
+def test_feature_density_separates_a_shifted_cloud():
+    rng = np.random.default_rng(3)
+    means = rng.normal(0.0, 3.0, (3, 16))
+    y = rng.integers(0, 3, 6000)
+    h = means[y] + rng.normal(0.0, 1.0, (6000, 16))
+    held = means[y[:1000]] + rng.normal(0.0, 1.0, (1000, 16))
+    density = FeatureDensity.fit(h, y, held, 3)
+    inside = density.ratio(means[y[:2000]] + rng.normal(0.0, 1.0, (2000, 16)))
+    # the reference is the 99th percentile of 1000 held-out rows: about 99 % of new rows fall under
+    assert 0.97 < float(np.mean(inside <= 1.0)) <= 1.0
+    shifted = density.ratio(means[y[:2000]] + 4.0 + rng.normal(0.0, 1.0, (2000, 16)))
+    assert float(np.median(shifted)) > 5.0
+    again = FeatureDensity.from_dict(density.to_dict())
+    assert np.allclose(again.ratio(held), density.ratio(held))
+
+
+def test_the_in_distribution_weight_falls_from_full_to_zero():
+    assert in_distribution_weight(0.3) == 1.0
+    assert in_distribution_weight(1.0) == 1.0
+    assert in_distribution_weight(1.5) == pytest.approx(0.5)
+    assert in_distribution_weight(2.0) == 0.0
+    assert in_distribution_weight(math.inf) == 0.0
+
+
+def test_bad_calibration_input_is_refused():
+    with pytest.raises(ValueError, match="logits"):
+        fit_temperature(np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="verdict"):
+        reliability(np.zeros(3), np.zeros(2, bool))
