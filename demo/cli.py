@@ -192,6 +192,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         out_dir=Path(args.out) if args.out else None,
         vlm=not args.no_vlm,
+        dataset=Path(args.dataset) if args.dataset else None,
     )
     print(f"models written to {report.directory} in {report.provenance['wall_seconds']:.0f} s")
     return 0
@@ -520,6 +521,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     train.add_argument("--out", help="model directory (default models/TASK)")
     train.add_argument("--no-vlm", action="store_true", help="only DMPs and GMR")
+    train.add_argument(
+        "--dataset",
+        help="the VLM data file: read if it exists, else simulated and written there (.npz)",
+    )
     train.add_argument("--quiet", action="store_true", help="no progress bars")
     train.set_defaults(func=_cmd_train)
 

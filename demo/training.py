@@ -214,6 +214,34 @@ def _vlm_episode(args: tuple) -> dict:
     }
 
 
+_EPISODE_ARRAYS = ("frames", "labels", "progress", "gmr")
+_EPISODE_LISTS = ("texts", "skills")
+
+
+def _write_dataset(path: Path, episodes: list[dict]) -> None:
+    """The VLM-data episodes as one ``.npz`` (arrays per episode, keyed ``KEY/i``)."""
+    arrays = {}
+    for i, e in enumerate(episodes):
+        for key in _EPISODE_ARRAYS:
+            arrays[f"{key}/{i}"] = e[key]
+        for key in _EPISODE_LISTS:
+            arrays[f"{key}/{i}"] = np.asarray(e[key], dtype=str)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, episodes=len(episodes), **arrays)
+
+
+def _read_dataset(path: Path) -> list[dict]:
+    with np.load(path) as data:
+        n = int(data["episodes"])
+        return [
+            {
+                **{key: data[f"{key}/{i}"] for key in _EPISODE_ARRAYS},
+                **{key: data[f"{key}/{i}"].tolist() for key in _EPISODE_LISTS},
+            }
+            for i in range(n)
+        ]
+
+
 def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[Path, Scenario]]:
     """The scenarios the VLM's data is collected in: the task's scenario files with the task
     file's ``training.vlm.variety`` applied (``*`` to every file, a stem to its own).
@@ -286,8 +314,15 @@ def train_task(
     out_dir: Path | None = None,
     vlm: bool = True,
     log: Callable[[str], None] = print,
+    dataset: Path | None = None,
 ) -> TrainingReport:
-    """Run the whole training pipeline of a task and write its models."""
+    """Run the whole training pipeline of a task and write its models.
+
+    ``dataset``: a file for the VLM's simulated data (frames, labels, wordings, the GMR's
+    calibration rows): read if it exists, else collected and written there, so that a change to
+    the VLM's training alone does not re-simulate the episodes. It is only valid for the task
+    file, scenarios and DMPs that made it; the caller keeps it with them.
+    """
     t_start = time.perf_counter()
     task = load_task(task_name)
     plan = task.training
@@ -348,7 +383,9 @@ def train_task(
     )
 
     if vlm:
-        provenance["vlm"] = _train_vlm_stage(task, dmps, gmr, workers, progress, directory, log)
+        provenance["vlm"] = _train_vlm_stage(
+            task, dmps, gmr, workers, progress, directory, log, dataset
+        )
         provenance["gmr_alpha"] = gmr.alpha  # chosen on the VLM's validation episodes
         save_gmr_expert(gmr, directory / "gmr.npz", provenance)
         write_manifest(task, scenario, directory)
@@ -426,6 +463,7 @@ def _train_vlm_stage(
     progress: bool,
     directory: Path,
     log: Callable[[str], None],
+    dataset: Path | None = None,
 ) -> dict:
     import torch
 
@@ -441,7 +479,13 @@ def _train_vlm_stage(
             (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)
             for i in range(n)
         ]
-    episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
+    if dataset is not None and Path(dataset).exists():
+        episodes = _read_dataset(Path(dataset))
+        log(f"VLM dataset read from {dataset} ({len(episodes)} episodes)")
+    else:
+        episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
+        if dataset is not None:
+            _write_dataset(Path(dataset), episodes)
     frames = np.concatenate([e["frames"] for e in episodes])
     labels = np.concatenate([e["labels"] for e in episodes])
     texts = [t for e in episodes for t in e["texts"]]
@@ -493,6 +537,9 @@ def _train_vlm_stage(
     g = calibration["gmr"]
     log(f"GMR: alpha {g['alpha']:.2f}, held-out ECE {g['ece_before']:.3f} -> {g['ece_after']:.3f}")
     (directory / "calibration.json").write_text(json.dumps(calibration, indent=1) + "\n")
+    # The learning curve, for whoever retrains (not a model file: nothing loads it).
+    history = {k: report[k] for k in ("history", "best_epoch", "stopped_by", "val_confusion")}
+    (directory / "vlm_training.json").write_text(json.dumps(history, indent=1) + "\n")
     if report["stopped_by"] == "time_limit":
         log(
             f"warning: the VLM's training hit its wall-time limit ({plan.time_limit_s:g} s) "

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -29,6 +30,9 @@ from tqdm.auto import tqdm
 
 from detectors.calibration import FeatureDensity, fit_temperature, reliability, softmax
 from detectors.vlm_model import CLASS_NAMES, ConditionNet, VLMModel, WordTokenizer, resize_frames
+
+
+WARMUP_FRACTION = 0.15  # of the epochs: the one-cycle schedule's rising learning rate
 
 
 @dataclass(frozen=True)
@@ -43,7 +47,8 @@ class VLMTrainConfig:
         lr: Peak AdamW learning rate (one-cycle schedule over ``epochs``).
         weight_decay: AdamW weight decay.
         val_fraction: Share of episodes held out for validation / early stopping.
-        patience: Epochs without a better held-out loss before stopping.
+        patience: Epochs without a better held-out loss before stopping, counted from the end
+            of the learning rate's warm-up at the earliest.
         seed: Seed of the split, initialisation, batch order and augmentation.
         augment: Colour jitter and shifts on training batches.
         jitter: Max relative per-channel gain change; offsets are up to half of it.
@@ -202,7 +207,10 @@ def train_vlm(
             opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
             steps_per_epoch = max(1, -(-len(tr_idx) // cfg.batch_size))
             sched = torch.optim.lr_scheduler.OneCycleLR(
-                opt, max_lr=cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.15
+                opt,
+                max_lr=cfg.lr,
+                total_steps=cfg.epochs * steps_per_epoch,
+                pct_start=WARMUP_FRACTION,
             )
 
             def evaluate(idx: torch.Tensor) -> tuple[float, float, np.ndarray]:
@@ -219,6 +227,7 @@ def train_vlm(
                 return loss_sum / max(len(idx), 1), np.trace(conf) / max(len(idx), 1), conf
 
             best = (np.inf, -1, copy.deepcopy(net.state_dict()))
+            warmup_epochs = math.ceil(WARMUP_FRACTION * cfg.epochs)
             bar = tqdm(range(cfg.epochs), desc="train VLM", disable=not cfg.progress)
             stopped_by = "epochs"
             for epoch in bar:
@@ -252,7 +261,10 @@ def train_vlm(
                 bar.set_postfix({k: round(v, 4) for k, v in row.items() if k != "epoch"})
                 if score < best[0]:
                     best = (score, epoch, copy.deepcopy(net.state_dict()))
-                elif epoch - best[1] >= cfg.patience:
+                # Patience counts from the end of the one-cycle warm-up at the earliest: while
+                # the learning rate rises the held-out loss is noisy, and a stop there kept
+                # epoch-5 weights of a 10k-frame set (held-out accuracy 0.78).
+                elif epoch - max(best[1], warmup_epochs) >= cfg.patience:
                     stopped_by = "early_stopping"
                     break
                 if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
