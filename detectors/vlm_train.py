@@ -31,7 +31,6 @@ from tqdm.auto import tqdm
 from detectors.calibration import FeatureDensity, fit_temperature, reliability, softmax
 from detectors.vlm_model import CLASS_NAMES, ConditionNet, VLMModel, WordTokenizer, resize_frames
 
-
 WARMUP_FRACTION = 0.15  # of the epochs: the one-cycle schedule's rising learning rate
 
 

@@ -7,13 +7,32 @@ from types import MappingProxyType
 import pytest
 
 from demo.config import ConfigError
+from demo.scenario import load_scenario
 from demo.task import VLMDataSettings, load_task
 from demo.training import gmr_margin, vlm_data_scenarios, wordings
 from detectors.contracts import ExpertOutput
 
 
+def _with_variety(task, variety, paraphrases=None):
+    settings = {"variety": MappingProxyType(variety)}
+    if paraphrases is not None:
+        settings["paraphrases"] = MappingProxyType(paraphrases)
+    vlm = replace(task.training.vlm, **settings)
+    return replace(task, training=replace(task.training, vlm=vlm))
+
+
+WIDER = {
+    "*": {
+        "randomisation.object_position": 0.07,
+        "randomisation.camera_target_jitter": 0.03,
+        "randomisation.fill_level": [0.4, 0.9],
+    },
+    "overshoot": {"anomaly.distance": [0.03, 0.1]},
+}
+
+
 def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
-    task = load_task("pouring")
+    task = _with_variety(load_task("pouring"), WIDER)
     scenarios = dict((p.stem, s) for p, s in vlm_data_scenarios(task))
     for name, scenario in scenarios.items():
         assert scenario.randomisation.object_position == 0.07, name  # glass within +-7 cm
@@ -23,9 +42,10 @@ def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
     assert scenarios["glass_moved"].anomaly.distance == (0.1, 0.14)  # its own file's
 
 
-def _with_variety(task, variety):
-    vlm = replace(task.training.vlm, variety=MappingProxyType(variety))
-    return replace(task, training=replace(task.training, vlm=vlm))
+def test_without_a_variety_the_data_is_collected_in_the_files_as_they_are():
+    task = load_task("pouring")
+    for path, scenario in vlm_data_scenarios(task):
+        assert scenario == load_scenario(path), path.stem
 
 
 def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
@@ -39,12 +59,16 @@ def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
 
 
 def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():
-    task = load_task("pouring")
-    pour = task.skill("pour")
-    options = {pour.description, *task.training.vlm.paraphrases["pour"]}
+    others = ("tip the bottle into the glass", "fill the glass", "empty the drink into the cup")
+    task = _with_variety(load_task("pouring"), {}, {"pour": others})
+    options = {task.skill("pour").description, *others}
     drawn = [wordings(task, (1, 2, 0, i))["pour"] for i in range(60)]
     assert set(drawn) == options  # every wording is used (60 draws of 4: all appear)
     assert drawn == [wordings(task, (1, 2, 0, i))["pour"] for i in range(60)]  # seeded
+    plain = load_task("pouring")  # no paraphrases: the task file's description, always
+    assert {wordings(plain, (1, 2, 0, i))["pour"] for i in range(10)} == {
+        plain.skill("pour").description
+    }
 
 
 def test_paraphrases_of_an_unknown_skill_are_refused():

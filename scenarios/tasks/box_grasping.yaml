@@ -99,32 +99,8 @@ training:
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
   autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
   vlm:
-    nominal_episodes: 20
-    episodes_per_scenario: 8
-    # What a user's setup varies, beyond the scenario files' own randomisation (issue 17):
-    # the box within +-4 cm (the scenarios: +-1 cm) and turned +-8 deg, the camera's eye
-    # +-4 cm and its aim +-3 cm per axis, stronger colour and light changes.
-    variety:
-      "*":
-        randomisation.object_position: 0.04
-        randomisation.object_yaw_deg: 8.0
-        randomisation.camera_jitter: 0.04
-        randomisation.camera_target_jitter: 0.03
-        randomisation.colour_jitter: 0.25
-        randomisation.light_jitter: 0.5
-    paraphrases:
-      approach:
-        - bring the gripper above the side wall of the box, tilted away from it
-        - move the hand through the air to the edge of the box
-      push_down:
-        - press the gripper down the wall so the rim lifts and loads the slides
-        - slide the hand downward along the box until the springs are tensioned
-      move_closer:
-        - bring the loaded gripper nearer the box with the hooks under the rim
-        - move towards the wall until the hooks are just below its edge
-      rotate:
-        - turn the gripper upright to hook under the rim, lock it and lift the box
-        - rotate the hand vertical so the hooks latch, then raise the box a little
+    nominal_episodes: 12
+    episodes_per_scenario: 6
     camera_hz: 5
     epochs: 40
     # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it

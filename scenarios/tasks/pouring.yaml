@@ -78,33 +78,14 @@ training:
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
-    nominal_episodes: 30
-    episodes_per_scenario: 6  # x 7 anomaly scenarios: the 20-minute training budget
-    # What a user's setup varies, beyond the scenario files' own randomisation (issue 17):
-    # the glass anywhere within +-7 cm (the scenarios: +-3 cm), the camera's eye +-4 cm and
-    # its aim +-3 cm per axis (about 3 deg), half-full to nearly full bottles, stronger
-    # colour and light changes, and overshoots down to 3 cm (the scenario: 7-10 cm).
-    variety:
-      "*":
-        randomisation.object_position: 0.07
-        randomisation.camera_jitter: 0.04
-        randomisation.camera_target_jitter: 0.03
-        randomisation.fill_level: [0.4, 0.9]
-        randomisation.colour_jitter: 0.25
-        randomisation.light_jitter: 0.5
-      overshoot:
-        anomaly.distance: [0.03, 0.1]
-    # Other wordings of each skill's description, one drawn per episode, so that the text
-    # is a sentence the model reads rather than one fixed token sequence per skill.
-    paraphrases:
-      approach:
-        - move the upright bottle over the glass
-        - carry the bottle to a point above the cup and keep it vertical
-        - position the bottle over the glass without tilting it
-      pour:
-        - tilt the bottle so that the juice flows into the glass
-        - fill the glass with juice from the bottle
-        - empty the drink into the cup without spilling
+    nominal_episodes: 20
+    episodes_per_scenario: 5  # x 7 anomaly scenarios: the 15-minute training budget
+    # No `variety` or `paraphrases` (issue 17, tried at 485f884): the glass within +-7 cm,
+    # the camera's eye +-4 cm and aim +-3 cm, fill 0.4-0.9, colour 0.25 and light 0.5, 3-10 cm
+    # overshoots and three paraphrases per skill, over 30 nominal + 6 per anomaly episodes
+    # (9945 frames), left the VLM at held-out accuracy 0.78 (0.93 without): it fitted the
+    # training episodes' scenes (training loss 0.21, held-out loss rising from epoch 5), and
+    # mistook pre for effect. More episodes or stronger regularisation are the next try.
     camera_hz: 5
     epochs: 40
     # A guard only: early stopping ends training (about 20 epochs, 4-5 minutes on an idle
