@@ -304,6 +304,25 @@ def _cmd_calibration(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ood(args: argparse.Namespace) -> int:
+    from demo.ood_report import ood_summary, ood_table
+
+    paths = []
+    for name in args.logs:
+        path = Path(name)
+        if path.is_dir():
+            paths += sorted(path.glob("*.npz"))
+        elif path.exists():
+            paths.append(path)
+        else:
+            raise UserError(f"{path}: no such log file or directory")
+    rows = ood_summary(paths)
+    if not rows:
+        raise UserError("no closed-loop episode logs (NAME_SPLIT_epNNN_POLICY.npz) among them")
+    print(json.dumps(rows) if args.json else ood_table(rows))
+    return 0
+
+
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import scenario_ponr
     from demo.report import fmt, table
@@ -591,6 +610,13 @@ def build_parser() -> argparse.ArgumentParser:
     calibration.add_argument("--out", help="the picture (default out/calibration_TASK.png)")
     calibration.add_argument("--json", action="store_true", help="print the record as JSON")
     calibration.set_defaults(func=_cmd_calibration)
+
+    ood = sub.add_parser(
+        "ood", help="per scenario, how unfamiliar the VLM found the frames, and who decided"
+    )
+    ood.add_argument("logs", nargs="+", help="episode logs (.npz) or directories of them")
+    ood.add_argument("--json", action="store_true", help="print the rows as JSON")
+    ood.set_defaults(func=_cmd_ood)
 
     ponr = sub.add_parser(
         "ponr", help="the point of no return of each episode, and the MoE's margin against it"
