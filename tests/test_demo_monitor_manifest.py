@@ -45,7 +45,12 @@ def test_a_monitor_from_a_directory_judges_every_skill_of_its_task(task):
         frame = np.full(spec["frame_shape"], 128, np.uint8)
         decision = monitor.step(Observation(0.1, skill, spec["description"], 0.5, features, frame))
         assert set(decision.experts) == {"gmr", "vlm"}
-        assert decision.experts["vlm"].confidence > 0.0  # a skill the VLM knows
+        vlm = decision.experts["vlm"]
+        assert vlm.details["raw_confidence"] > 0.0  # a skill the VLM knows
+        # A uniform grey frame is nothing like a scene the VLM was trained on: more unusual
+        # than 99 % of its validation frames (OOD ratio > 1), so its say shrinks.
+        assert vlm.details["ood"] > 1.0
+        assert vlm.confidence < vlm.details["raw_confidence"]
     with pytest.raises(ValueError, match="frame must have shape"):
         monitor.step(Observation(0.2, skill, "", 0.5, features, np.zeros((40, 40, 3), np.uint8)))
 
