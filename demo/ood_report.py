@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-_EPISODE = re.compile(r"^(?P<scenario>.+?)_(dev|test)_ep\d+_(?P<policy>[a-z]+)$")
+# demo/runner.py's log names: SCENARIO_epNNN_POLICY on the dev split, SCENARIO_test_epNNN_POLICY
+# on the test split.
+_EPISODE = re.compile(r"^(?P<scenario>.+?)(_test)?_ep\d+_(?P<policy>[a-z]+)$")
 
 
 def _group(path: Path) -> tuple[str, str] | None:

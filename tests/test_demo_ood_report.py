@@ -18,6 +18,8 @@ def test_the_ratios_and_deciders_of_closed_runs_per_scenario(tmp_path):
     # The open-loop twin is not a monitored run: left out.
     _log(tmp_path / "pour_moved_test_ep000_none.npz", np.full(n, 9.0), vlm_c, np.full(n, 0.7))
     _log(tmp_path / "pour_test_ep000_retreat.npz", np.full(n, 0.5), np.full(n, 0.9), np.ones(n))
+    # A dev-split log (no split in its name, as a sweep writes them) joins its scenario.
+    _log(tmp_path / "pour_ep001_retreat.npz", np.full(n, 0.5), np.full(n, 0.9), np.ones(n))
     rows = {r["scenario"]: r for r in ood_summary(sorted(tmp_path.glob("*.npz")))}
     assert set(rows) == {"pour_moved", "pour"}
     moved = rows["pour_moved"]
@@ -25,5 +27,6 @@ def test_the_ratios_and_deciders_of_closed_runs_per_scenario(tmp_path):
     assert moved["median"] == pytest.approx(1.5)
     assert moved["past_zero"] == pytest.approx(np.mean(ood >= 2.0))
     assert moved["decided"]["gmr"] == pytest.approx(np.mean(ood >= 2.0))
+    assert rows["pour"]["runs"] == 2
     assert rows["pour"]["decided"] == {"gmr": 1.0, "vlm": 0.0}
     assert "pour_moved" in ood_table(list(rows.values()))
