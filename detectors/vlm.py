@@ -113,7 +113,9 @@ def vlm_decision(
     best = max(range(len(probs)), key=probs.__getitem__)
     if class_names[best] in expected:
         return False, probs[best] / len(expected)
-    return True, sum(p for p, c in zip(probs, class_names, strict=True) if c not in expected)
+    unexpected = sum(p for p, c in zip(probs, class_names, strict=True) if c not in expected)
+    # A float32 softmax's probabilities can sum to 1 + 1e-7: the confidence stays a probability.
+    return True, min(1.0, unexpected)
 
 
 class VLMExpert:

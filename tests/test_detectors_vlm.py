@@ -49,6 +49,14 @@ def test_eqs_6_7_by_hand():
     assert a and c == pytest.approx(0.7)
 
 
+def test_eq_7_stays_a_probability_when_a_float32_softmax_sums_past_one():
+    # torch's float32 softmax of a sharp frame: the probabilities sum to 1 + 6e-8; the
+    # monitor refuses a confidence above 1, so one such frame stopped an episode.
+    p = np.array([1e-8, 0.50000006, 0.50000006], np.float32)
+    a, c = vlm_decision(p, G(0.1), CLASS_NAMES)  # expected {pre}, the frame says otherwise
+    assert a and c == 1.0
+
+
 class FakeModel:
     class_names = CLASS_NAMES
 
