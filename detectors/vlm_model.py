@@ -290,8 +290,8 @@ class VLMModel:
             hidden = self.net.hidden_with_text(
                 self.to_tensor(frame), self.text_embedding(description)
             )
-            logits = self.net.head(hidden)[0].numpy()
-        probs = softmax(logits, self.temperature)  # in float64: sums to 1 within 1e-16
+            logits = self.net.head(hidden).numpy()
+        probs = softmax(logits, self.temperature)[0]  # in float64: sums to 1 within 1e-16
         if self.density is None:
             return probs, math.nan
         return probs, float(self.density.ratio(hidden.numpy())[0])
