@@ -218,7 +218,7 @@ _EPISODE_ARRAYS = ("frames", "labels", "progress", "gmr")
 _EPISODE_LISTS = ("texts", "skills")
 
 
-def _write_dataset(path: Path, episodes: list[dict]) -> None:
+def write_dataset(path: Path, episodes: list[dict]) -> None:
     """The VLM-data episodes as one ``.npz`` (arrays per episode, keyed ``KEY/i``)."""
     arrays = {}
     for i, e in enumerate(episodes):
@@ -230,7 +230,8 @@ def _write_dataset(path: Path, episodes: list[dict]) -> None:
     np.savez(path, episodes=len(episodes), **arrays)
 
 
-def _read_dataset(path: Path) -> list[dict]:
+def read_dataset(path: Path) -> list[dict]:
+    """The VLM-data episodes of a file :func:`write_dataset` wrote (``train --dataset``)."""
     with np.load(path) as data:
         n = int(data["episodes"])
         return [
@@ -480,12 +481,12 @@ def _train_vlm_stage(
             for i in range(n)
         ]
     if dataset is not None and Path(dataset).exists():
-        episodes = _read_dataset(Path(dataset))
+        episodes = read_dataset(Path(dataset))
         log(f"VLM dataset read from {dataset} ({len(episodes)} episodes)")
     else:
         episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
         if dataset is not None:
-            _write_dataset(Path(dataset), episodes)
+            write_dataset(Path(dataset), episodes)
     frames = np.concatenate([e["frames"] for e in episodes])
     labels = np.concatenate([e["labels"] for e in episodes])
     texts = [t for e in episodes for t in e["texts"]]
