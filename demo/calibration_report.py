@@ -70,11 +70,21 @@ def calibration_rows(data: dict) -> list[tuple[str, str, float | None, float | N
                 "gmr",
                 "expert confidence",
                 gmr["ece_before"],
-                gmr["ece_after"],
-                f"alpha {gmr['alpha_before']:g} -> {gmr['alpha']:.2f} on {gmr['ticks']} ticks",
+                gmr.get("ece_fitted", gmr["ece_after"]),
+                _gmr_setting(gmr),
             )
         )
     return rows
+
+
+def _gmr_setting(gmr: dict) -> str:
+    """What the GMR's alpha became: the fitted one, or the prior kept because the fitted one
+    raised the held-out ECE (calibration files from before the guard applied it always)."""
+    where = f"on {gmr['ticks']} ticks"
+    fitted = gmr.get("alpha_fitted", gmr["alpha"])
+    if gmr.get("applied", True):
+        return f"alpha {gmr['alpha_before']:g} -> {fitted:.2f} {where}"
+    return f"alpha {gmr['alpha_before']:g} kept (fitted {fitted:.2f} not applied) {where}"
 
 
 def calibration_table(data: dict) -> str:
@@ -105,6 +115,11 @@ def plot_calibration(data: dict, out: Path, title: str = "") -> Path:
             series = [
                 ("temperature", "reliability", "tab:red"),
                 ("temperature + OOD", "reliability_with_ood", "tab:blue"),
+            ]
+        elif not sec.get("applied", True):  # a fitted setting the guard refused
+            series = [
+                ("kept", before_key, "tab:red"),
+                ("fitted, not applied", after_key, "tab:blue"),
             ]
         for name, key, colour in series:
             if key is None or key not in sec:

@@ -400,24 +400,38 @@ def train_task(
 
 
 def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAULT_ALPHA) -> dict:
-    """Choose the GMR's alpha on held-out ticks (the VLM's validation episodes) by the NLL of
-    "the verdict is right"; set it on ``gmr``; report the ECE at ``before`` and after."""
+    """Fit the GMR's alpha on held-out ticks (the VLM's validation episodes) by the NLL of
+    "the verdict is right", and set it on ``gmr`` only if it lowers their ECE (else ``before``
+    stays); report both ECEs.
+
+    Why the guard: eq. 5 maps the margin ``|epsilon - 1|`` monotonically to [0.5, 1), and the
+    GMR's verdicts are not monotonically more often right with it (pouring's largest margins
+    were right 63 % of the time). The NLL's alpha then trades one bin against another, and at
+    1244424 it did so for the worse: pouring's 0.61 raised the ECE from 0.156 to 0.207, and,
+    applied, made the VLM win eq. 8's vote nearly always: nominal test pours stopped 17 of 20
+    times against 2 of 11 with alpha 2 (README, Generalisation).
+    """
     data = np.concatenate(rows) if rows else np.zeros((0, 3))
     margin, verdict, truth = data[:, 0], data[:, 1] > 0.5, data[:, 2] > 0.5
     correct = verdict == truth
-    alpha = fit_gmr_alpha(margin, correct)
+    fitted = fit_gmr_alpha(margin, correct)
     rel_before = reliability(gmr_confidence_of(margin, before), correct)
-    rel_after = reliability(gmr_confidence_of(margin, alpha), correct)
+    rel_fitted = reliability(gmr_confidence_of(margin, fitted), correct)
+    applied = rel_fitted["ece"] < rel_before["ece"]
+    alpha = fitted if applied else before
     gmr.alpha = float(alpha)
     return {
         "alpha": float(alpha),
         "alpha_before": float(before),
+        "alpha_fitted": float(fitted),
+        "applied": bool(applied),
         "ticks": int(len(margin)),
         "verdicts_right": float(correct.mean()) if len(correct) else float("nan"),
         "ece_before": float(rel_before["ece"]),
-        "ece_after": float(rel_after["ece"]),
+        "ece_after": float(rel_fitted["ece"] if applied else rel_before["ece"]),
+        "ece_fitted": float(rel_fitted["ece"]),
         "reliability_before": rel_before,
-        "reliability_after": rel_after,
+        "reliability_after": rel_fitted,
     }
 
 
@@ -536,7 +550,11 @@ def _train_vlm_stage(
             f"{c['ece_after']:.3f}"
         )
     g = calibration["gmr"]
-    log(f"GMR: alpha {g['alpha']:.2f}, held-out ECE {g['ece_before']:.3f} -> {g['ece_after']:.3f}")
+    log(
+        f"GMR: alpha {g['alpha_fitted']:.2f} fitted, held-out ECE {g['ece_before']:.3f} -> "
+        f"{g['ece_fitted']:.3f}: "
+        + ("applied" if g["applied"] else f"not applied, alpha {g['alpha_before']:g} kept")
+    )
     (directory / "calibration.json").write_text(json.dumps(calibration, indent=1) + "\n")
     # The learning curve, for whoever retrains (not a model file: nothing loads it).
     history = {k: report[k] for k in ("history", "best_epoch", "stopped_by", "val_confusion")}

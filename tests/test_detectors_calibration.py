@@ -95,3 +95,26 @@ def test_bad_calibration_input_is_refused():
         fit_temperature(np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="verdict"):
         reliability(np.zeros(3), np.zeros(2, bool))
+
+
+def test_training_keeps_the_gmr_alpha_when_the_fitted_one_raises_the_held_out_ece(monkeypatch):
+    import types
+
+    import demo.training as training
+
+    rng = np.random.default_rng(3)
+    margin = rng.uniform(0.0, 3.0, 5000)
+    right = rng.random(5000) < gmr_confidence_of(margin, 2.0)  # alpha 2 is the truth
+    rows = [np.c_[margin, right, np.ones_like(margin)]]  # (margin, verdict, ground truth)
+    # A fit that lands far off (eq. 5 cannot follow a non-monotone reliability, so the
+    # NLL's alpha can raise the ECE): refused, alpha 2 stays.
+    monkeypatch.setattr(training, "fit_gmr_alpha", lambda m, ok: 0.2)
+    gmr = types.SimpleNamespace(alpha=2.0)
+    report = training._calibrate_gmr(gmr, rows, before=2.0)
+    assert not report["applied"] and gmr.alpha == 2.0 and report["alpha_fitted"] == 0.2
+    assert report["ece_fitted"] > report["ece_before"] == report["ece_after"]
+    # A fit that helps is applied: from a wrong prior of 8 to the true 2.
+    monkeypatch.setattr(training, "fit_gmr_alpha", lambda m, ok: 2.0)
+    gmr = types.SimpleNamespace(alpha=8.0)
+    report = training._calibrate_gmr(gmr, rows, before=8.0)
+    assert report["applied"] and gmr.alpha == 2.0 and report["ece_after"] < 0.05
