@@ -296,7 +296,7 @@ def _cmd_calibration(args: argparse.Namespace) -> int:
     except FileNotFoundError as err:
         raise UserError(str(err)) from None
     if args.json:
-        print(json.dumps({k: v for k, v in data.items()}))
+        print(json.dumps(data))
         return 0
     print(calibration_table(data))
     out = Path(args.out or f"out/calibration_{args.task}.png")
@@ -318,7 +318,7 @@ def _cmd_ood(args: argparse.Namespace) -> int:
             raise UserError(f"{path}: no such log file or directory")
     rows = ood_summary(paths)
     if not rows:
-        raise UserError("no closed-loop episode logs (NAME_SPLIT_epNNN_POLICY.npz) among them")
+        raise UserError("no closed-loop episode logs (SCENARIO[_test]_epNNN_POLICY.npz) among them")
     print(json.dumps(rows) if args.json else ood_table(rows))
     return 0
 

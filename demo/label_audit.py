@@ -91,14 +91,9 @@ def conflicts(
 
 def episode_scenarios(task) -> list[str]:
     """The scenario (file stem) of each VLM-data episode, in the order training collects them."""
-    from demo.training import vlm_data_scenarios
+    from demo.training import vlm_data_plan
 
-    plan = task.training.vlm
-    names: list[str] = []
-    for path, scenario in vlm_data_scenarios(task):
-        n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
-        names += [path.stem] * n
-    return names
+    return [path.stem for path, _, n in vlm_data_plan(task) for _ in range(n)]
 
 
 def _flat(frames: np.ndarray) -> np.ndarray:

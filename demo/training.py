@@ -269,6 +269,20 @@ def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[Path, Scenario]]:
     return out
 
 
+def vlm_data_plan(task: TaskDefinition) -> list[tuple[Path, Scenario, int]]:
+    """:func:`vlm_data_scenarios` with each file's episode count, in the order the VLM's data
+    is collected (and a ``--dataset`` file keeps its episodes)."""
+    plan = task.training.vlm
+    return [
+        (
+            path,
+            scenario,
+            plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario,
+        )
+        for path, scenario in vlm_data_scenarios(task)
+    ]
+
+
 def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) -> list:
     return list(parallel_map(fn, jobs, workers, desc, progress))
 
@@ -486,8 +500,7 @@ def _train_vlm_stage(
     jobs = []
     counts = {}
     arm_visuals = set()  # what the frames show (RobotConfig.visual), over the task's scenarios
-    for index, (path, scenario) in enumerate(vlm_data_scenarios(task)):
-        n = plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario
+    for index, (path, scenario, n) in enumerate(vlm_data_plan(task)):
         counts[path.stem] = n
         arm_visuals.add(_arm_visual(scenario))
         jobs += [
