@@ -108,6 +108,9 @@ def audit(task, episodes: list[dict], model) -> list[str]:
             f"the dataset holds {len(episodes)} episodes, the task file's plan {len(names)}: "
             "audit a dataset with the task file it was collected with"
         )
+    from demo.training import labelled
+
+    episodes = [labelled(e) for e in episodes]  # frames that cannot show their state: no label
     per_frame = {
         key: np.concatenate([np.asarray(e[key]) for e in episodes])
         for key in ("frames", "labels", "skills", "progress")

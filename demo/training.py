@@ -177,6 +177,28 @@ def gmr_margin(output: ExpertOutput, modalities: Sequence[str]) -> float:
     return 1.0 - max(eps)
 
 
+UNLABELLED = -1  # a dataset label: the frame cannot show its state (left out of training)
+
+
+def label_index(label: str | None) -> int:
+    """A frame's label as stored in the VLM dataset: its class index, or ``UNLABELLED``."""
+    return UNLABELLED if label is None else CLASS_NAMES.index(label)
+
+
+def labelled(episode: dict) -> dict:
+    """A dataset episode without its unlabelled frames (per-frame arrays and lists alike)."""
+    keep = episode["labels"] != UNLABELLED
+    out = dict(episode)
+    for key, value in episode.items():
+        if key == "gmr":  # per monitor tick, not per frame
+            continue
+        if isinstance(value, np.ndarray):
+            out[key] = value[keep]
+        elif isinstance(value, list):
+            out[key] = [v for v, k in zip(value, keep, strict=True) if k]
+    return out
+
+
 def _vlm_episode(args: tuple) -> dict:
     scenario, task, dmps, seed, camera_hz, gmr = args
     frames, labels, texts, frame_skill, frame_progress = [], [], [], [], []
@@ -188,7 +210,7 @@ def _vlm_episode(args: tuple) -> dict:
     def keep(tick: Tick) -> None:
         if tick.observation.frame is not None:
             frames.append(tick.observation.frame)
-            labels.append(CLASS_NAMES.index(world.vlm_label(tick.skill, tick.progress)))
+            labels.append(label_index(world.vlm_label(tick.skill, tick.progress)))
             texts.append(descriptions[tick.skill])
             frame_skill.append(tick.skill)
             frame_progress.append(tick.progress)
@@ -514,12 +536,17 @@ def _train_vlm_stage(
         episodes = _map(_vlm_episode, jobs, workers, "VLM dataset", progress)
         if dataset is not None:
             write_dataset(Path(dataset), episodes)
+    unlabelled = sum(int((e["labels"] == UNLABELLED).sum()) for e in episodes)
+    episodes = [labelled(e) for e in episodes]
     frames = np.concatenate([e["frames"] for e in episodes])
     labels = np.concatenate([e["labels"] for e in episodes])
     texts = [t for e in episodes for t in e["texts"]]
     episode_ids = np.concatenate([np.full(len(e["labels"]), i) for i, e in enumerate(episodes)])
     label_counts = {c: int((labels == i).sum()) for i, c in enumerate(CLASS_NAMES)}
-    log(f"VLM dataset: {len(labels)} frames from {len(episodes)} episodes {label_counts}")
+    log(
+        f"VLM dataset: {len(labels)} frames from {len(episodes)} episodes {label_counts}, "
+        f"{unlabelled} left out (a spill the frame does not show)"
+    )
     torch.set_num_threads(max(1, workers))
     config = VLMTrainConfig(
         epochs=plan.epochs,
@@ -531,6 +558,7 @@ def _train_vlm_stage(
         "episodes": counts,
         "frames": int(len(labels)),
         "labels": label_counts,
+        "unlabelled_frames": unlabelled,
         "camera_hz": plan.camera_hz,
         "arm_visual": ", ".join(sorted(arm_visuals)),
     }

@@ -58,3 +58,20 @@ class Camera:
             physicsClientId=self.client,
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+
+    def body_mask(self) -> np.ndarray:
+        """Which body each pixel of a frame from this pose shows: (height, width) int, the
+        PyBullet body unique id, -1 for the background. Costs a second render: for training
+        labels (what a frame can show), never in the control loop."""
+        w, h = self.config.width, self.config.height
+        _, _, _, _, seg = pb.getCameraImage(
+            w,
+            h,
+            self.view,
+            self.projection,
+            lightDirection=self.light_direction,
+            shadow=0,
+            renderer=pb.ER_TINY_RENDERER,
+            physicsClientId=self.client,
+        )
+        return np.asarray(seg, dtype=np.int64).reshape(h, w)

@@ -163,11 +163,14 @@ class TaskWorld:
         """True if the task reached its goal (e.g. >= 90 % poured and no spill; box held)."""
         return False
 
-    def vlm_label(self, skill: str, progress: float) -> str:
+    def vlm_label(self, skill: str, progress: float) -> str | None:
         """The scene's action state for the VLM's training labels, from simulator state only:
 
         ``pre`` (the skill's effect is not reached yet and nothing went wrong), ``effect`` (its
-        effect is reached), ``unsatisfied`` (a condition is violated: a spill, a missed box).
+        effect is reached), ``unsatisfied`` (a condition is violated: a spill, a missed box),
+        or None when the camera cannot show the state (a spill the arm hides): such a frame is
+        left out of the VLM's training, since teaching a label its pixels do not show teaches
+        the classifier to guess it on frames that look nominal.
         """
         raise NotImplementedError(f"{type(self).__name__} does not label frames for the VLM")
 

@@ -19,6 +19,13 @@ LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass 
 LABEL_ABOVE_RIM = 0.10  # m: ... and this high above the rim: "above the glass"
 LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
 LABEL_GLASS_MOVED = 0.02  # m: the glass visibly displaced
+# Pixels of puddle markers a frame must show for its spill to count as seen: a third of one
+# marker (a 2.8 cm disc on the table covers 13 px of the 80 px pouring camera when nothing hides
+# it, tests/test_pouring_labels.py). In the training data collected before this rule, a third
+# of the frames after a drip or a push's splash showed no marker at all (the bottle, the arm or
+# the glass in front), yet were labelled ``unsatisfied``: the VLM learnt to guess it at the end
+# of good pours.
+LABEL_SPILL_PIXELS = 4
 # The pour's precondition, checked once the bottle is tilted this far (nominal pours reach
 # 45 deg about 2 s before the juice flows) ...
 LABEL_AIM_TILT_DEG = 45.0
@@ -57,11 +64,14 @@ def aimed_at_glass(world: PouringWorld) -> bool:
     return lo <= along <= hi and across <= LABEL_AIM_ACROSS
 
 
-def vlm_label(world: PouringWorld, skill: str, progress: float) -> str:
+def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
     """Action state for the VLM's training labels, from simulator state only.
 
-    * ``unsatisfied``: juice was spilled (any particle outside the glass) or the glass was
-      pushed more than 2 cm from where it stood: a condition of pouring is violated.
+    * ``unsatisfied``: the glass was pushed more than 2 cm from where it stood, or juice was
+      spilled (any particle outside the glass) and the frame shows it (at least
+      ``LABEL_SPILL_PIXELS`` puddle pixels, :meth:`PouringWorld.spill_pixels`): a condition of
+      pouring is violated. A spill the frame does not show gives None (the frame is left out
+      of training) unless the aim rule below says ``unsatisfied``.
     * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
       axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
       the bottle beside the glass: still ``pre``.
@@ -72,8 +82,12 @@ def vlm_label(world: PouringWorld, skill: str, progress: float) -> str:
       ``pre``. An empty bottle never gets to ``effect``.
     """
     displaced = float(np.linalg.norm(world.glass_base - world.glass_home))
-    if world.spilled() or displaced > LABEL_GLASS_MOVED:
+    if displaced > LABEL_GLASS_MOVED:
         return "unsatisfied"
+    if world.spilled():
+        if world.spill_pixels() >= LABEL_SPILL_PIXELS:
+            return "unsatisfied"
+        return "unsatisfied" if skill == "pour" and not aimed_at_glass(world) else None
     if skill == "approach":
         tcp, _ = world.robot.tcp_pose()
         horizontal = float(np.linalg.norm(tcp[:2] - world.glass_base[:2]))

@@ -170,6 +170,15 @@ class PouringWorld(TaskWorld):
     def spilled(self) -> bool:
         return self.flow.spilled_count > 0
 
+    def spill_pixels(self) -> int:
+        """Pixels of the monitor camera's current view that show spilled juice (the puddle
+        markers as :meth:`before_render` last placed them; 0 without a camera or a spill).
+        The arm, the bottle or the glass can hide a puddle the simulator knows of."""
+        camera = self.robot.camera
+        if camera is None or not self.spilled():
+            return 0
+        return int(np.isin(camera.body_mask(), self.visuals.puddle).sum())
+
     def ground_truth(self) -> bool:
         """Anomalous while the injector's definition holds (see each injector's docstring);
         any spill makes the rest of the episode anomalous, nominal runs included."""
@@ -188,7 +197,7 @@ class PouringWorld(TaskWorld):
                 self.target_id, target.tolist(), (0, 0, 0, 1), physicsClientId=self.world.client
             )
 
-    def vlm_label(self, skill: str, progress: float) -> str:
+    def vlm_label(self, skill: str, progress: float) -> str | None:
         """The VLM's training label; the rules: :func:`robots.pouring.labels.vlm_label`."""
         return labels.vlm_label(self, skill, progress)
 

@@ -1,0 +1,58 @@
+"""The pouring world's VLM training labels for a spill: ``unsatisfied`` only where the camera's
+frame shows the puddle, no label where the glass hides it (:mod:`robots.pouring.labels`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demo.scenario import load_scenario
+from demo.task import load_task
+from robots.pouring import PouringWorld
+from robots.pouring.labels import LABEL_SPILL_PIXELS, vlm_label
+from robots.pouring.liquid import ML
+
+SCENARIO = "scenarios/pouring/nominal.yaml"
+
+
+@pytest.fixture(scope="module")
+def world():
+    task = load_task("pouring")
+    camera = load_scenario(SCENARIO).camera
+    w = PouringWorld(task.world, np.random.default_rng(0), camera=camera)
+    yield w
+    w.close()
+
+
+def spill_at(world: PouringWorld, offset_toward_camera: float) -> None:
+    """One spilled particle on the table, ``offset_toward_camera`` m from the glass axis along
+    the table-plane direction to the camera (negative: behind the glass, as the camera sees it)."""
+    eye = np.asarray(world.robot.camera.config.eye, float)
+    toward = eye[:2] - world.glass_base[:2]
+    toward /= np.linalg.norm(toward)
+    world.flow.spilled_count = 1
+    world.flow.spilled_volume = 0.03 * ML
+    xy = world.glass_base[:2] + offset_toward_camera * toward
+    world.flow.spill_points = [np.array((*xy, world.table_z))]
+    world.visuals._shown_puddle = 0  # the marker is placed again for this spill point
+    world.before_render()
+
+
+def test_a_spill_in_front_of_the_glass_shows_and_is_labelled_unsatisfied(world):
+    spill_at(world, 0.09)  # 9 cm in front of the glass axis, 4.5 cm in front of its wall
+    assert world.spill_pixels() >= LABEL_SPILL_PIXELS
+    assert vlm_label(world, "approach", 0.5) == "unsatisfied"
+
+
+def test_a_spill_the_glass_hides_leaves_the_frame_unlabelled(world):
+    # 5.5 cm behind the axis: the 10 cm glass stands between it and a camera 32 deg above it.
+    spill_at(world, -0.055)
+    assert world.spill_pixels() < LABEL_SPILL_PIXELS
+    assert vlm_label(world, "approach", 0.5) is None
+
+
+def test_without_a_spill_no_pixel_counts(world):
+    world.flow.spilled_count = 0
+    world.flow.spill_points = []
+    assert world.spill_pixels() == 0
+    assert vlm_label(world, "approach", 0.0) == "pre"
