@@ -114,7 +114,14 @@ def _cmd_suite(args: argparse.Namespace) -> int:
     results = _results_file(args)
     log_dir = str(Path(args.out) / "logs")
     jobs = plan_jobs(
-        paths, args.episodes, args.policy, log_dir, args.split, args.log_frames, args.oracle_latency
+        paths,
+        args.episodes,
+        args.policy,
+        log_dir,
+        args.split,
+        args.log_frames,
+        args.oracle_latency,
+        first_episode=args.first_episode,
     )
     _run_unfinished(jobs, results, args)
     planned = {(j.scenario_path, j.split) for j in jobs}
@@ -448,6 +455,16 @@ def _cmd_controller(args: argparse.Namespace) -> int:
     return 0
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 0")
+    return value
+
+
 def _policy_list(text: str) -> tuple[str, ...]:
     """``--policy retreat,recover``: supervisor policies, each one of skills.supervisor's."""
     from skills.supervisor import POLICIES
@@ -507,6 +524,14 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("paths", nargs="*", help="scenario files (default: all)")
     suite.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     suite.add_argument("--episodes", type=int, help="episodes per scenario")
+    suite.add_argument(
+        "--first-episode",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="start at episode K of the seed stream (default 0): a range not run before gives "
+        "figures on seeds nobody looked at",
+    )
     suite.add_argument(
         "--policy",
         type=_policy_list,

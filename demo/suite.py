@@ -117,10 +117,14 @@ def plan_jobs(
     log_frames: bool = False,
     oracle_latency: float | None = None,
     overrides: Overrides = (),
+    first_episode: int = 0,
 ) -> list[Job]:
     """Every (scenario, episode, policy) job, in the order of ``paths``, on ``split`` (default:
     each scenario file's own, dev unless it says otherwise), with a sweep's grid point
     ``overrides`` applied (each file is validated with it before anything runs).
+
+    Episodes ``first_episode`` to ``first_episode + n - 1`` of the split's seed stream: a
+    range nobody has looked at gives figures on fresh seeds after the first ones were used.
 
     ``policy``: one supervisor policy, several (each episode runs under each, beside the same
     open-loop twin: e.g. retreat and recover side by side), or None for each scenario's own.
@@ -134,7 +138,7 @@ def plan_jobs(
         point = tuple(overrides)
         jobs += [
             Job(str(path), e, pol, log_dir, split_, log_frames, point, oracle_latency)
-            for e in range(n)
+            for e in range(first_episode, first_episode + n)
             for pol in policies
         ]
     return jobs

@@ -391,3 +391,20 @@ def test_facts_give_the_spread_and_the_exceptions_behind_the_table():
     assert (
         facts["spilled_ml per harm-bound episode, open / closed"] == "50.0 to 100.0 / 0.0 to 2.5 ml"
     )
+
+
+def test_first_episode_plans_a_fresh_range_of_the_seed_stream():
+    from demo.suite import plan_jobs
+
+    jobs = plan_jobs(
+        ["scenarios/pouring/nominal.yaml"], 3, "retreat", None, "test", first_episode=50
+    )
+    assert [j.episode for j in jobs] == [50, 51, 52]
+    assert {j.split for j in jobs} == {"test"}
+
+
+def test_a_negative_first_episode_is_refused_with_status_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["suite", "scenarios/pouring/nominal.yaml", "--first-episode", "-1"])
+    assert exc.value.code == 2
+    assert "whole number >= 0" in capsys.readouterr().err
