@@ -43,6 +43,14 @@ class VLMDataSettings:
             "like of, not a new one)"
         },
     )
+    episodes: Mapping[str, int] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "scenario file stem -> its episode count, in place of nominal_episodes or "
+            "episodes_per_scenario (e.g. more episodes for a file whose variety spans a wide "
+            "range)"
+        },
+    )
     paraphrases: Mapping[str, tuple[str, ...]] = field(
         default_factory=dict,
         metadata={

@@ -276,14 +276,18 @@ def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[Path, Scenario]]:
     paths = task_scenarios(task.name)
     variety = task.training.vlm.variety
     stems = {p.stem for p in paths}
-    unknown = sorted(set(variety) - stems - {"*"})
-    if unknown:
-        raise ConfigError(
-            f"scenarios/tasks/{task.name}.yaml",
-            f"training.vlm.variety.{unknown[0]}",
-            f"no scenario file of that name; the task's files: {', '.join(sorted(stems))} "
-            "(or * for all)",
-        )
+    for key, names, wildcard in (
+        ("variety", set(variety), {"*"}),
+        ("episodes", set(task.training.vlm.episodes), set()),
+    ):
+        unknown = sorted(names - stems - wildcard)
+        if unknown:
+            raise ConfigError(
+                f"scenarios/tasks/{task.name}.yaml",
+                f"training.vlm.{key}.{unknown[0]}",
+                f"no scenario file of that name; the task's files: {', '.join(sorted(stems))}"
+                + (" (or * for all)" if wildcard else ""),
+            )
     out = []
     for path in paths:
         overrides = {**variety.get("*", {}), **variety.get(path.stem, {})}
@@ -299,7 +303,10 @@ def vlm_data_plan(task: TaskDefinition) -> list[tuple[Path, Scenario, int]]:
         (
             path,
             scenario,
-            plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario,
+            plan.episodes.get(
+                path.stem,
+                plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario,
+            ),
         )
         for path, scenario in vlm_data_scenarios(task)
     ]

@@ -9,7 +9,7 @@ import pytest
 from demo.config import ConfigError
 from demo.scenario import load_scenario
 from demo.task import VLMDataSettings, load_task
-from demo.training import gmr_margin, vlm_data_scenarios, wordings
+from demo.training import gmr_margin, vlm_data_plan, vlm_data_scenarios, wordings
 from detectors.contracts import ExpertOutput
 
 
@@ -43,7 +43,7 @@ def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
 
 
 def test_without_a_variety_the_data_is_collected_in_the_files_as_they_are():
-    task = load_task("pouring")
+    task = _with_variety(load_task("pouring"), {})
     for path, scenario in vlm_data_scenarios(task):
         assert scenario == load_scenario(path), path.stem
 
@@ -56,6 +56,24 @@ def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
         vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_postion": 0.05}}))
     with pytest.raises(ConfigError, match="<= 0.2"):
         vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_position": 0.5}}))
+
+
+def test_a_file_can_have_its_own_episode_count_and_an_unknown_file_is_refused():
+    task = load_task("pouring")
+    vlm = replace(
+        task.training.vlm,
+        nominal_episodes=20,
+        episodes_per_scenario=5,
+        episodes=MappingProxyType({"overshoot": 9}),
+    )
+    counts = {
+        p.stem: n
+        for p, _, n in vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
+    }
+    assert counts["nominal"] == 20 and counts["dripping"] == 5 and counts["overshoot"] == 9
+    vlm = replace(vlm, episodes=MappingProxyType({"overshot": 9}))
+    with pytest.raises(ConfigError, match="training.vlm.episodes.overshot: no scenario file"):
+        vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
 
 
 def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():

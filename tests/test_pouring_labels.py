@@ -56,3 +56,44 @@ def test_without_a_spill_no_pixel_counts(world):
     world.flow.spill_points = []
     assert world.spill_pixels() == 0
     assert vlm_label(world, "approach", 0.0) == "pre"
+
+
+def pour_with_overshoot(distance: float, seed: int = 0) -> tuple[float, float]:
+    """The mouth's most forward offset along the pour (m, ``mouth_offset``) while the bottle
+    is tilted 45 deg or more, and the spilled juice (ml), for a pour target ``distance`` m
+    beyond the glass along the pour direction (the task's reference motion, the nominal
+    scenario's randomisation: a bottle 75-85 % full)."""
+    from robots.pouring import OvershootConfig
+    from robots.pouring.labels import LABEL_AIM_TILT_DEG, mouth_offset
+    from tests.test_pouring_world import run_reference
+
+    task = load_task("pouring")
+    scenario = load_scenario(SCENARIO)
+    anomaly = OvershootConfig(distance=(distance, distance), direction_deg=(90.0, 90.0))
+    world = PouringWorld(
+        task.world,
+        np.random.default_rng(seed),
+        anomaly=anomaly,
+        randomisation=scenario.randomisation,
+        rates=scenario.rates,
+    )
+    along = [-1.0]
+
+    def track(w: PouringWorld, skill: str, progress: float) -> None:
+        if skill == "pour" and np.degrees(w.flow.tilt) >= LABEL_AIM_TILT_DEG:
+            along[0] = max(along[0], mouth_offset(w)[0])
+
+    with world:
+        run_reference(world, task.skills, on_tick=track)
+        return along[0], world.flow.spilled_volume / ML
+
+
+@pytest.mark.slow
+def test_the_aim_limit_lies_between_a_pour_that_spills_and_one_that_does_not():
+    from robots.pouring.labels import LABEL_AIM_ALONG
+
+    limit = LABEL_AIM_ALONG[1]
+    along, spilled = pour_with_overshoot(0.01)
+    assert spilled == 0.0 and along < limit  # 1 cm beyond: all juice in the glass
+    along, spilled = pour_with_overshoot(0.02)
+    assert spilled > 10.0 and along > limit  # 2 cm beyond: tens of ml on the table
