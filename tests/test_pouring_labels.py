@@ -89,10 +89,10 @@ def pour_with_overshoot(distance: float, seed: int = 0) -> tuple[float, float]:
 
 
 @pytest.mark.slow
-def test_the_aim_limit_lies_between_a_pour_that_spills_and_one_that_does_not():
-    from robots.pouring.labels import LABEL_AIM_ALONG
+def test_spilling_starts_where_the_mouth_comes_within_1_5_cm_of_the_glass_axis():
+    from robots.pouring.labels import SPILL_ONSET_ALONG
 
-    limit = LABEL_AIM_ALONG[1]
+    limit = SPILL_ONSET_ALONG
     along, spilled = pour_with_overshoot(0.01)
     assert spilled == 0.0 and along < limit  # 1 cm beyond: all juice in the glass
     along, spilled = pour_with_overshoot(0.02)

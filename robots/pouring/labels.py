@@ -29,14 +29,20 @@ LABEL_SPILL_PIXELS = 4
 # The pour's precondition, checked once the bottle is tilted this far (nominal pours reach
 # 45 deg about 2 s before the juice flows) ...
 LABEL_AIM_TILT_DEG = 45.0
-# ... the bottle's mouth over the near side of the opening: along the pour direction at least
-# 1.5 cm and at most 7 cm before the glass axis, at most 4 cm (the inner radius) to the side.
-# The stream leaves the mouth moving forward and lands beyond it: nominal pours keep the mouth
-# 2.9-5.1 cm before the axis and within 1.5 cm sideways. Pour targets beyond the glass (a
-# bottle 75-85 % full, tilt 45 deg and more): 1 cm (mouth at most 1.9 cm before the axis)
-# spilled nothing; 1.5 cm (1.4 cm) nothing in two DMP executions, 0.5 ml with the reference
-# motion; 2 cm (0.9 cm) 10-28 ml; 3 cm 95-195 ml. Tests: tests/test_pouring_labels.py.
-LABEL_AIM_ALONG = (-0.07, -0.015)  # m
+# ... the bottle's mouth over the near side of the opening: along the pour direction at
+# most at the glass axis and at least 7 cm before it, at most 4 cm (the inner radius) to the
+# side. Nominal pours keep the mouth 2.9-5.1 cm before the axis and within 1.5 cm sideways; an
+# overshot target of 7-10 cm puts it 2-5 cm past the axis.
+LABEL_AIM_ALONG = (-0.07, 0.0)  # m
+# Where spilling starts is nearer than that limit: the stream leaves the mouth moving forward
+# and lands beyond it. Pour targets beyond the glass (a bottle 75-85 % full, tilt 45 deg and
+# more): 1 cm (mouth at most 1.9 cm before the axis) spilled nothing; 1.5 cm (1.4 cm) nothing
+# in two DMP executions, 0.5 ml with the reference motion; 2 cm (0.9 cm) 10-28 ml; 3 cm 95-195
+# ml (tests/test_pouring_labels.py). A label limit there was tried (session 12, with 2-10 cm
+# overshoots in the VLM's data): subtle overshoots were prevented more often (12 of 20 against
+# 5 of 20) but the VLM alone then alarmed in 17 of 48 nominal pours (1 of 50 with this limit):
+# 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera (README).
+SPILL_ONSET_ALONG = -0.015  # m
 LABEL_AIM_ACROSS = 0.04  # m
 
 

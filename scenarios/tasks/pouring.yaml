@@ -80,13 +80,10 @@ training:
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
     nominal_episodes: 20
     episodes_per_scenario: 5  # x 7 anomaly scenarios: the 15-minute training budget
-    # Overshoots from 2 cm, where spilling starts (robots/pouring/labels.py LABEL_AIM_ALONG), to
-    # the scenario file's 10 cm, over twice its episodes so that the near misses are seen too.
-    variety:
-      overshoot: {anomaly.distance: [0.02, 0.1]}
-    episodes:
-      overshoot: 10
-    # No wider `variety` or `paraphrases` (issue 17, tried at 485f884): the glass within +-7 cm,
+    # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
+    # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raised subtle-overshoot
+    # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50 (README).
+    # No wide `variety` or `paraphrases` (issue 17, tried at 485f884): the glass within +-7 cm,
     # the camera's eye +-4 cm and aim +-3 cm, fill 0.4-0.9, colour 0.25 and light 0.5, 3-10 cm
     # overshoots and three paraphrases per skill, over 30 nominal + 6 per anomaly episodes
     # (9945 frames), left the VLM at held-out accuracy 0.78 (0.93 without): it fitted the
