@@ -7,8 +7,9 @@
    to the GMR data (the paper's 3 kinesthetic + 3 autonomous).
 3. A teleoperation-style dataset for the VLM: DMP executions across the task's scenarios
    (nominal and every anomaly) under randomisation, camera frames labelled
-   {pre, effect, unsatisfied} from simulator state (:meth:`TaskWorld.vlm_label`), split into
-   training and validation by episode.
+   {pre, effect, unsatisfied} from simulator state (:meth:`TaskWorld.vlm_label`; a frame that
+   cannot show its state, such as a spill the arm hides, is kept unlabelled and left out),
+   split into training and validation by episode.
 4. The VLM is trained; every model is written with its provenance.
 
 Seeds: training episodes draw from ``default_rng([training.seed, stage, ...])``; scenarios used
