@@ -32,7 +32,7 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
     # simulate the twin of a run that never reacted.
     twin_log = dict(np.load(twin.log))
     before = log["t"] < closed.reaction_t - 1e-9
-    assert before.sum() > 100
+    assert before.sum() >= 50  # a second at 50 Hz (the reaction comes in the approach)
     for key, values in log.items():
         if values.shape[:1] == log["t"].shape:
             np.testing.assert_array_equal(values[before], twin_log[key][: before.sum()], key)

@@ -14,12 +14,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.mark.needs_models
 def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
-    # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 0:
-    # with the calibrated models of 1244424, episode 1's VLM stops the pour early, before the
-    # glass moves, as episode 0's did with the earlier ones; README, Results.)
+    # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
+    # with the models of 7433e02, episode 0's VLM stops the pour before the glass moves, as
+    # episode 1's did with those of 1244424; early stops: README, Results.)
     path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
     inputs = load_inputs(path)
-    pair, _ = run_pair(inputs, episode=0)
+    pair, _ = run_pair(inputs, episode=1)
     twin, closed = pair.open, pair.closed
     assert closed.status == "halted" and closed.reaction_t > twin.gt_onset_t
     # The pouring scenarios' motion limits start the un-tilt briskly: the bottle is back under

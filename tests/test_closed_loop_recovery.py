@@ -24,10 +24,12 @@ def test_an_overshooting_pour_is_stopped_retried_at_the_glass_and_finished(tmp_p
     assert closed.harm["spilled_ml"] == 0.0
     log = np.load(closed.log)
     assert log["world/poured_fraction"][-1] >= 0.9  # the juice is in the glass
-    # The juice flowed only on the retry, aimed at the glass found again.
-    retried = log["attempt"] == 1
+    # The juice flowed only after the retry began, aimed at the glass found again. (The retry
+    # may be of the approach, which already heads for the wrong spot, or of the pour.)
     assert set(np.unique(log["attempt"])) == {0, 1}
-    assert log["world/glass_ml"][~retried].max() == 0.0 < log["world/glass_ml"][retried].max()
+    retry_start = log["t"][log["attempt"] == 1][0]
+    assert log["world/glass_ml"][log["t"] < retry_start].max() == 0.0
+    assert log["world/glass_ml"][-1] > 200.0
 
 
 @pytest.mark.needs_models
