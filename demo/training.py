@@ -178,6 +178,9 @@ def gmr_margin(output: ExpertOutput, modalities: Sequence[str]) -> float:
     return 1.0 - max(eps)
 
 
+_FRAME_ARRAYS = ("frames", "labels", "progress")  # one entry per camera frame
+_EPISODE_ARRAYS = (*_FRAME_ARRAYS, "gmr")  # "gmr": one row per monitor tick
+_EPISODE_LISTS = ("texts", "skills")  # one entry per camera frame
 UNLABELLED = -1  # a dataset label: the frame cannot show its state (left out of training)
 
 
@@ -187,16 +190,14 @@ def label_index(label: str | None) -> int:
 
 
 def labelled(episode: dict) -> dict:
-    """A dataset episode without its unlabelled frames (per-frame arrays and lists alike)."""
+    """A dataset episode without its unlabelled frames (its per-frame arrays and lists; the
+    GMR's rows are per monitor tick and stay)."""
     keep = episode["labels"] != UNLABELLED
     out = dict(episode)
-    for key, value in episode.items():
-        if key == "gmr":  # per monitor tick, not per frame
-            continue
-        if isinstance(value, np.ndarray):
-            out[key] = value[keep]
-        elif isinstance(value, list):
-            out[key] = [v for v, k in zip(value, keep, strict=True) if k]
+    for key in _FRAME_ARRAYS:
+        out[key] = episode[key][keep]
+    for key in _EPISODE_LISTS:
+        out[key] = [v for v, k in zip(episode[key], keep, strict=True) if k]
     return out
 
 
@@ -235,10 +236,6 @@ def _vlm_episode(args: tuple) -> dict:
         "progress": np.asarray(frame_progress, float),
         "gmr": np.asarray(gmr_rows, float).reshape(-1, 3),
     }
-
-
-_EPISODE_ARRAYS = ("frames", "labels", "progress", "gmr")
-_EPISODE_LISTS = ("texts", "skills")
 
 
 def write_dataset(path: Path, episodes: list[dict]) -> None:

@@ -45,33 +45,27 @@ class Camera:
 
     def render(self) -> np.ndarray:
         """One RGB frame (height, width, 3) uint8."""
-        w, h = self.config.width, self.config.height
-        _, _, rgba, _, _ = pb.getCameraImage(
-            w,
-            h,
-            self.view,
-            self.projection,
-            lightDirection=self.light_direction,
-            shadow=0,
-            renderer=pb.ER_TINY_RENDERER,
-            flags=pb.ER_NO_SEGMENTATION_MASK,
-            physicsClientId=self.client,
-        )
+        rgba = self._capture(pb.ER_NO_SEGMENTATION_MASK)[2]
+        h, w = self.config.height, self.config.width
         return np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
 
     def body_mask(self) -> np.ndarray:
         """Which body each pixel of a frame from this pose shows: (height, width) int, the
         PyBullet body unique id, -1 for the background. Costs a second render: for training
         labels (what a frame can show), never in the control loop."""
-        w, h = self.config.width, self.config.height
-        _, _, _, _, seg = pb.getCameraImage(
-            w,
-            h,
+        seg = self._capture(0)[4]
+        return np.asarray(seg, dtype=np.int64).reshape(self.config.height, self.config.width)
+
+    def _capture(self, flags: int) -> tuple:
+        """``getCameraImage`` from this pose: (width, height, rgba, depth, segmentation)."""
+        return pb.getCameraImage(
+            self.config.width,
+            self.config.height,
             self.view,
             self.projection,
             lightDirection=self.light_direction,
             shadow=0,
             renderer=pb.ER_TINY_RENDERER,
+            flags=flags,
             physicsClientId=self.client,
         )
-        return np.asarray(seg, dtype=np.int64).reshape(h, w)

@@ -91,16 +91,19 @@ def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
     displaced = float(np.linalg.norm(world.glass_base - world.glass_home))
     if displaced > LABEL_GLASS_MOVED:
         return "unsatisfied"
+    spill_hidden = False
     if world.spilled():
         if world.spill_pixels() >= LABEL_SPILL_PIXELS:
             return "unsatisfied"
-        return "unsatisfied" if skill == "pour" and not aimed_at_glass(world) else None
+        spill_hidden = True
     if skill == "approach":
         tcp, _ = world.robot.tcp_pose()
         horizontal = float(np.linalg.norm(tcp[:2] - world.glass_base[:2]))
         rim = world.glass_base[2] + world.glass_geometry.height
         above = horizontal < LABEL_ABOVE_GLASS and tcp[2] > rim + LABEL_ABOVE_RIM
-        return "effect" if above else "pre"
-    if not aimed_at_glass(world):
+        state = "effect" if above else "pre"
+    elif not aimed_at_glass(world):
         return "unsatisfied"
-    return "effect" if world.flow.glass_volume / ML >= LABEL_POURED_ML else "pre"
+    else:
+        state = "effect" if world.flow.glass_volume / ML >= LABEL_POURED_ML else "pre"
+    return None if spill_hidden else state
