@@ -58,6 +58,24 @@ def test_without_a_spill_no_pixel_counts(world):
     assert vlm_label(world, "approach", 0.0) == "pre"
 
 
+def test_a_moved_glass_is_judged_by_the_aim_not_by_where_it_stood(world, monkeypatch):
+    """A glass slid 6 cm is a scene like any other while the bottle stands upright (a frame
+    cannot show where it stood); the pour is ``unsatisfied`` once the bottle tilts with its
+    mouth past the glass."""
+    from robots.pouring import labels
+
+    world.flow.spilled_count = 0
+    world.flow.spill_points = []
+    monkeypatch.setattr(world, "glass_base", world.glass_home + (0.06, 0.0, 0.0))
+    assert vlm_label(world, "approach", 0.0) == "pre"
+    assert vlm_label(world, "pour", 0.1) == "pre"  # upright: the aim is not judged yet
+    monkeypatch.setattr(world.flow, "tilt", np.radians(60.0))
+    monkeypatch.setattr(labels, "mouth_offset", lambda _: (0.03, 0.0))  # 3 cm past the axis
+    assert vlm_label(world, "pour", 0.5) == "unsatisfied"
+    monkeypatch.setattr(labels, "mouth_offset", lambda _: (-0.04, 0.01))  # over the near side
+    assert vlm_label(world, "pour", 0.5) == "pre"
+
+
 def pour_with_overshoot(distance: float, seed: int = 0) -> tuple[float, float]:
     """The mouth's most forward offset along the pour (m, ``mouth_offset``) while the bottle
     is tilted 45 deg or more, and the spilled juice (ml), for a pour target ``distance`` m

@@ -18,7 +18,13 @@ if TYPE_CHECKING:
 LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass axis ...
 LABEL_ABOVE_RIM = 0.10  # m: ... and this high above the rim: "above the glass"
 LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
-LABEL_GLASS_MOVED = 0.02  # m: the glass visibly displaced
+# No label for "the glass moved": one frame cannot show where a glass stood before. A moved
+# glass violates the pour's precondition only where the bottle is not aimed at it (the aim rule
+# below), which the frame does show. Labelling every frame after a move `unsatisfied` (more than
+# 2 cm from where it first stood, until session 13) taught the VLM "a glass off its usual spot":
+# it called a glass found again after a retreat `unsatisfied` for the whole wait (recovery never
+# resumed a glass_moved episode, 0 of 20) and stopped half the nominal pours at a glass placed
+# 6 cm further away (README, Recovery and Generalisation).
 # Pixels of puddle markers a frame must show for its spill to count as seen: a third of one
 # marker (a 2.8 cm disc on the table covers 13 px of the 80 px pouring camera when nothing hides
 # it, tests/test_pouring_labels.py). In the training data collected before this rule, a third
@@ -74,10 +80,11 @@ def aimed_at_glass(world: PouringWorld) -> bool:
 def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
     """Action state for the VLM's training labels, from simulator state only.
 
-    * ``unsatisfied``: the glass was pushed more than 2 cm from where it stood, or juice was
-      spilled (any particle outside the glass) and the frame shows it (at least
-      ``LABEL_SPILL_PIXELS`` puddle pixels, :meth:`PouringWorld.spill_pixels`): a condition of
-      pouring is violated. A spill the frame does not show gives None (the frame is left out
+    * ``unsatisfied``: juice was spilled (any particle outside the glass) and the frame shows
+      it (at least ``LABEL_SPILL_PIXELS`` puddle pixels, :meth:`PouringWorld.spill_pixels`): a
+      condition of pouring is violated. Where the glass stands is not judged, only whether the
+      bottle pours into it (the aim rule below): a glass a person slid away is ``unsatisfied``
+      once the bottle tilts over the place it left. A spill the frame does not show gives None (the frame is left out
       of training) unless the aim rule below says ``unsatisfied``.
     * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
       axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
@@ -88,9 +95,6 @@ def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
       anything spills); else ``effect`` once the glass holds at least 100 ml, else
       ``pre``. An empty bottle never gets to ``effect``.
     """
-    displaced = float(np.linalg.norm(world.glass_base - world.glass_home))
-    if displaced > LABEL_GLASS_MOVED:
-        return "unsatisfied"
     spill_hidden = False
     if world.spilled():
         if world.spill_pixels() >= LABEL_SPILL_PIXELS:

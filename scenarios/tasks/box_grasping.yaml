@@ -99,7 +99,14 @@ training:
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
   autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
   vlm:
-    nominal_episodes: 12
+    nominal_episodes: 20
+    # The nominal grasps' box within +-7 cm (the scenario files: +-1 cm), so that a grasp at a
+    # box found again after box_missed (4-7 cm beyond the plan) or placed elsewhere by a user is
+    # one the VLM has seen the like of: with +-1 cm, every retried box_missed grasp was flagged
+    # (README, Recovery), and 19 of 20 nominal grasps at a box 5 cm further away. A grasp
+    # succeeds across that square (open loop, one episode at each corner and edge checked).
+    variety:
+      nominal: {randomisation.object_position: 0.07}
     episodes_per_scenario: 6
     camera_hz: 5
     epochs: 40
