@@ -104,7 +104,8 @@ training:
     # box found again after box_missed (4-7 cm beyond the plan) or placed elsewhere by a user is
     # one the VLM has seen the like of: with +-1 cm, every retried box_missed grasp was flagged
     # (README, Recovery), and 19 of 20 nominal grasps at a box 5 cm further away. A grasp
-    # succeeds across that square (open loop, one episode at each corner and edge checked).
+    # succeeds across that square (open loop, one episode each with the box 7 cm along +x, +y,
+    # and at the corners (+7, +7) and (-7, -7) cm: all four held the box).
     variety:
       nominal: {randomisation.object_position: 0.07}
     episodes_per_scenario: 6
