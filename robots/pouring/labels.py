@@ -84,8 +84,9 @@ def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
       it (at least ``LABEL_SPILL_PIXELS`` puddle pixels, :meth:`PouringWorld.spill_pixels`): a
       condition of pouring is violated. Where the glass stands is not judged, only whether the
       bottle pours into it (the aim rule below): a glass a person slid away is ``unsatisfied``
-      once the bottle tilts over the place it left. A spill the frame does not show gives None (the frame is left out
-      of training) unless the aim rule below says ``unsatisfied``.
+      once the bottle tilts over the place it left. A spill the frame does not show gives
+      None (the frame is left out of training) unless the aim rule below says
+      ``unsatisfied``.
     * ``approach``: ``effect`` once the TCP is within 10 cm (horizontally) of the glass
       axis and more than 10 cm above its rim, else ``pre``. An overshot target leaves
       the bottle beside the glass: still ``pre``.
