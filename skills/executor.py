@@ -23,9 +23,11 @@ the arm is safe, judged as an execution of the skill at the progress the retry s
 * restart: move to the skill's start, then wait there (its expected course begins there; a
   wait at the retreat pose, which lies on no skill's course, is judged anomalous by a GMR
   that regresses the pose on progress, as the pouring approach's does);
-* resume: wait at the retreat pose, then move to the interrupted setpoint (the resumed pour
-  starts from a tilted bottle, which would pour while it waited). The pour's GMR regresses
-  position on the bottle's rotation, and its retreat pose lies 3 cm from its upright start.
+* resume: move to the retreat pose in the object's frame as perceived again (above a glass
+  that was slid away, not above the place it left), wait there, then move to the interrupted
+  setpoint (the resumed pour starts from a tilted bottle, which would pour while it waited).
+  The pour's GMR regresses position on the bottle's rotation, and its retreat pose lies 3 cm
+  from its upright start.
 
 A monitor that never calls the scene normal ends the episode after ``settle_timeout``.
 
@@ -274,9 +276,17 @@ class TaskExecutor:
             target = pose_compose(*self._object(skill), *start)
             # Wait where the skill's expectations hold and the arm is safe: a restart at the
             # skill's start (it begins there); a resume at the retreat pose, since its own
-            # start is mid-task (a tilted bottle would pour while it waited).
+            # start is mid-task (a tilted bottle would pour while it waited). The retreat was
+            # planned in the object's frame as perceived before; the wait is at the retreat
+            # pose in the frame perceived now (above a glass a person slid away, not above
+            # the place it left, which the GMR would judge off course in the glass's frame).
             if resume:
-                outcome = self._settle(skill, progress) or self._move_to(skill, progress, target)
+                safe = self._retreat_target(skill)
+                outcome = (
+                    (safe is not None and self._move_to(skill, progress, safe))
+                    or self._settle(skill, progress)
+                    or self._move_to(skill, progress, target)
+                )
             else:
                 outcome = self._move_to(skill, progress, target) or self._settle(skill, progress)
             if outcome is not None:
@@ -284,6 +294,14 @@ class TaskExecutor:
 
     def _object(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray]:
         return self.robot.object_pose(skill.object)
+
+    def _retreat_target(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray] | None:
+        """The skill's retreat pose (base frame) in its object's present frame; None if the
+        skill defines none."""
+        if skill.retreat is None:
+            return None
+        r = skill.retreat
+        return pose_compose(*self._object(skill), np.asarray(r.position), r.quaternion())
 
     def _run_skill(
         self, skill: SkillDefinition, progress: float = 0.0

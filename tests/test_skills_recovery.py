@@ -152,6 +152,21 @@ def test_a_resumed_skill_goes_on_from_its_phase():
     assert np.linalg.norm(robot.tcp_pose()[0] - (OBJECT[0] + GOAL_IN_OBJECT)) < 2e-3
 
 
+def test_a_resume_waits_at_the_retreat_pose_of_the_object_found_again():
+    # A glass slid 6.4 cm: the arm retreats above where it stood, looks again, moves to the
+    # retreat pose above where it stands now, waits there, and resumes at the new goal.
+    skill = replace(SKILL, retry="resume")
+    outcome, robot, _, log = _run(_in_window(0.45, 0.5), skill=skill, moved=True)
+    assert outcome.status == "success" and outcome.retries == 1
+    recovery = [t for t in log.ticks if t.phase == "recovery"]
+    offsets = [
+        np.linalg.norm(t.observation.features["pos_rel"] - skill.retreat.position) for t in recovery
+    ]  # m, in the frame of the object found again
+    assert sum(d < 2e-3 for d in offsets) * 0.05 >= 0.3  # s at the retreat pose: the wait
+    new_goal = pose_compose(*MOVED, GOAL_IN_OBJECT, OBJECT[1])[0]
+    assert np.linalg.norm(robot.tcp_pose()[0] - new_goal) < 2e-3
+
+
 def test_restart_goes_back_to_the_start_pose_in_the_new_object_frame():
     outcome, robot, _, log = _run(_in_window(0.45, 0.5), moved=True)
     first_retry_tick = np.flatnonzero(

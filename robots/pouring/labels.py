@@ -21,7 +21,7 @@ LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
 # No label for "the glass moved": one frame cannot show where a glass stood before. A moved
 # glass violates the pour's precondition only where the bottle is not aimed at it (the aim rule
 # below), which the frame does show. Labelling every frame after a move `unsatisfied` (more than
-# 2 cm from where it first stood, until session 13) taught the VLM "a glass off its usual spot":
+# 2 cm from where it first stood, before 7032b39) taught the VLM "a glass off its usual spot":
 # it called a glass found again after a retreat `unsatisfied` for the whole wait (recovery never
 # resumed a glass_moved episode, 0 of 20) and stopped half the nominal pours at a glass placed
 # 6 cm further away (README, Recovery and Generalisation).
