@@ -61,7 +61,8 @@ class SupervisorConfig:
         metadata={
             "min": 0.0,
             "doc": "recover: s the monitor must judge the scene normal before a retry (at the "
-            "skill's start for a restart, the retreat pose for a resume)",
+            "skill's start for a restart, the retreat pose above the object found again for a "
+            "resume)",
         },
     )
     settle_timeout: float = field(
