@@ -63,7 +63,7 @@ from skills.quaternion import (
     quat_multiply,
 )
 from skills.robot import Robot
-from skills.supervisor import Motion, NonePolicy, Policy, SupervisorConfig
+from skills.supervisor import Motion, NonePolicy, Policy, SupervisorConfig, retreat_pose
 
 Status = Literal["success", "halted", "aborted", "timeout", "diverged"]
 # skill: a DMP runs; reaction: the supervisor's motion and hold; settle: the hold after the last
@@ -281,9 +281,9 @@ class TaskExecutor:
             # pose in the frame perceived now (above a glass a person slid away, not above
             # the place it left, which the GMR would judge off course in the glass's frame).
             if resume:
-                safe = self._retreat_target(skill)
+                safe = retreat_pose(self.robot, skill)
                 outcome = (
-                    (safe is not None and self._move_to(skill, progress, safe))
+                    (self._move_to(skill, progress, safe) if safe is not None else None)
                     or self._settle(skill, progress)
                     or self._move_to(skill, progress, target)
                 )
@@ -294,14 +294,6 @@ class TaskExecutor:
 
     def _object(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray]:
         return self.robot.object_pose(skill.object)
-
-    def _retreat_target(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray] | None:
-        """The skill's retreat pose (base frame) in its object's present frame; None if the
-        skill defines none."""
-        if skill.retreat is None:
-            return None
-        r = skill.retreat
-        return pose_compose(*self._object(skill), np.asarray(r.position), r.quaternion())
 
     def _run_skill(
         self, skill: SkillDefinition, progress: float = 0.0

@@ -100,6 +100,15 @@ class Policy(Protocol):
         ...
 
 
+def retreat_pose(robot: Robot, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray] | None:
+    """The skill's retreat pose (base frame: position m, quaternion) in its object's frame as
+    the robot perceives it now; None if the skill defines none."""
+    if skill.retreat is None:
+        return None
+    r = skill.retreat
+    return pose_compose(*robot.object_pose(skill.object), np.asarray(r.position), r.quaternion())
+
+
 def _start_state(robot: Robot, setpoint: Setpoint | None) -> Setpoint:
     if setpoint is not None:
         return dict(setpoint)
@@ -151,12 +160,10 @@ class RetreatPolicy:
 
     def react(self, robot: Robot, skill: SkillDefinition, setpoint=None) -> Motion | None:
         state = _start_state(robot, setpoint)
-        if skill.retreat is None:
+        target = retreat_pose(robot, skill)
+        if target is None:
             return Halt(**state, limits=self.config.limits, dt=robot.control_period)
-        p_obj, q_obj = robot.object_pose(skill.object)
-        target_p, target_q = pose_compose(
-            p_obj, q_obj, np.asarray(skill.retreat.position), skill.retreat.quaternion()
-        )
+        target_p, target_q = target
         return MoveTo(
             **state,
             target_position=target_p,

@@ -44,7 +44,7 @@ LABEL_AIM_ALONG = (-0.07, 0.0)  # m
 # and lands beyond it. Pour targets beyond the glass (a bottle 75-85 % full, tilt 45 deg and
 # more): 1 cm (mouth at most 1.9 cm before the axis) spilled nothing; 1.5 cm (1.4 cm) nothing
 # in two DMP executions, 0.5 ml with the reference motion; 2 cm (0.9 cm) 10-28 ml; 3 cm 95-195
-# ml (tests/test_pouring_labels.py). A label limit there was tried (session 12, with 2-10 cm
+# ml (tests/test_pouring_labels.py). A label limit there was tried (at eb773fc, with 2-10 cm
 # overshoots in the VLM's data): subtle overshoots were prevented more often (12 of 20 against
 # 5 of 20) but the VLM alone then alarmed in 17 of 48 nominal pours (1 of 50 with this limit):
 # 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera (README).
