@@ -90,10 +90,11 @@ def conflicts(
 
 
 def episode_scenarios(task) -> list[str]:
-    """The scenario (file stem) of each VLM-data episode, in the order training collects them."""
+    """The scenario (file stem or ``training.vlm.scenes`` name) of each VLM-data episode, in
+    the order training collects them."""
     from demo.training import vlm_data_plan
 
-    return [path.stem for path, _, n in vlm_data_plan(task) for _ in range(n)]
+    return [name for name, _, n in vlm_data_plan(task) for _ in range(n)]
 
 
 def _flat(frames: np.ndarray) -> np.ndarray:

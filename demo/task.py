@@ -43,12 +43,22 @@ class VLMDataSettings:
             "like of, not a new one)"
         },
     )
+    scenes: Mapping[str, Mapping[str, Any]] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "extra nominal scenes for the VLM's data: scene name -> {dotted scenario "
+            "key: value} applied to the task's nominal scenario file (after the * variety), "
+            "each collected nominal_episodes times unless episodes names it, e.g. {glass_aside: "
+            "{randomisation.object_offset: [0.0, 0.11]}} for pours at a glass a person has put "
+            "aside; a name must differ from the scenario files' stems"
+        },
+    )
     episodes: Mapping[str, int] = field(
         default_factory=dict,
         metadata={
-            "doc": "scenario file stem -> its episode count, in place of nominal_episodes or "
-            "episodes_per_scenario (e.g. more episodes for a file whose variety spans a wide "
-            "range)"
+            "doc": "scenario file stem or scene name -> its episode count, in place of "
+            "nominal_episodes or episodes_per_scenario (e.g. more episodes for a file whose "
+            "variety spans a wide range)"
         },
     )
     paraphrases: Mapping[str, tuple[str, ...]] = field(

@@ -263,50 +263,63 @@ def read_dataset(path: Path) -> list[dict]:
         ]
 
 
-def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[Path, Scenario]]:
-    """The scenarios the VLM's data is collected in: the task's scenario files with the task
-    file's ``training.vlm.variety`` applied (``*`` to every file, a stem to its own).
+def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[str, Path, Scenario]]:
+    """The scenarios the VLM's data is collected in, as (name, file, scenario): the task's
+    scenario files (named by their stems) with the task file's ``training.vlm.variety`` applied
+    (``*`` to every file, a stem to its own), then its ``training.vlm.scenes``: extra nominal
+    scenes, each the nominal file with the ``*`` variety and the scene's own keys.
 
     Raises:
-        ConfigError: ``variety`` names a file the task does not have, or sets a key or value
-            the scenario schema refuses.
+        ConfigError: ``variety`` or ``episodes`` names neither a file nor a scene, a scene
+            takes a file's name, or a key or value is one the scenario schema refuses.
     """
     paths = task_scenarios(task.name)
-    variety = task.training.vlm.variety
+    plan = task.training.vlm
     stems = {p.stem for p in paths}
-    for key, names, wildcard in (
-        ("variety", set(variety), {"*"}),
-        ("episodes", set(task.training.vlm.episodes), set()),
+    for key, names, known in (
+        ("variety", set(plan.variety), stems | {"*"}),
+        ("episodes", set(plan.episodes), stems | set(plan.scenes)),
+        ("scenes", set(plan.scenes) & (stems | {"*"}), set()),
     ):
-        unknown = sorted(names - stems - wildcard)
+        unknown = sorted(names - known)
         if unknown:
-            raise ConfigError(
-                f"scenarios/tasks/{task.name}.yaml",
-                f"training.vlm.{key}.{unknown[0]}",
-                f"no scenario file of that name; the task's files: {', '.join(sorted(stems))}"
-                + (" (or * for all)" if wildcard else ""),
+            what = (
+                "a scenario file has that name; name the scene otherwise"
+                if key == "scenes"
+                else "no scenario file or scene of that name; the task's files: "
+                + ", ".join(sorted(stems))
+                + (" (or * for all)" if key == "variety" else "")
             )
+            raise ConfigError(
+                f"scenarios/tasks/{task.name}.yaml", f"training.vlm.{key}.{unknown[0]}", what
+            )
+    everywhere = plan.variety.get("*", {})
     out = []
     for path in paths:
-        overrides = {**variety.get("*", {}), **variety.get(path.stem, {})}
-        out.append((path, load_scenario(path, tuple(overrides.items()))))
+        overrides = {**everywhere, **plan.variety.get(path.stem, {})}
+        out.append((path.stem, path, load_scenario(path, tuple(overrides.items()))))
+    nominal = paths[0]  # task_scenarios: nominal first
+    for name, keys in plan.scenes.items():
+        overrides = {**everywhere, **plan.variety.get("nominal", {}), **keys}
+        out.append((name, nominal, load_scenario(nominal, tuple(overrides.items()))))
     return out
 
 
-def vlm_data_plan(task: TaskDefinition) -> list[tuple[Path, Scenario, int]]:
-    """:func:`vlm_data_scenarios` with each file's episode count, in the order the VLM's data
-    is collected (and a ``--dataset`` file keeps its episodes)."""
+def vlm_data_plan(task: TaskDefinition) -> list[tuple[str, Scenario, int]]:
+    """:func:`vlm_data_scenarios` as (name, scenario, episode count), in the order the VLM's
+    data is collected (and a ``--dataset`` file keeps its episodes): new scenes go last, so
+    adding one leaves the seeds of the others' episodes as they were."""
     plan = task.training.vlm
     return [
         (
-            path,
+            name,
             scenario,
             plan.episodes.get(
-                path.stem,
+                name,
                 plan.nominal_episodes if scenario.anomaly is None else plan.episodes_per_scenario,
             ),
         )
-        for path, scenario in vlm_data_scenarios(task)
+        for name, _, scenario in vlm_data_scenarios(task)
     ]
 
 
@@ -527,8 +540,8 @@ def _train_vlm_stage(
     jobs = []
     counts = {}
     arm_visuals = set()  # what the frames show (RobotConfig.visual), over the task's scenarios
-    for index, (path, scenario, n) in enumerate(vlm_data_plan(task)):
-        counts[path.stem] = n
+    for index, (name, scenario, n) in enumerate(vlm_data_plan(task)):
+        counts[name] = n
         arm_visuals.add(_arm_visual(scenario))
         jobs += [
             (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)

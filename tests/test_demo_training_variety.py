@@ -13,6 +13,14 @@ from demo.training import gmr_margin, vlm_data_plan, vlm_data_scenarios, wording
 from detectors.contracts import ExpertOutput
 
 
+def _with_scenes(task, scenes, episodes=None):
+    settings = {"scenes": MappingProxyType(scenes)}
+    if episodes is not None:
+        settings["episodes"] = MappingProxyType(episodes)
+    vlm = replace(task.training.vlm, **settings)
+    return replace(task, training=replace(task.training, vlm=vlm))
+
+
 def _with_variety(task, variety, paraphrases=None):
     settings = {"variety": MappingProxyType(variety)}
     if paraphrases is not None:
@@ -33,7 +41,7 @@ WIDER = {
 
 def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
     task = _with_variety(load_task("pouring"), WIDER)
-    scenarios = dict((p.stem, s) for p, s in vlm_data_scenarios(task))
+    scenarios = {name: s for name, _, s in vlm_data_scenarios(task) if name != "glass_aside"}
     for name, scenario in scenarios.items():
         assert scenario.randomisation.object_position == 0.07, name  # glass within +-7 cm
         assert scenario.randomisation.camera_target_jitter == 0.03, name
@@ -44,8 +52,8 @@ def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
 
 def test_without_a_variety_the_data_is_collected_in_the_files_as_they_are():
     task = _with_variety(load_task("pouring"), {})
-    for path, scenario in vlm_data_scenarios(task):
-        assert scenario == load_scenario(path), path.stem
+    for name, path, scenario in vlm_data_scenarios(_with_scenes(_with_variety(task, {}), {})):
+        assert scenario == load_scenario(path), name
 
 
 def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
@@ -67,13 +75,36 @@ def test_a_file_can_have_its_own_episode_count_and_an_unknown_file_is_refused():
         episodes=MappingProxyType({"overshoot": 9}),
     )
     counts = {
-        p.stem: n
-        for p, _, n in vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
+        name: n
+        for name, _, n in vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
     }
     assert counts["nominal"] == 20 and counts["dripping"] == 5 and counts["overshoot"] == 9
     vlm = replace(vlm, episodes=MappingProxyType({"overshot": 9}))
     with pytest.raises(ConfigError, match="training.vlm.episodes.overshot: no scenario file"):
         vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
+
+
+def test_a_scene_is_the_nominal_file_with_its_own_keys_collected_after_the_files():
+    aside = {"randomisation.object_offset": [0.0, 0.11], "randomisation.object_position": 0.07}
+    task = _with_scenes(load_task("pouring"), {"glass_aside": aside}, {"glass_aside": 12})
+    plan = vlm_data_plan(task)
+    files = vlm_data_plan(_with_scenes(load_task("pouring"), {}))
+    assert plan[: len(files)] == files  # the files' episodes (and their seeds) as before
+    name, scenario, n = plan[-1]
+    assert (name, n) == ("glass_aside", 12)
+    assert scenario.anomaly is None  # a nominal pour ...
+    assert scenario.randomisation.object_offset == (0.0, 0.11)  # ... 11 cm to the left
+    assert scenario.randomisation.object_position == 0.07
+
+
+def test_a_scene_named_like_a_file_or_with_a_bad_key_is_refused():
+    task = load_task("pouring")
+    with pytest.raises(ConfigError, match="training.vlm.scenes.overshoot: a scenario file"):
+        vlm_data_scenarios(_with_scenes(task, {"overshoot": {}}))
+    with pytest.raises(ConfigError, match="object_ofset"):
+        vlm_data_scenarios(_with_scenes(task, {"aside": {"randomisation.object_ofset": 0.1}}))
+    with pytest.raises(ConfigError, match="training.vlm.episodes.asid: no scenario file"):
+        vlm_data_scenarios(_with_scenes(task, {"aside": {}}, {"asid": 3}))
 
 
 def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():

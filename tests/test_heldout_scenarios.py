@@ -129,7 +129,7 @@ def test_every_held_out_seed_is_its_own():
 def test_training_never_reads_a_held_out_file(task):
     trained = {p.resolve() for p in task_scenarios(task)}
     assert trained  # the task's own scenarios are there
-    # the VLM's data: the same files, with the task file's training.vlm.variety
-    assert {p.resolve() for p, _ in vlm_data_scenarios(load_task(task))} == trained
+    # the VLM's data: the same files, with the task file's training.vlm.variety and scenes
+    assert {p.resolve() for _, p, _ in vlm_data_scenarios(load_task(task))} == trained
     assert not trained & {(HELDOUT / n).resolve() for n in VARIATIONS}
     assert all(HELDOUT not in p.parents for p in trained)

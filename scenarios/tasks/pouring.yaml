@@ -80,6 +80,15 @@ training:
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
     nominal_episodes: 20
     episodes_per_scenario: 5  # x 7 anomaly scenarios: the 15-minute training budget
+    # Nominal pours at a glass a person has put aside: where glass_moved leaves it (10-14 cm
+    # along 60-120 deg from where it stood) and where a recover run pours after the slide.
+    # Without them the VLM flagged every resumed pour there (20 of 20, README Recovery), the
+    # GMR alone (features in the glass frame) none. The square: x +-7 cm, y +4 to +18 cm;
+    # open loop, one pour at each of (+-7, 4), (+-7, 18) and (0, 18) cm put every drop in the
+    # glass. It covers most of heldout/pouring/glass_far.yaml (y +3 to +9 cm), which is then
+    # no longer held out for the VLM (scenarios/heldout/README.md).
+    scenes:
+      glass_aside: {randomisation.object_offset: [0.0, 0.11], randomisation.object_position: 0.07}
     # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
     # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raised subtle-overshoot
     # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50 (README).
