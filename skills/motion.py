@@ -34,6 +34,16 @@ from skills.quaternion import check_quaternion, quat_error, quat_from_rotvec, qu
 __all__ = ["Halt", "MotionError", "MotionLimits", "MoveTo", "left_jacobian"]
 
 
+# Below this a rate or a remaining displacement is rounding, not motion (1e-10 m is a tenth of
+# a nanometre): ruckig 0.19 fails on such a state (a velocity of 2e-16 rad/s away from a target
+# 7e-17 rad off, "error in step 2"), met when a retreat ends where a hold already stands.
+_ROUNDING = 1e-10
+
+
+def _without_rounding(x: np.ndarray) -> np.ndarray:
+    return np.where(np.abs(x) < _ROUNDING, 0.0, x)
+
+
 class MotionError(RuntimeError):
     """Ruckig could not compute or continue a trajectory."""
 
@@ -134,14 +144,21 @@ class _CartesianMotion:
         self.limits = limits
         self.dt = dt
         self._x = np.concatenate([p0, np.zeros(3)])
-        self._dx = np.concatenate(
-            [_vec3(linear_velocity, "linear_velocity"), _vec3(angular_velocity, "angular_velocity")]
+        self._dx = _without_rounding(
+            np.concatenate(
+                [
+                    _vec3(linear_velocity, "linear_velocity"),
+                    _vec3(angular_velocity, "angular_velocity"),
+                ]
+            )
         )
-        self._ddx = np.concatenate(
-            [
-                _vec3(linear_acceleration, "linear_acceleration"),
-                _vec3(angular_acceleration, "angular_acceleration"),
-            ]
+        self._ddx = _without_rounding(
+            np.concatenate(
+                [
+                    _vec3(linear_acceleration, "linear_acceleration"),
+                    _vec3(angular_acceleration, "angular_acceleration"),
+                ]
+            )
         )
         self._otg = ruckig.Ruckig(6, dt)
         self._inp = ruckig.InputParameter(6)
@@ -165,7 +182,7 @@ class _CartesianMotion:
     def _call(self, fn, *args) -> ruckig.Result:
         try:
             return fn(*args)
-        except RuntimeError as err:  # ruckig.RuckigError on invalid input
+        except (RuntimeError, ruckig.RuckigError) as err:  # invalid or degenerate input
             raise MotionError(f"{type(self).__name__}: ruckig rejected the input: {err}") from err
 
     def _check(self, result: ruckig.Result) -> None:
@@ -309,6 +326,9 @@ class MoveTo(_CartesianMotion):
 
     def _configure(self, inp: ruckig.InputParameter) -> None:
         inp.control_interface = ruckig.ControlInterface.Position
-        inp.target_position = np.concatenate([self.target_position, self._r_goal]).tolist()
+        target = np.concatenate([self.target_position, self._r_goal])
+        # A target a rounding error away is the current position (see _ROUNDING).
+        target = self._x + _without_rounding(target - self._x)
+        inp.target_position = target.tolist()
         inp.target_velocity = [0.0] * 6
         inp.target_acceleration = [0.0] * 6

@@ -154,3 +154,25 @@ def test_bad_state_raises():
         MoveTo(P0, Q0, P0, np.array([0.0, 0.0, 0.0, 0.5]))
     with pytest.raises(ValueError, match="limits must be a MotionLimits"):
         MoveTo(P0, Q0, P0, Q0, limits={"max_linear_velocity": 1.0})
+
+
+def test_a_move_to_where_the_arm_already_rests_finishes_at_once():
+    # Met in a recover run (perturbation, test episode 409): a retreat pose reached to the
+    # last bit, a rotational rate of 2e-16 rad/s left over, and a target 7e-17 rad away made
+    # ruckig 0.19 fail ("error in step 2"). Rounding is not motion: the arm holds its pose.
+    p = np.array([0.3514549756003491, -0.1167099254642823, 0.33])
+    target = p + np.array([1e-16, 0.0, 0.0])  # a rounding error away
+    q_target = quat_from_rotvec([-7.3e-17, 0.0, -7.3e-17])
+    motion = MoveTo(
+        p,
+        np.array([0.0, 0.0, 0.0, 1.0]),
+        target,
+        q_target,
+        linear_velocity=[-8.7e-19, 6.9e-18, -1.4e-17],
+        angular_velocity=[2.2e-16, 3.1e-23, 3.1e-23],
+        limits=MotionLimits(0.5, 3.0, 30.0, 1.5, 15.0, 300.0),
+        dt=2e-3,
+    )
+    pos, _, v, _, done = motion.step()
+    assert done and motion.duration == 0.0
+    assert np.linalg.norm(pos - p) < 1e-9 and np.linalg.norm(v) == 0.0  # held, within 1 nm
