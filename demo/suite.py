@@ -60,8 +60,10 @@ def _load(path: str, split: Split, overrides: Overrides) -> RunInputs:
 def run_job(job: Job) -> JobRecord:
     """Run one pair; never raises (a crash becomes a record)."""
     t0 = time.perf_counter()
+    name = Path(job.scenario_path).stem  # the scenario's own name once its file has loaded
     try:
         inputs = _load(job.scenario_path, job.split, job.overrides)
+        name = inputs.scenario.name
         log_dir = Path(job.log_dir) if job.log_dir else None
         pair, _ = run_pair(
             inputs,
@@ -83,13 +85,13 @@ def run_job(job: Job) -> JobRecord:
         )
     except Exception as err:  # noqa: BLE001 - the suite records any failure and goes on
         return JobRecord(
-            Path(job.scenario_path).stem,
+            name,
             job.scenario_path,
             job.episode,
             job.policy,
             time.perf_counter() - t0,
             error=f"{type(err).__name__}: {err}",
-            traceback=traceback.format_exc(limit=5),
+            traceback=traceback.format_exc(limit=-12),  # the innermost frames, where it failed
             split=job.split,
             overrides=dict(job.overrides),
         )
@@ -162,11 +164,22 @@ def run_jobs(
         yield record
 
 
+def latest_records(records: Sequence[JobRecord]) -> list[JobRecord]:
+    """One record per job: a job that crashed and was run again by ``--resume`` counts by its
+    later, finished record."""
+    latest: dict[tuple, JobRecord] = {}
+    for rec in records:
+        if rec.key not in latest or latest[rec.key].crashed:
+            latest[rec.key] = rec
+    return list(latest.values())
+
+
 def suite_table(records: Sequence[JobRecord]) -> list[dict]:
     """One summary per scenario and policy (the suite's table), and per grid point in a sweep
-    (the row's ``overrides``); crashed jobs are counted, not summarised."""
+    (the row's ``overrides``); crashed jobs are counted, not summarised, unless a later run of
+    the same job finished."""
     groups: dict[tuple[str, str, str], list[JobRecord]] = {}
-    for rec in records:
+    for rec in latest_records(records):
         key = (rec.scenario, overrides_key(rec.overrides), rec.requested_policy or "")
         groups.setdefault(key, []).append(rec)
     rows = []

@@ -218,6 +218,18 @@ def test_resume_skips_finished_jobs_but_retries_crashed_ones(tmp_path):
     assert Job("a.yaml", 0, None, None, "test").key not in keys  # another seed stream
 
 
+def test_a_crashed_job_run_again_counts_by_its_finished_record():
+    finished = _pair(_run(False, False), _run(False, False))
+    records = [
+        JobRecord("s", "s.yaml", 0, None, 1.0, pair=finished),
+        JobRecord("s", "s.yaml", 1, None, 1.0, error="MotionError: x"),  # the first run
+        JobRecord("s", "s.yaml", 1, None, 1.0, pair=finished),  # --resume ran it again
+        JobRecord("s", "s.yaml", 2, None, 1.0, error="MotionError: x"),  # still crashed
+    ]
+    (row,) = suite_table(records)
+    assert (row["episodes"], row["crashed"]) == (2, 1)
+
+
 def test_a_version_1_line_reads_as_the_dev_split(tmp_path):
     pair = _pair(_run(False, False), _run(False, False))
     line = JobRecord("s", "s.yaml", 0, None, 1.0, pair=pair).to_json() | {"format_version": 1}
