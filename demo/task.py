@@ -47,7 +47,8 @@ class VLMDataSettings:
         default_factory=dict,
         metadata={
             "doc": "extra nominal scenes for the VLM's data: scene name -> {dotted scenario "
-            "key: value} applied to the task's nominal scenario file (after the * variety), "
+            "key: value} applied to the task's nominal scenario file after its variety (* and "
+            "nominal), "
             "each collected nominal_episodes times unless episodes names it, e.g. {glass_aside: "
             "{randomisation.object_offset: [0.0, 0.11]}} for pours at a glass a person has put "
             "aside; a name must differ from the scenario files' stems"

@@ -21,9 +21,10 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -267,41 +268,53 @@ def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[str, Path, Scenario]]
     """The scenarios the VLM's data is collected in, as (name, file, scenario): the task's
     scenario files (named by their stems) with the task file's ``training.vlm.variety`` applied
     (``*`` to every file, a stem to its own), then its ``training.vlm.scenes``: extra nominal
-    scenes, each the nominal file with the ``*`` variety and the scene's own keys.
+    scenes, each the nominal file with its variety (``*``'s and its own) and the scene's keys.
 
     Raises:
-        ConfigError: ``variety`` or ``episodes`` names neither a file nor a scene, a scene
-            takes a file's name, or a key or value is one the scenario schema refuses.
+        ConfigError: ``variety`` names no file, ``episodes`` neither a file nor a scene, a
+            scene takes a file's name or the task has no nominal file, or a key or value is
+            one the scenario schema refuses.
     """
     paths = task_scenarios(task.name)
     plan = task.training.vlm
     stems = {p.stem for p in paths}
-    for key, names, known in (
-        ("variety", set(plan.variety), stems | {"*"}),
-        ("episodes", set(plan.episodes), stems | set(plan.scenes)),
-        ("scenes", set(plan.scenes) & (stems | {"*"}), set()),
+    files = ", ".join(sorted(stems))
+    nominal = next((p for p in paths if p.stem == "nominal"), None)
+    for key, unknown, what in (
+        (
+            "variety",
+            set(plan.variety) - stems - {"*"},
+            f"no scenario file of that name; the task's files: {files} (or * for all)",
+        ),
+        (
+            "episodes",
+            set(plan.episodes) - stems - set(plan.scenes),
+            f"no scenario file or scene of that name; the task's files: {files}",
+        ),
+        (
+            "scenes",
+            set(plan.scenes) & (stems | {"*"}),
+            "a scenario file (or the wildcard) has that name; name the scene otherwise",
+        ),
+        (
+            "scenes",
+            set(plan.scenes) if nominal is None else set(),
+            f"a scene is the task's nominal.yaml varied, and the task has none: {files}",
+        ),
     ):
-        unknown = sorted(names - known)
         if unknown:
-            what = (
-                "a scenario file has that name; name the scene otherwise"
-                if key == "scenes"
-                else "no scenario file or scene of that name; the task's files: "
-                + ", ".join(sorted(stems))
-                + (" (or * for all)" if key == "variety" else "")
-            )
             raise ConfigError(
-                f"scenarios/tasks/{task.name}.yaml", f"training.vlm.{key}.{unknown[0]}", what
+                f"scenarios/tasks/{task.name}.yaml",
+                f"training.vlm.{key}.{sorted(unknown)[0]}",
+                what,
             )
-    everywhere = plan.variety.get("*", {})
-    out = []
-    for path in paths:
-        overrides = {**everywhere, **plan.variety.get(path.stem, {})}
-        out.append((path.stem, path, load_scenario(path, tuple(overrides.items()))))
-    nominal = paths[0]  # task_scenarios: nominal first
-    for name, keys in plan.scenes.items():
-        overrides = {**everywhere, **plan.variety.get("nominal", {}), **keys}
-        out.append((name, nominal, load_scenario(nominal, tuple(overrides.items()))))
+
+    def varied(path: Path, keys: Mapping[str, Any]) -> Scenario:
+        overrides = {**plan.variety.get("*", {}), **plan.variety.get(path.stem, {}), **keys}
+        return load_scenario(path, tuple(overrides.items()))
+
+    out = [(path.stem, path, varied(path, {})) for path in paths]
+    out += [(name, nominal, varied(nominal, keys)) for name, keys in plan.scenes.items()]
     return out
 
 

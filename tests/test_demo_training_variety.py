@@ -9,23 +9,21 @@ import pytest
 from demo.config import ConfigError
 from demo.scenario import load_scenario
 from demo.task import VLMDataSettings, load_task
-from demo.training import gmr_margin, vlm_data_plan, vlm_data_scenarios, wordings
+from demo.training import (
+    gmr_margin,
+    task_scenarios,
+    vlm_data_plan,
+    vlm_data_scenarios,
+    wordings,
+)
 from detectors.contracts import ExpertOutput
 
 
-def _with_scenes(task, scenes, episodes=None):
-    settings = {"scenes": MappingProxyType(scenes)}
-    if episodes is not None:
-        settings["episodes"] = MappingProxyType(episodes)
-    vlm = replace(task.training.vlm, **settings)
-    return replace(task, training=replace(task.training, vlm=vlm))
-
-
-def _with_variety(task, variety, paraphrases=None):
-    settings = {"variety": MappingProxyType(variety)}
-    if paraphrases is not None:
-        settings["paraphrases"] = MappingProxyType(paraphrases)
-    vlm = replace(task.training.vlm, **settings)
+def _with_vlm(task, **settings):
+    """``task`` with these ``training.vlm`` settings (mappings frozen, as the loader makes
+    them)."""
+    frozen = {k: MappingProxyType(v) if isinstance(v, dict) else v for k, v in settings.items()}
+    vlm = replace(task.training.vlm, **frozen)
     return replace(task, training=replace(task.training, vlm=vlm))
 
 
@@ -40,7 +38,7 @@ WIDER = {
 
 
 def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
-    task = _with_variety(load_task("pouring"), WIDER)
+    task = _with_vlm(load_task("pouring"), variety=WIDER)
     scenarios = {name: s for name, _, s in vlm_data_scenarios(task) if name != "glass_aside"}
     for name, scenario in scenarios.items():
         assert scenario.randomisation.object_position == 0.07, name  # glass within +-7 cm
@@ -51,44 +49,41 @@ def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
 
 
 def test_without_a_variety_the_data_is_collected_in_the_files_as_they_are():
-    task = _with_variety(load_task("pouring"), {})
-    for name, path, scenario in vlm_data_scenarios(_with_scenes(_with_variety(task, {}), {})):
+    task = _with_vlm(load_task("pouring"), variety={}, scenes={})
+    for name, path, scenario in vlm_data_scenarios(task):
         assert scenario == load_scenario(path), name
 
 
 def test_a_variety_that_names_no_file_or_a_bad_key_is_refused():
     task = load_task("pouring")
-    with pytest.raises(ConfigError, match="training.vlm.variety.overshot: no scenario file"):
-        vlm_data_scenarios(_with_variety(task, {"overshot": {"anomaly.distance": 0.05}}))
+    with pytest.raises(ConfigError, match="training.vlm.variety.overshot: no scenario file of"):
+        vlm_data_scenarios(_with_vlm(task, variety={"overshot": {"anomaly.distance": 0.05}}))
     with pytest.raises(ConfigError, match="object_postion"):
-        vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_postion": 0.05}}))
+        vlm_data_scenarios(_with_vlm(task, variety={"*": {"randomisation.object_postion": 0.05}}))
     with pytest.raises(ConfigError, match="<= 0.2"):
-        vlm_data_scenarios(_with_variety(task, {"*": {"randomisation.object_position": 0.5}}))
+        vlm_data_scenarios(_with_vlm(task, variety={"*": {"randomisation.object_position": 0.5}}))
 
 
 def test_a_file_can_have_its_own_episode_count_and_an_unknown_file_is_refused():
-    task = load_task("pouring")
-    vlm = replace(
-        task.training.vlm,
+    task = _with_vlm(
+        load_task("pouring"),
         nominal_episodes=20,
         episodes_per_scenario=5,
-        episodes=MappingProxyType({"overshoot": 9}),
+        episodes={"overshoot": 9},
     )
-    counts = {
-        name: n
-        for name, _, n in vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
-    }
+    counts = {name: n for name, _, n in vlm_data_plan(task)}
     assert counts["nominal"] == 20 and counts["dripping"] == 5 and counts["overshoot"] == 9
-    vlm = replace(vlm, episodes=MappingProxyType({"overshot": 9}))
     with pytest.raises(ConfigError, match="training.vlm.episodes.overshot: no scenario file"):
-        vlm_data_plan(replace(task, training=replace(task.training, vlm=vlm)))
+        vlm_data_plan(_with_vlm(task, episodes={"overshot": 9}))
 
 
 def test_a_scene_is_the_nominal_file_with_its_own_keys_collected_after_the_files():
     aside = {"randomisation.object_offset": [0.0, 0.11], "randomisation.object_position": 0.07}
-    task = _with_scenes(load_task("pouring"), {"glass_aside": aside}, {"glass_aside": 12})
+    task = _with_vlm(
+        load_task("pouring"), scenes={"glass_aside": aside}, episodes={"glass_aside": 12}
+    )
     plan = vlm_data_plan(task)
-    files = vlm_data_plan(_with_scenes(load_task("pouring"), {}))
+    files = vlm_data_plan(_with_vlm(load_task("pouring"), scenes={}))
     assert plan[: len(files)] == files  # the files' episodes (and their seeds) as before
     name, scenario, n = plan[-1]
     assert (name, n) == ("glass_aside", 12)
@@ -100,16 +95,24 @@ def test_a_scene_is_the_nominal_file_with_its_own_keys_collected_after_the_files
 def test_a_scene_named_like_a_file_or_with_a_bad_key_is_refused():
     task = load_task("pouring")
     with pytest.raises(ConfigError, match="training.vlm.scenes.overshoot: a scenario file"):
-        vlm_data_scenarios(_with_scenes(task, {"overshoot": {}}))
+        vlm_data_scenarios(_with_vlm(task, scenes={"overshoot": {}}))
     with pytest.raises(ConfigError, match="object_ofset"):
-        vlm_data_scenarios(_with_scenes(task, {"aside": {"randomisation.object_ofset": 0.1}}))
+        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {"randomisation.object_ofset": 0.1}}))
     with pytest.raises(ConfigError, match="training.vlm.episodes.asid: no scenario file"):
-        vlm_data_scenarios(_with_scenes(task, {"aside": {}}, {"asid": 3}))
+        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}, episodes={"asid": 3}))
+
+
+def test_a_scene_needs_the_tasks_nominal_file(monkeypatch):
+    task = load_task("pouring")
+    files = [p for p in task_scenarios("pouring") if p.stem != "nominal"]
+    monkeypatch.setattr("demo.training.task_scenarios", lambda name: files)
+    with pytest.raises(ConfigError, match="training.vlm.scenes.aside: .*has none"):
+        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}))
 
 
 def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():
     others = ("tip the bottle into the glass", "fill the glass", "empty the drink into the cup")
-    task = _with_variety(load_task("pouring"), {}, {"pour": others})
+    task = _with_vlm(load_task("pouring"), variety={}, paraphrases={"pour": others})
     options = {task.skill("pour").description, *others}
     drawn = [wordings(task, (1, 2, 0, i))["pour"] for i in range(60)]
     assert set(drawn) == options  # every wording is used (60 draws of 4: all appear)
