@@ -331,24 +331,35 @@ def _cmd_ood(args: argparse.Namespace) -> int:
 
 
 def _cmd_ponr(args: argparse.Namespace) -> int:
-    from demo.ponr import scenario_ponr
+    from demo.ponr import ponr_summary, scenario_ponr
     from demo.report import fmt, table
     from demo.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)  # validates the file before anything runs
     n = args.episodes or scenario.episodes
     split = args.split or scenario.split
-    rows = scenario_ponr(args.scenario, n, split, args.workers, progress=not args.quiet)
+    wanted = range(args.first_episode, args.first_episode + n)
+    done = _ponr_rows(args.results, scenario.name, split) if args.results else {}
+    rows = [done[e] for e in wanted if e in done]
+    todo = [e for e in wanted if e not in done]
+    out = open(args.results, "a") if args.results else None  # noqa: SIM115 (kept open)
+    try:
+        for row in scenario_ponr(args.scenario, todo, split, args.workers, not args.quiet):
+            row = {"scenario": scenario.name, "split": split, **row}
+            rows.append(row)
+            if out is not None:  # one line per finished episode: an interrupted run keeps them
+                out.write(json.dumps(row) + "\n")
+                out.flush()
+    finally:
+        if out is not None:
+            out.close()
+    rows.sort(key=lambda r: r["episode"])
+    summary = ponr_summary(rows)
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "split": split, "episodes": rows}))
+        print(json.dumps({"scenario": scenario.name, "split": split, "episodes": rows,
+                          "summary": summary}))  # fmt: skip
         return 0
-    keys = (
-        "gt_onset_t",
-        "harm_onset_t",
-        "point_of_no_return_t",
-        "moe_decision_t",
-        "margin_s",
-    )
+    keys = ("gt_onset_t", "harm_onset_t", "point_of_no_return_t", "moe_decision_t", "margin_s")
     print(f"{scenario.name}, {split} split: point of no return per episode (s)")
     print(
         table(
@@ -356,7 +367,52 @@ def _cmd_ponr(args: argparse.Namespace) -> int:
             ["episode", "onset", "harm", "no return", "MoE decision", "margin", "prevented"],
         )
     )
+    print(_ponr_summary_text(summary))
     return 0
+
+
+def _ponr_rows(path: str, scenario: str, split: str) -> dict[int, dict]:
+    """The finished episodes of this scenario and split in a ``ponr --results`` file."""
+    rows: dict[int, dict] = {}
+    if not os.path.exists(path):
+        return rows
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                raise UserError(
+                    f"{path}: line {n} is not JSON (a cut-off write? delete that line)"
+                ) from None
+            if row.get("scenario") == scenario and row.get("split") == split:
+                rows[row["episode"]] = row
+    return rows
+
+
+def _ponr_summary_text(s: dict) -> str:
+    from demo.report import fmt
+
+    def spread(d: dict | None) -> str:
+        if d is None:
+            return "-"
+        return (
+            f"median {fmt(d['median'])}, quartiles {fmt(d['q25'])} to {fmt(d['q75'])}, "
+            f"range {fmt(d['min'])} to {fmt(d['max'])}"
+        )
+
+    k0, n0 = s["oracle_0s_prevented"]
+    moe = "-" if s["moe_prevented"] is None else "{k}/{n}".format(**s["moe_prevented"])
+    lines = [
+        f"harm-bound: {s['harm_bound']} of {s['episodes']} episodes; "
+        f"{s['unpreventable']} not preventable by any decision",
+        f"no return after the onset (s): {spread(s['no_return_after_onset_s'])}",
+        f"an oracle at the onset prevents {k0}/{n0}; half need a latency <= "
+        f"{fmt(s['latency_to_prevent_half_s'])} s",
+        f"MoE margin (s): {spread(s['moe_margin_s'])}; prevented {moe}",
+    ]
+    return "\n".join(lines)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -648,6 +704,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ponr.add_argument("scenario", help="scenario YAML file (an anomaly scenario)")
     ponr.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
+    ponr.add_argument(
+        "--first-episode", type=_non_negative_int, default=0, metavar="K",
+        help="start at episode K of the seed stream (default 0)",
+    )  # fmt: skip
+    ponr.add_argument(
+        "--results", metavar="FILE",
+        help="append one JSON line per finished episode; episodes already there are not rerun",
+    )  # fmt: skip
     ponr.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     _add_split(ponr)
     ponr.add_argument("--json", action="store_true", help="print one JSON object")

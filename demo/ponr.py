@@ -10,21 +10,28 @@ spills less), so bisection finds the point of no return to within one monitor ti
     lo = 0 (prevented), hi = the harm's onset in the open-loop twin (not prevented)
     while hi - lo > tick:  mid = (lo + hi) / 2;  lo, hi = (mid, hi) if prevented(mid) else (lo, mid)
 
-which takes log2(harm onset / tick) re-simulations, about 9 for a harm 10 s into a 50 Hz
-episode. Per episode the report gives the ground-truth onset, the harm onset, the point of no
-return, the MoE's decision time in the closed run and its margin (point of no return minus
-decision; positive: the MoE decided in time with that much to spare).
+Where the ground truth begins before the harm (a push, a slide), a decision at that onset is
+tried first: if it prevents, the bracket is [onset, harm] (a few ticks to a second wide),
+else [0, onset]. The runs are forked from one paused open-loop run
+(:mod:`demo.decision_fork`), so each costs the time from the pause to its decision plus the
+reaction, not the whole episode. Per episode the report gives the ground-truth onset, the harm
+onset, the point of no return, the MoE's decision time in its closed run and its margin
+(point of no return minus decision; positive: the MoE decided in time with that much to
+spare).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
+from demo.decision_fork import ForkedDecisions, full_run_prevented
 from demo.episode import run_episode
 from demo.oracle import with_oracle
-from demo.rollout import RunInputs, load_inputs
-from demo.runner import run_pair
+from demo.rollout import RunInputs, build_rollout, load_inputs
+from demo.twin import fork_available
 
 
 def bisect_point_of_no_return(
@@ -52,10 +59,50 @@ def forced_decision(inputs: RunInputs, at_t: float) -> RunInputs:
     return with_oracle(inputs, "at_time", at_t)
 
 
+class _Harmed(Exception):
+    """Raised by :func:`harm_onset`'s hook to end the run at the first harm."""
+
+
 def harm_onset(inputs: RunInputs, episode: int) -> tuple[float | None, float | None]:
-    """The open-loop twin's ground-truth onset and the time its harm first appears (s)."""
-    record, _, _ = run_episode(with_oracle(inputs, "harm", 0.0), episode, "none")
-    return record.gt_onset_t, record.first_alarm_t.get("moe")
+    """The open-loop run's ground-truth onset and the first tick at which it is harmed (s).
+
+    The run ends at that tick: what follows cannot move either time. (Both are read after the
+    tick's monitor step, as the recorder and a ``harm`` oracle read them.)
+    """
+    onset: list[float] = []
+
+    def watch(tick: Any) -> None:
+        if not onset and world.ground_truth():
+            onset.append(tick.t)
+        if world.harmed():
+            raise _Harmed(tick.t)
+
+    scenario = inputs.scenario
+    with build_rollout(
+        scenario, inputs.task, inputs.models, episode, policy="none", monitor=False,
+        record=False, hooks_post=[watch],
+    ) as rollout:  # fmt: skip
+        world = rollout.world
+        try:
+            rollout.run()
+        except _Harmed as harm:
+            return (onset[0] if onset else None), harm.args[0]
+    return (onset[0] if onset else None), None
+
+
+def point_of_no_return(
+    prevented: Callable[[float], bool], onset: float | None, harm_t: float, tick: float
+) -> float | None:
+    """:func:`bisect_point_of_no_return` on [0, harm_t], narrowed by the ground-truth onset
+    where it comes before the harm: to [onset, harm_t] if a decision at the onset prevents,
+    else to [0, onset]."""
+    lo, hi = 0.0, harm_t
+    if onset is not None and 0.0 < onset < harm_t:
+        if prevented(onset):
+            lo = onset
+        else:
+            hi = onset
+    return bisect_point_of_no_return(prevented, lo, hi, tick)
 
 
 @dataclass(frozen=True)
@@ -67,31 +114,45 @@ class EpisodePonr:
     moe_decision_t: float | None
     margin_s: float | None
     moe_prevented: bool | None
-    simulations: int
+    simulations: int  # runs, each forked one counted as one
+    wall_seconds: float
 
 
-def episode_ponr(inputs: RunInputs, episode: int) -> EpisodePonr:
-    """The point of no return of one episode and the MoE's margin against it."""
+def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodePonr:
+    """The point of no return of one episode and the MoE's margin against it.
+
+    With ``fork`` (and where :func:`demo.twin.fork_available`), the forced decisions are forked
+    from a paused open-loop run; else each is simulated from the start. Both give the same
+    answers.
+    """
+    wall0 = time.perf_counter()
     gt_onset, harm_t = harm_onset(inputs, episode)
-    runs = 1
     if harm_t is None:  # never harmed open loop: nothing to prevent
-        return EpisodePonr(episode, gt_onset, None, None, None, None, None, runs)
-    tick = inputs.scenario.rates.monitor_period
+        wall = time.perf_counter() - wall0
+        return EpisodePonr(episode, gt_onset, None, None, None, None, None, 1, wall)
     policy = inputs.scenario.supervisor.type
+    # The MoE's run first: it sets torch's inference threads, which a fork needs at one.
+    moe, _, _ = run_episode(inputs, episode, policy)
+    tick = inputs.scenario.rates.monitor_period
+    if fork and fork_available(gui=False):
+        with ForkedDecisions(inputs, episode, policy) as decisions:
+            ponr = point_of_no_return(decisions.prevented, gt_onset, harm_t, tick)
+            runs = 2 + decisions.forked + decisions.resimulated
+    else:
+        answers: dict[float, bool] = {}
 
-    def prevented(at_t: float) -> bool:
-        nonlocal runs
-        runs += 1
-        record, _, _ = run_episode(forced_decision(inputs, at_t), episode, policy)
-        return not record.harmed
+        def prevented(at_t: float) -> bool:
+            if at_t not in answers:
+                answers[at_t] = full_run_prevented(inputs, episode, policy, at_t)
+            return answers[at_t]
 
-    ponr = bisect_point_of_no_return(prevented, 0.0, harm_t, tick)
-    pair, _ = run_pair(inputs, episode)
-    runs += 1
-    decision = pair.closed.reaction_t
+        ponr = point_of_no_return(prevented, gt_onset, harm_t, tick)
+        runs = 2 + len(answers)
+    decision = moe.reaction_t
     margin = None if ponr is None or decision is None else ponr - decision
+    wall = time.perf_counter() - wall0
     return EpisodePonr(
-        episode, gt_onset, harm_t, ponr, decision, margin, not pair.closed.harmed, runs
+        episode, gt_onset, harm_t, ponr, decision, margin, not moe.harmed, runs, wall
     )
 
 
@@ -101,10 +162,66 @@ def _job(args: tuple) -> dict:
 
 
 def scenario_ponr(
-    path: str, episodes: int, split: str = "dev", workers: int = 1, progress: bool = True
-) -> list[dict]:
-    """:func:`episode_ponr` for episodes 0..episodes-1 of one scenario, in worker processes."""
+    path: str,
+    episodes: Sequence[int],
+    split: str = "dev",
+    workers: int = 1,
+    progress: bool = True,
+) -> Iterator[dict]:
+    """:func:`episode_ponr` for each of ``episodes`` of one scenario, in worker processes,
+    yielded as they finish."""
     from demo.parallel import parallel_map
 
-    jobs = [(path, split, e) for e in range(episodes)]
-    return list(parallel_map(_job, jobs, workers, "ponr", progress))
+    jobs = [(path, split, e) for e in episodes]
+    yield from parallel_map(_job, jobs, workers, "ponr", progress, ordered=False)
+
+
+def oracle_latency_prevented(rows: Sequence[dict], latency: float) -> tuple[int, int]:
+    """(prevented, harm-bound): how many harm-bound episodes an oracle firing ``latency`` s
+    after the ground-truth onset would prevent, read off the points of no return.
+
+    A decision at ``onset + latency`` prevents iff it comes no later than the point of no
+    return (prevention is monotone in the decision time); an episode with no point of no
+    return (not even a decision at t = 0 prevents) or no onset counts as not prevented.
+    """
+    bound = [r for r in rows if r["harm_onset_t"] is not None]
+    k = sum(
+        1
+        for r in bound
+        if r["point_of_no_return_t"] is not None
+        and r["gt_onset_t"] is not None
+        and r["gt_onset_t"] + latency <= r["point_of_no_return_t"] + 1e-9
+    )
+    return k, len(bound)
+
+
+def ponr_summary(rows: Sequence[dict]) -> dict:
+    """The distribution over a scenario's harm-bound episodes: the time from the ground-truth
+    onset to the point of no return (the oracle's latency budget, s), the MoE's margin, and
+    the oracle latency that would prevent half of them."""
+    from demo.stats import spread, wilson
+
+    bound = [r for r in rows if r["harm_onset_t"] is not None]
+    budgets = sorted(
+        r["point_of_no_return_t"] - r["gt_onset_t"]
+        for r in bound
+        if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
+    )
+    half = None  # the largest budget that half the harm-bound episodes have
+    if bound and len(budgets) >= (len(bound) + 1) // 2:
+        half = budgets[len(budgets) - (len(bound) + 1) // 2]
+    margins = [r["margin_s"] for r in bound if r["margin_s"] is not None]
+    moe = [r for r in bound if r["moe_prevented"] is not None]
+    rate = wilson(sum(r["moe_prevented"] for r in moe), len(moe))
+    return {
+        "episodes": len(rows),
+        "harm_bound": len(bound),
+        "no_return_after_onset_s": spread(budgets),
+        "unpreventable": len(bound) - len(budgets),
+        "latency_to_prevent_half_s": half,
+        "moe_margin_s": spread(margins),
+        "moe_prevented": rate.to_json()
+        if (rate := wilson(sum(r["moe_prevented"] for r in moe), len(moe)))
+        else None,
+        "oracle_0s_prevented": oracle_latency_prevented(rows, 0.0),
+    }

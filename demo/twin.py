@@ -36,7 +36,7 @@ def fork_available(gui: bool) -> bool:
     return not (ray is not None and ray.is_initialized())
 
 
-def _die_with(parent: int) -> None:
+def die_with_parent(parent: int) -> None:
     """In the child: be killed when the parent dies (a killed suite worker leaves no orphan
     simulating on). Linux's ``PR_SET_PDEATHSIG``; elsewhere the child ends with its episode."""
     if sys.platform.startswith("linux"):
@@ -79,7 +79,7 @@ class TwinFork:
         pid = os.fork()
         if pid == 0:
             os.close(read)
-            _die_with(parent)
+            die_with_parent(parent)
             self.in_child, self._pipe, self._fork_time = True, write, time.perf_counter()
             return True
         os.close(write)

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from demo.decision_fork import ForkedDecisions, full_run_prevented
 from demo.oracle import OracleExpert
-from demo.ponr import bisect_point_of_no_return, forced_decision
+from demo.ponr import bisect_point_of_no_return, forced_decision, point_of_no_return
 from demo.rollout import load_inputs
 from demo.runner import run_pair
 from demo.scenario import OracleSettings
@@ -55,6 +56,41 @@ def test_bisection_finds_a_known_point_of_no_return_within_a_tick():
     assert 2.37 - TICK <= found <= 2.37 and len(calls) <= 12
     assert bisect_point_of_no_return(lambda t: False, 0.0, 10.0, TICK) is None
     assert bisect_point_of_no_return(lambda t: True, 0.0, 10.0, TICK) == 10.0
+
+
+def test_the_bracket_starts_at_the_onset_when_a_decision_there_still_prevents():
+    calls = []
+
+    def prevented_until(limit):
+        def prevented(t):
+            calls.append(t)
+            return t <= limit
+
+        return prevented
+
+    # A push at 4 s spills at 6 s; deciding up to 5 s prevents: bisect [4, 6] only.
+    found = point_of_no_return(prevented_until(5.0), onset=4.0, harm_t=6.0, tick=TICK)
+    assert 5.0 - TICK <= found <= 5.0 and calls[0] == 4.0 and min(calls) == 4.0
+    assert len(set(calls)) <= 9  # the two ends + log2(2 s / 20 ms), not + log2(6 s / 20 ms)
+    # Not even the onset prevents (the harm is set up before its ground truth): [0, onset].
+    calls.clear()
+    found = point_of_no_return(prevented_until(2.0), onset=4.0, harm_t=6.0, tick=TICK)
+    assert 2.0 - TICK <= found <= 2.0 and calls[0] == max(calls) == 4.0
+
+
+@pytest.mark.needs_models
+def test_decisions_forked_from_a_paused_run_answer_as_runs_from_the_start():
+    """Locked slides (dev episode 0): locked at 4.00 s, overloaded at 5.95 s open loop."""
+    import torch
+
+    torch.set_num_threads(1)  # as the MoE's run sets it: a fork needs one intra-op thread
+    inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    times = (4.5, 5.93)  # s: 0.5 s after the lock, 20 ms before the overload
+    with ForkedDecisions(inputs, 0, "retreat") as decisions:
+        answers = [decisions.prevented(t) for t in times]
+        assert (decisions.forked, decisions.resimulated) == (2, 0)
+    assert answers == [True, False]
+    assert [full_run_prevented(inputs, 0, "retreat", t) for t in times] == answers
 
 
 @pytest.mark.needs_models
