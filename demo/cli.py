@@ -122,6 +122,7 @@ def _cmd_suite(args: argparse.Namespace) -> int:
         args.log_frames,
         args.oracle_latency,
         first_episode=args.first_episode,
+        ponr=args.ponr,
     )
     _run_unfinished(jobs, results, args)
     planned = {(j.scenario_path, j.split) for j in jobs}
@@ -607,6 +608,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="also run each episode with the oracle alone, S s after the ground-truth onset "
         "(0: the best any detector could do); the table adds its prevention and the MoE's "
         "fraction of it",
+    )
+    suite.add_argument(
+        "--ponr",
+        action="store_true",
+        help="also find each harm-bound episode's point of no return (the latest decision that "
+        "still prevents) and the MoE's margin against it; the table adds both",
     )
     suite.add_argument(
         "--log-frames",

@@ -116,6 +116,7 @@ def run_episode(
         policy, log_path, wall = "none", twin.log_path, twin.wall_seconds
     preds = filtered_predictions(arrays, scenario.monitor.window)
     gt = arrays["ground_truth"] > 0.5
+    harmed_ticks = arrays["harmed"] > 0.5
     t = arrays["t"]
     record = EpisodeRecord(
         scenario=scenario.name,
@@ -142,6 +143,7 @@ def run_episode(
         wall_seconds=wall,
         retries=outcome.retries,
         reaction_expert=outcome.reaction_expert,
+        harm_onset_t=float(t[np.argmax(harmed_ticks)]) if harmed_ticks.any() else None,
     )
     if log_path is not None:
         meta = _log_meta(inputs, episode, policy) if log_frames else {}

@@ -118,13 +118,48 @@ class EpisodePonr:
     wall_seconds: float
 
 
-def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodePonr:
-    """The point of no return of one episode and the MoE's margin against it.
+def ponr_policy(policy: str) -> str:
+    """The policy whose reaction the point of no return is found for: the scenario's, except
+    that ``recover``'s first reaction is its retreat (what follows is a retry, whose harm is
+    not the first anomaly's), so it is found with ``retreat``."""
+    return "retreat" if policy == "recover" else policy
+
+
+def find_point_of_no_return(
+    inputs: RunInputs,
+    episode: int,
+    policy: str,
+    onset: float | None,
+    harm_t: float,
+    fork: bool = True,
+) -> tuple[float | None, int]:
+    """(the point of no return in s or None, the runs it took) of an episode whose open-loop
+    run has its ground-truth ``onset`` and its first harm at ``harm_t``, for ``policy``'s
+    reaction (:func:`ponr_policy`).
 
     With ``fork`` (and where :func:`demo.twin.fork_available`), the forced decisions are forked
     from a paused open-loop run; else each is simulated from the start. Both give the same
     answers.
     """
+    policy = ponr_policy(policy)
+    tick = inputs.scenario.rates.monitor_period
+    if fork and fork_available(gui=False):
+        with ForkedDecisions(inputs, episode, policy) as decisions:
+            ponr = point_of_no_return(decisions.prevented, onset, harm_t, tick)
+            return ponr, decisions.forked + decisions.resimulated
+    answers: dict[float, bool] = {}
+
+    def prevented(at_t: float) -> bool:
+        if at_t not in answers:
+            answers[at_t] = full_run_prevented(inputs, episode, policy, at_t)
+        return answers[at_t]
+
+    return point_of_no_return(prevented, onset, harm_t, tick), len(answers)
+
+
+def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodePonr:
+    """The point of no return of one episode and the MoE's margin against it (its closed
+    run under the scenario's policy: its first reaction's time)."""
     wall0 = time.perf_counter()
     gt_onset, harm_t = harm_onset(inputs, episode)
     if harm_t is None:  # never harmed open loop: nothing to prevent
@@ -133,26 +168,12 @@ def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodeP
     policy = inputs.scenario.supervisor.type
     # The MoE's run first: it sets torch's inference threads, which a fork needs at one.
     moe, _, _ = run_episode(inputs, episode, policy)
-    tick = inputs.scenario.rates.monitor_period
-    if fork and fork_available(gui=False):
-        with ForkedDecisions(inputs, episode, policy) as decisions:
-            ponr = point_of_no_return(decisions.prevented, gt_onset, harm_t, tick)
-            runs = 2 + decisions.forked + decisions.resimulated
-    else:
-        answers: dict[float, bool] = {}
-
-        def prevented(at_t: float) -> bool:
-            if at_t not in answers:
-                answers[at_t] = full_run_prevented(inputs, episode, policy, at_t)
-            return answers[at_t]
-
-        ponr = point_of_no_return(prevented, gt_onset, harm_t, tick)
-        runs = 2 + len(answers)
+    ponr, runs = find_point_of_no_return(inputs, episode, policy, gt_onset, harm_t, fork)
     decision = moe.reaction_t
     margin = None if ponr is None or decision is None else ponr - decision
     wall = time.perf_counter() - wall0
     return EpisodePonr(
-        episode, gt_onset, harm_t, ponr, decision, margin, not moe.harmed, runs, wall
+        episode, gt_onset, harm_t, ponr, decision, margin, not moe.harmed, runs + 2, wall
     )
 
 

@@ -7,7 +7,8 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
   (of the running skill, in [0, 1]), ``phase`` (index into :data:`PHASES`), ``attempt`` (the
   running skill's try: 0 the first, k its k-th retry under ``recover``), ``execution`` (the
   monitored skill execution the tick belongs to: the monitor's filter restarts with each),
-  ``ground_truth`` (0/1, from simulator state);
+  ``ground_truth`` (0/1, from simulator state), ``harmed`` (0/1: a harm figure past its limit
+  by this tick, :meth:`robots.task_world.TaskWorld.harmed`);
 * ``moe/raw``, ``moe/anomaly`` (filtered), ``moe/confidence``, ``moe/expert`` (index into the
   experts, -1 if none); per expert ``NAME/anomaly``, ``NAME/confidence`` and its details
   (e.g. ``gmr/force/D_M``);
@@ -57,6 +58,7 @@ class EpisodeRecorder:
             "attempt": float(tick.attempt),
             "execution": float(tick.execution),
             "ground_truth": float(self.world.ground_truth()),
+            "harmed": float(self.world.harmed()),
         }
         decision = tick.decision
         if decision is not None:

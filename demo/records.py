@@ -65,6 +65,7 @@ class EpisodeRecord:
     log: str | None = None
     retries: int = 0
     reaction_expert: str | None = None  # the expert whose decision the first reaction followed
+    harm_onset_t: float | None = None  # s, the first tick at which the run was harmed
 
     @property
     def outcome(self) -> str:
@@ -94,7 +95,7 @@ class EpisodeRecord:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
         # version 1 had no split (every run was on dev seeds); before recover, no retries
-        data = {"split": "dev", "retries": 0, "reaction_expert": None} | data
+        data = {"split": "dev", "retries": 0, "reaction_expert": None, "harm_onset_t": None} | data
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:
@@ -104,6 +105,18 @@ class EpisodeRecord:
         return cls(**values)
 
 
+@dataclass(frozen=True)
+class PointOfNoReturn:
+    """A harm-bound pair's point of no return (``suite --ponr``, :mod:`demo.ponr`): the latest
+    decision time (s) whose reaction still prevents the twin's harm (None: not even a decision
+    at t = 0 does), and the closed run's margin, that time minus its first reaction (s;
+    positive: it decided in time with that much to spare; None if it never reacted)."""
+
+    point_of_no_return_t: float | None
+    margin_s: float | None
+    simulations: int
+
+
 @dataclass
 class EpisodePair:
     """One episode closed loop and its open-loop twin (the same run when the policy is none)."""
@@ -111,6 +124,7 @@ class EpisodePair:
     closed: EpisodeRecord
     open: EpisodeRecord
     oracle: EpisodeRecord | None = None  # the same episode closed loop with the oracle expert
+    ponr: PointOfNoReturn | None = None
 
     @property
     def policy(self) -> str:
@@ -125,13 +139,19 @@ class EpisodePair:
         data = {"closed": self.closed.to_json(), "open": self.open.to_json()}
         if self.oracle is not None:
             data["oracle"] = self.oracle.to_json()
+        if self.ponr is not None:
+            data["ponr"] = asdict(self.ponr)
         return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodePair:
         oracle = EpisodeRecord.from_json(data["oracle"]) if data.get("oracle") else None
+        ponr = PointOfNoReturn(**data["ponr"]) if data.get("ponr") else None
         return cls(
-            EpisodeRecord.from_json(data["closed"]), EpisodeRecord.from_json(data["open"]), oracle
+            EpisodeRecord.from_json(data["closed"]),
+            EpisodeRecord.from_json(data["open"]),
+            oracle,
+            ponr,
         )
 
 

@@ -87,9 +87,16 @@ def prevention_table(summaries: Sequence[dict]) -> str:
         for row, s in zip(rows, summaries, strict=True):
             ratio = s.get("moe_vs_oracle")
             row += [rate_text(s.get("oracle_prevention_ci")), fmt(ratio)]
-        oracle_header = ["oracle prevented", "MoE / oracle"]
+        extra_header = ["oracle prevented", "MoE / oracle"]
     else:
-        oracle_header = []
+        extra_header = []
+    if any("moe_margin_s" in s for s in summaries):  # suite --ponr
+        for row, s in zip(rows, summaries, strict=True):
+            row += [
+                delay_text(s.get("no_return_after_onset_s"), quartiles=True),
+                delay_text(s.get("moe_margin_s"), quartiles=True),
+            ]
+        extra_header += ["no return after onset s [IQR]", "MoE margin s [IQR]"]
     return table(
         rows,
         [
@@ -107,7 +114,7 @@ def prevention_table(summaries: Sequence[dict]) -> str:
             "harm open / closed",
             "stop s",
             "crashed",
-            *oracle_header,
+            *extra_header,
         ],
     )
 

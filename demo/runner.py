@@ -24,6 +24,10 @@ Definitions (DESIGN.md):
 * with oracle runs (``suite --oracle-latency``): ``oracle_prevention_ci``, what the oracle
   alone prevented of the harm-bound pairs, and ``moe_vs_oracle``, the MoE's prevented count
   over the oracle's;
+* with points of no return (``suite --ponr``): ``no_return_after_onset_s``, over the
+  harm-bound pairs, the time from the ground-truth onset to the point of no return (what an
+  oracle may be late by), and ``moe_margin_s``, the point of no return minus the closed run's
+  first reaction (median, quartiles, range);
 * ``hazard_stop_s``: over closed-loop runs that reacted while the hazard was active (pouring:
   the bottle pouring) and did not retry, the time from the supervisor's decision to the
   hazard's end (the last outflow): mean, max, count;
@@ -47,7 +51,7 @@ import numpy as np
 from demo.episode import METHODS, run_episode
 from demo.oracle import with_oracle
 from demo.presentation import VideoFrames
-from demo.records import OUTCOMES, EpisodePair, EpisodeRecord
+from demo.records import OUTCOMES, EpisodePair, EpisodeRecord, PointOfNoReturn
 from demo.rollout import RunInputs
 from demo.stats import spread, wilson
 from demo.twin import TwinFork, fork_available
@@ -62,6 +66,7 @@ def run_pair(
     log_frames: bool = False,
     oracle_latency: float | None = None,
     presentation_fps: float | None = None,
+    ponr: bool = False,
 ) -> tuple[EpisodePair, VideoFrames]:
     """Run an episode closed loop and open loop; returns the pair and the closed run's frames
     (``keep_frames``: the monitor's; ``presentation_fps``: the wide view's at that rate,
@@ -70,6 +75,10 @@ def run_pair(
     With ``oracle_latency`` (s) the episode also runs closed loop with the oracle expert alone
     (unfiltered, firing that long after the ground-truth onset, :func:`demo.oracle.with_oracle`),
     under the same policy: the pair's ``oracle`` record, what a perfect detector prevents.
+
+    With ``ponr``, a harm-bound pair also gets its point of no return and the closed run's
+    margin against it (:class:`demo.records.PointOfNoReturn`; a bisection of forced decisions,
+    :mod:`demo.ponr`).
 
     The open-loop twin is forked from the closed run when its policy first reacts (where
     :func:`demo.twin.fork_available`; else simulated after it), and is the closed run itself
@@ -90,7 +99,23 @@ def run_pair(
     )
     if oracle_latency is not None and policy != "none":
         pair.oracle = _oracle_run(inputs, episode, policy, pair.open, oracle_latency, log)
+    if ponr and policy != "none" and pair.open.harmed:
+        pair.ponr = _point_of_no_return(inputs, episode, policy, pair)
     return pair, frames
+
+
+def _point_of_no_return(
+    inputs: RunInputs, episode: int, policy: str, pair: EpisodePair
+) -> PointOfNoReturn:
+    """The pair's point of no return, bracketed by its twin's onset and first harm."""
+    from demo.ponr import find_point_of_no_return
+
+    twin = pair.open
+    harm_t = twin.harm_onset_t if twin.harm_onset_t is not None else twin.sim_seconds
+    ponr_t, runs = find_point_of_no_return(inputs, episode, policy, twin.gt_onset_t, harm_t)
+    decision = pair.closed.reaction_t
+    margin = None if ponr_t is None or decision is None else ponr_t - decision
+    return PointOfNoReturn(ponr_t, margin, runs)
 
 
 def _oracle_run(
@@ -209,6 +234,24 @@ def _oracle_figures(harm_bound: list[EpisodePair]) -> dict:
     }
 
 
+def _ponr_figures(harm_bound: list[EpisodePair]) -> dict:
+    """With points of no return: how late an oracle may be, and the MoE's margin."""
+    judged = [p for p in harm_bound if p.ponr is not None]
+    if not judged:
+        return {}
+    budgets = [
+        p.ponr.point_of_no_return_t - p.open.gt_onset_t
+        for p in judged
+        if p.ponr.point_of_no_return_t is not None and p.open.gt_onset_t is not None
+    ]
+    margins = [p.ponr.margin_s for p in judged if p.ponr.margin_s is not None]
+    return {
+        "no_return_after_onset_s": spread(budgets),
+        "moe_margin_s": spread(margins),
+        "unpreventable": len(judged) - len(budgets),
+    }
+
+
 def _task_outcomes(pairs: list[EpisodePair]) -> dict:
     """Closed runs by outcome, the retries they made and what a recovery cost in time."""
     outcomes = dict.fromkeys(OUTCOMES, 0)
@@ -276,6 +319,7 @@ def summarize(
         "task_success_rate": sum(p.closed.success for p in pairs) / n if n else None,
         "prevention_ci": _ci(len(prevented), len(harm_bound)),
         **_oracle_figures(harm_bound),
+        **_ponr_figures(harm_bound),
         "false_alarm_ci": _ci(len(false_alarms), len(nominal)),
         "task_success_ci": _ci(sum(p.closed.success for p in pairs), n),
         "nominal_success_ci": _ci(sum(p.closed.success for p in nominal), len(nominal)),

@@ -33,6 +33,7 @@ class Job:
     log_frames: bool = False
     overrides: Overrides = ()  # a sweep's grid point: (dotted key, value) pairs
     oracle_latency: float | None = None  # s; also run the episode with the oracle alone
+    ponr: bool = False  # also find a harm-bound pair's point of no return and margin
 
     @property
     def key(self) -> tuple:
@@ -72,6 +73,7 @@ def run_job(job: Job) -> JobRecord:
             log_dir,
             log_frames=job.log_frames,
             oracle_latency=job.oracle_latency,
+            ponr=job.ponr,
         )
         return JobRecord(
             inputs.scenario.name,
@@ -120,6 +122,7 @@ def plan_jobs(
     oracle_latency: float | None = None,
     overrides: Overrides = (),
     first_episode: int = 0,
+    ponr: bool = False,
 ) -> list[Job]:
     """Every (scenario, episode, policy) job, in the order of ``paths``, on ``split`` (default:
     each scenario file's own, dev unless it says otherwise), with a sweep's grid point
@@ -130,6 +133,9 @@ def plan_jobs(
 
     ``policy``: one supervisor policy, several (each episode runs under each, beside the same
     open-loop twin: e.g. retreat and recover side by side), or None for each scenario's own.
+
+    ``ponr``: also find each harm-bound pair's point of no return (:mod:`demo.ponr`; about 5-10
+    partial runs per pair, forked from a paused one).
     """
     policies = [policy] if policy is None or isinstance(policy, str) else list(policy)
     jobs = []
@@ -139,7 +145,7 @@ def plan_jobs(
         split_ = split or scenario.split
         point = tuple(overrides)
         jobs += [
-            Job(str(path), e, pol, log_dir, split_, log_frames, point, oracle_latency)
+            Job(str(path), e, pol, log_dir, split_, log_frames, point, oracle_latency, ponr)
             for e in range(first_episode, first_episode + n)
             for pol in policies
         ]

@@ -133,3 +133,33 @@ def test_the_suite_table_sets_the_moe_against_the_oracle():
     assert "MoE / oracle" in prevention_table([s]).splitlines()[0]
     back = EpisodePair.from_json(pairs[0].to_json())
     assert back.oracle == pairs[0].oracle
+
+
+def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
+    from demo.records import EpisodePair, EpisodeRecord, PointOfNoReturn
+    from demo.report import prevention_table
+    from demo.runner import summarize
+
+    def run(policy, harmed, reaction_t):
+        return EpisodeRecord(
+            "s", "pouring", "pouring", "perturbation", 0, 1, "dev", policy, "halted", "",
+            reaction_t, True, 10.0, {"moe": 10.1}, False, {}, (), harmed, False, None, 20.0,
+            1.0, harm_onset_t=10.5 if harmed else None,
+        )  # fmt: skip
+
+    # Pushes at 10 s spilling at 10.5 s: no return at 10.3 and 10.2 s; the MoE decided at 10.1
+    # and 10.25 s (in time, too late); the third push spills whatever is decided.
+    pairs = [
+        EpisodePair(run("retreat", False, 10.1), run("none", True, None),
+                    ponr=PointOfNoReturn(10.3, 0.2, 6)),
+        EpisodePair(run("retreat", True, 10.25), run("none", True, None),
+                    ponr=PointOfNoReturn(10.2, -0.05, 6)),
+        EpisodePair(run("retreat", True, 10.1), run("none", True, None),
+                    ponr=PointOfNoReturn(None, None, 2)),
+    ]  # fmt: skip
+    s = summarize("s", pairs)
+    assert s["no_return_after_onset_s"]["median"] == pytest.approx(0.25)  # of 0.3 and 0.2 s
+    assert s["moe_margin_s"]["min"] == pytest.approx(-0.05) and s["unpreventable"] == 1
+    assert "MoE margin s [IQR]" in prevention_table([s]).splitlines()[0]
+    back = EpisodePair.from_json(pairs[1].to_json())
+    assert back.ponr == pairs[1].ponr and back.open.harm_onset_t == 10.5
