@@ -251,7 +251,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     results = _results_file(args)
     points = grid(args.set)
     log_dir = str(Path(args.out) / "logs")
-    jobs = plan_sweep(args.scenarios, points, args.episodes, args.policy, log_dir, args.split)
+    jobs = plan_sweep(
+        args.scenarios,
+        points,
+        args.episodes,
+        args.policy,
+        log_dir,
+        args.split,
+        first_episode=args.first_episode,
+    )
     print(f"{len(points)} grid points", file=sys.stderr)
     _run_unfinished(jobs, results, args)
     keys = {j.key for j in jobs}
@@ -535,6 +543,17 @@ def _policy_list(text: str) -> tuple[str, ...]:
     return names
 
 
+def _add_first_episode(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--first-episode",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="start at episode K of the seed stream (default 0): a range not run before gives "
+        "figures on seeds nobody looked at",
+    )
+
+
 def _add_split(parser: argparse.ArgumentParser) -> None:
     from demo.seeds import SPLITS
 
@@ -581,14 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("paths", nargs="*", help="scenario files (default: all)")
     suite.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     suite.add_argument("--episodes", type=int, help="episodes per scenario")
-    suite.add_argument(
-        "--first-episode",
-        type=_non_negative_int,
-        default=0,
-        metavar="K",
-        help="start at episode K of the seed stream (default 0): a range not run before gives "
-        "figures on seeds nobody looked at",
-    )
+    _add_first_episode(suite)
     suite.add_argument(
         "--policy",
         type=_policy_list,
@@ -666,6 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a field by its dotted path and the values to try (repeat for a grid)",
     )
     sweep.add_argument("--episodes", type=int, help="episodes per scenario and grid point")
+    _add_first_episode(sweep)
     sweep.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     sweep.add_argument("--policy", choices=tuple(POLICIES), help="override the supervisor policy")
     sweep.add_argument("--results", default="out/sweep.jsonl", help="JSON-lines results file")
@@ -711,14 +724,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ponr.add_argument("scenario", help="scenario YAML file (an anomaly scenario)")
     ponr.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
+    _add_first_episode(ponr)
     ponr.add_argument(
-        "--first-episode", type=_non_negative_int, default=0, metavar="K",
-        help="start at episode K of the seed stream (default 0)",
-    )  # fmt: skip
-    ponr.add_argument(
-        "--results", metavar="FILE",
+        "--results",
+        metavar="FILE",
         help="append one JSON line per finished episode; episodes already there are not rerun",
-    )  # fmt: skip
+    )
     ponr.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     _add_split(ponr)
     ponr.add_argument("--json", action="store_true", help="print one JSON object")

@@ -76,14 +76,18 @@ def plan_sweep(
     policy: str | None,
     log_dir: str | None,
     split: str | None = None,
+    first_episode: int = 0,
 ) -> list[Job]:
     """Every (scenario, grid point, episode) job; every grid point is validated first. Each
-    grid point logs into its own directory under ``log_dir`` (named after the point)."""
+    grid point logs into its own directory under ``log_dir`` (named after the point).
+    Episodes from ``first_episode`` on (:func:`demo.suite.plan_jobs`)."""
     jobs = []
     for path in paths:
         for point in points:
             logs = None if log_dir is None else str(Path(log_dir) / _slug(point))
-            jobs += plan_jobs([path], episodes, policy, logs, split, overrides=point)
+            jobs += plan_jobs(
+                [path], episodes, policy, logs, split, overrides=point, first_episode=first_episode
+            )
     return jobs
 
 

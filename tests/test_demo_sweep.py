@@ -55,3 +55,5 @@ def test_a_grid_point_applies_to_the_scenario_and_resume_skips_finished_points(t
     append_record(results, _finished(jobs[2]))  # window 16, episode 0 finished
     todo = [j for j in jobs if j.key not in done_keys(results)]
     assert todo == [jobs[0], jobs[1], jobs[3]]
+    later = plan_sweep([NOMINAL], grid(["monitor.window=1"]), 2, None, None, first_episode=100)
+    assert [j.episode for j in later] == [100, 101]  # fresh seeds past those looked at
