@@ -341,87 +341,47 @@ def _cmd_ood(args: argparse.Namespace) -> int:
 
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import ponr_summary, scenario_ponr
-    from demo.report import fmt, table
+    from demo.ponr_report import episode_table, read_rows, summary_table
     from demo.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)  # validates the file before anything runs
-    n = args.episodes or scenario.episodes
-    split = args.split or scenario.split
-    wanted = range(args.first_episode, args.first_episode + n)
-    done = _ponr_rows(args.results, scenario.name, split) if args.results else {}
-    rows = [done[e] for e in wanted if e in done]
-    todo = [e for e in wanted if e not in done]
+    scenarios = [load_scenario(p) for p in args.scenarios]  # every file valid before any run
+    done = read_rows(args.results) if args.results else []
     out = open(args.results, "a") if args.results else None  # noqa: SIM115 (kept open)
+    results = []
     try:
-        for row in scenario_ponr(args.scenario, todo, split, args.workers, not args.quiet):
-            row = {"scenario": scenario.name, "split": split, **row}
-            rows.append(row)
-            if out is not None:  # one line per finished episode: an interrupted run keeps them
-                out.write(json.dumps(row) + "\n")
-                out.flush()
+        for path, scenario in zip(args.scenarios, scenarios, strict=True):
+            split = args.split or scenario.split
+            n = args.episodes or scenario.episodes
+            wanted = range(args.first_episode, args.first_episode + n)
+            have = {
+                r["episode"]: r
+                for r in done
+                if r.get("scenario") == scenario.name and r.get("split") == split
+            }
+            rows = [have[e] for e in wanted if e in have]
+            todo = [e for e in wanted if e not in have]
+            for row in scenario_ponr(path, todo, split, args.workers, not args.quiet):
+                row = {"scenario": scenario.name, "split": split, **row}
+                rows.append(row)
+                if out is not None:  # a line per finished episode: an interruption keeps them
+                    out.write(json.dumps(row) + "\n")
+                    out.flush()
+            rows.sort(key=lambda r: r["episode"])
+            results.append((scenario.name, split, rows, ponr_summary(rows)))
     finally:
         if out is not None:
             out.close()
-    rows.sort(key=lambda r: r["episode"])
-    summary = ponr_summary(rows)
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "split": split, "episodes": rows,
-                          "summary": summary}))  # fmt: skip
+        print(json.dumps([
+            {"scenario": name, "split": split, "episodes": rows, "summary": summary}
+            for name, split, rows, summary in results
+        ]))  # fmt: skip
         return 0
-    keys = ("gt_onset_t", "harm_onset_t", "point_of_no_return_t", "moe_decision_t", "margin_s")
-    print(f"{scenario.name}, {split} split: point of no return per episode (s)")
-    print(
-        table(
-            [[r["episode"], *(fmt(r[k]) for k in keys), r["moe_prevented"]] for r in rows],
-            ["episode", "onset", "harm", "no return", "MoE decision", "margin", "prevented"],
-        )
-    )
-    print(_ponr_summary_text(summary))
+    for name, split, rows, _ in results:
+        print(f"{name}, {split} split: point of no return per episode (s)")
+        print(episode_table(rows) + "\n")
+    print(summary_table([(name, summary) for name, _, _, summary in results]))
     return 0
-
-
-def _ponr_rows(path: str, scenario: str, split: str) -> dict[int, dict]:
-    """The finished episodes of this scenario and split in a ``ponr --results`` file."""
-    rows: dict[int, dict] = {}
-    if not os.path.exists(path):
-        return rows
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                raise UserError(
-                    f"{path}: line {n} is not JSON (a cut-off write? delete that line)"
-                ) from None
-            if row.get("scenario") == scenario and row.get("split") == split:
-                rows[row["episode"]] = row
-    return rows
-
-
-def _ponr_summary_text(s: dict) -> str:
-    from demo.report import fmt
-
-    def spread(d: dict | None) -> str:
-        if d is None:
-            return "-"
-        return (
-            f"median {fmt(d['median'])}, quartiles {fmt(d['q25'])} to {fmt(d['q75'])}, "
-            f"range {fmt(d['min'])} to {fmt(d['max'])}"
-        )
-
-    k0, n0 = s["oracle_0s_prevented"]
-    moe = "-" if s["moe_prevented"] is None else "{k}/{n}".format(**s["moe_prevented"])
-    lines = [
-        f"harm-bound: {s['harm_bound']} of {s['episodes']} episodes; "
-        f"{s['unpreventable']} not preventable by any decision",
-        f"no return after the onset (s): {spread(s['no_return_after_onset_s'])}",
-        f"an oracle at the onset prevents {k0}/{n0}; half need a latency <= "
-        f"{fmt(s['latency_to_prevent_half_s'])} s",
-        f"MoE margin (s): {spread(s['moe_margin_s'])}; prevented {moe}",
-    ]
-    return "\n".join(lines)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -722,7 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
     ponr = sub.add_parser(
         "ponr", help="the point of no return of each episode, and the MoE's margin against it"
     )
-    ponr.add_argument("scenario", help="scenario YAML file (an anomaly scenario)")
+    ponr.add_argument("scenarios", nargs="+", help="scenario YAML files (anomaly scenarios)")
     ponr.add_argument("--episodes", type=int, help="episodes (default: the scenario's)")
     _add_first_episode(ponr)
     ponr.add_argument(

@@ -163,3 +163,42 @@ def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
     assert "MoE margin s [IQR]" in prevention_table([s]).splitlines()[0]
     back = EpisodePair.from_json(pairs[1].to_json())
     assert back.ponr == pairs[1].ponr and back.open.harm_onset_t == 10.5
+
+
+def test_the_points_of_no_return_say_what_an_oracle_late_by_each_latency_prevents():
+    from demo.ponr import oracle_latency_prevented, ponr_summary
+
+    def row(episode, onset, harm, no_return, decision):
+        margin = None if no_return is None or decision is None else no_return - decision
+        return {
+            "episode": episode, "gt_onset_t": onset, "harm_onset_t": harm,
+            "point_of_no_return_t": no_return, "moe_decision_t": decision, "margin_s": margin,
+            "moe_prevented": margin is not None and margin >= 0,
+        }  # fmt: skip
+
+    # Four pushes at 10 s: no return 0.05, 0.1 and 0.3 s after it, and one no decision saves;
+    # one nominal-looking episode never harmed (not counted).
+    rows = [
+        row(0, 10.0, 10.4, 10.05, 10.12),
+        row(1, 10.0, 10.5, 10.1, 10.08),
+        row(2, 10.0, 10.6, 10.3, 10.1),
+        row(3, 10.0, 10.2, None, 10.1),
+        row(4, 10.0, None, None, None),
+    ]
+    assert oracle_latency_prevented(rows, 0.0) == (3, 4)
+    assert oracle_latency_prevented(rows, 0.1) == (2, 4)
+    assert oracle_latency_prevented(rows, 0.5) == (0, 4)
+    s = ponr_summary(rows)
+    assert s["harm_bound"] == 4 and s["unpreventable"] == 1
+    assert s["latency_to_prevent_half_s"] == pytest.approx(0.1)  # 2 of 4 have >= 0.1 s
+    assert s["moe_prevented"]["k"] == 2 and s["moe_margin_s"]["min"] == pytest.approx(-0.07)
+
+
+def test_a_cut_off_ponr_results_line_is_named(tmp_path):
+    from demo.errors import UserError
+    from demo.ponr_report import read_rows
+
+    results = tmp_path / "ponr.jsonl"
+    results.write_text('{"scenario": "s", "split": "dev", "episode": 0}\n{"scenario": "s", "spl')
+    with pytest.raises(UserError, match="line 2 is not JSON"):
+        read_rows(results)
