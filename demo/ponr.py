@@ -1,23 +1,31 @@
-"""``moe-demo ponr SCENARIO``: the point of no return of each anomalous episode.
+"""``moe-demo ponr SCENARIO...``: the point of no return of each anomalous episode.
 
-The point of no return is the latest decision time at which the supervisor's reaction still
-prevents the harm. Episodes are deterministic (one generator per seed, split and episode), so
-the same episode can be re-simulated with a decision forced at any time ``T``: the monitor is
-replaced by the ``at_time`` oracle (:mod:`demo.oracle`), unfiltered, which fires at ``T``,
-and the scenario's supervisor reacts. Prevention is monotone in ``T`` (deciding later never
-spills less), so bisection finds the point of no return to within one monitor tick:
+The point of no return is the latest decision time up to which every decision still lets the
+supervisor's reaction prevent the harm. Episodes are deterministic (one generator per seed,
+split and episode), so the same episode can be re-simulated with a decision forced at any time
+``T``: the monitor is replaced by the ``at_time`` oracle (:mod:`demo.oracle`), unfiltered,
+which fires at the first tick at or after ``T``, and the scenario's supervisor reacts.
 
-    lo = 0 (prevented), hi = the harm's onset in the open-loop twin (not prevented)
-    while hi - lo > tick:  mid = (lo + hi) / 2;  lo, hi = (mid, hi) if prevented(mid) else (lo, mid)
+Prevention is *not* monotone in ``T``: a drop may fall or not depending on where the retreat
+catches a push (pouring perturbation, test episode 13: a decision at 13.38 s spills, one at
+13.40 s does not; episode 0: 9.52 s prevents, 9.68 s spills, and so do later times before one
+at 14.30 s prevents again). A bisection would land on any of these boundaries. So where the
+ground truth begins before the harm (a push, a slide, a locked slide), the decision is swept
+forward tick by tick from the onset, and the point of no return is the last tick before the
+first one that fails:
 
-Where the ground truth begins before the harm (a push, a slide), a decision at that onset is
-tried first: if it prevents, the bracket is [onset, harm] (a few ticks to a second wide),
-else [0, onset]. The runs are forked from one paused open-loop run
-(:mod:`demo.decision_fork`), so each costs the time from the pause to its decision plus the
-reaction, not the whole episode. Per episode the report gives the ground-truth onset, the harm
-onset, the point of no return, the MoE's decision time in its closed run and its margin
-(point of no return minus decision; positive: the MoE decided in time with that much to
-spare).
+    T = onset;  while prevented(T + tick) and T + tick <= harm:  T += tick
+
+(None if even a decision at the onset fails: nothing after the onset prevents). Where the
+ground truth is the harm itself (overshoot: the first spilled drop), the search is a bisection
+on [0, harm], which assumes monotone prevention there; the record says which search it was.
+
+The runs are forked from one paused open-loop run (:mod:`demo.decision_fork`): the pause
+follows the sweep, so each costs one tick plus the reaction, not the whole episode. Per episode
+the report gives the ground-truth onset, the harm onset, the point of no return, the MoE's
+decision time in its closed run and its margin (point of no return minus decision; positive:
+the MoE decided in time with that much to spare; with prevention not monotone, a negative
+margin may still have prevented, by luck of timing).
 """
 
 from __future__ import annotations
@@ -90,19 +98,32 @@ def harm_onset(inputs: RunInputs, episode: int) -> tuple[float | None, float | N
     return (onset[0] if onset else None), None
 
 
+def first_failure_scan(
+    prevented: Callable[[float], bool], start: float, end: float, tick: float
+) -> float | None:
+    """The last of ``start, start + tick, ...`` (up to ``end``) before the first time that is
+    not ``prevented``: every decision up to it prevents. None if ``start`` fails; ``end``'s
+    tick if none does."""
+    if not prevented(start):
+        return None
+    k = 1
+    while (t := round(start + k * tick, 9)) <= end + 1e-9 and prevented(t):
+        k += 1
+    return round(start + (k - 1) * tick, 9)
+
+
 def point_of_no_return(
     prevented: Callable[[float], bool], onset: float | None, harm_t: float, tick: float
-) -> float | None:
-    """:func:`bisect_point_of_no_return` on [0, harm_t], narrowed by the ground-truth onset
-    where it comes before the harm: to [onset, harm_t] if a decision at the onset prevents,
-    else to [0, onset]."""
-    lo, hi = 0.0, harm_t
+) -> tuple[float | None, str]:
+    """(the point of no return, ``"scan"`` or ``"bisection"``): swept forward from the
+    ground-truth onset where it comes before the harm (:func:`first_failure_scan`), else
+    bisected on [0, harm_t] (:func:`bisect_point_of_no_return`). A decision at an onset that
+    fails gives a bisection on [0, onset]: the harm was set up before its ground truth."""
     if onset is not None and 0.0 < onset < harm_t:
         if prevented(onset):
-            lo = onset
-        else:
-            hi = onset
-    return bisect_point_of_no_return(prevented, lo, hi, tick)
+            return first_failure_scan(prevented, onset, harm_t, tick), "scan"
+        return bisect_point_of_no_return(prevented, 0.0, onset, tick), "bisection"
+    return bisect_point_of_no_return(prevented, 0.0, harm_t, tick), "bisection"
 
 
 @dataclass(frozen=True)
@@ -116,6 +137,7 @@ class EpisodePonr:
     moe_prevented: bool | None
     simulations: int  # runs, each forked one counted as one
     wall_seconds: float
+    search: str | None = None  # "scan" (exact) or "bisection" (assumes monotone prevention)
 
 
 def ponr_policy(policy: str) -> str:
@@ -132,8 +154,9 @@ def find_point_of_no_return(
     onset: float | None,
     harm_t: float,
     fork: bool = True,
-) -> tuple[float | None, int]:
-    """(the point of no return in s or None, the runs it took) of an episode whose open-loop
+) -> tuple[float | None, str, int]:
+    """(the point of no return in s or None, the search, the runs it took) of an episode whose
+    open-loop
     run has its ground-truth ``onset`` and its first harm at ``harm_t``, for ``policy``'s
     reaction (:func:`ponr_policy`).
 
@@ -145,8 +168,8 @@ def find_point_of_no_return(
     tick = inputs.scenario.rates.monitor_period
     if fork and fork_available(gui=False):
         with ForkedDecisions(inputs, episode, policy) as decisions:
-            ponr = point_of_no_return(decisions.prevented, onset, harm_t, tick)
-            return ponr, decisions.forked + decisions.resimulated
+            ponr, search = point_of_no_return(decisions.prevented, onset, harm_t, tick)
+            return ponr, search, decisions.forked + decisions.resimulated
     answers: dict[float, bool] = {}
 
     def prevented(at_t: float) -> bool:
@@ -154,7 +177,8 @@ def find_point_of_no_return(
             answers[at_t] = full_run_prevented(inputs, episode, policy, at_t)
         return answers[at_t]
 
-    return point_of_no_return(prevented, onset, harm_t, tick), len(answers)
+    ponr, search = point_of_no_return(prevented, onset, harm_t, tick)
+    return ponr, search, len(answers)
 
 
 def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodePonr:
@@ -168,12 +192,12 @@ def episode_ponr(inputs: RunInputs, episode: int, fork: bool = True) -> EpisodeP
     policy = inputs.scenario.supervisor.type
     # The MoE's run first: it sets torch's inference threads, which a fork needs at one.
     moe, _, _ = run_episode(inputs, episode, policy)
-    ponr, runs = find_point_of_no_return(inputs, episode, policy, gt_onset, harm_t, fork)
+    ponr, search, runs = find_point_of_no_return(inputs, episode, policy, gt_onset, harm_t, fork)
     decision = moe.reaction_t
     margin = None if ponr is None or decision is None else ponr - decision
     wall = time.perf_counter() - wall0
     return EpisodePonr(
-        episode, gt_onset, harm_t, ponr, decision, margin, not moe.harmed, runs + 2, wall
+        episode, gt_onset, harm_t, ponr, decision, margin, not moe.harmed, runs + 2, wall, search
     )
 
 

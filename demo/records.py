@@ -115,6 +115,7 @@ class PointOfNoReturn:
     point_of_no_return_t: float | None
     margin_s: float | None
     simulations: int
+    search: str | None = None  # "scan" (exact) or "bisection" (assumes monotone prevention)
 
 
 @dataclass

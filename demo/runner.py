@@ -112,10 +112,10 @@ def _point_of_no_return(
 
     twin = pair.open
     harm_t = twin.harm_onset_t if twin.harm_onset_t is not None else twin.sim_seconds
-    ponr_t, runs = find_point_of_no_return(inputs, episode, policy, twin.gt_onset_t, harm_t)
+    ponr_t, search, runs = find_point_of_no_return(inputs, episode, policy, twin.gt_onset_t, harm_t)
     decision = pair.closed.reaction_t
     margin = None if ponr_t is None or decision is None else ponr_t - decision
-    return PointOfNoReturn(ponr_t, margin, runs)
+    return PointOfNoReturn(ponr_t, margin, runs, search)
 
 
 def _oracle_run(

@@ -58,24 +58,32 @@ def test_bisection_finds_a_known_point_of_no_return_within_a_tick():
     assert bisect_point_of_no_return(lambda t: True, 0.0, 10.0, TICK) == 10.0
 
 
-def test_the_bracket_starts_at_the_onset_when_a_decision_there_still_prevents():
+def test_the_point_of_no_return_is_swept_from_the_onset_and_holds_for_every_earlier_tick():
     calls = []
 
-    def prevented_until(limit):
-        def prevented(t):
+    def record(prevented):
+        def wrapped(t):
             calls.append(t)
-            return t <= limit
+            return prevented(t)
 
-        return prevented
+        return wrapped
 
-    # A push at 4 s spills at 6 s; deciding up to 5 s prevents: bisect [4, 6] only.
-    found = point_of_no_return(prevented_until(5.0), onset=4.0, harm_t=6.0, tick=TICK)
-    assert 5.0 - TICK <= found <= 5.0 and calls[0] == 4.0 and min(calls) == 4.0
-    assert len(set(calls)) <= 9  # the two ends + log2(2 s / 20 ms), not + log2(6 s / 20 ms)
-    # Not even the onset prevents (the harm is set up before its ground truth): [0, onset].
+    # A push at 4 s spills at 6 s; every decision up to 5 s prevents.
+    found, search = point_of_no_return(record(lambda t: t <= 5.0), 4.0, 6.0, TICK)
+    assert (found, search) == (pytest.approx(5.0), "scan")
+    assert calls[0] == 4.0 and calls == sorted(calls)  # forward only: a forked pause follows
+    # Not monotone (a retreat that catches the push badly spills, a later one not): the first
+    # failure at 4.12 s bounds it, whatever prevents after it.
+    found, _ = point_of_no_return(lambda t: t <= 4.1 or 4.2 <= t <= 5.0, 4.0, 6.0, TICK)
+    assert found == pytest.approx(4.1)
+    # Not even the onset prevents (the harm was set up before its ground truth): a bisection
+    # before the onset.
     calls.clear()
-    found = point_of_no_return(prevented_until(2.0), onset=4.0, harm_t=6.0, tick=TICK)
-    assert 2.0 - TICK <= found <= 2.0 and calls[0] == max(calls) == 4.0
+    found, search = point_of_no_return(record(lambda t: t <= 2.0), 4.0, 6.0, TICK)
+    assert 2.0 - TICK <= found <= 2.0 and search == "bisection" and max(calls) == 4.0
+    # Overshoot: the ground truth is the harm itself, so a bisection on [0, harm].
+    found, search = point_of_no_return(lambda t: t <= 5.2, 7.0, 7.0, TICK)
+    assert 5.2 - TICK <= found <= 5.2 and search == "bisection"
 
 
 @pytest.mark.needs_models
@@ -151,11 +159,11 @@ def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
     # and 10.25 s (in time, too late); the third push spills whatever is decided.
     pairs = [
         EpisodePair(run("retreat", False, 10.1), run("none", True, None),
-                    ponr=PointOfNoReturn(10.3, 0.2, 6)),
+                    ponr=PointOfNoReturn(10.3, 0.2, 16, "scan")),
         EpisodePair(run("retreat", True, 10.25), run("none", True, None),
-                    ponr=PointOfNoReturn(10.2, -0.05, 6)),
+                    ponr=PointOfNoReturn(10.2, -0.05, 11, "scan")),
         EpisodePair(run("retreat", True, 10.1), run("none", True, None),
-                    ponr=PointOfNoReturn(None, None, 2)),
+                    ponr=PointOfNoReturn(None, None, 2, "scan")),
     ]  # fmt: skip
     s = summarize("s", pairs)
     assert s["no_return_after_onset_s"]["median"] == pytest.approx(0.25)  # of 0.3 and 0.2 s
