@@ -221,6 +221,9 @@ def scenario_ponr(
     yield from parallel_map(_job, jobs, workers, "ponr", progress, ordered=False)
 
 
+READ_OFF = (0.0, 0.05, 0.1, 0.25, 0.5)  # s: oracle latencies the summary reads off
+
+
 def oracle_latency_prevented(rows: Sequence[dict], latency: float) -> tuple[int, int]:
     """(prevented, harm-bound): how many harm-bound episodes an oracle firing ``latency`` s
     after the ground-truth onset would prevent, read off the points of no return.
@@ -269,4 +272,7 @@ def ponr_summary(rows: Sequence[dict]) -> dict:
         if (rate := wilson(sum(r["moe_prevented"] for r in moe), len(moe)))
         else None,
         "oracle_0s_prevented": oracle_latency_prevented(rows, 0.0),
+        "oracle_prevented_by_latency": {
+            str(latency): oracle_latency_prevented(rows, latency)[0] for latency in READ_OFF
+        },
     }

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from demo.errors import UserError
+from demo.ponr import READ_OFF
 from demo.report import delay_text, fmt, table
 
 EPISODE_KEYS = ("gt_onset_t", "harm_onset_t", "point_of_no_return_t", "moe_decision_t", "margin_s")
@@ -47,11 +48,13 @@ def episode_table(rows: Sequence[dict]) -> str:
 def summary_table(summaries: Sequence[tuple[str, dict]]) -> str:
     """One row per (scenario, :func:`demo.ponr.ponr_summary`): over the harm-bound episodes,
     how long after the onset a decision may come (median [quartiles]), how many no decision
-    saves, what a zero-latency oracle prevents, the latency that still prevents half, and the
-    MoE's margin and prevention."""
+    saves, what a zero-latency oracle prevents and one late by each of :data:`READ_OFF` (every
+    decision up to onset + latency prevents: read off the points of no return, a lower bound
+    where prevention is not monotone), the latency that still prevents half, and the MoE's
+    margin and prevention."""
     rows = []
     for name, s in summaries:
-        k0, n0 = s["oracle_0s_prevented"]
+        n0 = s["oracle_0s_prevented"][1]
         moe = s["moe_prevented"]
         rows.append(
             [
@@ -60,7 +63,7 @@ def summary_table(summaries: Sequence[tuple[str, dict]]) -> str:
                 s["harm_bound"],
                 s["unpreventable"],
                 delay_text(s["no_return_after_onset_s"], quartiles=True),
-                f"{k0}/{n0}",
+                " / ".join(str(k) for k in s["oracle_prevented_by_latency"].values()) + f" of {n0}",
                 fmt(s["latency_to_prevent_half_s"]),
                 delay_text(s["moe_margin_s"], quartiles=True),
                 "-" if moe is None else f"{moe['k']}/{moe['n']}",
@@ -74,7 +77,7 @@ def summary_table(summaries: Sequence[tuple[str, dict]]) -> str:
             "harm-bound",
             "no decision saves",
             "no return after onset s [IQR]",
-            "oracle 0 s prevents",
+            "oracle " + " / ".join(f"{x:g}" for x in READ_OFF) + " s",
             "latency for half s",
             "MoE margin s [IQR]",
             "MoE prevented",
