@@ -341,7 +341,7 @@ def _cmd_ood(args: argparse.Namespace) -> int:
 
 def _cmd_ponr(args: argparse.Namespace) -> int:
     from demo.ponr import ponr_summary, scenario_ponr
-    from demo.ponr_report import episode_table, read_rows, summary_table
+    from demo.ponr_report import episode_table, plot_ponr, read_rows, summary_table
     from demo.scenario import load_scenario
 
     scenarios = [load_scenario(p) for p in args.scenarios]  # every file valid before any run
@@ -381,6 +381,8 @@ def _cmd_ponr(args: argparse.Namespace) -> int:
         print(f"{name}, {split} split: point of no return per episode (s)")
         print(episode_table(rows) + "\n")
     print(summary_table([(name, summary) for name, _, _, summary in results]))
+    if args.plot:
+        print(f"picture: {plot_ponr([(n, rows) for n, _, rows, _ in results], Path(args.plot))}")
     return 0
 
 
@@ -689,6 +691,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--results",
         metavar="FILE",
         help="append one JSON line per finished episode; episodes already there are not rerun",
+    )
+    ponr.add_argument(
+        "--plot", metavar="PNG", help="also draw each scenario's read-off oracle curve and the MoE"
     )
     ponr.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     _add_split(ponr)
