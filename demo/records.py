@@ -225,6 +225,17 @@ def overrides_key(overrides: dict) -> str:
     return json.dumps(sorted([k, v] for k, v in overrides.items()))
 
 
+def grid_point_order(overrides: dict) -> tuple:
+    """A sort key for sweep grid points: by key, then numbers by value (window 2 before 16),
+    anything else by its text."""
+
+    def value(v: object) -> tuple:
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        return (0, float(v), "") if number else (1, 0.0, json.dumps(v, default=str))
+
+    return tuple((k, value(v)) for k, v in sorted(overrides.items()))
+
+
 def append_record(path: Path, record: JobRecord) -> None:
     """Append one line and flush it, so an interrupted suite keeps every finished job."""
     with path.open("a") as fh:

@@ -16,7 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from demo.parallel import parallel_map, single_threaded
-from demo.records import JobRecord, append_record, overrides_key, read_records
+from demo.records import (
+    JobRecord,
+    append_record,
+    grid_point_order,
+    overrides_key,
+    read_records,
+)
 from demo.rollout import RunInputs, load_inputs
 from demo.runner import run_pair, summarize
 from demo.scenario import Overrides, load_scenario
@@ -189,7 +195,11 @@ def suite_table(records: Sequence[JobRecord]) -> list[dict]:
         key = (rec.scenario, overrides_key(rec.overrides), rec.requested_policy or "")
         groups.setdefault(key, []).append(rec)
     rows = []
-    for (name, _, requested), recs in sorted(groups.items()):
+    order = sorted(
+        groups.items(),
+        key=lambda item: (item[0][0], grid_point_order(item[1][0].overrides), item[0][2]),
+    )
+    for (name, _, requested), recs in order:
         summary = summarize(name, [r.pair for r in recs if not r.crashed])
         summary["policy"] = summary["policy"] or requested or None
         point = {"overrides": recs[0].overrides} if recs[0].overrides else {}

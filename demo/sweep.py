@@ -21,6 +21,7 @@ from pathlib import Path
 import yaml
 
 from demo.errors import UserError
+from demo.records import grid_point_order
 from demo.suite import Job, plan_jobs
 
 
@@ -136,7 +137,8 @@ def plot_sweep(rows: Sequence[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    points = sorted({point_text(r.get("overrides", {})) for r in rows})
+    ordered = sorted((r.get("overrides", {}) for r in rows), key=grid_point_order)
+    points = list(dict.fromkeys(point_text(o) for o in ordered))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for ax, key, title in (
         (axes[0], "prevention_ci", "prevented (harm-bound episodes)"),

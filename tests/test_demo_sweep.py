@@ -57,3 +57,13 @@ def test_a_grid_point_applies_to_the_scenario_and_resume_skips_finished_points(t
     assert todo == [jobs[0], jobs[1], jobs[3]]
     later = plan_sweep([NOMINAL], grid(["monitor.window=1"]), 2, None, None, first_episode=100)
     assert [j.episode for j in later] == [100, 101]  # fresh seeds past those looked at
+
+
+def test_grid_points_are_ordered_by_value_not_by_text():
+    from demo.records import grid_point_order
+
+    points = [{"monitor.window": w} for w in (16, 2, 8, 1, 4)]
+    ordered = sorted(points, key=grid_point_order)
+    assert [p["monitor.window"] for p in ordered] == [1, 2, 4, 8, 16]  # as text: 1, 16, 2, ...
+    mixed = sorted([{"k": "b"}, {"k": 0.5}, {"k": "a"}], key=grid_point_order)
+    assert [p["k"] for p in mixed] == [0.5, "a", "b"]
