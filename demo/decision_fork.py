@@ -120,8 +120,11 @@ class ForkedDecisions:
         if at_t in self._answers:
             return self._answers[at_t]
         if at_t > _EPS and at_t + _EPS >= self.until:
-            self._conn.send(("try", at_t))
-            kind, value = self._conn.recv()
+            try:
+                self._conn.send(("try", at_t))
+                kind, value = self._conn.recv()
+            except (EOFError, BrokenPipeError):
+                kind, value = "error", "the paused run ended without an answer"
             if kind != "harmed":
                 raise RuntimeError(f"episode {self.episode}, decision at {at_t} s: {value}")
             answer, self.forked = not value, self.forked + 1
