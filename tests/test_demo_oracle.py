@@ -210,3 +210,17 @@ def test_a_cut_off_ponr_results_line_is_named(tmp_path):
     results.write_text('{"scenario": "s", "split": "dev", "episode": 0}\n{"scenario": "s", "spl')
     with pytest.raises(UserError, match="line 2 is not JSON"):
         read_rows(results)
+
+
+def test_ponr_checks_every_scenario_file_before_it_runs_any(tmp_path, capsys):
+    from demo.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    nominal = REPO / "scenarios/pouring/nominal.yaml"
+    bad.write_text(f"extends: {nominal}\nanomaly: {{type: perturbation, forse: 50}}\n")
+    results = tmp_path / "ponr.jsonl"
+    good = str(REPO / "scenarios/box_grasping/slides_locked.yaml")
+    assert main(["ponr", good, str(bad), "--results", str(results), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "bad.yaml" in err and "forse" in err
+    assert not results.exists()  # the good file's episodes did not run first
