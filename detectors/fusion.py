@@ -100,3 +100,21 @@ def weighted_vote(
         if outputs[n].confidence > outputs[best].confidence:
             best = n
     return anomaly, (w_anom if anomaly else 1.0 - w_anom), best
+
+
+@register_fusion("gmr_alarm_first")
+def gmr_alarm_first(
+    outputs: Mapping[str, ExpertOutput], order: Sequence[str]
+) -> tuple[bool, float, str]:
+    """An alarm of the GMR expert decides; otherwise eq. 8 (not in the paper).
+
+    Why: the GMR judges the measured pose and wrist wrench, evidence of contact that a camera
+    cannot refute, and under eq. 8 a confident VLM "normal" outvotes its alarm until the GMR's
+    epsilon has grown (pushes on the pouring arm: the GMR's filtered alarm 0.12-0.14 s after the
+    onset, the MoE's up to 0.22 s, README Bounds). The VLM's alarms still need to win eq. 8, so
+    its confident errors are filtered as before. Without a ``gmr`` expert it is eq. 8.
+    """
+    gmr = outputs.get("gmr")
+    if gmr is not None and gmr.anomaly and gmr.confidence > 0.0:
+        return True, gmr.confidence, "gmr"
+    return winner_takes_all(outputs, order)

@@ -96,3 +96,15 @@ def test_monitor_bad_input():
         Monitor({"t": Toy("t", 0.5)}, tie_order=("t", "u"))
     with pytest.raises(ValueError, match="unknown fusion rule"):
         Monitor({"t": Toy("t", 0.5)}, fusion="nope")
+
+
+def test_a_gmr_alarm_decides_whatever_the_vlm_says_and_a_vlm_alarm_still_needs_eq_8():
+    from detectors.fusion import get_fusion
+
+    rule = get_fusion("gmr_alarm_first")
+    order = ("vlm", "gmr")
+    push = {"vlm": ExpertOutput(False, 0.95), "gmr": ExpertOutput(True, 0.6)}
+    assert rule(push, order) == (True, 0.6, "gmr")  # eq. 8 would say normal (the VLM's 0.95)
+    vlm_error = {"vlm": ExpertOutput(True, 0.7), "gmr": ExpertOutput(False, 0.9)}
+    assert rule(vlm_error, order)[0] is False  # the GMR's confident normal still outvotes it
+    assert rule({"vlm": ExpertOutput(True, 0.7)}, ("vlm",))[0] is True  # no GMR: eq. 8
