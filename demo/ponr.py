@@ -156,9 +156,8 @@ def find_point_of_no_return(
     fork: bool = True,
 ) -> tuple[float | None, str, int]:
     """(the point of no return in s or None, the search, the runs it took) of an episode whose
-    open-loop
-    run has its ground-truth ``onset`` and its first harm at ``harm_t``, for ``policy``'s
-    reaction (:func:`ponr_policy`).
+    open-loop run has its ground-truth ``onset`` and its first harm at ``harm_t``, for
+    ``policy``'s reaction (:func:`ponr_policy`).
 
     With ``fork`` (and where :func:`demo.twin.fork_available`), the forced decisions are forked
     from a paused open-loop run; else each is simulated from the start. Both give the same
@@ -228,9 +227,9 @@ def oracle_latency_prevented(rows: Sequence[dict], latency: float) -> tuple[int,
     """(prevented, harm-bound): how many harm-bound episodes an oracle firing ``latency`` s
     after the ground-truth onset would prevent, read off the points of no return.
 
-    A decision at ``onset + latency`` prevents iff it comes no later than the point of no
-    return (prevention is monotone in the decision time); an episode with no point of no
-    return (not even a decision at t = 0 prevents) or no onset counts as not prevented.
+    Every decision up to the point of no return prevents, so one at ``onset + latency`` does
+    if it comes no later (a lower bound: prevention is not monotone, and a later one may
+    prevent too); an episode with no point of no return or no onset counts as not prevented.
     """
     bound = [r for r in rows if r["harm_onset_t"] is not None]
     k = sum(
@@ -243,11 +242,30 @@ def oracle_latency_prevented(rows: Sequence[dict], latency: float) -> tuple[int,
     return k, len(bound)
 
 
+def no_return_figures(bound: Sequence[dict]) -> dict:
+    """Over harm-bound episodes (dicts with ``gt_onset_t``, ``point_of_no_return_t`` and
+    ``margin_s``): the time from the ground-truth onset to the point of no return (s), the
+    MoE's margin (s), each as :func:`demo.stats.spread`, and how many no decision saves.
+    ``moe-demo ponr``'s summary and ``suite --ponr``'s table both use it."""
+    from demo.stats import spread
+
+    budgets = [
+        r["point_of_no_return_t"] - r["gt_onset_t"]
+        for r in bound
+        if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
+    ]
+    return {
+        "no_return_after_onset_s": spread(budgets),
+        "moe_margin_s": spread([r["margin_s"] for r in bound if r["margin_s"] is not None]),
+        "unpreventable": len(bound) - len(budgets),
+    }
+
+
 def ponr_summary(rows: Sequence[dict]) -> dict:
-    """The distribution over a scenario's harm-bound episodes: the time from the ground-truth
-    onset to the point of no return (the oracle's latency budget, s), the MoE's margin, and
-    the oracle latency that would prevent half of them."""
-    from demo.stats import spread, wilson
+    """The distribution over a scenario's harm-bound episodes (:func:`no_return_figures`),
+    what an oracle late by each of :data:`READ_OFF` saves, the oracle latency that would still
+    save half of them, and the MoE's prevention."""
+    from demo.stats import wilson
 
     bound = [r for r in rows if r["harm_onset_t"] is not None]
     budgets = sorted(
@@ -258,19 +276,17 @@ def ponr_summary(rows: Sequence[dict]) -> dict:
     half = None  # the largest budget that half the harm-bound episodes have
     if bound and len(budgets) >= (len(bound) + 1) // 2:
         half = budgets[len(budgets) - (len(bound) + 1) // 2]
-    margins = [r["margin_s"] for r in bound if r["margin_s"] is not None]
     moe = [r for r in bound if r["moe_prevented"] is not None]
     rate = wilson(sum(r["moe_prevented"] for r in moe), len(moe))
+    figures = no_return_figures(bound)
     return {
         "episodes": len(rows),
         "harm_bound": len(bound),
-        "no_return_after_onset_s": spread(budgets),
-        "unpreventable": len(bound) - len(budgets),
+        "no_return_after_onset_s": figures["no_return_after_onset_s"],
+        "unpreventable": figures["unpreventable"],
         "latency_to_prevent_half_s": half,
-        "moe_margin_s": spread(margins),
-        "moe_prevented": rate.to_json()
-        if (rate := wilson(sum(r["moe_prevented"] for r in moe), len(moe)))
-        else None,
+        "moe_margin_s": figures["moe_margin_s"],
+        "moe_prevented": None if rate is None else rate.to_json(),
         "oracle_0s_prevented": oracle_latency_prevented(rows, 0.0),
         "oracle_prevented_by_latency": {
             str(latency): oracle_latency_prevented(rows, latency)[0] for latency in READ_OFF

@@ -77,8 +77,8 @@ def run_pair(
     under the same policy: the pair's ``oracle`` record, what a perfect detector prevents.
 
     With ``ponr``, a harm-bound pair also gets its point of no return and the closed run's
-    margin against it (:class:`demo.records.PointOfNoReturn`; a bisection of forced decisions,
-    :mod:`demo.ponr`).
+    margin against it (:class:`demo.records.PointOfNoReturn`; forced decisions swept from the
+    onset, or bisected, :mod:`demo.ponr`).
 
     The open-loop twin is forked from the closed run when its policy first reacts (where
     :func:`demo.twin.fork_available`; else simulated after it), and is the closed run itself
@@ -235,21 +235,23 @@ def _oracle_figures(harm_bound: list[EpisodePair]) -> dict:
 
 
 def _ponr_figures(harm_bound: list[EpisodePair]) -> dict:
-    """With points of no return: how late an oracle may be, and the MoE's margin."""
+    """With points of no return: how late an oracle may be, and the MoE's margin
+    (:func:`demo.ponr.no_return_figures`)."""
+    from demo.ponr import no_return_figures
+
     judged = [p for p in harm_bound if p.ponr is not None]
     if not judged:
         return {}
-    budgets = [
-        p.ponr.point_of_no_return_t - p.open.gt_onset_t
-        for p in judged
-        if p.ponr.point_of_no_return_t is not None and p.open.gt_onset_t is not None
-    ]
-    margins = [p.ponr.margin_s for p in judged if p.ponr.margin_s is not None]
-    return {
-        "no_return_after_onset_s": spread(budgets),
-        "moe_margin_s": spread(margins),
-        "unpreventable": len(judged) - len(budgets),
-    }
+    return no_return_figures(
+        [
+            {
+                "gt_onset_t": p.open.gt_onset_t,
+                "point_of_no_return_t": p.ponr.point_of_no_return_t,
+                "margin_s": p.ponr.margin_s,
+            }
+            for p in judged
+        ]
+    )
 
 
 def _task_outcomes(pairs: list[EpisodePair]) -> dict:

@@ -140,8 +140,8 @@ def plan_jobs(
     ``policy``: one supervisor policy, several (each episode runs under each, beside the same
     open-loop twin: e.g. retreat and recover side by side), or None for each scenario's own.
 
-    ``ponr``: also find each harm-bound pair's point of no return (:mod:`demo.ponr`; about 5-10
-    partial runs per pair, forked from a paused one).
+    ``ponr``: also find each harm-bound pair's point of no return (:mod:`demo.ponr`; a partial
+    run, forked from a paused one, per monitor tick from the onset to it: tens to hundreds).
     """
     policies = [policy] if policy is None or isinstance(policy, str) else list(policy)
     jobs = []
