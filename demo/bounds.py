@@ -109,20 +109,49 @@ def _rate_bars(ax, xs: Sequence[float], cis: Sequence[dict], **style) -> None:
     ax.errorbar(xs, ys, yerr=[low, high], capsize=3, **style)
 
 
-def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> Path:
-    """One panel per scenario: the oracle's prevention (95 % intervals) against its latency
-    (the sweep; and at 0 s on the MoE's own episodes, the suite's oracle runs), and the MoE's
-    operating point; a MoE latency left of ``left`` s (an alarm long before the onset) is drawn
-    at ``left`` with an arrow and its value."""
+def latency_panels(n: int):
+    """A figure with one panel per scenario, three to a row: ``(fig, axes)``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    cols = min(3, n) or 1
+    rows = int(np.ceil(n / cols)) or 1
+    return plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+
+
+def draw_moe_point(ax, latency: float, ci: dict, left: float, label: str = "MoE") -> None:
+    """The MoE's operating point: its decision latency (s) and rate (``ci``, a Wilson
+    interval as JSON); a latency left of ``left`` (an alarm long before the onset) is drawn at
+    ``left`` with an arrow and its value."""
+    x = max(latency, left)
+    _rate_bars(ax, [x], [ci], marker="<" if latency < left else "s", color="tab:red",
+               ls="none", label=label)  # fmt: skip
+    if latency < left:
+        ax.annotate(f"{latency:.2f} s", (x, 100 * ci["rate"]), textcoords="offset points",
+                    xytext=(8, -12), fontsize=7, color="tab:red")  # fmt: skip
+
+
+def save_panels(fig, axes, n: int, path: Path) -> Path:
+    """Hide the panels past the ``n`` used, lay out and write the figure to ``path``."""
+    import matplotlib.pyplot as plt
+
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> Path:
+    """One panel per scenario: the oracle's prevention (95 % intervals) against its latency
+    (the sweep; and at 0 s on the MoE's own episodes, the suite's oracle runs), and the MoE's
+    operating point (:func:`draw_moe_point`)."""
     names = sorted(set(curves) | set(points))
-    cols = min(3, len(names)) or 1
-    rows = int(np.ceil(len(names) / cols)) or 1
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    fig, axes = latency_panels(len(names))
     for ax, name in zip(axes.flat, names, strict=False):
         curve = curves.get(name, [])
         if curve:
@@ -135,22 +164,11 @@ def plot_bounds(curves: dict, points: dict, path: Path, left: float = -0.3) -> P
                        label="oracle 0 s, the MoE's episodes")  # fmt: skip
         ci, latency = moe.get("prevention_ci"), moe.get("latency_s")
         if ci is not None and latency is not None:
-            x = max(latency, left)
-            _rate_bars(ax, [x], [ci], marker="<" if latency < left else "s", color="tab:red",
-                       ls="none", label="MoE")  # fmt: skip
-            if latency < left:
-                ax.annotate(f"{latency:.2f} s", (x, 100 * ci["rate"]), textcoords="offset points",
-                            xytext=(8, -12), fontsize=7, color="tab:red")  # fmt: skip
+            draw_moe_point(ax, latency, ci, left)
         ax.set_title(name, fontsize=9)
         ax.set_xlim(left - 0.08, 1.05)
         ax.set_ylim(-3, 103)
         ax.set_xlabel("decision latency after the onset (s)")
         ax.set_ylabel("prevented (%)")
         ax.legend(fontsize=7, loc="center right")
-    for ax in list(axes.flat)[len(names) :]:
-        ax.set_visible(False)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_panels(fig, axes, len(names), path)

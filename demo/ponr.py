@@ -242,6 +242,16 @@ def oracle_latency_prevented(rows: Sequence[dict], latency: float) -> tuple[int,
     return k, len(bound)
 
 
+def no_return_budgets(bound: Sequence[dict]) -> list[float]:
+    """Per harm-bound episode that has both, its point of no return minus its ground-truth
+    onset (s): how late a decision may come and still save it."""
+    return [
+        r["point_of_no_return_t"] - r["gt_onset_t"]
+        for r in bound
+        if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
+    ]
+
+
 def no_return_figures(bound: Sequence[dict]) -> dict:
     """Over harm-bound episodes (dicts with ``gt_onset_t``, ``point_of_no_return_t`` and
     ``margin_s``): the time from the ground-truth onset to the point of no return (s), the
@@ -249,11 +259,7 @@ def no_return_figures(bound: Sequence[dict]) -> dict:
     ``moe-demo ponr``'s summary and ``suite --ponr``'s table both use it."""
     from demo.stats import spread
 
-    budgets = [
-        r["point_of_no_return_t"] - r["gt_onset_t"]
-        for r in bound
-        if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
-    ]
+    budgets = no_return_budgets(bound)
     return {
         "no_return_after_onset_s": spread(budgets),
         "moe_margin_s": spread([r["margin_s"] for r in bound if r["margin_s"] is not None]),
@@ -268,11 +274,7 @@ def ponr_summary(rows: Sequence[dict]) -> dict:
     from demo.stats import wilson
 
     bound = [r for r in rows if r["harm_onset_t"] is not None]
-    budgets = sorted(
-        r["point_of_no_return_t"] - r["gt_onset_t"]
-        for r in bound
-        if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
-    )
+    budgets = sorted(no_return_budgets(bound))
     half = None  # the largest budget that half the harm-bound episodes have
     if bound and len(budgets) >= (len(bound) + 1) // 2:
         half = budgets[len(budgets) - (len(bound) + 1) // 2]

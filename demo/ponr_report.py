@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from demo.errors import UserError
-from demo.ponr import READ_OFF
+from demo.ponr import READ_OFF, no_return_budgets
 from demo.report import delay_text, fmt, table
 
 EPISODE_KEYS = ("gt_onset_t", "harm_onset_t", "point_of_no_return_t", "moe_decision_t", "margin_s")
@@ -91,27 +91,18 @@ def plot_ponr(
     """One panel per scenario: the share of harm-bound episodes that every decision up to
     ``onset + latency`` saves, against the latency (-0.5 to 1 s; read off the points of no
     return, a step per episode), and the MoE's operating point (its median decision latency
-    after the onset, its prevention with the 95 % Wilson interval); a MoE latency left of
-    ``left`` is drawn there with an arrow and its value."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    after the onset, its prevention with the 95 % Wilson interval;
+    :func:`demo.bounds.draw_moe_point`)."""
     import numpy as np
 
+    from demo.bounds import draw_moe_point, latency_panels, save_panels
     from demo.stats import wilson
 
-    cols = min(3, len(results)) or 1
-    n_rows = int(np.ceil(len(results) / cols)) or 1
-    fig, axes = plt.subplots(n_rows, cols, figsize=(4.2 * cols, 3.2 * n_rows), squeeze=False)
+    fig, axes = latency_panels(len(results))
     latencies = np.linspace(left, 1.0, 301)
     for ax, (name, rows) in zip(axes.flat, results, strict=False):
         bound = [r for r in rows if r["harm_onset_t"] is not None]
-        budgets = [
-            r["point_of_no_return_t"] - r["gt_onset_t"]
-            for r in bound
-            if r["point_of_no_return_t"] is not None and r["gt_onset_t"] is not None
-        ]
+        budgets = no_return_budgets(bound)
         if bound:
             share = [100 * sum(b >= lat - 1e-9 for b in budgets) / len(bound) for lat in latencies]
             ax.plot(latencies, share, color="tab:blue", drawstyle="steps-post",
@@ -120,14 +111,7 @@ def plot_ponr(
         rate = wilson(sum(bool(r["moe_prevented"]) for r in bound), len(bound))
         if decided and rate is not None:
             latency = float(np.median([r["moe_decision_t"] - r["gt_onset_t"] for r in decided]))
-            x, y = max(latency, left), 100 * rate.value
-            err = [[y - 100 * rate.low], [100 * rate.high - y]]
-            marker = "<" if latency < left else "s"
-            ax.errorbar([x], [y], yerr=err, capsize=3, color="tab:red", ls="none",
-                        marker=marker, label="MoE (median latency)")  # fmt: skip
-            if latency < left:
-                ax.annotate(f"{latency:.2f} s", (x, y), textcoords="offset points",
-                            xytext=(8, -12), fontsize=7, color="tab:red")  # fmt: skip
+            draw_moe_point(ax, latency, rate.to_json(), left, label="MoE (median latency)")
         ax.axvline(0.0, color="0.8", lw=0.8, zorder=0)
         ax.set_title(name, fontsize=9)
         ax.set_xlim(left - 0.05, 1.02)
@@ -135,10 +119,4 @@ def plot_ponr(
         ax.set_xlabel("decision latency after the ground-truth onset (s)")
         ax.set_ylabel("harm-bound episodes saved (%)")
         ax.legend(fontsize=7, loc="lower left")
-    for ax in list(axes.flat)[len(results) :]:
-        ax.set_visible(False)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_panels(fig, axes, len(results), path)
