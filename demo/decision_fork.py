@@ -33,6 +33,12 @@ from demo.twin import die_with_parent
 _EPS = 1e-9  # s
 
 
+def forced_decision(inputs: RunInputs, at_t: float) -> RunInputs:
+    """The same scenario with its monitor replaced by a decision forced at ``at_t`` s (the
+    ``at_time`` oracle, unfiltered; ``math.inf``: a decision that never comes)."""
+    return with_oracle(inputs, "at_time", at_t)
+
+
 class _PauseHook:
     """The server's post-tick hook: pause at the last tick before ``until`` and serve."""
 
@@ -78,7 +84,7 @@ def _serve(inputs: RunInputs, episode: int, policy: str, conn: Any) -> None:
     hook = _PauseHook(conn, inputs.scenario.rates.monitor_period)
     code = 1
     try:
-        never = with_oracle(inputs, "at_time", math.inf)
+        never = forced_decision(inputs, math.inf)
         with build_rollout(
             never.scenario, inputs.task, inputs.models, episode, policy=policy,
             record=False, hooks_post=[hook],
@@ -157,7 +163,7 @@ class ForkedDecisions:
 
 def full_run_prevented(inputs: RunInputs, episode: int, policy: str, at_t: float) -> bool:
     """Whether a decision forced at ``at_t`` prevents the harm, simulated from the start."""
-    forced = with_oracle(inputs, "at_time", at_t)
+    forced = forced_decision(inputs, at_t)
     with build_rollout(
         forced.scenario, inputs.task, inputs.models, episode, policy=policy, record=False
     ) as rollout:

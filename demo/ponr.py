@@ -37,7 +37,6 @@ from typing import Any
 
 from demo.decision_fork import ForkedDecisions, full_run_prevented
 from demo.episode import run_episode
-from demo.oracle import with_oracle
 from demo.rollout import RunInputs, build_rollout, load_inputs
 from demo.twin import fork_available
 
@@ -60,11 +59,6 @@ def bisect_point_of_no_return(
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if prevented(mid) else (lo, mid)
     return lo
-
-
-def forced_decision(inputs: RunInputs, at_t: float) -> RunInputs:
-    """The same scenario with its monitor replaced by a decision forced at ``at_t`` s."""
-    return with_oracle(inputs, "at_time", at_t)
 
 
 class _Harmed(Exception):

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from demo.decision_fork import ForkedDecisions, full_run_prevented
+from demo.decision_fork import ForkedDecisions, forced_decision, full_run_prevented
 from demo.oracle import OracleExpert
-from demo.ponr import bisect_point_of_no_return, forced_decision, point_of_no_return
+from demo.ponr import bisect_point_of_no_return, point_of_no_return
 from demo.rollout import load_inputs
 from demo.runner import run_pair
 from demo.scenario import OracleSettings
