@@ -81,14 +81,33 @@ def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
         robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
         render = robot.render = _Timed(robot.render)
         vlm = model.predict = _Timed(model.predict)
+        # Each frame drawn a second time as one render of the whole scene (no kept scenery
+        # background), timed apart and compared pixel for pixel.
+        camera = robot.camera
+        production, whole = _Timed(camera.render), _Timed(camera.whole_scene().render)
+        differing = []
+
+        def render_both() -> np.ndarray:
+            frame = production()
+            differing.append(not np.array_equal(frame, whole()))
+            return frame
+
+        camera.render = render_both
         rollout.run()
     n = min(len(render.seconds), len(vlm.seconds))
     render_ms, vlm_ms = 1e3 * np.array(render.seconds[:n]), 1e3 * np.array(vlm.seconds[:n])
+    whole_ms = 1e3 * float(np.median(whole.seconds))
     return {
         "frames": n,
-        "render_ms_per_frame": float(np.median(render_ms)),
+        # the production render's own time: the whole-scene copy is timed apart
+        "render_ms_per_frame": float(np.median(render_ms)) - whole_ms,
         "vlm_ms_per_frame_in_loop": float(np.median(vlm_ms)),
-        "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)),
+        "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)) - whole_ms,
+        "camera_render_ms_kept_scenery": 1e3 * float(np.median(production.seconds)),
+        "camera_render_ms_whole_scene": whole_ms,
+        "whole_scene_to_kept_scenery_ratio": whole_ms
+        / (1e3 * float(np.median(production.seconds))),
+        "frames_differing_from_whole_scene": int(sum(differing)),
     }
 
 

@@ -120,7 +120,7 @@ class PresentationCamera:
     ) -> PresentationCamera:
         """The camera of ``world`` with ``view`` (default: :data:`VIEWS` of ``world_type``)."""
         view = presentation_view(world_type, fps) if view is None else view
-        camera = Camera(world.world.client, view)
+        camera = Camera(world.world.client, view, scenery=world.world.scenery)
         robot = world.robot
 
         def render() -> np.ndarray:

@@ -72,6 +72,7 @@ class PandaSim:
                 camera,
                 eye_offset=camera_eye_offset,
                 target_offset=camera_target_offset,
+                scenery=world.scenery,
             )
             if camera
             else None

@@ -5,13 +5,40 @@ Frames: the world frame is the robot base frame (z up, the table top at ``table_
 
 from __future__ import annotations
 
+from functools import partial
+from pathlib import Path
+
 import pybullet as pb
 import pybullet_data
 
+from robots.camera import Scenery
 from robots.config import RatesConfig, WorldConfig
 
 TABLE_HALF_EXTENTS = (0.6, 0.6, 0.02)  # m
 TABLE_CENTRE_XY = (0.45, 0.0)  # m, in front of the robot base
+
+
+def add_scenery(client: int, config: WorldConfig) -> tuple[int, int]:
+    """Add the table and the floor to ``client``; returns their ids (table, floor)."""
+    top = config.table_height
+    hz = TABLE_HALF_EXTENTS[2]
+    table = pb.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=pb.createCollisionShape(
+            pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=client
+        ),
+        baseVisualShapeIndex=pb.createVisualShape(
+            pb.GEOM_BOX,
+            halfExtents=TABLE_HALF_EXTENTS,
+            rgbaColor=(0.62, 0.5, 0.38, 1.0),
+            physicsClientId=client,
+        ),
+        basePosition=(TABLE_CENTRE_XY[0] - 0.15, TABLE_CENTRE_XY[1], top - hz),
+        physicsClientId=client,
+    )
+    plane = str(Path(pybullet_data.getDataPath()) / "plane.urdf")
+    floor = pb.loadURDF(plane, (0.0, 0.0, top - 0.75), physicsClientId=client)
+    return table, floor
 
 
 class World:
@@ -39,6 +66,14 @@ class World:
         return self.rates.physics_dt
 
     @property
+    def scenery(self) -> Scenery | None:
+        """The table and the floor, which never move: a camera keeps them as a background
+        (:class:`robots.camera.Camera`). None in the GUI, where hiding them would flicker."""
+        if self.config.gui:
+            return None
+        return Scenery((self.table_id, self.floor_id), partial(add_scenery, config=self.config))
+
+    @property
     def time(self) -> float:
         """Simulated seconds since the last reset."""
         return self.step_count * self.dt
@@ -59,23 +94,7 @@ class World:
         )
         if self.config.gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
-        top = self.config.table_height
-        hx, hy, hz = TABLE_HALF_EXTENTS
-        self.table_id = pb.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=pb.createCollisionShape(
-                pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=c
-            ),
-            baseVisualShapeIndex=pb.createVisualShape(
-                pb.GEOM_BOX,
-                halfExtents=TABLE_HALF_EXTENTS,
-                rgbaColor=(0.62, 0.5, 0.38, 1.0),
-                physicsClientId=c,
-            ),
-            basePosition=(TABLE_CENTRE_XY[0] - 0.15, TABLE_CENTRE_XY[1], top - hz),
-            physicsClientId=c,
-        )
-        self.floor_id = pb.loadURDF("plane.urdf", (0.0, 0.0, top - 0.75), physicsClientId=c)
+        self.table_id, self.floor_id = add_scenery(c, self.config)
         self.step_count = 0
 
     def step(self) -> None:

@@ -1,0 +1,105 @@
+"""The camera's kept scenery background: frames equal to one render of the whole scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from demo.rollout import build_rollout, load_inputs
+
+TABLE_RGB = np.array([0.62, 0.5, 0.38]) * 255  # robots.world's table colour, as 8-bit
+
+
+@pytest.fixture(scope="module")
+def pouring():
+    inputs = load_inputs("scenarios/pouring/nominal.yaml")
+    with build_rollout(
+        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
+    ) as rollout:
+        yield rollout.world
+
+
+def _frames(world) -> tuple[np.ndarray, np.ndarray]:
+    camera = world.robot.camera
+    return camera.render(), camera.whole_scene().render()
+
+
+def _disc(client: int, position: tuple[float, float, float], rgba) -> int:
+    visual = pb.createVisualShape(
+        pb.GEOM_CYLINDER, radius=0.04, length=0.002, rgbaColor=rgba, physicsClientId=client
+    )
+    return pb.createMultiBody(0.0, -1, visual, position, physicsClientId=client)
+
+
+def test_frames_equal_the_whole_scene_as_the_arm_moves(pouring):
+    """Arm postures in front of the table: every pixel as one render of the whole scene, the
+    arm drawn over the table and the table over what it hides."""
+    robot = pouring.robot
+    q0 = np.asarray(robot.panda.config.initial_q, float)
+    table_pixels = []
+    for dq in (
+        [0, 0, 0, 0, 0, 0, 0],
+        [0.4, 0.5, 0, 0.3, 0, 0.4, 0],
+        [-0.5, 0.8, 0.2, 0.6, 0, 0, 1],
+    ):
+        robot.panda.reset(q0 + np.asarray(dq, float))
+        kept, whole = _frames(pouring)
+        np.testing.assert_array_equal(kept, whole)
+        table_pixels.append(int((np.abs(kept - TABLE_RGB).max(-1) < 40).sum()))
+    robot.panda.reset(q0)
+    # the test shows something: the table fills part of the picture and the arm changes it
+    assert min(table_pixels) > 0.1 * kept.shape[0] * kept.shape[1]
+    assert len(set(table_pixels)) > 1
+
+
+def test_bodies_on_and_in_the_table_are_drawn_as_in_one_render(pouring):
+    """A 2 mm disc lying 1 mm above the table top (a puddle) shows; one sunk halfway into the
+    table shows only above it; the whole scene looks as it did before the
+    scenery was hidden and shown again for many frames."""
+    c = pouring.world.client
+    top = pouring.world.config.table_height
+    glass = pouring.robot.object_pose("glass")[0]
+    before, _ = _frames(pouring)
+    bodies = [
+        _disc(c, (glass[0] - 0.08, glass[1], top + 0.002), (0.9, 0.5, 0.0, 1.0)),
+        _disc(c, (glass[0] + 0.08, glass[1], top), (0.0, 0.8, 0.2, 1.0)),
+    ]
+    try:
+        kept, whole = _frames(pouring)
+        np.testing.assert_array_equal(kept, whole)
+        assert (kept != before).any(-1).sum() > 20  # the discs are in the picture
+    finally:
+        for body in bodies:  # transparent: the renderer skips them (removeBody would
+            # renumber the renderer's instances, which is not what this test is about)
+            pb.changeVisualShape(body, -1, rgbaColor=(0, 0, 0, 0), physicsClientId=c)
+    np.testing.assert_array_equal(_frames(pouring)[0], before)
+
+
+def test_a_recoloured_table_redraws_the_background(pouring):
+    c, table = pouring.world.client, pouring.world.table_id
+    before, _ = _frames(pouring)
+    pb.changeVisualShape(table, -1, rgbaColor=(0.2, 0.3, 0.7, 1.0), physicsClientId=c)
+    try:
+        kept, whole = _frames(pouring)
+        np.testing.assert_array_equal(kept, whole)
+        assert (kept != before).any(-1).sum() > 0.1 * kept.shape[0] * kept.shape[1]
+    finally:
+        pb.changeVisualShape(table, -1, rgbaColor=(0.62, 0.5, 0.38, 1.0), physicsClientId=c)
+    np.testing.assert_array_equal(_frames(pouring)[0], before)
+
+
+def test_a_world_without_scenery_renders_the_whole_scene(pouring):
+    camera = pouring.robot.camera.whole_scene()
+    assert camera.scenery is None
+    assert camera.render().shape == (camera.config.height, camera.config.width, 3)
+
+
+def test_hiding_the_scenery_for_frames_leaves_the_scene_as_it_was(pouring):
+    """The floor and the table get their own colours (and the floor its texture) back after
+    every frame: the whole scene after 20 frames is the whole scene before them."""
+    whole = pouring.robot.camera.whole_scene()
+    before = whole.render()
+    for _ in range(20):
+        pouring.robot.camera.render()
+    np.testing.assert_array_equal(whole.render(), before)
