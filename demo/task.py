@@ -19,6 +19,32 @@ TASKS_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "tasks"
 
 
 @dataclass(frozen=True)
+class ExtraViews:
+    """Each training frame drawn again from cameras moved at random: the same state and label
+    from other viewpoints and lights, so the VLM learns what a frame shows rather than where
+    the camera stood. Costs renders, not simulation (the state is the expensive part)."""
+
+    count: int = field(
+        default=0, metadata={"min": 0, "max": 8, "doc": "extra views per camera frame"}
+    )
+    eye_jitter: float = field(
+        default=0.0,
+        metadata={"min": 0.0, "max": 0.2, "doc": "m, +- per axis of the eye, from the episode's"},
+    )
+    target_jitter: float = field(
+        default=0.0,
+        metadata={
+            "min": 0.0,
+            "max": 0.2,
+            "doc": "m, +- per axis of the point looked at: turns the camera",
+        },
+    )
+    light_jitter: float = field(
+        default=0.0, metadata={"min": 0.0, "max": 1.0, "doc": "light direction +- per axis"}
+    )
+
+
+@dataclass(frozen=True)
 class VLMDataSettings:
     """The teleoperation-style VLM dataset: DMP executions over the task's scenarios."""
 
@@ -61,6 +87,10 @@ class VLMDataSettings:
             "nominal_episodes or episodes_per_scenario (e.g. more episodes for a file whose "
             "variety spans a wide range)"
         },
+    )
+    views: ExtraViews = field(
+        default_factory=ExtraViews,
+        metadata={"doc": "extra renders of every training frame from moved cameras"},
     )
     paraphrases: Mapping[str, tuple[str, ...]] = field(
         default_factory=dict,

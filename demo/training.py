@@ -22,7 +22,7 @@ import json
 import platform
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +34,11 @@ from demo.monitor_manifest import write_manifest
 from demo.parallel import parallel_map
 from demo.rollout import Rollout, build_rollout, build_world
 from demo.scenario import SCENARIOS_DIR, Scenario, load_scenario, nominal_scenario
-from demo.task import TaskDefinition, load_task
+from demo.task import ExtraViews, TaskDefinition, load_task
 from detectors import CLASS_NAMES, GMRExpert, VLMTrainConfig, save_gmr_expert, train_vlm
 from detectors.calibration import fit_gmr_alpha, gmr_confidence_of, reliability
 from detectors.contracts import ExpertOutput
+from robots.camera import Camera
 from skills.demonstration import perform_reference
 from skills.dmp import CartesianDMP
 from skills.executor import Tick
@@ -202,21 +203,42 @@ def labelled(episode: dict) -> dict:
     return out
 
 
+VIEW_STREAM = 7  # appended to an episode's seed: the random stream of its extra views
+
+
+def moved_camera(camera: Camera, views: ExtraViews, rng: np.random.Generator) -> Camera:
+    """``camera`` with its eye, aim and light moved uniformly within ``views``' jitters. It
+    draws the whole scene each frame: a kept background pays only over many frames."""
+    shifts = [rng.uniform(-j, j, 3) for j in (views.eye_jitter, views.target_jitter)]
+    light = rng.uniform(-views.light_jitter, views.light_jitter, 3)
+    return camera.moved(*shifts, light).whole_scene()
+
+
 def _vlm_episode(args: tuple) -> dict:
     scenario, task, dmps, seed, camera_hz, gmr = args
     frames, labels, texts, frame_skill, frame_progress = [], [], [], [], []
     gmr_rows: list[tuple[float, bool, bool]] = []  # (margin, verdict, ground truth) per tick
     descriptions = wordings(task, seed)
+    views = task.training.vlm.views
+    # The extra views draw from a stream of their own: the simulation's draws, and so the
+    # monitor camera's frames, stay what they are without views.
+    view_rng = np.random.default_rng((*seed, VIEW_STREAM))
     world = None
     current = [None]
 
+    def add(frame: np.ndarray, label: str | None, tick: Tick) -> None:
+        frames.append(frame)
+        labels.append(label_index(label))
+        texts.append(descriptions[tick.skill])
+        frame_skill.append(tick.skill)
+        frame_progress.append(tick.progress)
+
     def keep(tick: Tick) -> None:
         if tick.observation.frame is not None:
-            frames.append(tick.observation.frame)
-            labels.append(label_index(world.vlm_label(tick.skill, tick.progress)))
-            texts.append(descriptions[tick.skill])
-            frame_skill.append(tick.skill)
-            frame_progress.append(tick.progress)
+            add(tick.observation.frame, world.vlm_label(tick.skill, tick.progress), tick)
+            for _ in range(views.count):
+                camera = moved_camera(world.robot.camera, views, view_rng)
+                add(camera.render(), world.vlm_label(tick.skill, tick.progress, camera), tick)
         if gmr is not None and tick.phase == "skill" and tick.skill in gmr.skills:
             if current[0] != tick.skill:
                 gmr.reset(tick.skill)
@@ -591,6 +613,7 @@ def _train_vlm_stage(
         "labels": label_counts,
         "unlabelled_frames": unlabelled,
         "camera_hz": plan.camera_hz,
+        "extra_views": asdict(plan.views),
         "arm_visual": ", ".join(sorted(arm_visuals)),
     }
     model, report = train_vlm(

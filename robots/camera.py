@@ -55,6 +55,7 @@ class Camera:
         target = np.asarray(config.target, float) + (
             0.0 if target_offset is None else target_offset
         )
+        self.eye, self.target = eye, target  # m, base frame
         self.view = pb.computeViewMatrix(eye.tolist(), target.tolist(), config.up)
         self.projection = pb.computeProjectionMatrixFOV(
             config.fov_deg, config.width / config.height, config.near, config.far
@@ -79,6 +80,23 @@ class Camera:
         behind = depth >= background_depth  # pixels where the scenery is nearer (or alone)
         rgb[behind] = background[behind]
         return rgb
+
+    def moved(
+        self,
+        eye_shift: np.ndarray,
+        target_shift: np.ndarray,
+        light_shift: np.ndarray,
+    ) -> Camera:
+        """Another camera: the eye and the point looked at shifted (m, base frame) and the
+        light direction shifted, the same image settings and scenery; this one unchanged."""
+        return Camera(
+            self.client,
+            self.config,
+            eye_offset=self.eye + eye_shift - np.asarray(self.config.eye, float),
+            target_offset=self.target + target_shift - np.asarray(self.config.target, float),
+            light_direction=tuple((np.asarray(self.light_direction) + light_shift).tolist()),
+            scenery=self.scenery,
+        )
 
     def whole_scene(self) -> Camera:
         """This camera (pose, light) drawing the whole scene in every frame, without a kept

@@ -21,6 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from robots.camera import Camera
 from robots.config import (
     CameraConfig,
     ControllerConfig,
@@ -163,8 +164,10 @@ class TaskWorld:
         """True if the task reached its goal (e.g. >= 90 % poured and no spill; box held)."""
         return False
 
-    def vlm_label(self, skill: str, progress: float) -> str | None:
-        """The scene's action state for the VLM's training labels, from simulator state only:
+    def vlm_label(self, skill: str, progress: float, camera: Camera | None = None) -> str | None:
+        """The scene's action state for the VLM's training labels, from simulator state only,
+        for a frame of ``camera`` (default: the monitor's; what a frame can show depends on
+        where the camera stands):
 
         ``pre`` (the skill's effect is not reached yet and nothing went wrong), ``effect`` (its
         effect is reached), ``unsatisfied`` (a condition is violated: a spill, a missed box),

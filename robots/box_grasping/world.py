@@ -43,6 +43,7 @@ from robots.anomaly import make_injector
 from robots.box_grasping import gripper as G
 from robots.box_grasping.anomalies import INJECTORS, BoxInjector
 from robots.box_grasping.config import BoxGraspingConfig
+from robots.camera import Camera
 from robots.config import RobotConfig, sample
 from robots.task_world import HarmFigure, TaskWorld
 from robots.world import weld_to_link
@@ -308,7 +309,7 @@ class BoxGraspingWorld(TaskWorld):
         ):
             self.off_wall = True
 
-    def vlm_label(self, skill: str, progress: float) -> str:
+    def vlm_label(self, skill: str, progress: float, camera: Camera | None = None) -> str:
         """The action state of the scene for the VLM's training labels (true box frame ``B``).
 
         ``unsatisfied`` first, if a condition is violated and visible, in any skill:

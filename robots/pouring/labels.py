@@ -13,6 +13,7 @@ import numpy as np
 from robots.pouring.liquid import ML
 
 if TYPE_CHECKING:
+    from robots.camera import Camera
     from robots.pouring.world import PouringWorld
 
 LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass axis ...
@@ -77,8 +78,11 @@ def aimed_at_glass(world: PouringWorld) -> bool:
     return lo <= along <= hi and across <= LABEL_AIM_ACROSS
 
 
-def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
-    """Action state for the VLM's training labels, from simulator state only.
+def vlm_label(
+    world: PouringWorld, skill: str, progress: float, camera: Camera | None = None
+) -> str | None:
+    """Action state for the VLM's training labels, from simulator state only, for a frame of
+    ``camera`` (default: the monitor's).
 
     * ``unsatisfied``: juice was spilled (any particle outside the glass) and the frame shows
       it (at least ``LABEL_SPILL_PIXELS`` puddle pixels, :meth:`PouringWorld.spill_pixels`): a
@@ -98,7 +102,7 @@ def vlm_label(world: PouringWorld, skill: str, progress: float) -> str | None:
     """
     spill_hidden = False
     if world.spilled():
-        if world.spill_pixels() >= LABEL_SPILL_PIXELS:
+        if world.spill_pixels(camera) >= LABEL_SPILL_PIXELS:
             return "unsatisfied"
         spill_hidden = True
     if skill == "approach":

@@ -18,6 +18,7 @@ import numpy as np
 import pybullet as pb
 
 from robots.anomaly import make_injector
+from robots.camera import Camera
 from robots.config import RobotConfig, sample
 from robots.pouring import labels
 from robots.pouring.anomalies import INJECTORS, PouringInjector
@@ -170,11 +171,12 @@ class PouringWorld(TaskWorld):
     def spilled(self) -> bool:
         return self.flow.spilled_count > 0
 
-    def spill_pixels(self) -> int:
-        """Pixels of the monitor camera's current view that show spilled juice (the puddle
-        markers as :meth:`before_render` last placed them; 0 without a camera or a spill).
-        The arm, the bottle or the glass can hide a puddle the simulator knows of."""
-        camera = self.robot.camera
+    def spill_pixels(self, camera: Camera | None = None) -> int:
+        """Pixels of ``camera``'s current view (default: the monitor's) that show spilled
+        juice (the puddle markers as :meth:`before_render` last placed them; 0 without a
+        camera or a spill). The arm, the bottle or the glass can hide a puddle the simulator
+        knows of."""
+        camera = camera or self.robot.camera
         if camera is None or not self.spilled():
             return 0
         return int(np.isin(camera.body_mask(), self.visuals.puddle).sum())
@@ -197,9 +199,9 @@ class PouringWorld(TaskWorld):
                 self.target_id, target.tolist(), (0, 0, 0, 1), physicsClientId=self.world.client
             )
 
-    def vlm_label(self, skill: str, progress: float) -> str | None:
+    def vlm_label(self, skill: str, progress: float, camera: Camera | None = None) -> str | None:
         """The VLM's training label; the rules: :func:`robots.pouring.labels.vlm_label`."""
-        return labels.vlm_label(self, skill, progress)
+        return labels.vlm_label(self, skill, progress, camera)
 
     def harm(self) -> dict[str, float]:
         f = self.flow
