@@ -20,9 +20,11 @@ TASKS_DIR = Path(__file__).resolve().parents[1] / "scenarios" / "tasks"
 
 @dataclass(frozen=True)
 class ExtraViews:
-    """Each training frame drawn again from cameras moved at random: the same state and label
-    from other viewpoints and lights, so the VLM learns what a frame shows rather than where
-    the camera stood. Costs renders, not simulation (the state is the expensive part)."""
+    """Every training frame drawn again from cameras moved at random, labelled for each view.
+
+    The same state from other viewpoints and lights, so that the VLM learns what a frame
+    shows rather than where the camera stood. Costs renders, not simulation (the state is the
+    expensive part)."""
 
     count: int = field(
         default=0, metadata={"min": 0, "max": 8, "doc": "extra views per camera frame"}

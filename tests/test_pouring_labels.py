@@ -51,6 +51,20 @@ def test_a_spill_the_glass_hides_leaves_the_frame_unlabelled(world):
     assert vlm_label(world, "approach", 0.5) is None
 
 
+def test_a_spill_hidden_from_the_monitor_camera_is_labelled_for_a_camera_that_sees_it(world):
+    """An extra training view is labelled for what its own frame shows: the puddle the glass
+    hides from the monitor's camera is in sight of a camera that looks from behind the glass."""
+    spill_at(world, -0.055)
+    monitor = world.robot.camera
+    behind = 2.0 * world.glass_base - monitor.eye  # mirrored through the glass, same height
+    behind[2] = monitor.eye[2]
+    camera = monitor.moved(behind - monitor.eye, np.zeros(3), np.zeros(3))
+    assert world.spill_pixels() < LABEL_SPILL_PIXELS
+    assert world.spill_pixels(camera) >= LABEL_SPILL_PIXELS
+    assert vlm_label(world, "approach", 0.5) is None
+    assert vlm_label(world, "approach", 0.5, camera) == "unsatisfied"
+
+
 def test_without_a_spill_no_pixel_counts(world):
     world.flow.spilled_count = 0
     world.flow.spill_points = []

@@ -103,3 +103,31 @@ def test_hiding_the_scenery_for_frames_leaves_the_scene_as_it_was(pouring):
     for _ in range(20):
         pouring.robot.camera.render()
     np.testing.assert_array_equal(whole.render(), before)
+
+
+def test_a_moved_camera_draws_the_scene_from_its_own_pose(pouring):
+    camera = pouring.robot.camera
+    zero = np.zeros(3)
+    np.testing.assert_array_equal(camera.moved(zero, zero, zero).render(), camera.render())
+    shift = np.array([0.0, 0.03, 0.02])
+    moved = camera.moved(shift, zero, zero)
+    np.testing.assert_allclose(moved.eye, camera.eye + shift)
+    np.testing.assert_allclose(moved.target, camera.target)
+    assert (moved.render() != camera.render()).any(-1).mean() > 0.05
+    np.testing.assert_array_equal(moved.render(), moved.whole_scene().render())
+
+
+def test_extra_training_views_move_within_their_jitter(pouring):
+    from demo.task import ExtraViews
+    from demo.training import moved_camera
+
+    camera = pouring.robot.camera
+    views = ExtraViews(count=1, eye_jitter=0.02, target_jitter=0.01, light_jitter=0.4)
+    rng = np.random.default_rng(0)
+    moved = [moved_camera(camera, views, rng) for _ in range(50)]
+    eye = np.array([m.eye - camera.eye for m in moved])
+    target = np.array([m.target - camera.target for m in moved])
+    light = np.array([np.subtract(m.light_direction, camera.light_direction) for m in moved])
+    for shifts, jitter in ((eye, 0.02), (target, 0.01), (light, 0.4)):
+        assert np.abs(shifts).max() <= jitter
+        assert np.abs(shifts).max() > 0.8 * jitter  # spread over the range, not stuck at 0
