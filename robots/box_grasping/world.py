@@ -333,6 +333,9 @@ class BoxGraspingWorld(TaskWorld):
           below the rim's underside and outside the rim (``x_B <= -hx - lip_depth``).
         * ``rotate``: the lock has latched (the gripper vertical, its hook under the rim); it
           stays ``effect`` during the lift.
+
+        The same for every ``camera``: what these states need is in sight from any of the
+        camera poses trained on (the gripper and the box's rim face it).
         """
         if float(np.linalg.norm(self.robot.applied_force)) >= 5.0:
             return "unsatisfied"

@@ -98,6 +98,12 @@ training:
     # (9945 frames), left the VLM at held-out accuracy 0.78 (0.93 without): it fitted the
     # training episodes' scenes (training loss 0.21, held-out loss rising from epoch 5), and
     # mistook pre for effect. More episodes or stronger regularisation are the next try.
+    # Each frame drawn once more from a camera moved +-2 cm per axis (eye and aim: about
+    # +-1.7 deg) under a light turned +-0.4: the same state from another viewpoint, so the VLM
+    # learns what the scene shows rather than where the camera stood (the episode's own
+    # camera_jitter 1 cm and light_jitter 0.2 stay). Held-out camera_moved (5 cm, 3 deg) and
+    # lighting (0.6, colours 0.3) stay beyond these ranges.
+    views: {count: 1, eye_jitter: 0.02, target_jitter: 0.02, light_jitter: 0.4}
     camera_hz: 5
     epochs: 40
     # A guard only: early stopping ends training (about 20 epochs, 4-5 minutes on an idle
