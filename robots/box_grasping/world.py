@@ -334,8 +334,8 @@ class BoxGraspingWorld(TaskWorld):
         * ``rotate``: the lock has latched (the gripper vertical, its hook under the rim); it
           stays ``effect`` during the lift.
 
-        The same for every ``camera``: what these states need is in sight from any of the
-        camera poses trained on (the gripper and the box's rim face it).
+        The same for every ``camera``: unlike pouring's puddle, no state here is checked
+        against what a frame shows.
         """
         if float(np.linalg.norm(self.robot.applied_force)) >= 5.0:
             return "unsatisfied"
