@@ -6,6 +6,9 @@
 # [0.38, 0.0, 0.1]): the base's look-at point ends 5.7 deg off the new axis (the eye move
 # alone with the target kept would turn it 2.8 deg). Training's camera_jitter (+-1 cm per axis
 # of the eye, kept here) moves the eye at most 1.7 cm and turns the axis at most 1.3 deg.
+# The VLM's extra training views (scenarios/tasks/pouring.yaml, training.vlm.views) move the
+# eye and the aim +-2 cm more per axis: this file's +4 cm (eye) and +7.6 cm (aim) in y lie
+# beyond them.
 extends: ../../pouring/nominal.yaml
 name: heldout_pouring_camera_moved
 seed: 902
