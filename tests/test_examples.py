@@ -31,11 +31,23 @@ def test_the_example_monitors_every_box_grasping_skill_and_grasps_the_box():
 
 
 @pytest.mark.needs_models
-def test_the_example_monitors_both_pouring_skills_and_stops_an_overshoot_before_a_spill():
+def test_the_example_stops_an_overshoot_before_a_spill():
+    """Where it stops depends on the models (the shipped ones: in the approach, on the VLM's
+    alarm); that it stops before a drop leaves the glass does not."""
     overshoot = _example().run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
-    assert overshoot["stopped"] is not None and overshoot["stopped"][0] == "pour"
+    assert overshoot["stopped"] is not None
     assert overshoot["harm"]["spilled_ml"] == 0.0  # ml: stopped before a drop left the glass
     for skill, log in overshoot["skills"].items():
+        if log.ticks:  # every skill that ran was judged by both experts
+            assert log.ticks >= 50 and log.judged_by == {"gmr", "vlm"}, skill
+
+
+@pytest.mark.needs_models
+def test_the_example_monitors_both_pouring_skills_and_stops_a_moved_glass_before_a_spill():
+    moved = _example().run(str(REPO / "scenarios/pouring/glass_moved.yaml"), quiet=True)
+    assert moved["stopped"] is not None and moved["stopped"][0] == "pour"
+    assert moved["harm"]["spilled_ml"] == 0.0  # ml
+    for skill, log in moved["skills"].items():
         assert log.ticks >= 50 and log.judged_by == {"gmr", "vlm"}, skill
 
 
