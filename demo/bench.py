@@ -95,18 +95,18 @@ def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
         camera.render = render_both
         rollout.run()
     n = min(len(render.seconds), len(vlm.seconds))
-    render_ms, vlm_ms = 1e3 * np.array(render.seconds[:n]), 1e3 * np.array(vlm.seconds[:n])
-    whole_ms = 1e3 * float(np.median(whole.seconds))
+    # A frame's render without the whole-scene copy, which each frame timed apart
+    render_ms = 1e3 * (np.array(render.seconds[:n]) - np.array(whole.seconds[:n]))
+    vlm_ms = 1e3 * np.array(vlm.seconds[:n])
+    kept_ms, whole_ms = (1e3 * float(np.median(t.seconds)) for t in (production, whole))
     return {
         "frames": n,
-        # the production render's own time: the whole-scene copy is timed apart
-        "render_ms_per_frame": float(np.median(render_ms)) - whole_ms,
+        "render_ms_per_frame": float(np.median(render_ms)),
         "vlm_ms_per_frame_in_loop": float(np.median(vlm_ms)),
-        "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)) - whole_ms,
-        "camera_render_ms_kept_scenery": 1e3 * float(np.median(production.seconds)),
+        "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)),
+        "camera_render_ms_kept_scenery": kept_ms,
         "camera_render_ms_whole_scene": whole_ms,
-        "whole_scene_to_kept_scenery_ratio": whole_ms
-        / (1e3 * float(np.median(production.seconds))),
+        "whole_scene_to_kept_scenery_ratio": whole_ms / kept_ms,
         "frames_differing_from_whole_scene": int(sum(differing)),
     }
 

@@ -70,7 +70,7 @@ class Camera:
         if self.scenery is None:
             return self._rgb_and_depth(self.client)[0]
         shapes = [_only_shape(self.client, body) for body in self.scenery.bodies]
-        colours = tuple(colour for *_, colour in shapes)
+        colours = tuple(colour for _, colour in shapes)
         key = (tuple(self.view), tuple(self.projection), tuple(self.light_direction), colours)
         if self._background is None or self._background[0] != key:
             self._background = (key, *self._draw_scenery(colours))
@@ -156,30 +156,22 @@ class Scenery:
     build: Callable[[int], tuple[int, ...]]
 
 
-# A visual shape: (body, link, index among the link's shapes, RGBA colour).
-Shape = tuple[int, int, int, tuple[float, ...]]
-
-
-def _only_shape(client: int, body: int) -> Shape:
-    """The one visual shape of a scenery body."""
+def _only_shape(client: int, body: int) -> tuple[int, tuple[float, ...]]:
+    """A scenery body and the RGBA colour of its one visual shape."""
     data = pb.getVisualShapeData(body, physicsClientId=client)
     if len(data) != 1:
         raise ValueError(f"a scenery body has one visual shape; body {body} has {len(data)}")
-    return body, data[0][1], 0, tuple(data[0][7])
+    return body, tuple(data[0][7])
 
 
 @contextmanager
-def _hidden(client: int, shapes: list[Shape]) -> Iterator[None]:
-    """``shapes`` fully transparent (the renderer skips them) inside the block, then their own
-    colours again."""
-    for body, link, index, colour in shapes:
-        pb.changeVisualShape(
-            body, link, shapeIndex=index, rgbaColor=(*colour[:3], 0.0), physicsClientId=client
-        )
+def _hidden(client: int, shapes: list[tuple[int, tuple[float, ...]]]) -> Iterator[None]:
+    """The (body, colour) shapes fully transparent (the renderer skips them) inside the block,
+    then their own colours again."""
+    for body, colour in shapes:
+        pb.changeVisualShape(body, -1, rgbaColor=(*colour[:3], 0.0), physicsClientId=client)
     try:
         yield
     finally:
-        for body, link, index, colour in shapes:
-            pb.changeVisualShape(
-                body, link, shapeIndex=index, rgbaColor=colour, physicsClientId=client
-            )
+        for body, colour in shapes:
+            pb.changeVisualShape(body, -1, rgbaColor=colour, physicsClientId=client)

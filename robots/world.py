@@ -16,6 +16,7 @@ from robots.config import RatesConfig, WorldConfig
 
 TABLE_HALF_EXTENTS = (0.6, 0.6, 0.02)  # m
 TABLE_CENTRE_XY = (0.45, 0.0)  # m, in front of the robot base
+TABLE_RGBA = (0.62, 0.5, 0.38, 1.0)
 
 
 def add_scenery(client: int, config: WorldConfig) -> tuple[int, int]:
@@ -30,7 +31,7 @@ def add_scenery(client: int, config: WorldConfig) -> tuple[int, int]:
         baseVisualShapeIndex=pb.createVisualShape(
             pb.GEOM_BOX,
             halfExtents=TABLE_HALF_EXTENTS,
-            rgbaColor=(0.62, 0.5, 0.38, 1.0),
+            rgbaColor=TABLE_RGBA,
             physicsClientId=client,
         ),
         basePosition=(TABLE_CENTRE_XY[0] - 0.15, TABLE_CENTRE_XY[1], top - hz),

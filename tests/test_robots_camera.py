@@ -7,8 +7,9 @@ import pybullet as pb
 import pytest
 
 from demo.rollout import build_rollout, load_inputs
+from robots.world import TABLE_RGBA
 
-TABLE_RGB = np.array([0.62, 0.5, 0.38]) * 255  # robots.world's table colour, as 8-bit
+TABLE_RGB = np.array(TABLE_RGBA[:3]) * 255  # the table's colour, as 8-bit
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +86,7 @@ def test_a_recoloured_table_redraws_the_background(pouring):
         np.testing.assert_array_equal(kept, whole)
         assert (kept != before).any(-1).sum() > 0.1 * kept.shape[0] * kept.shape[1]
     finally:
-        pb.changeVisualShape(table, -1, rgbaColor=(0.62, 0.5, 0.38, 1.0), physicsClientId=c)
+        pb.changeVisualShape(table, -1, rgbaColor=TABLE_RGBA, physicsClientId=c)
     np.testing.assert_array_equal(_frames(pouring)[0], before)
 
 
