@@ -14,11 +14,15 @@ Order of work (fixed):
                          ``max_retries`` retries ends the episode ``aborted`` at the retreat
                          pose
 
-A retry either restarts the skill from the pose it started at or resumes it from the setpoint
-and phase it was interrupted at (the skill's ``retry``); both poses are kept in the skill's
-object frame and mapped through the object's re-perceived pose, so a retry follows a moved
-glass or box. The wait for the monitor's all-clear is where the skill's expectations hold and
-the arm is safe, judged as an execution of the skill at the progress the retry starts from:
+A retry either restarts the skill from its start or resumes it from the setpoint and phase it
+was interrupted at (the skill's ``retry``). The start is the one its demonstrations share (the
+DMP's learned start, object frame), not the pose the failed try began at: that pose, kept in
+the frame of an object that was mislocated, lies off the demonstrated course relative to the
+object found again (an overshoot's 7-10 cm, which the approach's GMR judges anomalous for the
+whole wait). Both poses are mapped through the object's re-perceived pose, so a retry follows
+a moved glass or box. The wait for the monitor's all-clear is where the skill's expectations
+hold and the arm is safe, judged as an execution of the skill at the progress the retry starts
+from:
 
 * restart: move to the skill's start, then wait there (its expected course begins there; a
   wait at the retreat pose, which lies on no skill's course, is judged anomalous by a GMR
@@ -191,8 +195,6 @@ class TaskExecutor:
         self._first_reaction_t: float | None = None
         self._first_reaction_expert: str | None = None
         self._last_decision: Decision | None = None
-        # Each skill's first start pose in its object frame: where a restarted retry begins.
-        self._start_in_object: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._next_frame_t = 0.0
         self._steps = 0
         self._setpoint: dict[str, np.ndarray] | None = None  # the last command, base frame
@@ -272,7 +274,7 @@ class TaskExecutor:
                 self.settings.reperceive(skill.object)
             resume = skill.retry == "resume"
             progress = result.progress if resume else 0.0
-            start = result.setpoint_in_object if resume else self._start_in_object[skill.id]
+            start = result.setpoint_in_object if resume else self._learned_start(skill)
             target = pose_compose(*self._object(skill), *start)
             # Wait where the skill's expectations hold and the arm is safe: a restart at the
             # skill's start (it begins there); a resume at the retreat pose, since its own
@@ -295,6 +297,12 @@ class TaskExecutor:
     def _object(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray]:
         return self.robot.object_pose(skill.object)
 
+    def _learned_start(self, skill: SkillDefinition) -> tuple[np.ndarray, np.ndarray]:
+        """Where a restart begins: the mean start of the skill's demonstrations, in its object
+        frame (position m, quaternion xyzw), which is where its expected course begins."""
+        dmp = self.dmps[skill.id]
+        return dmp.start_position_.copy(), dmp.start_quaternion_.copy()
+
     def _run_skill(
         self, skill: SkillDefinition, progress: float = 0.0
     ) -> Outcome | Interruption | None:
@@ -306,8 +314,6 @@ class TaskExecutor:
         if self._setpoint is not None and progress > 0.0:
             start = self._setpoint["position"], self._setpoint["quaternion"]
         object_pose = self._object(skill)
-        if self._attempt == 0:
-            self._start_in_object[skill.id] = pose_in_frame(*start, *object_pose)
         dmp.reset(start_pose=start, object_pose=object_pose, progress=progress)
         q_ref = skill.keyframes[0].quaternion()
         timeout = skill.timeout_factor * dmp.tau

@@ -11,11 +11,11 @@ Policies (the scenario's ``supervisor.type``):
   most): the executor re-perceives the skill's object, waits until the monitor has judged the
   scene normal for ``settle_time`` s (at the skill's start pose for a restart, at the retreat
   pose in the object's frame as perceived again for a resume), moves to where the retry starts
-  (the skill's start pose, or the interrupted setpoint for a skill that resumes; both in the
-  object frame as perceived again) and runs the skill again as a new monitored execution. An
-  anomaly on the last try ends the episode ``aborted`` at the retreat pose (the safe pose), as
-  does a scene not judged normal within ``settle_timeout`` s. The sequence is
-  :mod:`skills.executor`'s; this module says which policies recover.
+  (the start the skill's demonstrations share, or the interrupted setpoint for a skill that
+  resumes; both in the object frame as perceived again) and runs the skill again as a new
+  monitored execution. An anomaly on the last try ends the episode ``aborted`` at the retreat
+  pose (the safe pose), as does a scene not judged normal within ``settle_timeout`` s. The
+  sequence is :mod:`skills.executor`'s; this module says which policies recover.
 
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
 the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the

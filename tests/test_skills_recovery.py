@@ -177,6 +177,43 @@ def test_restart_goes_back_to_the_start_pose_in_the_new_object_frame():
     np.testing.assert_allclose(p, start_rel, atol=5e-3)
 
 
+def test_restart_after_a_mislocated_object_begins_on_the_demonstrated_course():
+    # The first look misplaced the object by 8 cm (an overshoot's perception error); the skill
+    # began where the robot stood, 8 cm off its demonstrated start relative to the true object.
+    # The retry must start where the demonstrations did relative to the object found again,
+    # not 8 cm off it, where a GMR on the object-frame pose would keep the wait anomalous.
+    offset = np.array((0.0, 0.08, 0.0))
+    robot = FakeRobot(
+        position=START[0], orientation=START[1], objects={"target": (OBJECT[0] + offset, OBJECT[1])}
+    )
+    log = TickLog()
+
+    def reperceive(name):
+        robot.objects[name] = OBJECT
+
+    config = SupervisorConfig(type="recover", hold_time=0.2, settle_time=0.3, settle_timeout=3.0)
+    executor = TaskExecutor(
+        robot,
+        [SKILL],
+        {SKILL.id: _fitted_dmp(SKILL)},
+        Monitor(_in_window(0.45, 0.5)),
+        make_policy(config),
+        config,
+        ExecutorSettings(
+            control_steps_per_tick=50, settle_time=0.3, hooks_post=[log], reperceive=reperceive
+        ),
+    )
+    outcome = executor.run()
+    assert outcome.status == "success" and outcome.retries == 1
+    first_retry_tick = np.flatnonzero(
+        (log.column("attempt") == 1) & (log.column("phase") == "skill")
+    )[0]
+    p = log.ticks[first_retry_tick].observation.features["pos_rel"]
+    np.testing.assert_allclose(p, START[0] - OBJECT[0], atol=5e-3)  # the demonstrated start
+    goal = pose_compose(*OBJECT, GOAL_IN_OBJECT, OBJECT[1])[0]
+    assert np.linalg.norm(robot.tcp_pose()[0] - goal) < 2e-3  # the true object's goal, m
+
+
 def test_an_anomaly_after_the_last_skill_ends_halted_with_nothing_to_retry():
     # Where the final hold begins, from a quiet run (the fake robot is deterministic); then the
     # same run with an alarm 0.1 s into that hold, when no skill is left to try again.
