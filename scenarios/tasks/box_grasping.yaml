@@ -109,11 +109,6 @@ training:
     variety:
       nominal: {randomisation.object_position: 0.07}
     episodes_per_scenario: 6
-    # Each frame drawn once more from a camera moved +-2 cm per axis under a light turned
-    # +-0.4, as pouring's (its task file says why): without it the held-out camera_moved
-    # (eye 5 cm, axis 3 deg) stopped 13 of 20 nominal grasps (README, Generalisation), every
-    # stop the VLM's. The settings are pouring's, not tuned on box grasping's held-out runs.
-    views: {count: 1, eye_jitter: 0.02, target_jitter: 0.02, light_jitter: 0.4}
     camera_hz: 5
     epochs: 40
     # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it
