@@ -23,6 +23,7 @@ import platform
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -391,6 +392,24 @@ def _successful(
     return done[:count]
 
 
+# The libraries whose numerics shape the models: the simulated demonstrations (pybullet, numpy),
+# the GMR's EM (scikit-learn, scipy) and the VLM (torch). A retrain elsewhere can differ where
+# one of them does (a box-grasping GMR retrained in a fresh environment moved its means by up
+# to 0.02 while the DMPs agreed to 1e-13), so the provenance names each version.
+MODEL_LIBRARIES = ("numpy", "scipy", "scikit-learn", "torch", "pybullet")
+
+
+def library_versions(names: Sequence[str] = MODEL_LIBRARIES) -> dict[str, str]:
+    """Installed version of each distribution in ``names`` ("not installed" if absent)."""
+    versions = {}
+    for name in names:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
 @dataclass
 class TrainingReport:
     directory: Path
@@ -463,6 +482,7 @@ def train_task(
         },
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "libraries": library_versions(),
     }
     save_dmps(directory / "dmps.json", dmps, provenance)
     save_gmr_expert(gmr, directory / "gmr.npz", provenance)

@@ -39,3 +39,18 @@ def test_the_dataset_file_keeps_unlabelled_frames(tmp_path):
     back = read_dataset(path)
     assert [e["labels"].tolist() for e in back] == [[0, UNLABELLED], [2]]
     assert back[0]["texts"] == ["pour 0", "pour 1"]
+
+
+def test_the_provenance_names_the_installed_version_of_every_model_library():
+    import sklearn
+    import torch
+
+    from demo.training import MODEL_LIBRARIES, library_versions
+
+    versions = library_versions()
+    assert set(versions) == set(MODEL_LIBRARIES)
+    assert versions["scikit-learn"] == sklearn.__version__
+    assert versions["torch"] == torch.__version__
+    assert library_versions(["no-such-distribution-xyz"]) == {
+        "no-such-distribution-xyz": "not installed"
+    }
