@@ -146,6 +146,15 @@ class SensorsConfig:
 
     force_noise_std: float = field(default=0.0, metadata={"min": 0.0, "doc": "N"})
     torque_noise_std: float = field(default=0.0, metadata={"min": 0.0, "doc": "Nm"})
+    force_bias: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0),
+        metadata={
+            "length": 3,
+            "doc": "N, base frame: a constant offset added to the force reading (a real "
+            "Panda's external-force estimate reads about 1-2 N per axis at rest, depending on "
+            "the pose: franka_ros issue 404)",
+        },
+    )
     lowpass_hz: float = field(
         default=0.0, metadata={"min": 0.0, "doc": "cut-off of the wrench filter; 0 = off"}
     )
@@ -217,6 +226,16 @@ class RandomisationConfig:
     )
     friction: Sampled = field(default=0.8, metadata={"min": 0.0, "max": 5.0})
     wrench_noise: Sampled = field(default=0.0, metadata={"min": 0.0, "doc": "N, force std"})
+    wrench_bias: float = field(
+        default=0.0,
+        metadata={
+            "min": 0.0,
+            "max": 10.0,
+            "doc": "N, +- per base axis of a constant force offset drawn per episode and added "
+            "to sensors.force_bias (a Panda's estimate at rest read (1.4, -0.4, 1.7) N in "
+            "one report, franka_ros issue 404); 0 draws nothing",
+        },
+    )
     camera_jitter: float = field(
         default=0.0, metadata={"min": 0.0, "max": 0.2, "doc": "m, +- per axis of the camera's eye"}
     )

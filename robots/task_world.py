@@ -87,6 +87,9 @@ class TaskWorld:
         noise = sample(r.wrench_noise, rng)
         if noise > 0.0:
             sensors = replace(sensors, force_noise_std=max(sensors.force_noise_std, noise))
+        if r.wrench_bias > 0.0:  # drawn only when asked for: other files keep their streams
+            bias = np.add(sensors.force_bias, rng.uniform(-r.wrench_bias, r.wrench_bias, 3))
+            sensors = replace(sensors, force_bias=tuple(bias.tolist()))
         self.world = World(world, rates)
         eye_offset = rng.uniform(-r.camera_jitter, r.camera_jitter, 3) if r.camera_jitter else None
         # Drawn only when asked for, so that files without it keep their random streams.

@@ -10,8 +10,10 @@ frame's origin. We turn it into the *external* wrench acting on the tool, in the
 with ``R`` the hand frame's rotation, ``g = (0, 0, gravity)``, ``m_tool`` the hand, fingers and
 any known payload, and ``r_com`` their centre of mass relative to the hand frame origin (base
 frame). In free air at rest both are zero; a 1 kg weight hanging from the tool reads
-``f_ext = (0, 0, -9.81) N``. Torques are about the sensor (hand frame) origin. Inertial forces
-of the tool while it accelerates are not compensated (they are real signal at < 1 N here).
+``f_ext = (0, 0, -9.81) N``. A real wrench estimate is not zero there: ``force_bias`` adds a
+constant offset (``f_ext + b``), then noise and the low-pass follow. Torques are about the
+sensor (hand frame) origin. Inertial forces of the tool while it accelerates are not
+compensated (they are real signal at < 1 N here).
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ class WristSensor:
         else:
             self._alpha = 1.0
         self._filtered: np.ndarray | None = None
+        # A constant force offset (3,), N, base frame, or None for an unbiased sensor
+        self._force_bias = np.asarray(config.force_bias, float) if any(config.force_bias) else None
         # Per-axis noise std (6,), N then Nm, or None for a noiseless sensor (formed once)
         self._noise_std = (
             np.repeat((config.force_noise_std, config.torque_noise_std), 3)
@@ -117,6 +121,8 @@ class WristSensor:
         # r x (0, 0, w) = (r_y w, -r_x w, 0), written out: np.cross costs ~15 us on 3-vectors
         wrench[3] -= r[1] * w
         wrench[4] += r[0] * w
+        if self._force_bias is not None:
+            wrench[:3] += self._force_bias
         if self._noise_std is not None:
             wrench = wrench + self.rng.normal(0.0, 1.0, 6) * self._noise_std
         if self._filtered is None or self._alpha >= 1.0:

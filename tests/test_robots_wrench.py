@@ -79,3 +79,31 @@ def test_lowpass_reduces_noise():
         sim.step()
         samples.append(sim.wrench()[:3])
     assert np.std(np.asarray(samples)[50:]) < 0.25
+
+
+def test_a_force_bias_offsets_the_free_air_reading_by_its_newtons():
+    bias = (1.4, -0.4, 1.7)  # N: a Panda's estimate at rest in franka_ros issue 404
+    sim = make_sim(sensors=SensorsConfig(force_bias=bias))
+    _settle(sim, 0.5)
+    np.testing.assert_allclose(sim.wrench()[:3], bias, atol=0.05)
+    np.testing.assert_allclose(sim.wrench()[3:], 0.0, atol=0.05)  # torques stay unbiased
+
+
+def test_the_randomised_bias_is_drawn_per_episode_within_its_range_and_read_at_rest():
+    from dataclasses import replace
+
+    from demo.task import load_task
+    from robots.box_grasping import BoxGraspingWorld
+    from robots.config import RandomisationConfig
+
+    task = load_task("box_grasping")
+    world = BoxGraspingWorld(
+        task.world,
+        np.random.default_rng(3),
+        randomisation=replace(RandomisationConfig(), wrench_bias=2.0),
+    )
+    bias = np.asarray(world.robot.sensor.config.force_bias)
+    assert bias.shape == (3,) and np.all(np.abs(bias) <= 2.0) and np.linalg.norm(bias) > 0.1
+    for _ in range(250):  # 0.5 s at rest
+        world.robot.step()
+    np.testing.assert_allclose(world.robot.wrench()[:3], bias, atol=0.3)  # N
