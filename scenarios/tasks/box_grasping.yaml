@@ -113,7 +113,8 @@ training:
     # 334 s, validation accuracy 0.962): on held-out test episodes 600-619 it stopped 17 of 20
     # nominal grasps under the moved camera (the shipped models: 10 of 20, same episodes) and
     # 18 of 20 under paraphrased descriptions (shipped: 0 of 20), every stop the VLM's, the
-    # paraphrased ones in the approach at 1.0 s (README, Generalisation).
+    # paraphrased ones in the approach at 1.0 s (README, Generalisation: both VLMs read the
+    # text, and the paraphrase's unknown words move some frames between pre and effect).
     camera_hz: 5
     epochs: 40
     # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it
