@@ -102,6 +102,16 @@ class VLMDataSettings:
             "file's description and these"
         },
     )
+    text_dropout: float = field(
+        default=0.0,
+        metadata={
+            "min": 0.0,
+            "max": 1.0,
+            "doc": "probability that a training frame's description is replaced by unknown "
+            "words, so that the VLM also judges frames from the image alone, as it must for a "
+            "wording it cannot read (detectors.vlm_train.drop_text)",
+        },
+    )
 
 
 @dataclass(frozen=True)

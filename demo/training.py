@@ -624,6 +624,7 @@ def _train_vlm_stage(
     config = VLMTrainConfig(
         epochs=plan.epochs,
         time_limit_s=plan.time_limit_s,
+        text_dropout=plan.text_dropout,
         seed=task.training.seed % (2**31),
         progress=progress,
     )
@@ -634,6 +635,7 @@ def _train_vlm_stage(
         "unlabelled_frames": unlabelled,
         "camera_hz": plan.camera_hz,
         "extra_views": asdict(plan.views),
+        "text_dropout": plan.text_dropout,
         "arm_visual": ", ".join(sorted(arm_visuals)),
     }
     model, report = train_vlm(

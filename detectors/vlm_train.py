@@ -53,6 +53,11 @@ class VLMTrainConfig:
         jitter: Max relative per-channel gain change; offsets are up to half of it.
         max_shift: Max shift as a fraction of the image side.
         consistency_weight: Weight of the same-episode, same-label consistency term.
+        text_dropout: Probability that a training frame's description is replaced by unknown
+            words (every token ``<unk>``, the padding kept): the VLM then also learns to judge
+            a frame from the image alone, which is what it must do with a wording it cannot
+            read (a user's own words map to ``<unk>``). Condition dropout, as classifier-free
+            guidance trains its unconditional model. 0 draws nothing.
         num_threads: torch threads during training (None: leave as is).
         time_limit_s: Stop after this much wall time (None: no limit). A guard against a
             runaway, not a stopping rule: when it ends training, the weights depend on the
@@ -80,10 +85,22 @@ class VLMTrainConfig:
     jitter: float = 0.15
     max_shift: float = 0.06
     consistency_weight: float = 0.1
+    text_dropout: float = 0.0
     num_threads: int | None = None
     time_limit_s: float | None = None
     calibrate: bool = True
     progress: bool = True
+
+
+def drop_text(tokens: torch.Tensor, p: float, gen: torch.Generator) -> torch.Tensor:
+    """``tokens`` (B, L) with each row's words, with probability ``p``, replaced by ``<unk>``
+    (index 1); padding (index 0) stays, so a dropped description keeps its length."""
+    if p <= 0.0:
+        return tokens
+    dropped = torch.rand(tokens.shape[0], generator=gen) < p
+    out = tokens.clone()
+    out[dropped.unsqueeze(1) & (tokens != 0)] = 1
+    return out
 
 
 def split_by_episode(
@@ -238,7 +255,8 @@ def train_vlm(
                     x = images[b].float() / 255.0
                     if cfg.augment:
                         x = _augment(x, cfg, gen)
-                    logits = net((x - mean_t) / std_t, tokens[b])
+                    text = drop_text(tokens[b], cfg.text_dropout, gen)
+                    logits = net((x - mean_t) / std_t, text)
                     loss = F.cross_entropy(logits, y_all[b])
                     if cfg.consistency_weight > 0:
                         probs = logits.softmax(-1)

@@ -255,3 +255,17 @@ def test_vlm_training_says_when_its_wall_time_limit_ended_it():
     cfg = VLMTrainConfig(img_size=32, epochs=5, seed=0, progress=False, time_limit_s=1e-6)
     _, report = train_vlm(frames, caps, labels, eps, cfg)
     assert report["stopped_by"] == "time_limit" and report["epochs_run"] == 1
+
+
+def test_text_dropout_replaces_whole_descriptions_by_unknown_words_and_keeps_the_padding():
+    from detectors.vlm_train import drop_text
+
+    tokens = torch.tensor([[5, 7, 3, 0, 0]] * 2000)  # three words, two pads
+    gen = torch.Generator().manual_seed(0)
+    out = drop_text(tokens, 0.3, gen)
+    dropped = (out[:, :3] == 1).all(dim=1)
+    kept = (out[:, :3] == tokens[:, :3]).all(dim=1)
+    assert bool((dropped | kept).all())  # a row is dropped whole or not at all
+    assert 0.27 < float(dropped.float().mean()) < 0.33  # the configured share of 0.3
+    assert bool((out[:, 3:] == 0).all())  # padding stays
+    assert drop_text(tokens, 0.0, gen) is tokens  # 0 draws nothing
