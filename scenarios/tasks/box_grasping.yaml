@@ -115,11 +115,6 @@ training:
     # 18 of 20 under paraphrased descriptions (shipped: 0 of 20), every stop the VLM's, the
     # paraphrased ones in the approach at 1.0 s (README, Generalisation: both VLMs read the
     # text, and the paraphrase's unknown words move some frames between pre and effect).
-    # A third of the training frames see their description as unknown words (every word
-    # <unk>), so the VLM also learns to judge a grasp from the image alone: a user's own wording
-    # reaches it as <unk> (heldout/box_grasping/paraphrased.yaml). 0.3 was set before any run,
-    # not tuned (README, Generalisation, for what it did).
-    text_dropout: 0.3
     camera_hz: 5
     epochs: 40
     # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it
