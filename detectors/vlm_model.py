@@ -47,6 +47,7 @@ VLM_FORMAT = "moe-demo/vlm"
 VLM_FORMAT_VERSION = 2
 CLASS_NAMES: tuple[str, ...] = ("pre", "effect", "unsatisfied")
 PAD, UNK = "<pad>", "<unk>"
+PAD_ID, UNK_ID = 0, 1  # their indices in every vocabulary (WordTokenizer checks)
 
 
 class WordTokenizer:
@@ -80,8 +81,8 @@ class WordTokenizer:
 
     def encode(self, text: str) -> list[int]:
         """Token ids, padded to ``max_len``; an empty text becomes a single ``<unk>``."""
-        ids = [self.index.get(w, 1) for w in self.words(text)][: self.max_len] or [1]
-        return ids + [0] * (self.max_len - len(ids))
+        ids = [self.index.get(w, UNK_ID) for w in self.words(text)][: self.max_len] or [UNK_ID]
+        return ids + [PAD_ID] * (self.max_len - len(ids))
 
 
 def _encoder(d: int, heads: int, layers: int, dropout: float) -> nn.TransformerEncoder:

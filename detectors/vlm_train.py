@@ -29,7 +29,15 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from detectors.calibration import FeatureDensity, fit_temperature, reliability, softmax
-from detectors.vlm_model import CLASS_NAMES, ConditionNet, VLMModel, WordTokenizer, resize_frames
+from detectors.vlm_model import (
+    CLASS_NAMES,
+    PAD_ID,
+    UNK_ID,
+    ConditionNet,
+    VLMModel,
+    WordTokenizer,
+    resize_frames,
+)
 
 WARMUP_FRACTION = 0.15  # of the epochs: the one-cycle schedule's rising learning rate
 
@@ -93,13 +101,13 @@ class VLMTrainConfig:
 
 
 def drop_text(tokens: torch.Tensor, p: float, gen: torch.Generator) -> torch.Tensor:
-    """``tokens`` (B, L) with each row's words, with probability ``p``, replaced by ``<unk>``
-    (index 1); padding (index 0) stays, so a dropped description keeps its length."""
+    """``tokens`` (B, L) with each row's words, with probability ``p``, replaced by ``<unk>``;
+    the padding stays, so a dropped description keeps its length."""
     if p <= 0.0:
         return tokens
     dropped = torch.rand(tokens.shape[0], generator=gen) < p
     out = tokens.clone()
-    out[dropped.unsqueeze(1) & (tokens != 0)] = 1
+    out[dropped.unsqueeze(1) & (tokens != PAD_ID)] = UNK_ID
     return out
 
 
