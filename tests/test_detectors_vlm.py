@@ -178,10 +178,19 @@ def synthetic_frames(seed, n_eps, per_ep=6, size=64):
 def test_vlm_learns_synthetic_frames():
     # 32 x 32 input (2 x 2 visual tokens) reaches >= 95 % in 30 epochs (~35 s on two quiet
     # cores); the default 64 x 64 model needs ~12 epochs of a larger set on the same task.
-    # Bounded by epochs, not by wall time: a loaded machine must not change the outcome.
+    # Bounded by epochs, not by wall time: a loaded machine must not change the outcome. One
+    # training thread: with two the weights differ in their last digits and the noise frames
+    # fell inside the feature density (OOD median 0.61) when this test ran alone.
     frames, caps, labels, eps = synthetic_frames(0, 200)
     cfg = VLMTrainConfig(
-        img_size=32, epochs=30, patience=30, lr=3e-3, seed=0, progress=False, time_limit_s=None
+        img_size=32,
+        epochs=30,
+        patience=30,
+        lr=3e-3,
+        seed=0,
+        progress=False,
+        time_limit_s=None,
+        num_threads=1,
     )
     model, report = train_vlm(frames, caps, labels, eps, cfg, provenance={"data": "synthetic"})
     assert report["val_acc"] >= 0.95, report["history"]
