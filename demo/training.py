@@ -480,6 +480,7 @@ def train_task(
         "gmr_samples": {
             s: int(sum(len(next(iter(e.values()))) for e in eps)) for s, eps in gmr_data.items()
         },
+        "gmr_thresholds": {s: m.threshold_report() for s, m in gmr.models.items()},
         "python": platform.python_version(),
         "numpy": np.__version__,
         "libraries": library_versions(),
@@ -491,6 +492,7 @@ def train_task(
         f"DMPs and GMR from {plan.kinesthetic_demos} demonstrations "
         f"+ {plan.autonomous_runs} autonomous runs -> {directory}"
     )
+    log(threshold_summary(provenance["gmr_thresholds"]))
 
     if vlm:
         provenance["vlm"] = _train_vlm_stage(
@@ -506,6 +508,24 @@ def train_task(
     provenance["wall_seconds"] = round(time.perf_counter() - t_start, 1)
     (directory / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
     return TrainingReport(directory, provenance)
+
+
+def threshold_summary(reports: Mapping[str, Mapping]) -> str:
+    """One line on the GMR's thresholds: how many the paper's rule (the training maximum) set
+    and how many the floor (``min_threshold``) raised."""
+    total = floored = 0
+    parts = []
+    for skill, report in reports.items():
+        for name, mod in report.items():
+            if not isinstance(mod, Mapping):
+                continue
+            total += report["components"]
+            floored += mod["set_by_floor"]
+            parts.append(f"{skill}/{name} max {mod['training_max'][2]:.2f}")
+    return (
+        f"GMR thresholds: {total - floored} of {total} the training maximum (paper), "
+        f"{floored} raised to the floor; " + ", ".join(parts)
+    )
 
 
 def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAULT_ALPHA) -> dict:

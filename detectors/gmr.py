@@ -207,6 +207,9 @@ class GMRModel:
         empty_components_: Components to which no training sample was assigned; their
             thresholds fall back to the largest training distance over all samples of that
             modality (the conservative choice: such a component never decided a training tick).
+        d_max_data_: The training maxima before ``spec.min_threshold`` raised any of them,
+            shape of ``d_max_``; set by :meth:`calibrate` (not stored in model files: the
+            training provenance reports how many thresholds the floor set).
     """
 
     spec: GMRSpec
@@ -216,6 +219,7 @@ class GMRModel:
     covariances_: np.ndarray
     d_max_: np.ndarray | None = None
     empty_components_: tuple[int, ...] = ()
+    d_max_data_: np.ndarray | None = field(default=None, repr=False)
     _pre: dict = field(default_factory=dict, repr=False)
     _fast: tuple = field(default=(), repr=False)
 
@@ -473,9 +477,32 @@ class GMRModel:
                 d_max[k] = d_m[sel].max(axis=0)
         empty = tuple(int(k) for k in np.flatnonzero(np.isnan(d_max[:, 0])))
         d_max[list(empty)] = d_m.max(axis=0)
+        self.d_max_data_ = d_max
         self.d_max_ = np.maximum(d_max, max(_D_MAX_FLOOR, self.spec.min_threshold))
         self.empty_components_ = empty
         return self
+
+    def threshold_report(self) -> dict:
+        """How the paper's rule and the floor set this model's thresholds (after calibrate).
+
+        Per modality: the training maxima ``D_max^k`` (min, median, max over components) and
+        how many of the K thresholds ``spec.min_threshold`` raised above them. With N training
+        executions that differ by a smooth offset, a training sample's distance under the
+        covariance fitted to those same executions cannot exceed about ``sqrt(N - 1)``
+        (Samuelson's inequality; 1.7 for N = 4), which is why few, consistent executions need
+        the floor.
+        """
+        if self.d_max_data_ is None:
+            raise ValueError("threshold_report needs a model calibrated in this process")
+        floor = self.spec.min_threshold
+        report = {"min_threshold": float(floor), "components": self.n_components}
+        for j, name in enumerate(self.modalities):
+            data = self.d_max_data_[:, j]
+            report[name] = {
+                "training_max": [float(np.min(data)), float(np.median(data)), float(np.max(data))],
+                "set_by_floor": int(np.sum(data < floor)),
+            }
+        return report
 
 
 # --------------------------------------------------------------------------------- fitting

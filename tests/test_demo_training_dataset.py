@@ -3,7 +3,14 @@ camera does not show) stay in the file and are left out of training."""
 
 import numpy as np
 
-from demo.training import UNLABELLED, label_index, labelled, read_dataset, write_dataset
+from demo.training import (
+    UNLABELLED,
+    label_index,
+    labelled,
+    read_dataset,
+    threshold_summary,
+    write_dataset,
+)
 
 
 def episode(labels: list[int]) -> dict:
@@ -54,3 +61,16 @@ def test_the_provenance_names_the_installed_version_of_every_model_library():
     assert library_versions(["no-such-distribution-xyz"]) == {
         "no-such-distribution-xyz": "not installed"
     }
+
+
+def test_the_threshold_summary_counts_what_the_floor_set():
+    report = {
+        "min_threshold": 2.5,
+        "components": 10,
+        "distance": {"training_max": [0.5, 1.0, 1.7], "set_by_floor": 10},
+        "force": {"training_max": [2.6, 3.0, 4.2], "set_by_floor": 0},
+    }
+    line = threshold_summary({"pour": report})
+    assert "10 of 20 the training maximum" in line
+    assert "10 raised to the floor" in line
+    assert "pour/force max 4.20" in line

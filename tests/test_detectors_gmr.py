@@ -216,3 +216,32 @@ def test_min_threshold_bounds_d_max_from_below():
     bounded = fit_gmr(episodes, GMRSpec(("x",), {"y": ("y",)}, 2, min_threshold=10.0), seed=0)
     assert plain.d_max_.max() < 10.0
     np.testing.assert_allclose(bounded.d_max_, 10.0)
+
+
+def _offset_executions(n: int, seed: int) -> list[dict]:
+    """n executions of a 1 m ramp, each shifted by its own offset (std 1 cm), sensor-clean."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0.0, 1.0, 200)[:, None]
+    return [{"x": x, "y": x + rng.normal(0.0, 0.01)} for _ in range(n)]
+
+
+@pytest.mark.parametrize("n", [4, 12])
+def test_training_maximum_of_offset_executions_stays_below_sqrt_n_minus_1(n):
+    # Samuelson's inequality: under the (1/N) covariance of N executions, none lies farther
+    # than sqrt(N - 1); the reason 4 clean demonstrations need a floor and 12 less so.
+    spec = GMRSpec(("x",), {"y": ("y",)}, n_components=1, min_threshold=2.5)
+    model = fit_gmr(_offset_executions(n, seed=3), spec, seed=0)
+    report = model.threshold_report()
+    assert report["y"]["training_max"][2] <= math.sqrt(n - 1) + 1e-6
+    assert report["y"]["training_max"][2] > 0.5 * math.sqrt(n - 1)
+    # The floor raised the threshold exactly where the training maximum fell short of it,
+    # which with 4 executions it always does (sqrt(3) = 1.73 < 2.5).
+    assert report["y"]["set_by_floor"] == int(report["y"]["training_max"][2] < 2.5)
+    if n == 4:
+        assert report["y"]["set_by_floor"] == 1
+    np.testing.assert_allclose(model.d_max_, np.maximum(model.d_max_data_, 2.5))
+
+
+def test_threshold_report_needs_a_calibrated_model():
+    with pytest.raises(ValueError, match="calibrated in this process"):
+        _random_model(np.random.default_rng(0), 2, 1, {"f": 1})[0].threshold_report()
