@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.linalg import _linalg, _umath_linalg
 
 from robots.config import ControllerConfig
 from robots.panda import ARM_DOF, Panda
@@ -57,8 +58,37 @@ def _orientation_error(q_desired: list[float], q_actual: list[float]) -> tuple[f
     return scale * vx, scale * vy, scale * vz
 
 
+def _floats(values) -> list[float]:
+    """``values`` as a list of Python floats (a list passes through unchanged)."""
+    return values if isinstance(values, list) else np.asarray(values, dtype=float).tolist()
+
+
+def _solve_and_invert(m: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``M^-1 J^T`` and ``Lambda = (J M^-1 J^T + eps I)^-1`` from numpy's own LAPACK kernels.
+
+    The same gufuncs that ``np.linalg.solve`` and ``np.linalg.inv`` call, so the results are
+    bit for bit theirs, under the same error state (a singular matrix raises ``LinAlgError``):
+    the two wrappers' argument checks cost about 9 us of the 13 us, every few control steps.
+    """
+    with np.errstate(
+        call=_linalg._raise_linalgerror_singular,
+        invalid="call",
+        over="ignore",
+        divide="ignore",
+        under="ignore",
+    ):
+        m_inv_jt = _umath_linalg.solve(m, jac.T, signature="dd->d")
+        lam = _umath_linalg.inv(jac @ m_inv_jt + _LAMBDA_REGULARISATION, signature="d->d")
+    return m_inv_jt, lam
+
+
 class CartesianImpedanceController:
     """Computes arm torques that make the TCP behave like a spring-damper about a setpoint.
+
+    The per-step arithmetic runs on Python floats, element by element in the order the numpy
+    expressions in the comments would take (so the torques are bit for bit theirs); only the
+    matrix products stay numpy calls. For 6- and 7-vectors a numpy call costs ten times a float
+    operation.
 
     Args:
         panda: The arm (for kinematics and dynamics queries).
@@ -73,12 +103,12 @@ class CartesianImpedanceController:
         self.stiffness = config.stiffness_array()
         self.damping: np.ndarray | None = None  # None: critical damping from Lambda each step
         self.q_posture = np.asarray(panda.config.initial_q, dtype=float)
-        self._prev_twist_d: np.ndarray | None = None
+        self._prev_twist_d: list[float] | None = None
         self._steps_since_inertia = 0
         self._jac = np.zeros((6, ARM_DOF))
         self._m_inv_jt = np.zeros((ARM_DOF, 6))
         self._lam = np.eye(6)
-        self._critical_damping = np.zeros(6)
+        self._critical_damping = [0.0] * 6
 
     def set_gains(self, stiffness: np.ndarray, damping: np.ndarray | None = None) -> None:
         """Per-axis stiffness (6,) N/m, Nm/rad; damping (6,) or None for critical damping."""
@@ -100,41 +130,87 @@ class CartesianImpedanceController:
 
     def torques(
         self,
-        q_all: np.ndarray,
-        dq_all: np.ndarray,
+        q_all: np.ndarray | list[float],
+        dq_all: np.ndarray | list[float],
         pose: tuple[np.ndarray, np.ndarray],
-        twist: np.ndarray,
+        twist: np.ndarray | list[float],
         pose_d: tuple[np.ndarray, np.ndarray],
-        twist_d: np.ndarray,
+        twist_d: np.ndarray | list[float],
     ) -> np.ndarray:
-        """Arm torques (7,) in Nm for the current state and the Cartesian setpoint."""
-        panda = self.panda
+        """Arm torques (7,) in Nm for the current state and the Cartesian setpoint.
+
+        Every argument may be an array or a list of floats (a list saves its conversion).
+        """
+        return np.array(self.torque_list(q_all, dq_all, pose, twist, pose_d, twist_d))
+
+    def torque_list(
+        self,
+        q_all: np.ndarray | list[float],
+        dq_all: np.ndarray | list[float],
+        pose: tuple[np.ndarray, np.ndarray] | tuple[list[float], list[float]],
+        twist: np.ndarray | list[float],
+        pose_d: tuple[np.ndarray, np.ndarray] | tuple[list[float], list[float]],
+        twist_d: np.ndarray | list[float],
+    ) -> list[float]:
+        """:meth:`torques` as a list of 7 floats (what PyBullet takes)."""
+        q_all, dq_all = _floats(q_all), _floats(dq_all)
         if self._steps_since_inertia % self.config.inertia_update_steps == 0:
-            self._jac = jac = panda.jacobian(q_all)
-            self._m_inv_jt = np.linalg.solve(panda.mass_matrix(q_all), jac.T)  # M^-1 J^T
-            self._lam = np.linalg.inv(jac @ self._m_inv_jt + _LAMBDA_REGULARISATION)
-            self._critical_damping = (
-                2.0 * self.config.damping_ratio * np.sqrt(self.stiffness * np.diag(self._lam))
-            )
+            self._update_inertia(q_all)
         self._steps_since_inertia += 1
-        jac, m_inv_jt, lam = self._jac, self._m_inv_jt, self._lam
-
-        # The pose error on floats, then one array: cheaper than slices of a numpy 6-vector.
-        xd, yd, zd = pose_d[0].tolist()
-        x, y, z = pose[0].tolist()
-        error = np.array(
-            (xd - x, yd - y, zd - z, *_orientation_error(pose_d[1].tolist(), pose[1].tolist()))
-        )
-        damping = self._critical_damping if self.damping is None else self.damping
-        wrench = self.stiffness * error + damping * (twist_d - twist)
-        if self.config.feedforward and self._prev_twist_d is not None:
-            wrench += lam @ ((twist_d - self._prev_twist_d) / self.dt)
-        self._prev_twist_d = twist_d
-
+        posture = self._posture_torque(q_all, dq_all)
+        wrench = self._task_wrench(pose, _floats(twist), pose_d, _floats(twist_d))
         # Null-space posture torque p projected with N = I - J^T Lambda J M^-1, written as
         # N p = p - J^T (Lambda (M^-1 J^T)^T p) so that no 7x7 projector is formed.
-        q, dq = q_all[:ARM_DOF], dq_all[:ARM_DOF]
-        posture = self.config.nullspace_stiffness * (self.q_posture - q)
-        posture -= self.config.nullspace_damping * dq
-        wrench -= lam @ (m_inv_jt.T @ posture)
-        return jac.T @ wrench + posture + panda.bias_torques(q_all, dq_all)
+        ns = (self._lam @ (self._m_inv_jt.T @ np.array(posture))).tolist()
+        wrench = [w - n for w, n in zip(wrench, ns, strict=True)]  # wrench -= ns
+        jt_wrench = (self._jac.T @ np.array(wrench)).tolist()
+        bias = self.panda.bias_torque_list(q_all, dq_all)
+        # jac.T @ wrench + posture + bias
+        return [(a + p) + b for a, p, b in zip(jt_wrench, posture, bias, strict=True)]
+
+    def _update_inertia(self, q_all: list[float]) -> None:
+        """Refresh J, M^-1 J^T, Lambda and the critical damping 2 zeta sqrt(K_i Lambda_ii)."""
+        self._jac = jac = self.panda.jacobian(q_all)
+        self._m_inv_jt, self._lam = _solve_and_invert(self.panda.mass_matrix(q_all), jac)
+        two_zeta = 2.0 * self.config.damping_ratio
+        diag = self._lam.diagonal().tolist()
+        self._critical_damping = [
+            two_zeta * math.sqrt(k * lam_ii)
+            for k, lam_ii in zip(self.stiffness.tolist(), diag, strict=True)
+        ]
+
+    def _posture_torque(self, q_all: list[float], dq_all: list[float]) -> list[float]:
+        """K_n (q_0 - q) - D_n dq over the arm joints (7 floats)."""
+        k, d = self.config.nullspace_stiffness, self.config.nullspace_damping
+        return [
+            k * (q0 - q) - d * dq
+            for q0, q, dq in zip(
+                self.q_posture.tolist(), q_all[:ARM_DOF], dq_all[:ARM_DOF], strict=True
+            )
+        ]
+
+    def _task_wrench(
+        self,
+        pose: tuple[np.ndarray, np.ndarray],
+        twist: list[float],
+        pose_d: tuple[np.ndarray, np.ndarray],
+        twist_d: list[float],
+    ) -> list[float]:
+        """K e + D (V_d - V), plus Lambda a_d with the feed-forward (6 floats)."""
+        xd, yd, zd = _floats(pose_d[0])
+        x, y, z = _floats(pose[0])
+        error = (xd - x, yd - y, zd - z, *_orientation_error(_floats(pose_d[1]), _floats(pose[1])))
+        damping = self._critical_damping if self.damping is None else self.damping.tolist()
+        wrench = [
+            k * e + d * (vd - v)
+            for k, e, d, vd, v in zip(
+                self.stiffness.tolist(), error, damping, twist_d, twist, strict=True
+            )
+        ]
+        if self.config.feedforward and self._prev_twist_d is not None:
+            dt = self.dt
+            accel = [(vd - prev) / dt for vd, prev in zip(twist_d, self._prev_twist_d, strict=True)]
+            ff = (self._lam @ np.array(accel)).tolist()
+            wrench = [w + f for w, f in zip(wrench, ff, strict=True)]  # wrench += Lambda a_d
+        self._prev_twist_d = twist_d
+        return wrench

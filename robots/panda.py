@@ -81,7 +81,8 @@ class Panda:
             raise ValueError(f"{self.config.urdf} has no link or joint {err}") from None
         self.torque_limits = np.asarray(self.config.torque_limits, dtype=float)
         self.max_torque_step = 0.0  # set by set_control_period
-        self._last_torque = np.zeros(ARM_DOF)
+        self._torque_limit_list = self.torque_limits.tolist()
+        self._last_torque = [0.0] * ARM_DOF  # floats: the torque limiter's state
         self.resets = 0  # how often the arm was teleported: cached readings of it are stale
         self._zeros = [0.0] * len(self.dof_joints)
         for link in range(-1, pb.getNumJoints(self.body_id, physicsClientId=client)):
@@ -134,40 +135,55 @@ class Panda:
                 physicsClientId=c,
             )
         # Start the torque-rate limiter from gravity compensation, not from zero torque.
-        q_all, dq_all = self.joint_state()
-        self._last_torque = self.bias_torques(q_all, dq_all)
+        q_all, dq_all = self.joint_state_lists()
+        self._last_torque = self.bias_torque_list(q_all, dq_all)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities of all DoF (arm first, then fingers), rad and rad/s."""
-        states = pb.getJointStates(self.body_id, self.dof_joints, physicsClientId=self.client)
-        # each state is (position, velocity, reaction wrench, motor torque)
-        q, dq, _, _ = zip(*states, strict=True)
+        q, dq = self.joint_state_lists()
         return np.array(q), np.array(dq)
 
-    def jacobian(self, q_all: np.ndarray) -> np.ndarray:
+    def joint_state_lists(self) -> tuple[list[float], list[float]]:
+        """:meth:`joint_state` as lists of floats, what the controller and PyBullet take."""
+        states = pb.getJointStates(self.body_id, self.dof_joints, physicsClientId=self.client)
+        # each state is (position, velocity, reaction wrench, motor torque)
+        return [s[0] for s in states], [s[1] for s in states]
+
+    def jacobian(self, q_all: np.ndarray | list[float]) -> np.ndarray:
         """Geometric TCP Jacobian (6, 7) in the base frame: [v; w] = J dq_arm."""
         lin, ang = pb.calculateJacobian(
             self.body_id,
             self.tcp_link,
             (0.0, 0.0, 0.0),
-            q_all.tolist(),
+            _floats(q_all),
             self._zeros,
             self._zeros,
             physicsClientId=self.client,
         )
-        return np.array(lin + ang)[:, :ARM_DOF]
+        # A (6, 9) array's first 7 columns: the controller's matrix products see this layout.
+        return np.array(lin + ang, dtype=float)[:, :ARM_DOF]
 
     def bias_torques(self, q_all: np.ndarray, dq_all: np.ndarray) -> np.ndarray:
         """Gravity plus Coriolis/centrifugal torques g(q) + C(q, dq) dq of the arm (7,), Nm."""
-        tau = pb.calculateInverseDynamics(
-            self.body_id, q_all.tolist(), dq_all.tolist(), self._zeros, physicsClientId=self.client
-        )
-        return np.asarray(tau[:ARM_DOF])
+        return np.asarray(self.bias_torque_list(q_all, dq_all))
 
-    def mass_matrix(self, q_all: np.ndarray) -> np.ndarray:
+    def bias_torque_list(
+        self, q_all: np.ndarray | list[float], dq_all: np.ndarray | list[float]
+    ) -> list[float]:
+        """:meth:`bias_torques` as a list of 7 floats."""
+        tau = pb.calculateInverseDynamics(
+            self.body_id,
+            _floats(q_all),
+            _floats(dq_all),
+            self._zeros,
+            physicsClientId=self.client,
+        )
+        return list(tau[:ARM_DOF])
+
+    def mass_matrix(self, q_all: np.ndarray | list[float]) -> np.ndarray:
         """Joint-space inertia of the arm (7, 7), kg m^2."""
-        m = pb.calculateMassMatrix(self.body_id, q_all.tolist(), physicsClientId=self.client)
-        return np.asarray(m)[:ARM_DOF, :ARM_DOF]
+        m = pb.calculateMassMatrix(self.body_id, _floats(q_all), physicsClientId=self.client)
+        return np.array(m, dtype=float)[:ARM_DOF, :ARM_DOF]
 
     def tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """TCP position (m), quaternion xyzw, linear (m/s) and angular (rad/s) velocity."""
@@ -182,18 +198,26 @@ class Panda:
         state = np.array(s[4] + s[5] + s[6] + s[7])
         return state[:3], state[3:7], state[7:10], state[10:]
 
-    def apply_torque(self, tau: np.ndarray) -> np.ndarray:
+    def apply_torque(self, tau: np.ndarray | list[float]) -> np.ndarray:
         """Send arm torques after the torque and torque-rate limits; returns what was sent."""
-        # np.minimum/np.maximum: np.clip costs several times more on 7-vectors.
+        return np.array(self.apply_torque_list(_floats(tau)))
+
+    def apply_torque_list(self, tau: list[float]) -> list[float]:
+        """:meth:`apply_torque` on a list of 7 floats; returns the list sent."""
+        # Element by element on floats: numpy calls cost several times more on 7-vectors.
         if self.max_torque_step > 0.0:
-            last, d = self._last_torque, self.max_torque_step
-            tau = np.minimum(np.maximum(tau, last - d), last + d)
-        tau = np.minimum(np.maximum(tau, -self.torque_limits), self.torque_limits)
+            d = self.max_torque_step
+            tau = [
+                _clip(t, last - d, last + d) for t, last in zip(tau, self._last_torque, strict=True)
+            ]
+        tau = [
+            _clip(t, -limit, limit) for t, limit in zip(tau, self._torque_limit_list, strict=True)
+        ]
         pb.setJointMotorControlArray(
             self.body_id,
             self.arm_joints,
             pb.TORQUE_CONTROL,
-            forces=tau.tolist(),
+            forces=tau,
             physicsClientId=self.client,
         )
         self._last_torque = tau
@@ -202,7 +226,7 @@ class Panda:
     @property
     def last_torque(self) -> np.ndarray:
         """The arm torques (7,) Nm sent last, after the limits."""
-        return self._last_torque.copy()
+        return np.array(self._last_torque)
 
     def hold_torque(self) -> None:
         """Re-send the last torques: PyBullet forgets torque commands after each physics step."""
@@ -210,6 +234,19 @@ class Panda:
             self.body_id,
             self.arm_joints,
             pb.TORQUE_CONTROL,
-            forces=self._last_torque.tolist(),
+            forces=self._last_torque,
             physicsClientId=self.client,
         )
+
+
+def _floats(values) -> list[float]:
+    """``values`` as a list of Python floats (a list passes through unchanged)."""
+    return values if isinstance(values, list) else np.asarray(values, dtype=float).tolist()
+
+
+def _clip(t: float, low: float, high: float) -> float:
+    """``np.minimum(np.maximum(t, low), high)`` on floats, NaNs and signed zeros included:
+    ``np.maximum(a, b)`` is ``a if a > b or a != a else b`` (NaN if either is, ``b`` on a tie
+    such as -0.0 against 0.0), ``np.minimum`` alike with ``<``."""
+    t = t if t > low or t != t else low
+    return t if t < high or t != t else high

@@ -83,13 +83,14 @@ class PandaSim:
         self._hooks: list[StepHook] = []
         self._render_hooks: list[Callable[[], None]] = []
         self._filtered_sensor = sensors.lowpass_hz > 0.0
+        self._physics_per_control = self.rates.physics_steps_per_control
         self._control_steps = 0
         self._wrench: np.ndarray | None = None
         # TCP state read after the last step's physics (see _tcp_state) and what it is valid for
         self._tcp: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._tcp_valid_for: tuple[int, int] | None = None  # (physics step, arm resets)
         pos, quat = self.tcp_pose()
-        self._setpoint = (pos, quat, np.zeros(6))
+        self._setpoint = (pos.tolist(), quat.tolist(), [0.0] * 6)
 
     # --- the Robot protocol -------------------------------------------------------------
     @property
@@ -140,8 +141,9 @@ class PandaSim:
         px, py, pz = position.tolist()
         if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3 or not math.isfinite(px + py + pz):
             raise ValueError(f"setpoint must be finite with a unit quaternion, got {orientation}")
-        twist = np.zeros(6) if twist is None else np.asarray(twist, float)
-        self._setpoint = (position, orientation / norm, twist)
+        twist = [0.0] * 6 if twist is None else np.asarray(twist, float).tolist()
+        # Kept as floats for the controller; x / norm is what orientation / norm computes.
+        self._setpoint = ([px, py, pz], [x / norm, y / norm, z / norm, w / norm], twist)
 
     def _tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``Panda.tcp_state()``, read from PyBullet at most once per physics state.
@@ -164,22 +166,32 @@ class PandaSim:
 
     def step(self) -> None:
         panda = self.panda
-        q, dq = panda.joint_state()
+        q, dq = panda.joint_state_lists()
         pos, quat, lin, ang = self._tcp_state()
-        tau = self.controller.torques(
-            q, dq, (pos, quat), np.concatenate((lin, ang)), self._setpoint[:2], self._setpoint[2]
+        position_d, orientation_d, twist_d = self._setpoint
+        # Lists of floats throughout: the controller and PyBullet take them without conversion.
+        tau = self.controller.torque_list(
+            q,
+            dq,
+            (pos.tolist(), quat.tolist()),
+            lin.tolist() + ang.tolist(),
+            (position_d, orientation_d),
+            twist_d,
         )
-        panda.apply_torque(tau)
-        client, body, link = self.world.client, panda.body_id, panda.tcp_link
-        for i in range(self.rates.physics_steps_per_control):
+        panda.apply_torque_list(tau)
+        world = self.world
+        for i in range(self._physics_per_control):
             if i > 0:
                 panda.hold_torque()  # zero-order hold of the torque over the control period
-            t = self.world.time
             if self.disturbances:
-                self.applied_force = apply_forces(client, body, link, self.disturbances, t)
-            self.world.step()
-            for hook in self._hooks:
-                hook(self.world.time)
+                self.applied_force = apply_forces(
+                    world.client, panda.body_id, panda.tcp_link, self.disturbances, world.time
+                )
+            world.step()
+            if self._hooks:
+                t = world.time
+                for hook in self._hooks:
+                    hook(t)
         self._control_steps += 1
         self._tcp, self._tcp_valid_for = None, (self.world.step_count, panda.resets)
         if self._filtered_sensor:

@@ -118,3 +118,63 @@ def test_rotation_setpoint_is_reached():
     for _ in range(2000):
         sim.step()
     assert np.linalg.norm(orientation_error(q_d, sim.tcp_pose()[1])) < 0.01
+
+
+def _numpy_torques(controller, q_all, dq_all, pose, twist, pose_d, twist_d, refresh):
+    """The control law as the numpy expressions the float code reproduces (before issue 15's
+    speed-up): the published figures were measured with these, so they must agree bit for bit."""
+    from robots.impedance import _LAMBDA_REGULARISATION
+
+    panda, config = controller.panda, controller.config
+    if refresh:
+        jac = panda.jacobian(q_all)
+        m_inv_jt = np.linalg.solve(panda.mass_matrix(q_all), jac.T)
+        lam = np.linalg.inv(jac @ m_inv_jt + _LAMBDA_REGULARISATION)
+        damping = 2.0 * config.damping_ratio * np.sqrt(controller.stiffness * np.diag(lam))
+        _numpy_torques.state = jac, m_inv_jt, lam, damping
+    jac, m_inv_jt, lam, damping = _numpy_torques.state
+    error = np.concatenate((pose_d[0] - pose[0], orientation_error(pose_d[1], pose[1])))
+    wrench = controller.stiffness * error + damping * (twist_d - twist)
+    if _numpy_torques.prev is not None:
+        wrench += lam @ ((twist_d - _numpy_torques.prev) / controller.dt)
+    _numpy_torques.prev = twist_d
+    q, dq = q_all[:7], dq_all[:7]
+    posture = config.nullspace_stiffness * (controller.q_posture - q)
+    posture -= config.nullspace_damping * dq
+    wrench -= lam @ (m_inv_jt.T @ posture)
+    return jac.T @ wrench + posture + panda.bias_torques(q_all, dq_all)
+
+
+def test_float_control_law_equals_the_numpy_expressions_bit_for_bit():
+    from demo.controller_checks import minimum_jerk
+
+    sim = make_sim()
+    controller = sim.controller
+    p0, q0 = sim.tcp_pose()
+    _numpy_torques.prev = None
+    for i in range(60):
+        pd, vd = minimum_jerk(p0, p0 + np.array((0.05, 0.1, -0.05)), 0.05, (i + 1) * 1e-3)
+        twist_d = np.concatenate((vd, (0.0, 0.1, 0.0)))
+        q_all, dq_all = sim.panda.joint_state()
+        pose, twist = sim.tcp_pose(), sim.tcp_twist()
+        refresh = controller._steps_since_inertia % controller.config.inertia_update_steps == 0
+        fast = controller.torques(q_all, dq_all, pose, twist, (pd, q0), twist_d)
+        slow = _numpy_torques(controller, q_all, dq_all, pose, twist, (pd, q0), twist_d, refresh)
+        assert np.array_equal(fast, slow), i
+        sim.panda.apply_torque(fast)
+        sim.world.step()
+
+
+def test_torque_clip_is_numpy_minimum_of_maximum_nans_included():
+    from robots.panda import _clip
+
+    nan = float("nan")
+    cases = [(1.0, 0.0, 2.0), (-1.0, 0.0, 2.0), (3.0, 0.0, 2.0), (nan, 0.0, 1.0)]
+    cases += [(0.5, nan, 1.0), (0.5, 0.0, nan), (-0.0, 0.0, 1.0), (0.0, -0.0, 1.0)]
+    cases += [(0.0, -1.0, -0.0), (-0.0, -1.0, 0.0), (2.0, 2.0, 2.0)]
+    for t, low, high in cases:
+        expected = np.minimum(np.maximum(t, low), high)
+        got = _clip(t, low, high)
+        assert (np.isnan(expected) and np.isnan(got)) or (
+            got == expected and np.signbit(got) == np.signbit(expected)
+        ), (t, low, high)
