@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
+from torch.nn.modules import module as _module_state
 
 from detectors.calibration import FeatureDensity, softmax
 from detectors.io import (
@@ -98,6 +99,83 @@ def _encoder(d: int, heads: int, layers: int, dropout: float) -> nn.TransformerE
     return nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
 
 
+class _InferenceEncoder:
+    """Runs an unmasked ``nn.TransformerEncoder`` as ``encoder(x)`` does, in inference without
+    the module's per-call checks.
+
+    With no mask, no grad, eval mode, no hooks and a CPU or CUDA tensor,
+    ``TransformerEncoder.forward`` hands each layer to ``TransformerEncoderLayer.forward``, which
+    calls ``torch._transformer_encoder_layer_fwd`` with exactly the arguments below: the same
+    kernel, so the same bits (``tests/test_detectors_vlm.py``). The two forwards' checks (one
+    walks every submodule for hooks) cost a fifth of a frame's inference. Whatever else
+    (training, grad, hooks, autocast, the fast path turned off, a layer that never takes it)
+    goes through the module.
+    """
+
+    def __init__(self, encoder: nn.TransformerEncoder):
+        self.encoder = encoder
+        self.layers = list(encoder.layers)
+        self.modules = list(encoder.modules())  # the tree is fixed once built
+        self.fusable = encoder.norm is None and all(map(self._fusable, self.layers))
+
+    @staticmethod
+    def _fusable(layer: nn.TransformerEncoderLayer) -> bool:
+        """The static conditions of ``TransformerEncoderLayer.forward``'s fast path."""
+        attn = layer.self_attn
+        return bool(
+            attn.batch_first
+            and attn.in_proj_bias is not None
+            and attn._qkv_same_embed_dim
+            and layer.activation_relu_or_gelu
+            and layer.norm1.eps == layer.norm2.eps
+            and attn.num_heads % 2 == 0
+        )
+
+    def _fused(self, x: torch.Tensor) -> bool:
+        """Whether ``encoder(x)`` would take the fused op in every layer now."""
+        return (
+            self.fusable
+            and not self.encoder.training
+            and not torch.is_grad_enabled()
+            and x.dim() == 3
+            and x.device.type in ("cpu", "cuda")
+            and not torch.is_autocast_enabled()
+            and torch.backends.mha.get_fastpath_enabled()
+            and not _module_state._global_forward_hooks
+            and not _module_state._global_forward_pre_hooks
+            and not any(m._forward_hooks or m._forward_pre_hooks for m in self.modules)
+        )
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        if not self._fused(x):
+            return self.encoder(x)
+        for layer in self.layers:
+            attn = layer.self_attn
+            x = torch._transformer_encoder_layer_fwd(
+                x,
+                attn.embed_dim,
+                attn.num_heads,
+                attn.in_proj_weight,
+                attn.in_proj_bias,
+                attn.out_proj.weight,
+                attn.out_proj.bias,
+                layer.activation_relu_or_gelu == 2,
+                layer.norm_first,
+                layer.norm1.eps,
+                layer.norm1.weight,
+                layer.norm1.bias,
+                layer.norm2.weight,
+                layer.norm2.bias,
+                layer.linear1.weight,
+                layer.linear1.bias,
+                layer.linear2.weight,
+                layer.linear2.bias,
+                None,  # merged mask: neither a src_mask nor a key padding mask
+                None,  # its type
+            )
+        return x
+
+
 class ConditionNet(nn.Module):
     """The network (see the module docstring).
 
@@ -161,6 +239,9 @@ class ConditionNet(nn.Module):
         self.head = nn.Sequential(
             nn.LayerNorm(2 * d), nn.Linear(2 * d, d), nn.GELU(), nn.Linear(d, n_classes)
         )
+        # The unmasked encoders, run in inference without the modules' per-call checks
+        self._state_enc_fast = _InferenceEncoder(self.state_enc)
+        self._cond_enc_fast = _InferenceEncoder(self.cond_enc)
 
     def encode_text(self, tokens: torch.Tensor) -> torch.Tensor:
         """(B, L) token ids -> (B, d) text embeddings (mean over non-padding words)."""
@@ -177,7 +258,7 @@ class ConditionNet(nn.Module):
         """(B, 2d) features the head classifies (its input): what the OOD score measures."""
         v = self.patch_norm(self.stem(images).flatten(2).transpose(1, 2)) + self.vis_pos
         b = v.shape[0]
-        v = self.state_enc(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
+        v = self._state_enc_fast(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
         seq = torch.cat(
             [
                 (self.cond_cls + self.type_emb[0]).expand(b, -1, -1),
@@ -186,7 +267,7 @@ class ConditionNet(nn.Module):
             ],
             dim=1,
         )
-        out = self.cond_enc(seq)
+        out = self._cond_enc_fast(seq)
         # Beside the condition cls token, the head sees a multiplicative text-state term: it
         # makes "does the scene match *this* description" a first-order feature, which the
         # additive attention path only learns slowly on small datasets.

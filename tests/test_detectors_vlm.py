@@ -278,3 +278,30 @@ def test_text_dropout_replaces_whole_descriptions_by_unknown_words_and_keeps_the
     assert 0.27 < float(dropped.float().mean()) < 0.33  # the configured share of 0.3
     assert bool((out[:, 3:] == 0).all())  # padding stays
     assert drop_text(tokens, 0.0, gen) is tokens  # 0 draws nothing
+
+
+def test_inference_encoders_equal_the_modules_bit_for_bit():
+    """The VLM's encoders skip the modules' per-call checks in inference (issue 15): the fused
+    op they call must give what ``encoder(x)`` gives, and training must go through the module."""
+    from detectors.vlm_model import ConditionNet
+
+    torch.manual_seed(0)
+    net = ConditionNet(vocab_size=20, max_text_len=6, img_size=64, state_layers=2).eval()
+    images, tokens = torch.randn(3, 3, 64, 64), torch.randint(1, 20, (3, 6))
+    with torch.inference_mode():
+        fast = net(images, tokens)
+        x = torch.randn(2, 17, 48)
+        for encoder, runner in (
+            (net.state_enc, net._state_enc_fast),
+            (net.cond_enc, net._cond_enc_fast),
+        ):
+            assert runner._fused(x)
+            assert torch.equal(runner(x), encoder(x))
+        # A hook makes both the module and the runner give up the fused op: the slow path
+        handle = net.state_enc.layers[0].register_forward_hook(lambda *a: None)
+        assert not net._state_enc_fast._fused(x)
+        slow = net(images, tokens)
+        handle.remove()
+    torch.testing.assert_close(fast, slow)  # the same function, computed another way
+    net.train()
+    assert not net._state_enc_fast._fused(x)
