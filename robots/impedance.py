@@ -25,7 +25,7 @@ import numpy as np
 from numpy.linalg import _linalg, _umath_linalg
 
 from robots.config import ControllerConfig
-from robots.panda import ARM_DOF, Panda
+from robots.panda import ARM_DOF, Panda, _floats
 
 _LAMBDA_REGULARISATION = 1e-6 * np.eye(6)  # keeps Lambda finite at singular configurations
 
@@ -56,11 +56,6 @@ def _orientation_error(q_desired: list[float], q_actual: list[float]) -> tuple[f
     # 2 atan2(s, w) / s -> 2 as s -> 0 (small-angle limit)
     scale = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
     return scale * vx, scale * vy, scale * vz
-
-
-def _floats(values) -> list[float]:
-    """``values`` as a list of Python floats (a list passes through unchanged)."""
-    return values if isinstance(values, list) else np.asarray(values, dtype=float).tolist()
 
 
 def _solve_and_invert(m: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -139,7 +134,7 @@ class CartesianImpedanceController:
     ) -> np.ndarray:
         """Arm torques (7,) in Nm for the current state and the Cartesian setpoint.
 
-        Every argument may be an array or a list of floats (a list saves its conversion).
+        Every argument may be an array or a list or tuple of floats (which saves a conversion).
         """
         return np.array(self.torque_list(q_all, dq_all, pose, twist, pose_d, twist_d))
 

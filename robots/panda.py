@@ -198,6 +198,18 @@ class Panda:
         state = np.array(s[4] + s[5] + s[6] + s[7])
         return state[:3], state[3:7], state[7:10], state[10:]
 
+    def tcp_state_floats(self) -> tuple[tuple[float, ...], tuple[float, ...], list[float]]:
+        """:meth:`tcp_state` as PyBullet gives it: position, quaternion and twist [v; w] as
+        floats, for the controller (no arrays to make and take apart again)."""
+        s = pb.getLinkState(
+            self.body_id,
+            self.tcp_link,
+            computeLinkVelocity=1,
+            computeForwardKinematics=1,
+            physicsClientId=self.client,
+        )
+        return s[4], s[5], [*s[6], *s[7]]
+
     def apply_torque(self, tau: np.ndarray | list[float]) -> np.ndarray:
         """Send arm torques after the torque and torque-rate limits; returns what was sent."""
         return np.array(self.apply_torque_list(_floats(tau)))
@@ -239,9 +251,11 @@ class Panda:
         )
 
 
-def _floats(values) -> list[float]:
-    """``values`` as a list of Python floats (a list passes through unchanged)."""
-    return values if isinstance(values, list) else np.asarray(values, dtype=float).tolist()
+def _floats(values) -> list[float] | tuple[float, ...]:
+    """``values`` as Python floats: a list or tuple passes through, an array becomes a list."""
+    if type(values) is list or type(values) is tuple:
+        return values
+    return np.asarray(values, dtype=float).tolist()
 
 
 def _clip(t: float, low: float, high: float) -> float:

@@ -164,19 +164,25 @@ class PandaSim:
                 a.flags.writeable = False
         return self._tcp
 
+    def _tcp_floats(self) -> tuple:
+        """The TCP's position, quaternion and twist as floats: the shared reading if one was
+        taken since the last physics step, else straight from PyBullet (the same values)."""
+        if self._tcp is not None and self._tcp_valid_for == (
+            self.world.step_count,
+            self.panda.resets,
+        ):
+            pos, quat, lin, ang = self._tcp
+            return pos.tolist(), quat.tolist(), lin.tolist() + ang.tolist()
+        return self.panda.tcp_state_floats()
+
     def step(self) -> None:
         panda = self.panda
         q, dq = panda.joint_state_lists()
-        pos, quat, lin, ang = self._tcp_state()
+        pos, quat, twist = self._tcp_floats()
         position_d, orientation_d, twist_d = self._setpoint
-        # Lists of floats throughout: the controller and PyBullet take them without conversion.
+        # Floats throughout: the controller and PyBullet take them without conversion.
         tau = self.controller.torque_list(
-            q,
-            dq,
-            (pos.tolist(), quat.tolist()),
-            lin.tolist() + ang.tolist(),
-            (position_d, orientation_d),
-            twist_d,
+            q, dq, (pos, quat), twist, (position_d, orientation_d), twist_d
         )
         panda.apply_torque_list(tau)
         world = self.world
