@@ -342,13 +342,18 @@ class VLMModel:
         # Folding the normalisation into one multiply-add on the uint8 frame.
         self._scale = (1.0 / (255.0 * self.std)).astype(np.float32)
         self._shift = (-self.mean / self.std).astype(np.float32)
+        self._scale_chw, self._shift_chw = self._scale[:, None, None], self._shift[:, None, None]
 
     def to_tensor(self, frames: np.ndarray) -> torch.Tensor:
         """uint8 (N, H, W, 3) or (H, W, 3) RGB -> normalised float (N, 3, S, S)."""
         batch = resize_frames(np.asarray(frames), self.img_size)
         batch = batch[None] if batch.ndim == 3 else batch
-        x = batch.astype(np.float32) * self._scale + self._shift
-        return torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2)))
+        # Channels first while still uint8 (a quarter of the bytes to move), then the
+        # multiply-add in place: each element's float32 arithmetic as before, fewer passes.
+        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2)).astype(np.float32)
+        x *= self._scale_chw
+        x += self._shift_chw
+        return torch.from_numpy(x)
 
     def tokens(self, descriptions: Sequence[str]) -> torch.Tensor:
         return torch.tensor([self.tokenizer.encode(d) for d in descriptions], dtype=torch.long)
