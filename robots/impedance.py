@@ -22,7 +22,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.linalg import _linalg, _umath_linalg
+
+try:  # numpy's private LAPACK gufuncs (numpy >= 2); the public wrappers otherwise
+    from numpy.linalg import _linalg, _umath_linalg
+except ImportError:  # pragma: no cover - numpy 1.x, which pyproject still allows
+    _linalg = _umath_linalg = None
 
 from robots.config import ControllerConfig
 from robots.panda import ARM_DOF, Panda, _floats
@@ -65,6 +69,9 @@ def _solve_and_invert(m: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.nd
     bit for bit theirs, under the same error state (a singular matrix raises ``LinAlgError``):
     the two wrappers' argument checks cost about 9 us of the 13 us, every few control steps.
     """
+    if _umath_linalg is None:
+        m_inv_jt = np.linalg.solve(m, jac.T)
+        return m_inv_jt, np.linalg.inv(jac @ m_inv_jt + _LAMBDA_REGULARISATION)
     with np.errstate(
         call=_linalg._raise_linalgerror_singular,
         invalid="call",

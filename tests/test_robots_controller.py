@@ -178,3 +178,17 @@ def test_torque_clip_is_numpy_minimum_of_maximum_nans_included():
         assert (np.isnan(expected) and np.isnan(got)) or (
             got == expected and np.signbit(got) == np.signbit(expected)
         ), (t, low, high)
+
+
+def test_lapack_kernels_equal_the_public_solve_and_inverse_bit_for_bit():
+    from robots.impedance import _LAMBDA_REGULARISATION, _solve_and_invert
+
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(7, 7))
+    m = a @ a.T + 7.0 * np.eye(7)  # a mass matrix: symmetric positive definite, kg m^2
+    jac = rng.normal(size=(6, 7))
+    m_inv_jt, lam = _solve_and_invert(m, jac)
+    assert np.array_equal(m_inv_jt, np.linalg.solve(m, jac.T))
+    assert np.array_equal(lam, np.linalg.inv(jac @ m_inv_jt + _LAMBDA_REGULARISATION))
+    with pytest.raises(np.linalg.LinAlgError):
+        _solve_and_invert(np.zeros((7, 7)), jac)
