@@ -389,6 +389,18 @@ class GMRModel:
         y0l = y0.tolist()
         self._fast = (k, self._pre["Q"], x0, y0l, rows_per_k, do, blocks, phi, xx, xc_col, xc)
 
+    # Pickling (a model sent to a worker process): the step's work buffers are views into one
+    # array, and pickle copies each view apart, so the unpickled step would write the input
+    # into copies and condition every tick on a zero input. They are rebuilt instead.
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_pre"], state["_fast"] = {}, ()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._precompute()
+
     # ----------------------------------------------------------------------------- inference
     def step(self, x_in: np.ndarray, x_out: np.ndarray) -> GMRStep:
         """Condition on one measured input vector and score the measured outputs.

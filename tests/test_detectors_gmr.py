@@ -245,3 +245,23 @@ def test_training_maximum_of_offset_executions_stays_below_sqrt_n_minus_1(n):
 def test_threshold_report_needs_a_calibrated_model():
     with pytest.raises(ValueError, match="calibrated in this process"):
         _random_model(np.random.default_rng(0), 2, 1, {"f": 1})[0].threshold_report()
+
+
+def test_a_pickled_expert_judges_as_the_original():
+    # Models travel to worker processes by pickle (training's VLM-data episodes). The step's
+    # buffers are views into one array; unpickled as copies they had conditioned every tick
+    # on a zero input (76 % of a nominal pour's ticks called anomalous, 2026-12-18).
+    import pickle
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.0, 1.0, (400, 1))
+    episodes = [{"x": x, "y": np.hstack([np.sin(3 * x), x**2]) + rng.normal(0, 0.01, (400, 2))}]
+    expert = GMRExpert.fit({"s": episodes}, {"s": GMRSpec(("x",), {"y": ("y",)}, 3)}, alpha=2.0)
+    copy = pickle.loads(pickle.dumps(expert))
+    for xi in (0.1, 0.5, 0.9):
+        obs = Observation(
+            0.0, "s", "", xi, {"x": np.array([xi]), "y": np.array([np.sin(3 * xi), xi**2])}
+        )
+        a, b = expert.step(obs), copy.step(obs)
+        assert (a.anomaly, a.confidence, a.details) == (b.anomaly, b.confidence, b.details)
+        assert not a.anomaly  # on the training curve
