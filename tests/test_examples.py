@@ -32,15 +32,14 @@ def test_the_example_monitors_every_box_grasping_skill_and_grasps_the_box():
 
 @pytest.mark.needs_models
 def test_the_example_stops_an_overshoot_before_a_spill():
-    """Where it stops depends on the models (the shipped ones of be6cb83: 0.1 s into the
-    pour); that it stops before a drop leaves the glass does not."""
+    """Where it stops depends on the models (the shipped ones: in the approach, on the VLM's
+    alarm); that it stops before a drop leaves the glass does not."""
     overshoot = _example().run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
     assert overshoot["stopped"] is not None
     assert overshoot["harm"]["spilled_ml"] == 0.0  # ml: stopped before a drop left the glass
-    assert overshoot["skills"]["approach"].ticks >= 50  # the approach ran whole (3 s at 50 Hz)
     for skill, log in overshoot["skills"].items():
         if log.ticks:  # every skill that ran was judged by both experts
-            assert log.judged_by == {"gmr", "vlm"}, skill
+            assert log.ticks >= 50 and log.judged_by == {"gmr", "vlm"}, skill
 
 
 @pytest.mark.needs_models
