@@ -1,0 +1,79 @@
+"""``python -m demo.recalibrate_gmr TASK [--write]``: fit a task's GMR alpha again, as ``train``.
+
+``moe-demo train`` fits the GMR's confidence scale alpha (paper eq. 5) on the VLM's validation
+episodes, from one (margin, verdict, truth) row per monitor tick. Until 6860a05 those rows came
+from a GMR expert that had crossed into a worker process by pickle and conditioned every tick
+on a zero input, so the shipped alphas were fitted on wrong rows. This command re-simulates
+exactly those validation episodes (the training stream's seeds, the task's VLM-data
+scenarios, the shipped DMPs and GMR; no VLM training), fits alpha by the same rule
+(:func:`demo.training._calibrate_gmr`: applied only where it lowers the held-out ECE, else 2)
+and prints the result. ``--write`` puts it into ``models/TASK`` (``gmr.npz``'s alpha and
+provenance, ``calibration.json``'s ``gmr`` block, ``provenance.json``'s ``gmr_alpha``), which
+changes what the monitor's fusion does: rerun the task's figures afterwards.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from demo.models import load_dmps, models_dir
+from demo.task import load_task
+from demo.training import _calibrate_gmr, _map, _vlm_episode, vlm_data_plan
+from detectors import VLMTrainConfig, save_gmr_expert
+from detectors.io import load_gmr_expert
+from detectors.vlm_train import split_by_episode
+
+
+def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
+    """The GMR calibration ``train`` computes for the shipped models of ``task_name``."""
+    task = load_task(task_name)
+    directory = models_dir(task_name)
+    dmps = load_dmps(directory / "dmps.json", task_name)
+    gmr = load_gmr_expert(directory / "gmr.npz")
+    plan = task.training.vlm
+    jobs = [
+        (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)
+        for index, (_, scenario, n) in enumerate(vlm_data_plan(task))
+        for i in range(n)
+    ]
+    # The VLM's validation split, as train_vlm draws it (whole episodes, the training seed).
+    seed = VLMTrainConfig(seed=task.training.seed % (2**31)).seed
+    _, val = split_by_episode(np.arange(len(jobs)), VLMTrainConfig().val_fraction, seed)
+    val_jobs = [jobs[i] for i in np.flatnonzero(val)]
+    episodes = _map(_vlm_episode, val_jobs, workers, "validation episodes", False)
+    calibration = _calibrate_gmr(gmr, [e["gmr"] for e in episodes])
+    if write:
+        cal_path, prov_path = directory / "calibration.json", directory / "provenance.json"
+        cal = json.loads(cal_path.read_text())
+        cal["gmr"] = calibration
+        cal_path.write_text(json.dumps(cal, indent=1) + "\n")
+        prov = json.loads(prov_path.read_text())
+        prov["gmr_alpha"] = gmr.alpha
+        prov_path.write_text(json.dumps(prov, indent=1, default=str))
+        save_gmr_expert(gmr, directory / "gmr.npz", {**gmr.provenance, "gmr_alpha": gmr.alpha})
+    return calibration
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m demo.recalibrate_gmr", description=__doc__)
+    parser.add_argument("task")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--write", action="store_true", help="write the result into models/TASK")
+    args = parser.parse_args(argv)
+    c = recalibrate(args.task, args.workers, args.write)
+    print(
+        f"{args.task}: GMR verdicts right on {100 * c['verdicts_right']:.1f} % of "
+        f"{c['ticks']} validation ticks; alpha {c['alpha_fitted']:.2f} fitted, held-out ECE "
+        f"{c['ece_before']:.3f} -> {c['ece_fitted']:.3f}: "
+        + ("applied" if c["applied"] else f"not applied, alpha {c['alpha_before']:g} kept")
+        + ("" if args.write else " (nothing written; --write applies it)")
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
