@@ -187,13 +187,7 @@ class Panda:
 
     def tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """TCP position (m), quaternion xyzw, linear (m/s) and angular (rad/s) velocity."""
-        s = pb.getLinkState(
-            self.body_id,
-            self.tcp_link,
-            computeLinkVelocity=1,
-            computeForwardKinematics=1,
-            physicsClientId=self.client,
-        )
+        s = self._tcp_link_state()
         # One array, four views: a numpy conversion costs more than the query's tuple work.
         state = np.array(s[4] + s[5] + s[6] + s[7])
         return state[:3], state[3:7], state[7:10], state[10:]
@@ -201,14 +195,19 @@ class Panda:
     def tcp_state_floats(self) -> tuple[tuple[float, ...], tuple[float, ...], list[float]]:
         """:meth:`tcp_state` as PyBullet gives it: position, quaternion and twist [v; w] as
         floats, for the controller (no arrays to make and take apart again)."""
-        s = pb.getLinkState(
+        s = self._tcp_link_state()
+        return s[4], s[5], [*s[6], *s[7]]
+
+    def _tcp_link_state(self) -> tuple:
+        """PyBullet's link state of the TCP with its velocity (world position at index 4,
+        orientation 5, linear velocity 6, angular velocity 7)."""
+        return pb.getLinkState(
             self.body_id,
             self.tcp_link,
             computeLinkVelocity=1,
             computeForwardKinematics=1,
             physicsClientId=self.client,
         )
-        return s[4], s[5], [*s[6], *s[7]]
 
     def apply_torque(self, tau: np.ndarray | list[float]) -> np.ndarray:
         """Send arm torques after the torque and torque-rate limits; returns what was sent."""

@@ -145,6 +145,11 @@ class PandaSim:
         # Kept as floats for the controller; x / norm is what orientation / norm computes.
         self._setpoint = ([px, py, pz], [x / norm, y / norm, z / norm, w / norm], twist)
 
+    def _tcp_shareable(self) -> bool:
+        """Whether a TCP reading may be shared: no physics step and no arm reset since this
+        class's last step (see :meth:`_tcp_state`)."""
+        return self._tcp_valid_for == (self.world.step_count, self.panda.resets)
+
     def _tcp_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``Panda.tcp_state()``, read from PyBullet at most once per physics state.
 
@@ -156,7 +161,7 @@ class PandaSim:
         shared arrays are made read-only: a caller that changed one in place would change
         everybody's.
         """
-        if self._tcp_valid_for != (self.world.step_count, self.panda.resets):
+        if not self._tcp_shareable():
             return self.panda.tcp_state()
         if self._tcp is None:
             self._tcp = self.panda.tcp_state()
@@ -167,10 +172,7 @@ class PandaSim:
     def _tcp_floats(self) -> tuple:
         """The TCP's position, quaternion and twist as floats: the shared reading if one was
         taken since the last physics step, else straight from PyBullet (the same values)."""
-        if self._tcp is not None and self._tcp_valid_for == (
-            self.world.step_count,
-            self.panda.resets,
-        ):
+        if self._tcp is not None and self._tcp_shareable():
             pos, quat, lin, ang = self._tcp
             return pos.tolist(), quat.tolist(), lin.tolist() + ang.tolist()
         return self.panda.tcp_state_floats()
