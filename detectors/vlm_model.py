@@ -340,9 +340,9 @@ class VLMModel:
         self.provenance = dict(provenance or {})
         self._text_cache: dict[str, torch.Tensor] = {}
         # Folding the normalisation into one multiply-add on the uint8 frame.
-        self._scale = (1.0 / (255.0 * self.std)).astype(np.float32)
-        self._shift = (-self.mean / self.std).astype(np.float32)
-        self._scale_chw, self._shift_chw = self._scale[:, None, None], self._shift[:, None, None]
+        # Per channel, shaped to broadcast over a channels-first (N, 3, S, S) batch.
+        self._scale_chw = (1.0 / (255.0 * self.std)).astype(np.float32)[:, None, None]
+        self._shift_chw = (-self.mean / self.std).astype(np.float32)[:, None, None]
 
     def to_tensor(self, frames: np.ndarray) -> torch.Tensor:
         """uint8 (N, H, W, 3) or (H, W, 3) RGB -> normalised float (N, 3, S, S)."""
