@@ -22,7 +22,14 @@ import numpy as np
 
 from demo.models import load_dmps, models_dir
 from demo.task import load_task
-from demo.training import _calibrate_gmr, _map, _vlm_episode, vlm_data_plan
+from demo.training import (
+    _calibrate_gmr,
+    _map,
+    _vlm_episode,
+    gmr_calibration_summary,
+    vlm_data_jobs,
+    vlm_train_seed,
+)
 from detectors import VLMTrainConfig, save_gmr_expert
 from detectors.io import load_gmr_expert
 from detectors.vlm_train import split_by_episode
@@ -34,15 +41,11 @@ def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
     directory = models_dir(task_name)
     dmps = load_dmps(directory / "dmps.json", task_name)
     gmr = load_gmr_expert(directory / "gmr.npz")
-    plan = task.training.vlm
-    jobs = [
-        (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)
-        for index, (_, scenario, n) in enumerate(vlm_data_plan(task))
-        for i in range(n)
-    ]
+    jobs = vlm_data_jobs(task, dmps, gmr)
     # The VLM's validation split, as train_vlm draws it (whole episodes, the training seed).
-    seed = VLMTrainConfig(seed=task.training.seed % (2**31)).seed
-    _, val = split_by_episode(np.arange(len(jobs)), VLMTrainConfig().val_fraction, seed)
+    _, val = split_by_episode(
+        np.arange(len(jobs)), VLMTrainConfig().val_fraction, vlm_train_seed(task)
+    )
     val_jobs = [jobs[i] for i in np.flatnonzero(val)]
     episodes = _map(_vlm_episode, val_jobs, workers, "validation episodes", False)
     calibration = _calibrate_gmr(gmr, [e["gmr"] for e in episodes])
@@ -67,9 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     c = recalibrate(args.task, args.workers, args.write)
     print(
         f"{args.task}: GMR verdicts right on {100 * c['verdicts_right']:.1f} % of "
-        f"{c['ticks']} validation ticks; alpha {c['alpha_fitted']:.2f} fitted, held-out ECE "
-        f"{c['ece_before']:.3f} -> {c['ece_fitted']:.3f}: "
-        + ("applied" if c["applied"] else f"not applied, alpha {c['alpha_before']:g} kept")
+        f"{c['ticks']} validation ticks; {gmr_calibration_summary(c)}"
         + ("" if args.write else " (nothing written; --write applies it)")
     )
     return 0

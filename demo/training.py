@@ -516,15 +516,23 @@ def threshold_summary(reports: Mapping[str, Mapping]) -> str:
     total = floored = 0
     parts = []
     for skill, report in reports.items():
-        for name, mod in report.items():
-            if not isinstance(mod, Mapping):
-                continue
+        for name, mod in report["modalities"].items():
             total += report["components"]
             floored += mod["set_by_floor"]
             parts.append(f"{skill}/{name} max {mod['training_max'][2]:.2f}")
     return (
         f"GMR thresholds: {total - floored} of {total} the training maximum (paper), "
         f"{floored} raised to the floor; " + ", ".join(parts)
+    )
+
+
+def gmr_calibration_summary(calibration: Mapping) -> str:
+    """What :func:`_calibrate_gmr` decided, in one phrase."""
+    c = calibration
+    return (
+        f"alpha {c['alpha_fitted']:.2f} fitted, held-out ECE {c['ece_before']:.3f} -> "
+        f"{c['ece_fitted']:.3f}: "
+        + ("applied" if c["applied"] else f"not applied, alpha {c['alpha_before']:g} kept")
     )
 
 
@@ -599,6 +607,22 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     }
 
 
+def vlm_data_jobs(task: TaskDefinition, dmps: dict, gmr: GMRExpert | None) -> list[tuple]:
+    """One :func:`_vlm_episode` job per VLM-data episode, in dataset order, each on its own
+    training-stream seed ``(training.seed, 2, scenario index, episode)``."""
+    camera_hz = task.training.vlm.camera_hz
+    return [
+        (scenario, task, dmps, (task.training.seed, 2, index, i), camera_hz, gmr)
+        for index, (_, scenario, n) in enumerate(vlm_data_plan(task))
+        for i in range(n)
+    ]
+
+
+def vlm_train_seed(task: TaskDefinition) -> int:
+    """The VLM training's seed (its validation split among them), from the task's."""
+    return task.training.seed % (2**31)
+
+
 def _train_vlm_stage(
     task: TaskDefinition,
     dmps: dict,
@@ -612,16 +636,12 @@ def _train_vlm_stage(
     import torch
 
     plan = task.training.vlm
-    jobs = []
+    jobs = vlm_data_jobs(task, dmps, gmr)
     counts = {}
     arm_visuals = set()  # what the frames show (RobotConfig.visual), over the task's scenarios
-    for index, (name, scenario, n) in enumerate(vlm_data_plan(task)):
+    for name, scenario, n in vlm_data_plan(task):
         counts[name] = n
         arm_visuals.add(_arm_visual(scenario))
-        jobs += [
-            (scenario, task, dmps, (task.training.seed, 2, index, i), plan.camera_hz, gmr)
-            for i in range(n)
-        ]
     if dataset is not None and Path(dataset).exists():
         episodes = read_dataset(Path(dataset))
         log(f"VLM dataset read from {dataset} ({len(episodes)} episodes)")
@@ -645,7 +665,7 @@ def _train_vlm_stage(
         epochs=plan.epochs,
         time_limit_s=plan.time_limit_s,
         text_dropout=plan.text_dropout,
-        seed=task.training.seed % (2**31),
+        seed=vlm_train_seed(task),
         progress=progress,
     )
     provenance = {
@@ -687,11 +707,7 @@ def _train_vlm_stage(
             f"{c['ece_after']:.3f}"
         )
     g = calibration["gmr"]
-    log(
-        f"GMR: alpha {g['alpha_fitted']:.2f} fitted, held-out ECE {g['ece_before']:.3f} -> "
-        f"{g['ece_fitted']:.3f}: "
-        + ("applied" if g["applied"] else f"not applied, alpha {g['alpha_before']:g} kept")
-    )
+    log(f"GMR: {gmr_calibration_summary(g)}")
     (directory / "calibration.json").write_text(json.dumps(calibration, indent=1) + "\n")
     # The learning curve, for whoever retrains (not a model file: nothing loads it).
     history = {k: report[k] for k in ("history", "best_epoch", "stopped_by", "val_confusion")}

@@ -497,8 +497,9 @@ class GMRModel:
     def threshold_report(self) -> dict:
         """How the paper's rule and the floor set this model's thresholds (after calibrate).
 
-        Per modality: the training maxima ``D_max^k`` (min, median, max over components) and
-        how many of the K thresholds ``spec.min_threshold`` raised above them. With N training
+        ``modalities``, per modality: the training maxima ``D_max^k`` (min, median, max over
+        components) and how many of the K thresholds ``spec.min_threshold`` raised above
+        them; beside it the floor and K. With N training
         executions that differ by a smooth offset, a training sample's distance under the
         covariance fitted to those same executions cannot exceed about ``sqrt(N - 1)``
         (Samuelson's inequality; 1.7 for N = 4), which is why few, consistent executions need
@@ -507,14 +508,18 @@ class GMRModel:
         if self.d_max_data_ is None:
             raise ValueError("threshold_report needs a model calibrated in this process")
         floor = self.spec.min_threshold
-        report = {"min_threshold": float(floor), "components": self.n_components}
+        modalities = {}
         for j, name in enumerate(self.modalities):
             data = self.d_max_data_[:, j]
-            report[name] = {
+            modalities[name] = {
                 "training_max": [float(np.min(data)), float(np.median(data)), float(np.max(data))],
                 "set_by_floor": int(np.sum(data < floor)),
             }
-        return report
+        return {
+            "min_threshold": float(floor),
+            "components": self.n_components,
+            "modalities": modalities,
+        }
 
 
 # --------------------------------------------------------------------------------- fitting

@@ -67,8 +67,10 @@ def test_the_threshold_summary_counts_what_the_floor_set():
     report = {
         "min_threshold": 2.5,
         "components": 10,
-        "distance": {"training_max": [0.5, 1.0, 1.7], "set_by_floor": 10},
-        "force": {"training_max": [2.6, 3.0, 4.2], "set_by_floor": 0},
+        "modalities": {
+            "distance": {"training_max": [0.5, 1.0, 1.7], "set_by_floor": 10},
+            "force": {"training_max": [2.6, 3.0, 4.2], "set_by_floor": 0},
+        },
     }
     line = threshold_summary({"pour": report})
     assert "10 of 20 the training maximum" in line

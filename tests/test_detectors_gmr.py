@@ -231,7 +231,7 @@ def test_training_maximum_of_offset_executions_stays_below_sqrt_n_minus_1(n):
     # than sqrt(N - 1); the reason 4 clean demonstrations need a floor and 12 less so.
     spec = GMRSpec(("x",), {"y": ("y",)}, n_components=1, min_threshold=2.5)
     model = fit_gmr(_offset_executions(n, seed=3), spec, seed=0)
-    report = model.threshold_report()
+    report = model.threshold_report()["modalities"]
     assert report["y"]["training_max"][2] <= math.sqrt(n - 1) + 1e-6
     assert report["y"]["training_max"][2] > 0.5 * math.sqrt(n - 1)
     # The floor raised the threshold exactly where the training maximum fell short of it,
