@@ -14,6 +14,8 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
   (e.g. ``gmr/force/D_M``);
 * ``world/KEY``: the world's :meth:`robots.task_world.TaskWorld.log_values`;
 * ``feature/GROUP``: each feature group, shape (T, n);
+* ``off_course/GROUP`` (0/1), for each group some tick marked off the course
+  (``Observation.off_course``: a resumed skill's wait at its retreat pose);
 * ``pred/METHOD``: each method's filtered decision (added when the log is written);
 * with frames logged (``moe-demo run`` by default, ``suite --log-frames``): ``frames``
   (N, H, W, 3) uint8, every frame the monitor saw, and ``frame_tick`` (N,) the tick it
@@ -77,6 +79,8 @@ class EpisodeRecorder:
         for key, value in self.world.log_values().items():
             row[f"world/{key}"] = float(value)
         self.rows.append(row)
+        for group in tick.observation.off_course:
+            row[f"off_course/{group}"] = 1.0
         self.descriptions.setdefault(tick.skill, tick.observation.description)
         for name, value in tick.observation.features.items():
             self.features.setdefault(name, []).append(np.asarray(value, float))
@@ -84,9 +88,15 @@ class EpisodeRecorder:
             self.frames.append((len(self.rows) - 1, tick.observation.frame))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Column arrays; a value missing at some ticks (an expert abstaining) is NaN there."""
+        """Column arrays; a value missing at some ticks (an expert abstaining) is NaN there,
+        an ``off_course/`` flag 0."""
         keys = sorted({k for row in self.rows for k in row})
-        out = {k: np.array([row.get(k, np.nan) for row in self.rows]) for k in keys}
+        out = {
+            k: np.array(
+                [row.get(k, 0.0 if k.startswith("off_course/") else np.nan) for row in self.rows]
+            )
+            for k in keys
+        }
         for name, values in self.features.items():
             out[f"feature/{name}"] = np.asarray(values)
         out["skill_names"] = np.array(self.skills)

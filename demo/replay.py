@@ -96,6 +96,7 @@ def observations(log: dict[str, np.ndarray]):
     names = [str(s) for s in log["skill_names"]]
     descriptions = [str(s) for s in log["skill_descriptions"]]
     groups = [k[len("feature/") :] for k in log if k.startswith("feature/")]
+    off_groups = [k[len("off_course/") :] for k in log if k.startswith("off_course/")]
     frame_at = {int(tick): i for i, tick in enumerate(log["frame_tick"])}
     for i, t in enumerate(log["t"]):
         skill = int(log["skill"][i])
@@ -107,6 +108,7 @@ def observations(log: dict[str, np.ndarray]):
             progress=float(log["progress"][i]),
             features={g: log[f"feature/{g}"][i] for g in groups},
             frame=frame,
+            off_course=tuple(g for g in off_groups if log[f"off_course/{g}"][i] > 0.5),
         )
 
 

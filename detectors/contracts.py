@@ -27,6 +27,12 @@ class Observation:
         progress: Skill progress in [0, 1], derived monotonically from the DMP phase ``s``.
         features: Named feature groups, e.g. ``{"pos_rel": (3,), "force": (3,)}``; SI units.
         frame: A new camera frame (H x W x 3, uint8, RGB), or ``None`` if none is due this tick.
+        off_course: Feature groups whose values lie off the skill's demonstrated course by
+            the executor's design this tick, e.g. ``("pos_rel", "rot_rel")`` while a resumed
+            skill waits at a retreat pose before it returns to where it was interrupted. An
+            expert does not judge these groups against the course (the GMR leaves out each
+            modality that outputs one, and abstains if it conditions on one); the rest of the
+            observation is judged as usual. Empty (the default) on the course.
     """
 
     t: float
@@ -35,6 +41,7 @@ class Observation:
     progress: float
     features: Mapping[str, np.ndarray]
     frame: np.ndarray | None = None
+    off_course: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,11 @@ Note the paper's sigma has ``+x`` in the exponent, so C is 0.5 at the threshold 
 towards 1 the farther epsilon is from it, on either side. The expert reports an anomaly if any
 modality does; C is the highest C among anomalous modalities, or the highest overall when none is
 anomalous.
+
+A modality that outputs a feature group the observation marks off the course
+(:attr:`detectors.contracts.Observation.off_course`: a pose held away from the course by the
+executor's design) is left out of P and C; the expert abstains when it would condition on such
+a group or has no modality left.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ class _Plan(NamedTuple):
     outputs: tuple[tuple[str, tuple[int]], ...]
     keys: tuple[tuple[str, str, str, str], ...]  # details keys per modality, preformatted
     d_max: list[list[float]]  # thresholds D_max^k per component and modality
+    modality_groups: tuple[frozenset[str], ...]  # each modality's output groups
 
 
 MISSING_POLICIES = ("error", "abstain")
@@ -107,7 +113,8 @@ class GMRExpert:
         keys = tuple(
             (f"{m}/D_M", f"{m}/D_max", f"{m}/epsilon", f"{m}/confidence") for m in model.modalities
         )
-        return _Plan(model, ins, outs, keys, model.d_max_.tolist())
+        groups = tuple(frozenset(model.spec.outputs[m]) for m in model.modalities)
+        return _Plan(model, ins, outs, keys, model.d_max_.tolist(), groups)
 
     @classmethod
     def fit(
@@ -165,7 +172,16 @@ class GMRExpert:
                 non-numbers; features so large that the distance, epsilon or confidence is not
                 a finite number (never read as "normal").
         """
-        model, ins, outs, keys, d_max = self._plan_for(obs.skill)
+        model, ins, outs, keys, d_max, modality_groups = self._plan_for(obs.skill)
+        judged = None  # every modality, on the course
+        if obs.off_course:
+            off = set(obs.off_course)
+            if any(g in off for g, _ in ins):
+                # Conditioned on a group off the course, the expectation itself is off it.
+                return ExpertOutput.abstain()
+            judged = [not (groups & off) for groups in modality_groups]
+            if not any(judged):
+                return ExpertOutput.abstain()
         feats = obs.features
         try:
             x_in = _gather(feats, ins)
@@ -178,7 +194,14 @@ class GMRExpert:
         k = res.k
         anomaly, best_any, best_anom = False, 0.0, 0.0
         details: dict[str, float] = {"k": float(k)}
-        for (k_dm, k_dmax, k_eps, k_c), d_m, dmax in zip(keys, res.d_m, d_max[k], strict=True):
+        for i, ((k_dm, k_dmax, k_eps, k_c), d_m, dmax) in enumerate(
+            zip(keys, res.d_m, d_max[k], strict=True)
+        ):
+            if judged is not None and not judged[i]:
+                # Off the course by design: the distance is kept for the log, not judged
+                # (no epsilon, no confidence, no vote).
+                details[k_dm], details[k_dmax] = d_m, dmax
+                continue
             eps = d_m / dmax
             p, c = gmr_confidence(eps, self.alpha)
             # Also False for NaN: a NaN distance must never pass as "within the threshold".

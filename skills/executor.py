@@ -30,8 +30,11 @@ from:
 * resume: move to the retreat pose in the object's frame as perceived again (above a glass
   that was slid away, not above the place it left), wait there, then move to the interrupted
   setpoint (the resumed pour starts from a tilted bottle, which would pour while it waited).
-  The pour's GMR regresses position on the bottle's rotation, and its retreat pose lies 3 cm
-  from its upright start.
+  The retreat pose lies off the skill's course by design, so the wait marks the pose-dependent
+  feature groups off the course (``skills.features.POSE_DEPENDENT_GROUPS``, passed as
+  ``Observation.off_course``): a GMR that regresses the pose on progress would call the whole
+  wait anomalous (the pour's expects the bottle tilted over the glass at the interrupted
+  progress), while the force on the tool and the camera's view keep their meaning there.
 
 A monitor that never calls the scene normal ends the episode after ``settle_timeout``.
 
@@ -56,15 +59,17 @@ import numpy as np
 
 from detectors.contracts import Decision, Observation
 from skills.dmp import CartesianDMP
-from skills.features import compute_features
+from skills.features import POSE_DEPENDENT_GROUPS, compute_features
 from skills.library import SkillDefinition
 from skills.motion import MoveTo
 from skills.quaternion import (
     pose_compose,
     pose_in_frame,
+    quat_conjugate,
     quat_error,
     quat_from_rotvec,
     quat_multiply,
+    quat_rotate,
 )
 from skills.robot import Robot
 from skills.supervisor import Motion, NonePolicy, Policy, SupervisorConfig, retreat_pose
@@ -120,6 +125,7 @@ class Interruption:
     t: float  # s, when the reaction started
     progress: float  # of the skill, when it was interrupted
     setpoint_in_object: tuple[np.ndarray, np.ndarray]  # the interrupted setpoint, object frame
+    twist_in_object: np.ndarray  # its twist (6,) [v m/s, omega rad/s], object frame axes
 
 
 PreTickHook = Callable[[str, float], None]
@@ -198,6 +204,7 @@ class TaskExecutor:
         self._next_frame_t = 0.0
         self._steps = 0
         self._setpoint: dict[str, np.ndarray] | None = None  # the last command, base frame
+        self._off_course: tuple[str, ...] = ()  # feature groups held off the course (a wait)
 
     def _command(self, p: np.ndarray, q: np.ndarray, v=None, w=None) -> None:
         """Send a setpoint (pose, twist) to the robot and remember it."""
@@ -283,11 +290,20 @@ class TaskExecutor:
             # pose in the frame perceived now (above a glass a person slid away, not above
             # the place it left, which the GMR would judge off course in the glass's frame).
             if resume:
+                # Back on the course in motion: the interrupted setpoint is reached at its twist
+                # (mapped like the pose), and the DMP goes on from that state, so the resumed
+                # skill keeps the demonstrations' timing (from rest it would lag their course:
+                # the pour descends 15 cm/s early on).
+                q_object = self._object(skill)[1]
+                twist = result.twist_in_object
+                twist = np.concatenate(
+                    (quat_rotate(q_object, twist[:3]), quat_rotate(q_object, twist[3:]))
+                )
                 safe = retreat_pose(self.robot, skill)
                 outcome = (
                     (self._move_to(skill, progress, safe) if safe is not None else None)
-                    or self._settle(skill, progress)
-                    or self._move_to(skill, progress, target)
+                    or self._settle(skill, progress, off_course=POSE_DEPENDENT_GROUPS)
+                    or self._move_to(skill, progress, target, twist)
                 )
             else:
                 outcome = self._move_to(skill, progress, target) or self._settle(skill, progress)
@@ -310,11 +326,17 @@ class TaskExecutor:
         robot, dmp = self.robot, self.dmps[skill.id]
         robot.set_gains(np.asarray(skill.stiffness))
         self._reset_monitor(skill)
-        start = robot.tcp_pose()
+        start, start_twist = robot.tcp_pose(), None
         if self._setpoint is not None and progress > 0.0:
+            # A resume goes on from the setpoint (and its twist) the recovery left it at.
             start = self._setpoint["position"], self._setpoint["quaternion"]
+            start_twist = np.concatenate(
+                (self._setpoint["linear_velocity"], self._setpoint["angular_velocity"])
+            )
         object_pose = self._object(skill)
-        dmp.reset(start_pose=start, object_pose=object_pose, progress=progress)
+        dmp.reset(
+            start_pose=start, object_pose=object_pose, start_twist=start_twist, progress=progress
+        )
         q_ref = skill.keyframes[0].quaternion()
         timeout = skill.timeout_factor * dmp.tau
         t0 = robot.time()
@@ -367,16 +389,23 @@ class TaskExecutor:
         return None
 
     def _move_to(
-        self, skill: SkillDefinition, progress: float, target: tuple[np.ndarray, np.ndarray]
+        self,
+        skill: SkillDefinition,
+        progress: float,
+        target: tuple[np.ndarray, np.ndarray],
+        twist: np.ndarray | None = None,
     ) -> Outcome | None:
         """A jerk-limited motion from the last setpoint (a reaction has set one) to ``target``
-        (base frame), ticking the monitor in the recovery phase; None when it arrived."""
+        (base frame), arriving at rest or at ``twist`` (6,), ticking the monitor in the
+        recovery phase; None when it arrived."""
         motion = MoveTo(
             **self._setpoint,
             target_position=target[0],
             target_quaternion=target[1],
             limits=self.supervisor.limits,
             dt=self.robot.control_period,
+            target_linear_velocity=None if twist is None else twist[:3],
+            target_angular_velocity=None if twist is None else twist[3:],
         )
         return self._follow(motion, skill, progress, "recovery", skill.keyframes[0].quaternion())
 
@@ -400,13 +429,24 @@ class TaskExecutor:
                 return outcome
         return None
 
-    def _settle(self, skill: SkillDefinition, progress: float) -> Outcome | None:
+    def _settle(
+        self, skill: SkillDefinition, progress: float, off_course: tuple[str, ...] = ()
+    ) -> Outcome | None:
         """Hold the present setpoint until the monitor has judged the scene normal for
-        ``settle_time`` s without a break, as a new execution of ``skill`` at ``progress``.
+        ``settle_time`` s without a break, as a new execution of ``skill`` at ``progress``,
+        with the feature groups ``off_course`` not judged against the course (the held pose
+        is not on it).
 
         Returns None when it has, else the outcome that ends the episode (``aborted`` after
         ``settle_timeout`` s).
         """
+        self._off_course = off_course
+        try:
+            return self._wait_for_calm(skill, progress)
+        finally:
+            self._off_course = ()
+
+    def _wait_for_calm(self, skill: SkillDefinition, progress: float) -> Outcome | None:
         robot, sup = self.robot, self.supervisor
         self._reset_monitor(skill)
         q_ref = skill.keyframes[0].quaternion()
@@ -469,6 +509,7 @@ class TaskExecutor:
             progress=float(progress),
             features=compute_features(robot, skill.features_frame, q_ref, progress),
             frame=frame,
+            off_course=self._off_course,
         )
         decision = self.monitor.step(observation) if self.monitor is not None else None
         self._last_decision = decision
@@ -508,14 +549,22 @@ class TaskExecutor:
         t_react = robot.time()
         if self._first_reaction_t is None:
             self._first_reaction_t, self._first_reaction_expert = t_react, decision.expert
+        object_pose = self._object(skill)
         interrupted = pose_in_frame(
-            self._setpoint["position"], self._setpoint["quaternion"], *self._object(skill)
+            self._setpoint["position"], self._setpoint["quaternion"], *object_pose
+        )
+        to_object = quat_conjugate(object_pose[1])
+        interrupted_twist = np.concatenate(
+            (
+                quat_rotate(to_object, self._setpoint["linear_velocity"]),
+                quat_rotate(to_object, self._setpoint["angular_velocity"]),
+            )
         )
         outcome = self._follow(motion, skill, progress, "reaction", q_ref)
         if outcome is not None:
             return outcome
         if self.policy.recovers:
-            return Interruption(decision, t_react, progress, interrupted)
+            return Interruption(decision, t_react, progress, interrupted, interrupted_twist)
         return self._end_at_rest(
             skill,
             progress,

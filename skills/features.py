@@ -37,6 +37,14 @@ FEATURE_DOCS = {
     "progress": ("1", "-", "skill progress in [0, 1], monotone"),
 }
 
+# The groups whose expected values depend on where the tool is and how it is turned: the pose
+# itself, and the torque, in which a held object's weight acts with a lever arm that turns with
+# the tool. The force (base frame) at rest is the held object's weight and whatever else acts
+# on the tool, wherever it is held. While the arm holds a pose off the skill's course by design
+# (a resumed skill's wait at its retreat pose) the executor marks these groups off the course
+# (``Observation.off_course``), and the monitor does not judge them against the course.
+POSE_DEPENDENT_GROUPS = ("pos_rel", "rot_rel", "torque")
+
 
 def compute_features(
     robot: Robot,

@@ -272,10 +272,15 @@ class Halt(_CartesianMotion):
 
 
 class MoveTo(_CartesianMotion):
-    """Jerk-limited motion from the current state to a target pose at rest (position interface).
+    """Jerk-limited motion from the current state to a target pose (position interface), at
+    rest there or, with a target twist, passing through it at that twist.
 
     The target rotation vector is ``r_goal = 2 log(q_target * conj(q0))`` (shorter way), base
     frame; the rotation path is a straight line in ``r`` when phase synchronisation applies.
+    A target angular velocity ``omega_t`` becomes ``dr/dt = J_l(r_goal)^-1 omega_t`` (module
+    doc). The motion ends when it reaches the target; with a target twist it ends moving, so
+    that a caller can hand the motion on (a resumed DMP that starts with that twist), and
+    :meth:`step` after the end reports the target pose at rest.
 
     Args:
         position, quaternion: Current TCP pose, base frame.
@@ -284,9 +289,12 @@ class MoveTo(_CartesianMotion):
         linear_acceleration, angular_acceleration: Current accelerations; zero if None.
         limits: Per-axis limits.
         dt: Control period (s) of :meth:`step`.
+        target_linear_velocity, target_angular_velocity: Twist at the target (m/s, rad/s),
+            base frame; rest if None. Each component within the limits.
 
     Raises:
-        ValueError: On bad shapes, NaN, non-unit quaternions, bad dt or limits.
+        ValueError: On bad shapes, NaN, non-unit quaternions, bad dt or limits, a target twist
+            beyond the limits.
         MotionError: If ruckig fails.
     """
 
@@ -302,6 +310,8 @@ class MoveTo(_CartesianMotion):
         angular_acceleration: np.ndarray | None = None,
         limits: MotionLimits | None = None,
         dt: float = 1e-3,
+        target_linear_velocity: np.ndarray | None = None,
+        target_angular_velocity: np.ndarray | None = None,
     ) -> None:
         q_t = np.asarray(target_quaternion, dtype=float)
         if q_t.shape != (4,):
@@ -313,6 +323,20 @@ class MoveTo(_CartesianMotion):
             self._r_goal = quat_error(self.target_quaternion, q0 / np.linalg.norm(q0))
         else:
             self._r_goal = np.zeros(3)  # the base class reports the bad quaternion
+        v_t = _vec3(target_linear_velocity, "target_linear_velocity")
+        w_t = _vec3(target_angular_velocity, "target_angular_velocity")
+        self._dx_goal = _without_rounding(
+            np.concatenate([v_t, np.linalg.solve(left_jacobian(self._r_goal), w_t)])
+        )
+        limits = MotionLimits() if limits is None else limits
+        if isinstance(limits, MotionLimits):
+            v_max = np.array(limits.as_vectors()[0])
+            if np.any(np.abs(self._dx_goal) > v_max):
+                raise ValueError(
+                    f"target twist {self._dx_goal.round(4).tolist()} (m/s, rad/s of the rotation "
+                    f"vector) exceeds the velocity limits {v_max.tolist()}; raise the limits or "
+                    "arrive slower"
+                )
         super().__init__(
             position,
             quaternion,
@@ -320,7 +344,7 @@ class MoveTo(_CartesianMotion):
             angular_velocity,
             linear_acceleration,
             angular_acceleration,
-            MotionLimits() if limits is None else limits,
+            limits,
             dt,
         )
 
@@ -330,5 +354,5 @@ class MoveTo(_CartesianMotion):
         # A target a rounding error away is the current position (see _ROUNDING).
         target = self._x + _without_rounding(target - self._x)
         inp.target_position = target.tolist()
-        inp.target_velocity = [0.0] * 6
+        inp.target_velocity = self._dx_goal.tolist()
         inp.target_acceleration = [0.0] * 6

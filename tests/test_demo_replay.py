@@ -10,9 +10,12 @@ import torch
 
 from demo.cli import main
 from demo.episode import run_episode
-from demo.replay import replay
+from demo.recorder import EpisodeRecorder
+from demo.replay import observations, replay
 from demo.rollout import load_inputs
 from detectors import load_gmr_expert, save_gmr_expert
+from detectors.contracts import Observation
+from skills.executor import Tick
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -55,3 +58,30 @@ def test_a_log_without_frames_is_refused_with_how_to_record_one(tmp_path, capsys
     np.savez(path, t=np.arange(3.0))
     assert main(["replay", str(path)]) == 2
     assert "moe-demo run SCENARIO" in capsys.readouterr().err
+
+
+def test_the_log_keeps_which_ticks_were_off_the_course_and_replay_hands_it_on():
+    # A resumed pour's wait at its retreat pose is judged with the pose off the course; a
+    # replay that forgot it would judge the wait's pose against the course and mismatch.
+    recorder = EpisodeRecorder(_StillWorld(), ["pour"])
+    features = {"pos_rel": np.zeros(3), "force": np.array([0.0, 0.0, -5.5])}  # m, N
+    for i, off in enumerate(((), ("pos_rel", "torque"), ())):
+        obs = Observation(0.02 * i, "pour", "pour", 0.3, features, None, off)
+        recorder(Tick(i, obs.t, "pour", 0.3, "recovery", obs, None))
+    log = recorder.arrays()
+    np.testing.assert_array_equal(log["off_course/pos_rel"], [0.0, 1.0, 0.0])
+    log.update(frame_tick=np.zeros(0, int), frames=np.zeros((0, 8, 8, 3), np.uint8))
+    assert [o.off_course for o in observations(log)] == [(), ("pos_rel", "torque"), ()]
+
+
+class _StillWorld:
+    """The world state a recorder asks for, of a scene where nothing happens."""
+
+    def ground_truth(self):
+        return False
+
+    def harmed(self):
+        return False
+
+    def log_values(self):
+        return {}

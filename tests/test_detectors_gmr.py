@@ -165,6 +165,30 @@ def test_any_modality_rule_and_confidence_choice():
     )
 
 
+def test_a_modality_off_the_course_is_not_judged_and_an_input_off_it_abstains():
+    # A pose held away from the course by design (a resumed skill's wait at its retreat pose):
+    # the position that would alarm is left out, the force is judged as usual.
+    s = 0.5
+    pos = np.array([s, np.sin(3 * s), np.cos(2 * s)])
+    off_pos = pos + np.array([0.0, 0.0, 0.3])  # 30 cm off the course
+    spec = GMRSpec(inputs=("s",), outputs={"pos": ("pos",), "force": ("force",)}, n_components=4)
+    demos = [{"s": d["pos"][:, :1], **d} for d in _demos(np.random.default_rng(4))]
+    ex = GMRExpert.fit({"push": demos}, {"push": spec}, alpha=LN3)
+
+    def obs(p, f, off=()):
+        return Observation(0.0, "push", "push", 0.5, {"s": p[:1], "pos": p, "force": f}, None, off)
+
+    good_force, pushed = np.array([2.5, -0.5, 1.0]), np.array([2.5 + 3.0, -0.5, 1.0])  # N
+    assert ex.step(obs(off_pos, good_force)).anomaly  # on the course, 30 cm off is anomalous
+    waiting = ex.step(obs(off_pos, good_force, off=("pos",)))
+    assert not waiting.anomaly and waiting.confidence > 0.5
+    assert "pos/epsilon" not in waiting.details and waiting.details["pos/D_M"] > 3.0
+    assert ex.step(obs(off_pos, pushed, off=("pos",))).anomaly  # a push is still a push
+    assert ex.step(obs(off_pos, good_force, off=("pos", "force"))).confidence == 0.0
+    assert ex.step(obs(off_pos, good_force, off=("s",))).confidence == 0.0  # input off course
+    assert ex.step(obs(pos, good_force, off=("torque",))) == ex.step(obs(pos, good_force))
+
+
 def test_bad_input():
     ex = _expert()
     pos, f = np.zeros(3), np.zeros(3)

@@ -127,6 +127,35 @@ def test_move_to_from_moving_state_and_angular_velocity_is_consistent():
     np.testing.assert_allclose(v_fd, 0.5 * (v[1:] + v[:-1]), atol=1e-4)
 
 
+def test_move_to_arrives_at_a_target_twist():
+    # A resumed skill rejoins its course in motion: the move ends on the target pose at the
+    # target twist, the angular part mapped through the left Jacobian exactly.
+    target_p = P0 + np.array([0.05, -0.10, -0.12])
+    target_q = quat_multiply(quat_from_rotvec([0.0, 0.6, 0.0]), Q0)
+    v_t, w_t = np.array([0.02, 0.0, -0.15]), np.array([0.0, 0.4, 0.1])  # m/s, rad/s
+    move = MoveTo(
+        P0,
+        Q0,
+        target_p,
+        target_q,
+        limits=LIMITS,
+        dt=DT,
+        target_linear_velocity=v_t,
+        target_angular_velocity=w_t,
+    )
+    p, q, v, w, done, n = run(move, extra_steps=0)
+    assert np.linalg.norm(p[-1] - target_p) <= 1e-4
+    assert np.linalg.norm(quat_error(target_q, q[-1])) <= 1e-4
+    np.testing.assert_allclose(v[-1], v_t, atol=1e-6)
+    np.testing.assert_allclose(w[-1], w_t, atol=1e-6)
+    assert_within_limits(p, q, Q0)
+
+
+def test_move_to_refuses_a_target_twist_beyond_the_limits():
+    with pytest.raises(ValueError, match="target twist .* exceeds the velocity limits"):
+        MoveTo(P0, Q0, P0 + 0.1, Q0, limits=LIMITS, target_linear_velocity=[0.0, 0.0, -0.6])
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [

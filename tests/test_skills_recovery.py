@@ -8,6 +8,7 @@ import pytest
 from detectors.contracts import Decision, ExpertOutput
 from skills.executor import ExecutorSettings, TaskExecutor
 from skills.fake_robot import FakeRobot
+from skills.features import POSE_DEPENDENT_GROUPS
 from skills.quaternion import pose_compose
 from skills.supervisor import SupervisorConfig, make_policy
 from tests.test_skills_executor import OBJECT, SKILL, START, _fitted_dmp
@@ -152,6 +153,30 @@ def test_a_resumed_skill_goes_on_from_its_phase():
     assert np.linalg.norm(robot.tcp_pose()[0] - (OBJECT[0] + GOAL_IN_OBJECT)) < 2e-3
 
 
+def test_a_resumed_skill_rejoins_its_course_in_motion():
+    # The recovery arrives at the interrupted setpoint at its twist and the DMP goes on from
+    # that state, so the resumed skill keeps the demonstrated timing: at every progress it is
+    # within 6 mm of where an uninterrupted execution was (5.4 mm: the acceleration is not
+    # carried over). Resumed from rest it lagged 15 mm, enough for a GMR that regresses the
+    # pose on progress (the pour's) to call the resumed skill anomalous.
+    skill = replace(SKILL, retry="resume")
+    _, _, _, course = _run(lambda obs: False, skill=skill)
+    progress = course.column("progress")
+    pos_rel = np.array([t.observation.features["pos_rel"] for t in course.ticks])
+    outcome, _, _, log = _run(_in_window(0.45, 0.5), skill=skill)
+    assert outcome.status == "success"
+    resumed = [t for t in log.ticks if t.attempt == 1 and t.phase == "skill"]
+    assert resumed[0].progress > 0.4
+    lag = [
+        np.linalg.norm(
+            t.observation.features["pos_rel"]
+            - [np.interp(t.progress, progress, pos_rel[:, i]) for i in range(3)]
+        )
+        for t in resumed
+    ]
+    assert max(lag) < 6e-3  # m
+
+
 def test_a_resume_waits_at_the_retreat_pose_of_the_object_found_again():
     # A glass slid 6.4 cm: the arm retreats above where it stood, looks again, moves to the
     # retreat pose above where it stands now, waits there, and resumes at the new goal.
@@ -165,6 +190,14 @@ def test_a_resume_waits_at_the_retreat_pose_of_the_object_found_again():
     assert sum(d < 2e-3 for d in offsets) * 0.05 >= 0.3  # s at the retreat pose: the wait
     new_goal = pose_compose(*MOVED, GOAL_IN_OBJECT, OBJECT[1])[0]
     assert np.linalg.norm(robot.tcp_pose()[0] - new_goal) < 2e-3
+    # The wait (and only the wait) holds the pose off the course: the monitor is told so.
+    waiting = [
+        t
+        for t in recovery
+        if np.linalg.norm(t.observation.features["pos_rel"] - skill.retreat.position) < 2e-3
+    ]
+    assert all(t.observation.off_course == POSE_DEPENDENT_GROUPS for t in waiting[1:-1])
+    assert all(not t.observation.off_course for t in log.ticks if t.phase == "skill")
 
 
 def test_restart_goes_back_to_the_start_pose_in_the_new_object_frame():
