@@ -169,6 +169,15 @@ class Monitor:
             a = v if isinstance(v, np.ndarray) else np.asarray(v)
             if a.dtype.kind not in "fiu" or not np.isfinite(a).all():
                 raise ValueError(f"feature group {g!r} contains NaN, inf or non-numbers: {a}")
+        if obs.off_course:
+            # A misspelt group would leave the pose judged against the course without a word.
+            unknown = [g for g in obs.off_course if g not in obs.features]
+            if unknown or isinstance(obs.off_course, str):
+                raise ValueError(
+                    f"observation off_course names feature groups {list(obs.off_course)!r}, "
+                    f"not all of them in its features {sorted(obs.features)}: give a tuple of "
+                    "the observation's own group names (e.g. ('pos_rel', 'rot_rel'))"
+                )
         if obs.frame is not None:
             check_frame(obs.frame, self.frame_shape)
 

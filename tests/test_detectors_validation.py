@@ -176,6 +176,19 @@ def test_monitor_refuses_an_expert_confidence_outside_0_1():
         Monitor({"broken": Broken()}).step(obs(nominal_features()))
 
 
+def test_an_off_course_group_the_observation_lacks_is_refused(gmr):
+    # "pos_rl" would leave the pose judged against the course without a word.
+    monitor = Monitor({"gmr": gmr})
+    monitor.reset(SKILL)
+    f = nominal_features()
+    waiting = Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, ("pos_rel",))
+    assert not monitor.step(waiting).raw
+    with pytest.raises(ValueError, match=r"off_course names feature groups \['pos_rl'\]"):
+        monitor.step(Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, ("pos_rl",)))
+    with pytest.raises(ValueError, match="give a tuple"):
+        monitor.step(Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, "pos_rel"))
+
+
 # ------------------------------------------------------------------------------ VLM frames
 def test_frame_smaller_than_the_model_input_is_refused(vlm_model):
     ex = VLMExpert(vlm_model, {SKILL: G})
