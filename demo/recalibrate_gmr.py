@@ -8,7 +8,8 @@ exactly those validation episodes (the training stream's seeds, the task's VLM-d
 scenarios, the shipped DMPs and GMR; no VLM training), fits alpha by the same rule
 (:func:`demo.training._calibrate_gmr`: applied only where it lowers the held-out ECE, else 2)
 and prints the result. ``--write`` puts it into ``models/TASK`` (``gmr.npz``'s alpha and
-provenance, ``calibration.json``'s ``gmr`` block, ``provenance.json``'s ``gmr_alpha``), which
+provenance, ``calibration.json``'s ``gmr`` block, ``provenance.json``'s ``gmr_alpha``,
+``monitor.json``'s ``alpha``), which
 changes what the monitor's fusion does: rerun the task's figures afterwards.
 """
 
@@ -21,6 +22,8 @@ import sys
 import numpy as np
 
 from demo.models import load_dmps, models_dir
+from demo.monitor_manifest import write_manifest
+from demo.scenario import nominal_scenario
 from demo.task import load_task
 from demo.training import (
     _calibrate_gmr,
@@ -58,6 +61,7 @@ def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
         prov["gmr_alpha"] = gmr.alpha
         prov_path.write_text(json.dumps(prov, indent=1, default=str))
         save_gmr_expert(gmr, directory / "gmr.npz", {**gmr.provenance, "gmr_alpha": gmr.alpha})
+        write_manifest(task, nominal_scenario(task_name), directory)  # it states alpha too
     return calibration
 
 

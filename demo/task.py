@@ -120,6 +120,15 @@ class TrainingSettings:
 
     kinesthetic_demos: int = field(default=4, metadata={"min": 1, "max": 100})
     autonomous_runs: int = field(default=0, metadata={"min": 0, "max": 100})
+    autonomous_variety: Mapping[str, Any] = field(
+        default_factory=dict,
+        metadata={
+            "doc": "what the autonomous runs vary beyond the nominal scenario: {dotted "
+            "scenario key: value}, applied to scenarios/TASK/nominal.yaml before validation, "
+            "e.g. {randomisation.fill_level: [0.4, 0.9]}: the GMR learns from executions "
+            "with what a user's setup varies (the demonstrations, and so the DMPs, do not)"
+        },
+    )
     seed: int = field(
         default=1_000_000, metadata={"min": 0, "doc": "training stream, disjoint from scenarios"}
     )

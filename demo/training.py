@@ -120,6 +120,25 @@ def _autonomous(args: tuple) -> dict:
     }
 
 
+def autonomous_scenario(task: TaskDefinition, nominal: Scenario) -> Scenario:
+    """The scenario the autonomous runs execute: the nominal one with the task file's
+    ``training.autonomous_variety`` applied (as ``moe-demo sweep --set`` would).
+
+    Raises:
+        ConfigError: A key or value the scenario schema refuses, naming the task file's key.
+    """
+    variety = task.training.autonomous_variety
+    if not variety:
+        return nominal
+    path = SCENARIOS_DIR / task.name / "nominal.yaml"
+    try:
+        return load_scenario(path, tuple(variety.items()))
+    except ConfigError as err:
+        raise ConfigError(
+            f"scenarios/tasks/{task.name}.yaml", "training.autonomous_variety", str(err)
+        ) from None
+
+
 def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDMP]:
     """One DMP per skill from every demonstration of it (learned in its object frame)."""
     dmps = {}
@@ -457,7 +476,7 @@ def train_task(
             gmr_data[skill.id].append(rec[i].features)
     autonomous = _successful(
         _autonomous,
-        [(scenario, task, dmps)],
+        [(autonomous_scenario(task, scenario), task, dmps)],
         plan.autonomous_runs,
         plan.seed,
         1,
@@ -476,6 +495,7 @@ def train_task(
         "kinesthetic_demos": plan.kinesthetic_demos,
         "demo_attempts": int(max((d["attempt"] for d in demos), default=-1) + 1),
         "autonomous_runs": plan.autonomous_runs,
+        "autonomous_variety": dict(plan.autonomous_variety),
         "autonomous_attempts": int(max((r["attempt"] for r in autonomous), default=-1) + 1),
         "gmr_samples": {
             s: int(sum(len(next(iter(e.values()))) for e in eps)) for s, eps in gmr_data.items()
