@@ -138,6 +138,9 @@ def _type_name(tp: Any) -> str:
         return f"a list of {inner}"
     if dataclasses.is_dataclass(tp):
         return "a mapping"
+    if origin is not None and isinstance(origin, type) and issubclass(origin, Mapping):
+        key = typing.get_args(tp)[0] if typing.get_args(tp) else str
+        return f"a mapping from {_type_name(key)} to values"
     return {
         float: "a number",
         int: "an integer",

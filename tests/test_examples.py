@@ -32,14 +32,17 @@ def test_the_example_monitors_every_box_grasping_skill_and_grasps_the_box():
 
 @pytest.mark.needs_models
 def test_the_example_stops_an_overshoot_before_a_spill():
-    """Where it stops depends on the models (the shipped ones: in the approach, on the VLM's
-    alarm); that it stops before a drop leaves the glass does not."""
+    """Where it stops depends on the models (the shipped ones: 0.1 s into the pour, on the
+    GMR's alarm); that it stops before a drop leaves the glass does not."""
     overshoot = _example().run(str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True)
     assert overshoot["stopped"] is not None
     assert overshoot["harm"]["spilled_ml"] == 0.0  # ml: stopped before a drop left the glass
+    stopped_in = overshoot["stopped"][0]
     for skill, log in overshoot["skills"].items():
-        if log.ticks:  # every skill that ran was judged by both experts
-            assert log.ticks >= 50 and log.judged_by == {"gmr", "vlm"}, skill
+        if log.ticks:  # every skill that ran was judged by both experts: one that ran on for
+            # 1 s (50 ticks) at least, the stopped one for the filter's 5 confirming ticks
+            assert log.ticks >= (5 if skill == stopped_in else 50), skill
+            assert log.judged_by == {"gmr", "vlm"}, skill
 
 
 @pytest.mark.needs_models

@@ -38,7 +38,11 @@ skills:
       inputs: [progress]
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
-      # The glass stands +-3 cm apart between episodes: the start of the approach varies.
+      # The glass stands +-3 cm apart between episodes: the start of the approach varies with
+      # it, and 12 executions do not cover the placement square's corners. The floor stays
+      # here, where it is shown needed: with the pour's sensor-only regularisation and no
+      # floor, 3 of 50 nominal dev pours alarmed in the approach's first 0.2 s (distance
+      # epsilon 1.01-1.12, the glass 2.7 cm off centre); with these settings none did.
       noise: {progress: 0.01, pos_rel: 0.035, force: 1.0}
       min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
@@ -62,11 +66,21 @@ skills:
       - {start: 0.3, end: 0.8, states: [pre, effect]}
       - {start: 0.8, end: 1.0, states: [effect]}
     gmr:
-      inputs: [rot_rel]
+      # Regressed on progress, not on the tilt (rot_rel, before 2026-12-18): the pour tilts back
+      # through the same angles with the bottle drained, so at a given tilt a full bottle and an
+      # empty one were both nominal, and an empty bottle passed the GMR (dev evaluation set:
+      # empty-bottle F1 21 on the tilt, 60 on progress; README, Table I).
+      inputs: [progress]
       outputs: {distance: [pos_rel], force: [force]}
       n_components: 10
-      noise: {rot_rel: 0.02, pos_rel: 0.015, force: 1.5}
-      min_threshold: 2.5
+      # The paper's thresholds, the largest training distance per component, with no floor:
+      # the regularisation is the sensors' own repeatability only (pose repeatability 0.1 mm,
+      # Franka Panda datasheet; the external-force estimate's sample-to-sample fluctuation
+      # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
+      # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
+      # the floor (README, Table I).
+      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02}
+      min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
     # A retried pour goes on from where it was interrupted: a pour restarted from upright
@@ -74,7 +88,11 @@ skills:
     retry: resume
 training:
   kinesthetic_demos: 4   # the paper: 4 kinesthetic demonstrations for the GMR
-  autonomous_runs: 0
+  # ... and, unlike the paper, 8 autonomous executions of the learned DMPs for the GMR (the
+  # DMPs come from the demonstrations alone). A training sample's distance under a covariance
+  # fitted to N executions that differ by an offset cannot exceed about sqrt(N - 1) (1.7 for
+  # N = 4), so with 4 the paper's rule sets thresholds that a fifth nominal execution passes.
+  autonomous_runs: 8
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
