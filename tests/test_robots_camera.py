@@ -96,6 +96,37 @@ def test_a_world_without_scenery_renders_the_whole_scene(pouring):
     assert camera.render().shape == (camera.config.height, camera.config.width, 3)
 
 
+def test_a_frame_is_the_renderers_rgb_bytes_with_the_scenery_where_it_is_nearer(pouring):
+    """The frame made with OpenCV (the alpha channel dropped, the background copied in by mask)
+    is what plain numpy indexing makes of PyBullet's own output, byte for byte, in both the
+    whole-scene and the kept-scenery paths."""
+    robot = pouring.robot
+    camera = robot.camera
+    q0 = np.asarray(robot.panda.config.initial_q, float)
+    robot.panda.reset(q0 + np.array([0.4, 0.5, 0, 0.3, 0, 0.4, 0]))
+    h, w = camera.config.height, camera.config.width
+    _, _, rgba, depth, _ = camera._capture(pb.ER_NO_SEGMENTATION_MASK, camera.client)
+    whole = camera.whole_scene().render()
+    np.testing.assert_array_equal(whole, np.reshape(rgba, (h, w, 4))[:, :, :3])
+    assert whole.flags.c_contiguous and whole.flags.writeable
+
+    kept = camera.render()
+    _, background, background_depth = camera._background
+    c = camera.client
+    shapes = [(b, pb.getVisualShapeData(b, physicsClientId=c)[0][7]) for b in camera.scenery.bodies]
+    for body, colour in shapes:  # the frame's own render: the scenery hidden
+        pb.changeVisualShape(body, -1, rgbaColor=(*colour[:3], 0.0), physicsClientId=c)
+    _, _, rgba, depth, _ = camera._capture(pb.ER_NO_SEGMENTATION_MASK, c)
+    for body, colour in shapes:
+        pb.changeVisualShape(body, -1, rgbaColor=colour, physicsClientId=c)
+    expected = np.reshape(rgba, (h, w, 4))[:, :, :3].copy()
+    behind = np.reshape(depth, (h, w)) >= background_depth
+    expected[behind] = background[behind]
+    robot.panda.reset(q0)
+    assert 0 < behind.sum() < behind.size  # both sources show in the frame
+    np.testing.assert_array_equal(kept, expected)
+
+
 def test_hiding_the_scenery_for_frames_leaves_the_scene_as_it_was(pouring):
     """The floor and the table get their own colours (and the floor its texture) back after
     every frame: the whole scene after 20 frames is the whole scene before them."""
