@@ -49,6 +49,8 @@ VLM_FORMAT_VERSION = 2
 CLASS_NAMES: tuple[str, ...] = ("pre", "effect", "unsatisfied")
 PAD, UNK = "<pad>", "<unk>"
 PAD_ID, UNK_ID = 0, 1  # their indices in every vocabulary (WordTokenizer checks)
+# ConditionNet.text_parts: the condition tokens [cls, text] (B, 2, d), the normalised text (B, d)
+TextParts = tuple[torch.Tensor, torch.Tensor]
 
 
 class WordTokenizer:
@@ -176,6 +178,50 @@ class _InferenceEncoder:
         return x
 
 
+class _DirectCalls:
+    """Whether calling a module's ``forward`` directly is, just now, what calling the module
+    does, for each of some modules and their submodules.
+
+    ``Module.__call__`` goes straight to ``forward`` when the module has no hook of any kind,
+    no global hook is set, nothing is being traced and the module is not compiled (the first
+    branch of ``Module._call_impl``): then a direct call runs the same ops, so gives the same
+    bits, without the dispatch's few microseconds per call (about twenty calls a frame around
+    the encoders). Any hook, a trace or a compiled module sends every call through the modules.
+    """
+
+    def __init__(self, *modules: nn.Module):
+        self.modules = [m for root in modules for m in root.modules()]  # fixed once built
+
+    def ready(self) -> bool:
+        return not (
+            _module_state._global_forward_hooks
+            or _module_state._global_forward_pre_hooks
+            or _module_state._global_backward_hooks
+            or _module_state._global_backward_pre_hooks
+            or torch._C._get_tracing_state()
+            or any(
+                m._forward_hooks
+                or m._forward_pre_hooks
+                or m._backward_hooks
+                or m._backward_pre_hooks
+                or m._compiled_call_impl is not None
+                for m in self.modules
+            )
+        )
+
+
+def _apply(module: nn.Module, x: torch.Tensor, direct: bool) -> torch.Tensor:
+    """``module(x)``; with ``direct`` (:meth:`_DirectCalls.ready`) through ``forward``, a
+    ``Sequential``'s layers one by one as its own ``forward`` runs them."""
+    if not direct:
+        return module(x)
+    if type(module) is nn.Sequential:
+        for layer in module:
+            x = layer.forward(x)
+        return x
+    return module.forward(x)
+
+
 class ConditionNet(nn.Module):
     """The network (see the module docstring).
 
@@ -242,6 +288,9 @@ class ConditionNet(nn.Module):
         # The unmasked encoders, run in inference without the modules' per-call checks
         self._state_enc_fast = _InferenceEncoder(self.state_enc)
         self._cond_enc_fast = _InferenceEncoder(self.cond_enc)
+        # The modules around them, called without Module.__call__'s dispatch while that is the
+        # same
+        self._direct_calls = _DirectCalls(self.stem, self.patch_norm, self.out_norm, self.head)
 
     def encode_text(self, tokens: torch.Tensor) -> torch.Tensor:
         """(B, L) token ids -> (B, d) text embeddings (mean over non-padding words)."""
@@ -252,26 +301,56 @@ class ConditionNet(nn.Module):
 
     def forward_with_text(self, images: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(B, 3, S, S) normalised images and (B, d) text embeddings -> (B, C) logits."""
-        return self.head(self.hidden_with_text(images, text))
+        return self.hidden_and_logits(images, text)[1]
 
     def hidden_with_text(self, images: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         """(B, 2d) features the head classifies (its input): what the OOD score measures."""
-        v = self.patch_norm(self.stem(images).flatten(2).transpose(1, 2)) + self.vis_pos
-        b = v.shape[0]
-        v = self._state_enc_fast(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
-        seq = torch.cat(
+        direct = self._direct_calls.ready()
+        return self._hidden(images, self._text_parts(text, direct), direct)
+
+    def hidden_and_logits(
+        self,
+        images: torch.Tensor,
+        text: torch.Tensor,
+        text_parts: TextParts | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 2d) features (:meth:`hidden_with_text`) and the head's (B, C) logits on them.
+        ``text_parts``: :meth:`text_parts` of ``text``, from a caller that keeps them."""
+        direct = self._direct_calls.ready()
+        parts = self._text_parts(text, direct) if text_parts is None else text_parts
+        hidden = self._hidden(images, parts, direct)
+        return hidden, _apply(self.head, hidden, direct)
+
+    def text_parts(self, text: torch.Tensor) -> TextParts:
+        """What the features take from the (B, d) text embeddings alone: the condition
+        transformer's first two tokens, [condition cls, text] (B, 2, d), and the normalised
+        text of the bilinear term (B, d). The same for every frame of one description."""
+        return self._text_parts(text, self._direct_calls.ready())
+
+    def _text_parts(self, text: torch.Tensor, direct: bool) -> TextParts:
+        b = text.shape[0]
+        prefix = torch.cat(
             [
                 (self.cond_cls + self.type_emb[0]).expand(b, -1, -1),
                 (text + self.type_emb[1]).unsqueeze(1),
-                v + self.type_emb[2],
             ],
             dim=1,
         )
-        out = self._cond_enc_fast(seq)
+        return prefix, _apply(self.out_norm, text, direct)
+
+    def _hidden(self, images: torch.Tensor, text_parts: TextParts, direct: bool) -> torch.Tensor:
+        prefix, text_normed = text_parts
+        patches = _apply(self.stem, images, direct).flatten(2).transpose(1, 2)
+        v = _apply(self.patch_norm, patches, direct) + self.vis_pos
+        b = v.shape[0]
+        v = self._state_enc_fast(torch.cat([self.state_cls.expand(b, -1, -1), v], dim=1))
+        # [condition cls, text, visual tokens]: concatenation copies values, so the kept prefix
+        # joined to the visual tokens is the sequence one concatenation of the three made
+        out = self._cond_enc_fast(torch.cat([prefix, v + self.type_emb[2]], dim=1))
         # Beside the condition cls token, the head sees a multiplicative text-state term: it
         # makes "does the scene match *this* description" a first-order feature, which the
         # additive attention path only learns slowly on small datasets.
-        bilinear = self.out_norm(out[:, 2]) * self.out_norm(text)
+        bilinear = _apply(self.out_norm, out[:, 2], direct) * text_normed
         return torch.cat([out[:, 0], bilinear], dim=-1)
 
     def forward(self, images: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
@@ -281,11 +360,11 @@ class ConditionNet(nn.Module):
 
 def resize_frames(frames: np.ndarray, size: int) -> np.ndarray:
     """(N, H, W, 3) or (H, W, 3) uint8 -> same layout at ``size x size`` (cv2.INTER_AREA)."""
-    single = frames.ndim == 3
-    batch = frames[None] if single else frames
-    if batch.shape[1:3] != (size, size):
-        batch = np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in batch])
-    return batch[0] if single else batch
+    if frames.shape[-3:-1] == (size, size):
+        return frames
+    if frames.ndim == 3:  # one frame, the camera's every tick: no batch to build
+        return cv2.resize(frames, (size, size), interpolation=cv2.INTER_AREA)
+    return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
 
 
 class VLMModel:
@@ -338,7 +417,7 @@ class VLMModel:
         self.arch = dict(arch)
         self.class_names = tuple(class_names)
         self.provenance = dict(provenance or {})
-        self._text_cache: dict[str, torch.Tensor] = {}
+        self._text_cache: dict[str, tuple[torch.Tensor, TextParts]] = {}
         # Folding the normalisation into one multiply-add on the uint8 frame.
         # Per channel, shaped to broadcast over a channels-first (N, 3, S, S) batch.
         self._scale_chw = (1.0 / (255.0 * self.std)).astype(np.float32)[:, None, None]
@@ -348,9 +427,10 @@ class VLMModel:
         """uint8 (N, H, W, 3) or (H, W, 3) RGB -> normalised float (N, 3, S, S)."""
         batch = resize_frames(np.asarray(frames), self.img_size)
         batch = batch[None] if batch.ndim == 3 else batch
-        # Channels first while still uint8 (a quarter of the bytes to move), then the
-        # multiply-add in place: each element's float32 arithmetic as before, fewer passes.
-        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2)).astype(np.float32)
+        # Cast to float32 while moving the channels first (one pass, the cast is exact), then
+        # the multiply-add in place: each element's float32 arithmetic as before, fewer passes.
+        x = np.empty((len(batch), 3, *batch.shape[1:3]), dtype=np.float32)
+        np.copyto(x, batch.transpose(0, 3, 1, 2))
         x *= self._scale_chw
         x += self._shift_chw
         return torch.from_numpy(x)
@@ -360,12 +440,17 @@ class VLMModel:
 
     def text_embedding(self, description: str) -> torch.Tensor:
         """(1, d) embedding of one description, cached (descriptions repeat every tick)."""
-        emb = self._text_cache.get(description)
-        if emb is None:
+        return self._text(description)[0]
+
+    def _text(self, description: str) -> tuple[torch.Tensor, TextParts]:
+        """A description's embedding and its :meth:`ConditionNet.text_parts`, made once."""
+        cached = self._text_cache.get(description)
+        if cached is None:
             with torch.inference_mode():
                 emb = self.net.encode_text(self.tokens([description]))
-            self._text_cache[description] = emb
-        return emb
+                cached = emb, self.net.text_parts(emb)
+            self._text_cache[description] = cached
+        return cached
 
     def predict(self, frame: np.ndarray, description: str) -> tuple[np.ndarray, float]:
         """``(O(X | F, a_nl), OOD ratio)`` for one uint8 (H, W, 3) RGB frame.
@@ -374,10 +459,9 @@ class VLMModel:
         feature-density score over its held-out reference (NaN without a density).
         """
         with torch.inference_mode():
-            hidden = self.net.hidden_with_text(
-                self.to_tensor(frame), self.text_embedding(description)
-            )
-            logits = self.net.head(hidden).numpy()
+            text, parts = self._text(description)
+            hidden, logits = self.net.hidden_and_logits(self.to_tensor(frame), text, parts)
+            logits = logits.numpy()
         probs = softmax(logits, self.temperature)[0]  # in float64: sums to 1 within 1e-16
         if self.density is None:
             return probs, math.nan
@@ -397,9 +481,9 @@ class VLMModel:
             for s in range(0, len(frames), batch_size):
                 x = self.to_tensor(frames[s : s + batch_size])
                 text = self.net.encode_text(self.tokens(descriptions[s : s + batch_size]))
-                h = self.net.hidden_with_text(x, text)
+                h, z = self.net.hidden_and_logits(x, text)
                 hidden.append(h.numpy())
-                logits.append(self.net.head(h).numpy())
+                logits.append(z.numpy())
         if not hidden:
             d = int(self.net.head[0].normalized_shape[0])  # the head's input width
             return np.zeros((0, d)), np.zeros((0, len(self.class_names)))

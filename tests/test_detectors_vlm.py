@@ -305,3 +305,80 @@ def test_inference_encoders_equal_the_modules_bit_for_bit():
     torch.testing.assert_close(fast, slow)  # the same function, computed another way
     net.train()
     assert not net._state_enc_fast._fused(x)
+
+
+def _module_hidden_and_logits(net, images, text):
+    """The features and logits as the modules compute them, every submodule called: what the
+    inference path (direct forward calls, the text's parts kept per description) must equal."""
+    v = net.patch_norm(net.stem(images).flatten(2).transpose(1, 2)) + net.vis_pos
+    b = v.shape[0]
+    v = net.state_enc(torch.cat([net.state_cls.expand(b, -1, -1), v], dim=1))
+    seq = torch.cat(
+        [
+            (net.cond_cls + net.type_emb[0]).expand(b, -1, -1),
+            (text + net.type_emb[1]).unsqueeze(1),
+            v + net.type_emb[2],
+        ],
+        dim=1,
+    )
+    out = net.cond_enc(seq)
+    hidden = torch.cat([out[:, 0], net.out_norm(out[:, 2]) * net.out_norm(text)], dim=-1)
+    return hidden, net.head(hidden)
+
+
+def test_vlm_inference_equals_the_modules_bit_for_bit():
+    """Per-frame inference (issue 15) calls the stem's, the norms' and the head's forward
+    directly, keeps each description's text terms and casts the frame in one pass: the
+    probabilities and OOD ratio must be the modules' bit for bit, with and without a hook,
+    and the frame's tensor the element-wise float32 normalisation of the resized frame."""
+    from detectors.calibration import FeatureDensity, softmax
+
+    model = random_vlm()
+    net = model.net
+    rng = np.random.default_rng(0)
+    # Non-trivial batch-norm statistics, as trained weights have
+    for bn in (m for m in net.stem if isinstance(m, torch.nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+    d = int(net.head[0].normalized_shape[0])
+    model.density = FeatureDensity(rng.normal(size=(3, d)), np.eye(d) * 0.3, 40.0)
+    model.temperature = 1.3
+    frames = rng.integers(0, 256, (4, 80, 80, 3), dtype=np.uint8)
+    descriptions = ["pour the juice into the glass", "grasp the bottle"]
+    description = descriptions[0]
+
+    # The input: the frame resized, then (x * scale) + shift in float32, channels first
+    small = cv2.resize(frames[0], (64, 64), interpolation=cv2.INTER_AREA)
+    expected = small.transpose(2, 0, 1)[None].astype(np.float32)
+    expected = expected * model._scale_chw + model._shift_chw
+    assert np.array_equal(model.to_tensor(frames[0]).numpy(), expected)
+    assert np.array_equal(model.to_tensor(frames[:1]).numpy(), expected)
+
+    def reference(frame, description=description):
+        with torch.inference_mode():
+            text = net.encode_text(model.tokens([description]))
+            hidden, logits = _module_hidden_and_logits(net, model.to_tensor(frame), text)
+        probs = softmax(logits.numpy(), model.temperature)[0]
+        return probs, float(model.density.ratio(hidden.numpy())[0])
+
+    assert net._direct_calls.ready()
+    for i, frame in enumerate(frames):  # each description's parts made once, then kept
+        probs, ood = model.predict(frame, descriptions[i % 2])
+        want_probs, want_ood = reference(frame, descriptions[i % 2])
+        assert np.array_equal(probs, want_probs) and ood == want_ood
+    # The batch path (several descriptions' parts made per batch) gives the modules' features
+    with torch.inference_mode():
+        x, text = model.to_tensor(frames), net.encode_text(model.tokens([description] * 4))
+        hidden, logits = net.hidden_and_logits(x, text)
+        want_hidden, want_logits = _module_hidden_and_logits(net, x, text)
+    assert torch.equal(hidden, want_hidden) and torch.equal(logits, want_logits)
+
+    # A hook on any of the directly called modules sends every call through the modules
+    calls = []
+    handle = net.head[1].register_forward_hook(lambda *a: calls.append(1))
+    assert not net._direct_calls.ready()
+    probs, ood = model.predict(frames[1], description)
+    handle.remove()
+    assert calls == [1] and net._direct_calls.ready()
+    want_probs, want_ood = reference(frames[1])
+    assert np.array_equal(probs, want_probs) and ood == want_ood
