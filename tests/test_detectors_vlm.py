@@ -382,3 +382,28 @@ def test_vlm_inference_equals_the_modules_bit_for_bit():
     assert calls == [1] and net._direct_calls.ready()
     want_probs, want_ood = reference(frames[1])
     assert np.array_equal(probs, want_probs) and ood == want_ood
+
+
+def test_inference_encoders_use_replaced_parameters():
+    """The encoders' fused path reads the parameters from the modules at every call: a
+    parameter replaced after the network was built (``load_state_dict(assign=True)``, a new
+    ``nn.Parameter``) is the one it uses, as the module does."""
+    from detectors.vlm_model import ConditionNet
+
+    torch.manual_seed(0)
+    net = ConditionNet(vocab_size=20, max_text_len=6, img_size=64).eval()
+    layer = net.state_enc.layers[0]
+    x = torch.randn(2, 17, 48)
+    with torch.inference_mode():
+        before = net._state_enc_fast(x)
+    layer.linear2.weight = torch.nn.Parameter(torch.randn_like(layer.linear2.weight))
+    state = {
+        k: torch.randn_like(v) if k.endswith("norm1.bias") else v.clone()
+        for k, v in net.state_dict().items()
+    }
+    net.load_state_dict(state, assign=True)
+    with torch.inference_mode():
+        after = net._state_enc_fast(x)
+        assert net._state_enc_fast._fused(x)
+        assert torch.equal(after, net.state_enc(x))
+    assert not torch.equal(after, before)
