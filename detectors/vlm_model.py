@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 from torch.nn.modules import module as _module_state
 
 from detectors.calibration import FeatureDensity, softmax
@@ -190,7 +191,7 @@ class _InferenceEncoder:
 
 
 class _DirectCalls:
-    """Whether calling a module's ``forward`` directly is, just now, what calling the module
+    """Whether computing a module's ``forward`` directly is, just now, what calling the module
     does, for each of some modules and their submodules.
 
     ``Module.__call__`` goes straight to ``forward`` when the module has no hook of any kind,
@@ -222,15 +223,43 @@ class _DirectCalls:
 
 
 def _apply(module: nn.Module, x: torch.Tensor, direct: bool) -> torch.Tensor:
-    """``module(x)``; with ``direct`` (:meth:`_DirectCalls.ready`) through ``forward``, a
-    ``Sequential``'s layers one by one as its own ``forward`` runs them."""
+    """``module(x)``; with ``direct`` (:meth:`_DirectCalls.ready`) as its ``forward`` computes
+    it (:func:`_forward`), a ``Sequential``'s layers one by one as its own ``forward`` runs
+    them."""
     if not direct:
         return module(x)
     if type(module) is nn.Sequential:
         for layer in module:
-            x = layer.forward(x)
+            x = _forward(layer, x)
         return x
-    return module.forward(x)
+    return _forward(module, x)
+
+
+def _forward(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``layer.forward(x)``. For the network's plain layers (convolution, batch norm in eval
+    mode, GELU, layer norm, linear) the functional op that ``forward`` calls, with the arguments
+    it passes, the parameters and buffers read from the layer's own tables (where attribute
+    access finds them, through ``Module.__getattr__`` at 0.8 us a lookup): the same op on the
+    same tensors. The forwards' own Python (a batch norm's mode logic above all) was a sixth of
+    a frame's inference on a busy machine. Any other layer or state (training batch norm, a
+    padding mode, a subclass) goes through its ``forward``."""
+    kind, p = type(layer), layer._parameters
+    if kind is nn.Conv2d and layer.padding_mode == "zeros":
+        return F.conv2d(
+            x, p["weight"], p["bias"], layer.stride, layer.padding, layer.dilation, layer.groups
+        )
+    if kind is nn.BatchNorm2d and not layer.training and x.dim() == 4:
+        mean, var = layer._buffers["running_mean"], layer._buffers["running_var"]
+        if mean is not None and var is not None:  # eval mode normalises with the buffers
+            momentum = 0.0 if layer.momentum is None else layer.momentum
+            return F.batch_norm(x, mean, var, p["weight"], p["bias"], False, momentum, layer.eps)
+    if kind is nn.GELU:
+        return F.gelu(x, approximate=layer.approximate)
+    if kind is nn.LayerNorm:
+        return F.layer_norm(x, layer.normalized_shape, p["weight"], p["bias"], layer.eps)
+    if kind is nn.Linear:
+        return F.linear(x, p["weight"], p["bias"])
+    return layer.forward(x)
 
 
 class ConditionNet(nn.Module):

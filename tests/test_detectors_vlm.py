@@ -407,3 +407,23 @@ def test_inference_encoders_use_replaced_parameters():
         assert net._state_enc_fast._fused(x)
         assert torch.equal(after, net.state_enc(x))
     assert not torch.equal(after, before)
+
+
+def test_training_through_the_direct_calls_equals_the_modules():
+    """In training the directly computed layers give the modules' outputs, batch-norm
+    statistics and gradients bit for bit (training batch norm goes through its forward)."""
+    import copy
+
+    model = random_vlm()
+    direct, modules = model.net.train(), copy.deepcopy(model.net).train()
+    modules.stem[0].register_forward_hook(lambda *a: None)  # every call through the modules
+    assert direct._direct_calls.ready() and not modules._direct_calls.ready()
+    torch.manual_seed(1)
+    images, tokens = torch.randn(4, 3, 64, 64), torch.randint(1, 8, (4, 6))
+    out = {}
+    for name, net in (("direct", direct), ("modules", modules)):
+        logits = net(images, tokens)
+        logits.square().sum().backward()
+        out[name] = logits, net.stem[1].running_var.clone(), net.stem[0].weight.grad.clone()
+    for a, b in zip(out["direct"], out["modules"], strict=True):
+        assert torch.equal(a, b)
