@@ -305,3 +305,125 @@ def test_inference_encoders_equal_the_modules_bit_for_bit():
     torch.testing.assert_close(fast, slow)  # the same function, computed another way
     net.train()
     assert not net._state_enc_fast._fused(x)
+
+
+def _module_hidden_and_logits(net, images, text):
+    """The features and logits as the modules compute them, every submodule called: what the
+    inference path (direct forward calls, the text's parts kept per description) must equal."""
+    v = net.patch_norm(net.stem(images).flatten(2).transpose(1, 2)) + net.vis_pos
+    b = v.shape[0]
+    v = net.state_enc(torch.cat([net.state_cls.expand(b, -1, -1), v], dim=1))
+    seq = torch.cat(
+        [
+            (net.cond_cls + net.type_emb[0]).expand(b, -1, -1),
+            (text + net.type_emb[1]).unsqueeze(1),
+            v + net.type_emb[2],
+        ],
+        dim=1,
+    )
+    out = net.cond_enc(seq)
+    hidden = torch.cat([out[:, 0], net.out_norm(out[:, 2]) * net.out_norm(text)], dim=-1)
+    return hidden, net.head(hidden)
+
+
+def test_vlm_inference_equals_the_modules_bit_for_bit():
+    """Per-frame inference (issue 15) calls the stem's, the norms' and the head's forward
+    directly, keeps each description's text terms and casts the frame in one pass: the
+    probabilities and OOD ratio must be the modules' bit for bit, with and without a hook,
+    and the frame's tensor the element-wise float32 normalisation of the resized frame."""
+    from detectors.calibration import FeatureDensity, softmax
+
+    model = random_vlm()
+    net = model.net
+    rng = np.random.default_rng(0)
+    # Non-trivial batch-norm statistics, as trained weights have
+    for bn in (m for m in net.stem if isinstance(m, torch.nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+    d = int(net.head[0].normalized_shape[0])
+    model.density = FeatureDensity(rng.normal(size=(3, d)), np.eye(d) * 0.3, 40.0)
+    model.temperature = 1.3
+    frames = rng.integers(0, 256, (4, 80, 80, 3), dtype=np.uint8)
+    descriptions = ["pour the juice into the glass", "grasp the bottle"]
+    description = descriptions[0]
+
+    # The input: the frame resized, then (x * scale) + shift in float32, channels first
+    small = cv2.resize(frames[0], (64, 64), interpolation=cv2.INTER_AREA)
+    expected = small.transpose(2, 0, 1)[None].astype(np.float32)
+    expected = expected * model._scale_chw + model._shift_chw
+    assert np.array_equal(model.to_tensor(frames[0]).numpy(), expected)
+    assert np.array_equal(model.to_tensor(frames[:1]).numpy(), expected)
+
+    def reference(frame, description=description):
+        with torch.inference_mode():
+            text = net.encode_text(model.tokens([description]))
+            hidden, logits = _module_hidden_and_logits(net, model.to_tensor(frame), text)
+        probs = softmax(logits.numpy(), model.temperature)[0]
+        return probs, float(model.density.ratio(hidden.numpy())[0])
+
+    assert net._direct_calls.ready()
+    for i, frame in enumerate(frames):  # each description's parts made once, then kept
+        probs, ood = model.predict(frame, descriptions[i % 2])
+        want_probs, want_ood = reference(frame, descriptions[i % 2])
+        assert np.array_equal(probs, want_probs) and ood == want_ood
+    # The batch path (several descriptions' parts made per batch) gives the modules' features
+    with torch.inference_mode():
+        x, text = model.to_tensor(frames), net.encode_text(model.tokens([description] * 4))
+        hidden, logits = net.hidden_and_logits(x, text)
+        want_hidden, want_logits = _module_hidden_and_logits(net, x, text)
+    assert torch.equal(hidden, want_hidden) and torch.equal(logits, want_logits)
+
+    # A hook on any of the directly called modules sends every call through the modules
+    calls = []
+    handle = net.head[1].register_forward_hook(lambda *a: calls.append(1))
+    assert not net._direct_calls.ready()
+    probs, ood = model.predict(frames[1], description)
+    handle.remove()
+    assert calls == [1] and net._direct_calls.ready()
+    want_probs, want_ood = reference(frames[1])
+    assert np.array_equal(probs, want_probs) and ood == want_ood
+
+
+def test_inference_encoders_use_replaced_parameters():
+    """The encoders' fused path reads the parameters from the modules at every call: a
+    parameter replaced after the network was built (``load_state_dict(assign=True)``, a new
+    ``nn.Parameter``) is the one it uses, as the module does."""
+    from detectors.vlm_model import ConditionNet
+
+    torch.manual_seed(0)
+    net = ConditionNet(vocab_size=20, max_text_len=6, img_size=64).eval()
+    layer = net.state_enc.layers[0]
+    x = torch.randn(2, 17, 48)
+    with torch.inference_mode():
+        before = net._state_enc_fast(x)
+    layer.linear2.weight = torch.nn.Parameter(torch.randn_like(layer.linear2.weight))
+    state = {
+        k: torch.randn_like(v) if k.endswith("norm1.bias") else v.clone()
+        for k, v in net.state_dict().items()
+    }
+    net.load_state_dict(state, assign=True)
+    with torch.inference_mode():
+        after = net._state_enc_fast(x)
+        assert net._state_enc_fast._fused(x)
+        assert torch.equal(after, net.state_enc(x))
+    assert not torch.equal(after, before)
+
+
+def test_training_through_the_direct_calls_equals_the_modules():
+    """In training the directly computed layers give the modules' outputs, batch-norm
+    statistics and gradients bit for bit (training batch norm goes through its forward)."""
+    import copy
+
+    model = random_vlm()
+    direct, modules = model.net.train(), copy.deepcopy(model.net).train()
+    modules.stem[0].register_forward_hook(lambda *a: None)  # every call through the modules
+    assert direct._direct_calls.ready() and not modules._direct_calls.ready()
+    torch.manual_seed(1)
+    images, tokens = torch.randn(4, 3, 64, 64), torch.randint(1, 8, (4, 6))
+    out = {}
+    for name, net in (("direct", direct), ("modules", modules)):
+        logits = net(images, tokens)
+        logits.square().sum().backward()
+        out[name] = logits, net.stem[1].running_var.clone(), net.stem[0].weight.grad.clone()
+    for a, b in zip(out["direct"], out["modules"], strict=True):
+        assert torch.equal(a, b)
