@@ -83,8 +83,12 @@ def _gmr_setting(gmr: dict) -> str:
     where = f"on {gmr['ticks']} ticks"
     fitted = gmr.get("alpha_fitted", gmr["alpha"])
     if gmr.get("applied", True):
-        return f"alpha {gmr['alpha_before']:g} -> {fitted:.2f} {where}"
-    return f"alpha {gmr['alpha_before']:g} kept (fitted {fitted:.2f} not applied) {where}"
+        text = f"alpha {gmr['alpha_before']:g} -> {fitted:.2f}"
+    else:
+        text = f"alpha {gmr['alpha_before']:g} kept (fitted {fitted:.2f} not applied)"
+    if gmr.get("alpha_normal_applied"):
+        text += f", the normal side's {gmr['alpha_normal']:.2f}"
+    return f"{text} {where}"
 
 
 def calibration_table(data: dict) -> str:

@@ -68,6 +68,8 @@ def manifest_data(task: TaskDefinition, scenario: Scenario, directory: Path) -> 
             "window": monitor.window,
             "tie_order": list(monitor.tie_order),
             "alpha": gmr.alpha if monitor.alpha is None else monitor.alpha,
+            # null: alpha on both sides (the paper's eq. 5; also where a scenario sets alpha)
+            "alpha_normal": gmr.alpha_normal if monitor.alpha is None else None,
             "rate_hz": scenario.rates.monitor_hz,
         },
         "camera": None

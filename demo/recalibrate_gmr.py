@@ -7,9 +7,9 @@ on a zero input, so the shipped alphas were fitted on wrong rows. This command r
 exactly those validation episodes (the training stream's seeds, the task's VLM-data
 scenarios, the shipped DMPs and GMR; no VLM training), fits alpha by the same rule
 (:func:`demo.training._calibrate_gmr`: applied only where it lowers the held-out ECE, else 2)
-and prints the result. ``--write`` puts it into ``models/TASK`` (``gmr.npz``'s alpha and
-provenance, ``calibration.json``'s ``gmr`` block, ``provenance.json``'s ``gmr_alpha``,
-``monitor.json``'s ``alpha``), which
+and prints the result. ``--write`` puts it into ``models/TASK`` (``gmr.npz``'s alpha,
+alpha_normal and provenance, ``calibration.json``'s ``gmr`` block, ``provenance.json``'s
+``gmr_alpha`` and ``gmr_alpha_normal``, ``monitor.json``'s ``alpha`` and ``alpha_normal``), which
 changes what the monitor's fusion does: rerun the task's figures afterwards.
 """
 
@@ -58,9 +58,13 @@ def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
         cal["gmr"] = calibration
         cal_path.write_text(json.dumps(cal, indent=1) + "\n")
         prov = json.loads(prov_path.read_text())
-        prov["gmr_alpha"] = gmr.alpha
+        prov["gmr_alpha"], prov["gmr_alpha_normal"] = gmr.alpha, gmr.alpha_normal
         prov_path.write_text(json.dumps(prov, indent=1, default=str))
-        save_gmr_expert(gmr, directory / "gmr.npz", {**gmr.provenance, "gmr_alpha": gmr.alpha})
+        save_gmr_expert(
+            gmr,
+            directory / "gmr.npz",
+            {**gmr.provenance, "gmr_alpha": gmr.alpha, "gmr_alpha_normal": gmr.alpha_normal},
+        )
         write_manifest(task, nominal_scenario(task_name), directory)  # it states alpha too
     return calibration
 

@@ -138,8 +138,12 @@ def build_monitor(
     experts: dict[str, Any] = {}
     for name in settings.experts:
         if name == "gmr":
-            alpha = models.gmr.alpha if settings.alpha is None else settings.alpha
-            experts["gmr"] = GMRExpert(models.gmr.models, alpha=alpha)
+            # A scenario's alpha is the paper's one scale for both sides of eq. 5.
+            if settings.alpha is None:
+                alpha, alpha_normal = models.gmr.alpha, models.gmr.alpha_normal
+            else:
+                alpha, alpha_normal = settings.alpha, None
+            experts["gmr"] = GMRExpert(models.gmr.models, alpha=alpha, alpha_normal=alpha_normal)
         elif name == "vlm":
             experts["vlm"] = VLMExpert(
                 models.vlm,

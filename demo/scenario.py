@@ -65,8 +65,8 @@ class MonitorSettings:
         default=None,
         metadata={
             "min": 0.0,
-            "doc": "GMR confidence scale (eq. 5); null: the model file's, which training "
-            "calibrates on held-out episodes",
+            "doc": "GMR confidence scale (eq. 5), on both sides of the threshold; null: the "
+            "model file's alpha and alpha_normal, which training calibrates on held-out episodes",
         },
     )
     window: int = field(default=8, metadata={"min": 1, "max": 200, "doc": "majority filter"})

@@ -519,6 +519,7 @@ def train_task(
             task, dmps, gmr, workers, progress, directory, log, dataset
         )
         provenance["gmr_alpha"] = gmr.alpha  # chosen on the VLM's validation episodes
+        provenance["gmr_alpha_normal"] = gmr.alpha_normal
         save_gmr_expert(gmr, directory / "gmr.npz", provenance)
         write_manifest(task, scenario, directory)
     elif (directory / "provenance.json").exists():  # keep the record of the VLM left in place
@@ -549,11 +550,18 @@ def threshold_summary(reports: Mapping[str, Mapping]) -> str:
 def gmr_calibration_summary(calibration: Mapping) -> str:
     """What :func:`_calibrate_gmr` decided, in one phrase."""
     c = calibration
-    return (
+    text = (
         f"alpha {c['alpha_fitted']:.2f} fitted, held-out ECE {c['ece_before']:.3f} -> "
         f"{c['ece_fitted']:.3f}: "
         + ("applied" if c["applied"] else f"not applied, alpha {c['alpha_before']:g} kept")
     )
+    if "alpha_normal_fitted" in c:  # calibrations before 2026-12-22 have one alpha
+        text += (
+            f"; the normal side's alpha {c['alpha_normal_fitted']:.2f} fitted, ECE -> "
+            f"{c['ece_alpha_normal_fitted']:.3f}: "
+            + ("applied" if c["alpha_normal_applied"] else "not applied")
+        )
+    return text
 
 
 def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAULT_ALPHA) -> dict:
@@ -576,19 +584,39 @@ def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAU
     rel_fitted = reliability(gmr_confidence_of(margin, fitted), correct)
     applied = rel_fitted["ece"] < rel_before["ece"]
     alpha = fitted if applied else before
+    rel_alpha = rel_fitted if applied else rel_before
+    # Then the normal side's own scale (eq. 5's alpha_n), by the NLL of the normal verdicts
+    # alone, kept by the same guard: one alpha cannot fit both sides when the alarms' margins
+    # are ten times the normal ones, and a normal verdict's confidence is capped at
+    # sigma(-alpha) (0.88 at 2) however often it is right.
+    normal = ~verdict
+    normal_fitted = fit_gmr_alpha(margin[normal], correct[normal]) if normal.any() else alpha
+    rel_normal = reliability(
+        np.where(
+            verdict, gmr_confidence_of(margin, alpha), gmr_confidence_of(margin, normal_fitted)
+        ),
+        correct,
+    )
+    normal_applied = bool(normal.any()) and rel_normal["ece"] < rel_alpha["ece"]
     gmr.alpha = float(alpha)
+    gmr.alpha_normal = float(normal_fitted) if normal_applied else None
+    rel_after = rel_normal if normal_applied else rel_alpha
     return {
         "alpha": float(alpha),
         "alpha_before": float(before),
         "alpha_fitted": float(fitted),
         "applied": bool(applied),
+        "alpha_normal": gmr.alpha_normal,
+        "alpha_normal_fitted": float(normal_fitted),
+        "alpha_normal_applied": normal_applied,
+        "ece_alpha_normal_fitted": float(rel_normal["ece"]),
         "ticks": int(len(margin)),
         "verdicts_right": float(correct.mean()) if len(correct) else float("nan"),
         "ece_before": float(rel_before["ece"]),
-        "ece_after": float(rel_fitted["ece"] if applied else rel_before["ece"]),
+        "ece_after": float(rel_after["ece"]),
         "ece_fitted": float(rel_fitted["ece"]),
         "reliability_before": rel_before,
-        "reliability_after": rel_fitted,
+        "reliability_after": rel_after,
     }
 
 

@@ -4,11 +4,16 @@ Per output modality ``m`` (e.g. force, relative distance)::
 
     epsilon_m = D_M,m / D_max,m^k,   k = argmax_k P(k | xi_I)
     P_m = anomaly  iff  epsilon_m > 1                                         (eq. 4)
-    C_m = sigma(-alpha (epsilon_m - 1))  if epsilon_m > 1
-          sigma( alpha (epsilon_m - 1))  otherwise,   sigma(x) = 1 / (1 + e^x)  (eq. 5)
+    C_m = sigma(-alpha (epsilon_m - 1))    if epsilon_m > 1
+          sigma( alpha_n (epsilon_m - 1))  otherwise,   sigma(x) = 1 / (1 + e^x)  (eq. 5)
 
 Note the paper's sigma has ``+x`` in the exponent, so C is 0.5 at the threshold and grows
-towards 1 the farther epsilon is from it, on either side. The expert reports an anomaly if any
+towards 1 the farther epsilon is from it, on either side. The paper has one alpha for both
+sides (``alpha_n = alpha``, the default). A "normal" verdict's confidence cannot exceed
+``sigma(-alpha_n)`` (epsilon >= 0), 0.88 at alpha 2, however often such verdicts are right, and
+one alpha cannot fit both sides when the alarms' margins are ten times the normal ones
+(pouring's validation ticks, README Models); so ``alpha_normal`` may set the normal side's
+scale on its own, calibrated on held-out ticks like alpha. The expert reports an anomaly if any
 modality does; C is the highest C among anomalous modalities, or the highest overall when none is
 anomalous.
 
@@ -38,19 +43,23 @@ def paper_sigma(x: float) -> float:
     return 1.0 / (1.0 + math.exp(x))
 
 
-def gmr_confidence(epsilon: float, alpha: float) -> tuple[bool, float]:
+def gmr_confidence(
+    epsilon: float, alpha: float, alpha_normal: float | None = None
+) -> tuple[bool, float]:
     """Eqs. 4-5 for one modality.
 
     Args:
         epsilon: ``D_M / D_max^k`` (dimensionless, >= 0).
-        alpha: Confidence scale, >= 0.
+        alpha: Confidence scale, >= 0 (both sides, or the anomaly side only).
+        alpha_normal: The normal side's scale (epsilon <= 1); None: ``alpha`` (the paper).
 
     Returns:
         ``(P, C)``: anomaly iff ``epsilon > 1``; C in [0.5, 1).
     """
     if epsilon > 1.0:
         return True, paper_sigma(-alpha * (epsilon - 1.0))
-    return False, paper_sigma(alpha * (epsilon - 1.0))
+    scale = alpha if alpha_normal is None else alpha_normal
+    return False, paper_sigma(scale * (epsilon - 1.0))
 
 
 class _Plan(NamedTuple):
@@ -79,6 +88,8 @@ class GMRExpert:
             key would otherwise switch the expert off without a word. ``"abstain"``: confidence
             0, for executors whose ticks may legitimately lack features (e.g. a sensor that
             reports at a lower rate).
+        alpha_normal: The scale of a normal verdict's confidence (epsilon <= 1), >= 0; None
+            (default): ``alpha`` on both sides, the paper's eq. 5.
 
     A skill without a model is unknown to the expert (``reset`` raises ValueError); that is the
     caller's choice of experts, not a missing feature.
@@ -90,15 +101,18 @@ class GMRExpert:
         alpha: float,
         name: str = "gmr",
         missing: str = "error",
+        alpha_normal: float | None = None,
     ) -> None:
-        if not alpha >= 0.0 or not math.isfinite(alpha):
-            raise ValueError(f"alpha must be a finite number >= 0, got {alpha}")
+        for label, value in (("alpha", alpha), ("alpha_normal", alpha_normal)):
+            if value is not None and (not value >= 0.0 or not math.isfinite(value)):
+                raise ValueError(f"{label} must be a finite number >= 0, got {value}")
         if missing not in MISSING_POLICIES:
             raise ValueError(f"missing must be one of {list(MISSING_POLICIES)}, got {missing!r}")
         for skill, model in models.items():
             _check_thresholds(skill, model)
         self.models = dict(models)
         self.alpha = float(alpha)
+        self.alpha_normal = None if alpha_normal is None else float(alpha_normal)
         self.name = name
         self.missing = missing
         self.provenance: dict = {}  # filled by detectors.io.load_gmr_expert
@@ -192,6 +206,7 @@ class GMRExpert:
             return self._without(obs, ins + outs)
         res = model.step(x_in, x_out)
         k = res.k
+        alpha, alpha_normal = self.alpha, self.alpha_normal
         anomaly, best_any, best_anom = False, 0.0, 0.0
         details: dict[str, float] = {"k": float(k)}
         for i, ((k_dm, k_dmax, k_eps, k_c), d_m, dmax) in enumerate(
@@ -203,7 +218,7 @@ class GMRExpert:
                 details[k_dm], details[k_dmax] = d_m, dmax
                 continue
             eps = d_m / dmax
-            p, c = gmr_confidence(eps, self.alpha)
+            p, c = gmr_confidence(eps, alpha, alpha_normal)
             # Also False for NaN: a NaN distance must never pass as "within the threshold".
             if not (0.0 <= eps < math.inf and 0.0 <= c <= 1.0):
                 self._refuse_non_finite(obs, k_dm.split("/")[0], d_m, eps, c, x_in, x_out)

@@ -151,6 +151,8 @@ def save_gmr_expert(expert: GMRExpert, path: str | Path, provenance: Mapping | N
         "skills": {},
         "provenance": dict(provenance or {}),
     }
+    if expert.alpha_normal is not None:  # absent: the paper's one alpha (older files too)
+        meta["alpha_normal"] = expert.alpha_normal
     arrays: dict[str, np.ndarray] = {}
     for i, (skill, m) in enumerate(expert.models.items()):
         meta["skills"][skill] = {
@@ -246,6 +248,8 @@ def gmr_expert_from_arrays(meta: Mapping, arrays: Mapping[str, np.ndarray]) -> G
             d_max=arrays[f"s{i}_d_max"],
             empty_components=s["empty_components"],
         )
-    expert = GMRExpert(models, alpha=meta["alpha"], name=meta["name"])
+    expert = GMRExpert(
+        models, alpha=meta["alpha"], name=meta["name"], alpha_normal=meta.get("alpha_normal")
+    )
     expert.provenance = meta["provenance"]
     return expert

@@ -11,8 +11,9 @@ The file holds, per skill in execution order: its id; the description the VLM wa
 with (its text input); the VLM's expected states g(progress); the feature groups the GMR
 reads, each with its shape, unit, frame and meaning; the reference orientation q_ref (xyzw)
 that ``rot_rel`` is measured from. Beside the skills: the monitor's settings (experts,
-fusion, majority-filter window, tie order, GMR alpha, tick rate) and the camera's frame size
-and rate. Frames named ``object`` are the skill's feature frame (``feature_frame``).
+fusion, majority-filter window, tie order, GMR alpha and alpha_normal, tick rate) and the
+camera's frame size and rate. Frames named ``object`` are the skill's feature frame
+(``feature_frame``).
 """
 
 from __future__ import annotations
@@ -129,7 +130,12 @@ def build_from_directory(
     built: dict[str, Any] = {}
     if "gmr" in names:
         loaded = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint)
-        built["gmr"] = GMRExpert(loaded.models, alpha=float(settings["alpha"]))
+        alpha_normal = settings.get("alpha_normal")  # absent or null: alpha on both sides
+        built["gmr"] = GMRExpert(
+            loaded.models,
+            alpha=float(settings["alpha"]),
+            alpha_normal=None if alpha_normal is None else float(alpha_normal),
+        )
         built["gmr"].provenance = loaded.provenance
     if "vlm" in names:
         if inference_threads is not None:

@@ -105,7 +105,8 @@ def test_training_keeps_the_gmr_alpha_when_the_fitted_one_raises_the_held_out_ec
     rng = np.random.default_rng(3)
     margin = rng.uniform(0.0, 3.0, 5000)
     right = rng.random(5000) < gmr_confidence_of(margin, 2.0)  # alpha 2 is the truth
-    rows = [np.c_[margin, right, np.ones_like(margin)]]  # (margin, verdict, ground truth)
+    # (margin, verdict, ground truth): every verdict an alarm, right where the truth agrees
+    rows = [np.c_[margin, np.ones_like(margin), right]]
     # A fit that lands far off (eq. 5 cannot follow a non-monotone reliability, so the
     # NLL's alpha can raise the ECE): refused, alpha 2 stays.
     monkeypatch.setattr(training, "fit_gmr_alpha", lambda m, ok: 0.2)
@@ -118,3 +119,32 @@ def test_training_keeps_the_gmr_alpha_when_the_fitted_one_raises_the_held_out_ec
     gmr = types.SimpleNamespace(alpha=8.0)
     report = training._calibrate_gmr(gmr, rows, before=8.0)
     assert report["applied"] and gmr.alpha == 2.0 and report["ece_after"] < 0.05
+
+
+def test_training_fits_the_normal_side_its_own_alpha_when_one_cannot_fit_both():
+    """Pouring's validation ticks in miniature: normal verdicts (margins 0-1) right as often
+    as eq. 5 says at alpha 4, up to 98 %, which at alpha 2 it can state only up to 88 %;
+    alarms (margins 5-25) right 87 %, which a single alpha fitted to both sides would chase
+    down to a scale that flattens the normal side. The normal side's own scale recovers 4
+    and brings the ECE under the issue's 0.05."""
+    import types
+
+    import demo.training as training
+
+    rng = np.random.default_rng(4)
+    n_normal, n_alarm = 8000, 1600
+    normal_margin = rng.uniform(0.0, 1.0, n_normal)
+    normal_right = rng.random(n_normal) < gmr_confidence_of(normal_margin, 4.0)
+    alarm_margin = rng.uniform(5.0, 25.0, n_alarm)
+    alarm_right = rng.random(n_alarm) < 0.87
+    rows = [
+        np.c_[normal_margin, np.zeros(n_normal), ~normal_right],  # right: truth normal (0)
+        np.c_[alarm_margin, np.ones(n_alarm), alarm_right],  # right: truth anomalous (1)
+    ]
+    gmr = types.SimpleNamespace(alpha=2.0, alpha_normal=None)
+    report = training._calibrate_gmr(gmr, rows, before=2.0)
+    assert report["alpha_normal_applied"] and gmr.alpha_normal == report["alpha_normal"]
+    assert 3.5 < gmr.alpha_normal < 4.5
+    assert report["ece_after"] < 0.05 < report["ece_before"]
+    # The alarms' scale is not what the normal side's fit moves.
+    assert gmr.alpha == report["alpha"]

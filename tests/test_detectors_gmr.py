@@ -98,6 +98,28 @@ def test_paper_sigma_and_confidence_by_hand():
     # epsilon = 0, alpha = ln 3: normal, C = sigma(-ln 3) = 0.75.
     assert gmr_confidence(0.0, math.log(3)) == (False, pytest.approx(0.75))
     assert gmr_confidence(1.0, 5.0) == (False, 0.5)  # the threshold itself is normal
+    # The normal side's own scale (alpha_normal): epsilon = 0 at alpha_n = ln 9 gives
+    # sigma(-ln 9) = 0.9, the anomaly side keeps alpha.
+    assert gmr_confidence(0.0, LN3, alpha_normal=math.log(9)) == (False, pytest.approx(0.9))
+    assert gmr_confidence(2.0, LN3, alpha_normal=math.log(9)) == (True, pytest.approx(0.75))
+
+
+def test_an_expert_with_alpha_normal_is_more_confident_on_the_normal_side_only(tmp_path):
+    from detectors import load_gmr_expert, save_gmr_expert
+
+    paper = _expert()
+    sided = GMRExpert(paper.models, alpha=LN3, alpha_normal=4.0)
+    s = 0.5
+    pos = np.array([s, np.sin(3 * s), np.cos(2 * s)])
+    good, bad = np.array([2.5, -0.5, 1.0]), np.array([5.5, -0.5, 1.0])  # +3 N on x
+    assert sided.step(_obs(pos, good)).confidence > paper.step(_obs(pos, good)).confidence
+    assert sided.step(_obs(pos, bad)).confidence == paper.step(_obs(pos, bad)).confidence
+    save_gmr_expert(sided, tmp_path / "gmr.npz")
+    assert load_gmr_expert(tmp_path / "gmr.npz").alpha_normal == 4.0
+    save_gmr_expert(paper, tmp_path / "paper.npz")
+    assert load_gmr_expert(tmp_path / "paper.npz").alpha_normal is None
+    with pytest.raises(ValueError, match="alpha_normal"):
+        GMRExpert(paper.models, alpha=LN3, alpha_normal=-1.0)
 
 
 LN3 = math.log(3)
