@@ -70,7 +70,7 @@ def calibration_rows(data: dict) -> list[tuple[str, str, float | None, float | N
                 "gmr",
                 "expert confidence",
                 gmr["ece_before"],
-                gmr.get("ece_fitted", gmr["ece_after"]),
+                gmr["ece_after"] if "alpha_normal_fitted" in gmr else gmr.get("ece_fitted"),
                 _gmr_setting(gmr),
             )
         )
@@ -85,7 +85,10 @@ def _gmr_setting(gmr: dict) -> str:
     if gmr.get("applied", True):
         text = f"alpha {gmr['alpha_before']:g} -> {fitted:.2f}"
     else:
-        text = f"alpha {gmr['alpha_before']:g} kept (fitted {fitted:.2f} not applied)"
+        ece = gmr.get("ece_fitted")
+        text = f"alpha {gmr['alpha_before']:g} kept (fitted {fitted:.2f} not applied" + (
+            f": ECE {ece:.3f})" if ece is not None else ")"
+        )
     if gmr.get("alpha_normal_applied"):
         text += f", the normal side's {gmr['alpha_normal']:.2f}"
     return f"{text} {where}"
@@ -125,6 +128,8 @@ def plot_calibration(data: dict, out: Path, title: str = "") -> Path:
                 ("kept", before_key, "tab:red"),
                 ("fitted, not applied", after_key, "tab:blue"),
             ]
+        if section == "gmr" and sec.get("alpha_normal_applied"):
+            series.append(("with the normal side's alpha", "reliability_alpha_normal", "tab:green"))
         for name, key, colour in series:
             if key is None or key not in sec:
                 continue

@@ -600,7 +600,7 @@ def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAU
     normal_applied = bool(normal.any()) and rel_normal["ece"] < rel_alpha["ece"]
     gmr.alpha = float(alpha)
     gmr.alpha_normal = float(normal_fitted) if normal_applied else None
-    rel_after = rel_normal if normal_applied else rel_alpha
+    ece_after = (rel_normal if normal_applied else rel_alpha)["ece"]
     return {
         "alpha": float(alpha),
         "alpha_before": float(before),
@@ -613,10 +613,11 @@ def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAU
         "ticks": int(len(margin)),
         "verdicts_right": float(correct.mean()) if len(correct) else float("nan"),
         "ece_before": float(rel_before["ece"]),
-        "ece_after": float(rel_after["ece"]),
+        "ece_after": float(ece_after),  # the settings applied
         "ece_fitted": float(rel_fitted["ece"]),
         "reliability_before": rel_before,
-        "reliability_after": rel_after,
+        "reliability_after": rel_fitted,  # the fitted alpha's, applied or not
+        "reliability_alpha_normal": rel_normal,  # with the normal side's fitted alpha
     }
 
 

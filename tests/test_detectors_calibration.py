@@ -148,3 +148,24 @@ def test_training_fits_the_normal_side_its_own_alpha_when_one_cannot_fit_both():
     assert report["ece_after"] < 0.05 < report["ece_before"]
     # The alarms' scale is not what the normal side's fit moves.
     assert gmr.alpha == report["alpha"]
+
+
+def test_the_calibration_table_reports_the_gmr_settings_applied():
+    from demo.calibration_report import calibration_rows
+
+    gmr = {
+        "alpha": 2.0,
+        "alpha_before": 2.0,
+        "alpha_fitted": 0.29,
+        "applied": False,
+        "alpha_normal": 4.37,
+        "alpha_normal_fitted": 4.37,
+        "alpha_normal_applied": True,
+        "ece_before": 0.141,
+        "ece_fitted": 0.351,
+        "ece_after": 0.035,
+        "ticks": 19871,
+    }
+    ((_, _, before, after, setting),) = calibration_rows({"gmr": gmr})
+    assert (before, after) == (0.141, 0.035)  # the ECE of what the model now applies
+    assert "not applied: ECE 0.351" in setting and "normal side's 4.37" in setting
