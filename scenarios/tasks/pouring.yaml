@@ -93,6 +93,11 @@ training:
   # fitted to N executions that differ by an offset cannot exceed about sqrt(N - 1) (1.7 for
   # N = 4), so with 4 the paper's rule sets thresholds that a fifth nominal execution passes.
   autonomous_runs: 8
+  # No fill variety yet (tried in session 21 on dev episodes, README Generalisation): the
+  # autonomous runs at fill 0.4-0.9 (autonomous_variety) and 10 VLM pours at 0.4-0.7 (a scene)
+  # let the GMR pass a half-full bottle (alpha 4.48, ECE 0.015), but the VLM still called the
+  # end of 16 of 20 half-full pours `pre` (187 ml in the glass), and the empty bottle was then
+  # confirmed 2.4 s into the pour, not 0.08 s.
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
