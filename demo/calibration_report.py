@@ -70,7 +70,7 @@ def calibration_rows(data: dict) -> list[tuple[str, str, float | None, float | N
                 "gmr",
                 "expert confidence",
                 gmr["ece_before"],
-                gmr["ece_after"] if "alpha_normal_fitted" in gmr else gmr.get("ece_fitted"),
+                gmr["ece_after"],
                 _gmr_setting(gmr),
             )
         )

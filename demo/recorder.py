@@ -78,9 +78,9 @@ class EpisodeRecorder:
                     row[f"{name}/{key}"] = float(value)
         for key, value in self.world.log_values().items():
             row[f"world/{key}"] = float(value)
-        self.rows.append(row)
         for group in tick.observation.off_course:
             row[f"off_course/{group}"] = 1.0
+        self.rows.append(row)
         self.descriptions.setdefault(tick.skill, tick.observation.description)
         for name, value in tick.observation.features.items():
             self.features.setdefault(name, []).append(np.asarray(value, float))

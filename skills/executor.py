@@ -132,6 +132,11 @@ PreTickHook = Callable[[str, float], None]
 PostTickHook = Callable[[Tick], None]
 
 
+def _rotate_twist(q: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """A twist (6,) [v, omega] expressed in axes turned by ``q`` (both halves rotated)."""
+    return np.concatenate((quat_rotate(q, twist[:3]), quat_rotate(q, twist[3:])))
+
+
 @dataclass
 class ExecutorSettings:
     """Timing of the executor: a monitor tick every ``control_steps_per_tick`` control steps
@@ -294,11 +299,7 @@ class TaskExecutor:
                 # (mapped like the pose), and the DMP goes on from that state, so the resumed
                 # skill keeps the demonstrations' timing (from rest it would lag their course:
                 # the pour descends 15 cm/s early on).
-                q_object = self._object(skill)[1]
-                twist = result.twist_in_object
-                twist = np.concatenate(
-                    (quat_rotate(q_object, twist[:3]), quat_rotate(q_object, twist[3:]))
-                )
+                twist = _rotate_twist(self._object(skill)[1], result.twist_in_object)
                 safe = retreat_pose(self.robot, skill)
                 outcome = (
                     (self._move_to(skill, progress, safe) if safe is not None else None)
@@ -553,12 +554,9 @@ class TaskExecutor:
         interrupted = pose_in_frame(
             self._setpoint["position"], self._setpoint["quaternion"], *object_pose
         )
-        to_object = quat_conjugate(object_pose[1])
-        interrupted_twist = np.concatenate(
-            (
-                quat_rotate(to_object, self._setpoint["linear_velocity"]),
-                quat_rotate(to_object, self._setpoint["angular_velocity"]),
-            )
+        interrupted_twist = _rotate_twist(
+            quat_conjugate(object_pose[1]),
+            np.concatenate((self._setpoint["linear_velocity"], self._setpoint["angular_velocity"])),
         )
         outcome = self._follow(motion, skill, progress, "reaction", q_ref)
         if outcome is not None:
