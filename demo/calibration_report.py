@@ -6,7 +6,9 @@ never an evaluation set) and writes what it measured to ``models/TASK/calibratio
 * ``vlm``: the classifier's top-label probability against its accuracy on held-out frames,
   before and after temperature scaling;
 * ``vlm_expert``: the VLM expert's confidence (eqs. 6-7 on g(s)) against whether its anomaly
-  verdict was right, with the temperature, and with the temperature and the OOD weight;
+  verdict was right, with the temperature, and with the temperature and the OOD weight; and
+  the verdict's probability (eq. 6 without its ``1/|g|``, which halves a sure verdict in a
+  two-state interval on purpose, so that the other expert decides there);
 * ``gmr``: the GMR expert's confidence (eq. 5) against whether its verdict was right, at the
   uncalibrated alpha and at the chosen one.
 
@@ -63,6 +65,16 @@ def calibration_rows(data: dict) -> list[tuple[str, str, float | None, float | N
                 f"{expert['frames']} frames",
             )
         )
+        if "ece_verdict_probability" in expert:  # measured since demo.recheck_vlm_expert
+            rows.append(
+                (
+                    "vlm",
+                    "verdict probability (eq. 6, no 1/|g|)",
+                    expert["ece"],
+                    expert["ece_verdict_probability"],
+                    f"{expert['transition_frames']} of the frames in a two-state interval",
+                )
+            )
     gmr = data.get("gmr") or {}
     if gmr:
         rows.append(
@@ -122,6 +134,7 @@ def plot_calibration(data: dict, out: Path, title: str = "") -> Path:
             series = [
                 ("temperature", "reliability", "tab:red"),
                 ("temperature + OOD", "reliability_with_ood", "tab:blue"),
+                ("verdict probability (no 1/|g|)", "reliability_verdict_probability", "tab:green"),
             ]
         elif not sec.get("applied", True):  # a fitted setting the guard refused
             series = [

@@ -38,19 +38,25 @@ from detectors.io import load_gmr_expert
 from detectors.vlm_train import split_by_episode
 
 
-def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
-    """The GMR calibration ``train`` computes for the shipped models of ``task_name``."""
-    task = load_task(task_name)
-    directory = models_dir(task_name)
-    dmps = load_dmps(directory / "dmps.json", task_name)
-    gmr = load_gmr_expert(directory / "gmr.npz")
+def validation_episodes(task, directory, gmr, workers: int = 2) -> list[dict]:
+    """The VLM's validation episodes of ``task`` simulated again, as ``train`` made them: the
+    task's VLM-data scenarios on the training stream's seeds, the split ``train_vlm`` draws
+    (whole episodes, the training seed), the DMPs in ``directory``; ``gmr`` records its rows."""
+    dmps = load_dmps(directory / "dmps.json", task.name)
     jobs = vlm_data_jobs(task, dmps, gmr)
-    # The VLM's validation split, as train_vlm draws it (whole episodes, the training seed).
     _, val = split_by_episode(
         np.arange(len(jobs)), VLMTrainConfig().val_fraction, vlm_train_seed(task)
     )
     val_jobs = [jobs[i] for i in np.flatnonzero(val)]
-    episodes = _map(_vlm_episode, val_jobs, workers, "validation episodes", False)
+    return _map(_vlm_episode, val_jobs, workers, "validation episodes", False)
+
+
+def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
+    """The GMR calibration ``train`` computes for the shipped models of ``task_name``."""
+    task = load_task(task_name)
+    directory = models_dir(task_name)
+    gmr = load_gmr_expert(directory / "gmr.npz")
+    episodes = validation_episodes(task, directory, gmr, workers)
     calibration = _calibrate_gmr(gmr, [e["gmr"] for e in episodes])
     if write:
         cal_path, prov_path = directory / "calibration.json", directory / "provenance.json"

@@ -624,9 +624,11 @@ def _calibrate_gmr(gmr: GMRExpert, rows: list[np.ndarray], before: float = DEFAU
 def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -> dict:
     """The VLM *expert's* confidence (eqs. 6-7 on g(s)) against whether its verdict is right
     (the frame's label outside g(s) = anomaly), on held-out frames: with the temperature, and
-    with the temperature and the OOD weight."""
+    with the temperature and the OOD weight; and the verdict's probability
+    (:func:`detectors.vlm.verdict_probability`: eq. 6 without its ``1/|g|``), which is what
+    a calibrated expert's confidence would be."""
     from detectors.calibration import in_distribution_weight
-    from detectors.vlm import vlm_decision
+    from detectors.vlm import verdict_probability, vlm_decision
 
     tables = expected_state_tables(task.skills)
     frames = np.concatenate([e["frames"] for e in episodes]) if episodes else None
@@ -638,21 +640,27 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     labels = np.concatenate([e["labels"] for e in episodes])
     probs = model.predict_proba_batch(frames, texts)
     ood = model.ood_ratio_batch(frames, texts)
-    conf, conf_ood, correct = [], [], []
+    conf, conf_ood, verdict_p, in_transition, correct = [], [], [], [], []
     for p, k, s, y, r in zip(probs, skills, progress, labels, ood, strict=True):
         expected = tables[k](float(s))
         anomaly, c = vlm_decision(p, expected, model.class_names)
         conf.append(c)
+        verdict_p.append(verdict_probability(p, expected, model.class_names))
+        in_transition.append(len(expected) > 1)
         conf_ood.append(c * (1.0 if np.isnan(r) else in_distribution_weight(r, *model.ood_band)))
         correct.append(anomaly == (model.class_names[int(y)] not in expected))
     rel = reliability(np.asarray(conf), np.asarray(correct))
     rel_ood = reliability(np.asarray(conf_ood), np.asarray(correct))
+    rel_verdict = reliability(np.asarray(verdict_p), np.asarray(correct))
     return {
         "frames": int(len(conf)),
         "ece": rel["ece"],
         "reliability": rel,
         "ece_with_ood": rel_ood["ece"],
         "reliability_with_ood": rel_ood,
+        "ece_verdict_probability": rel_verdict["ece"],
+        "reliability_verdict_probability": rel_verdict,
+        "transition_frames": int(sum(in_transition)),  # |g| = 2: eq. 6 halves C there
     }
 
 

@@ -118,6 +118,24 @@ def vlm_decision(
     return True, min(1.0, unexpected)
 
 
+def verdict_probability(
+    probs: np.ndarray | Sequence[float], expected: frozenset[str], class_names: Sequence[str]
+) -> float:
+    """The probability, by the classifier, that eqs. 6-7's verdict is right.
+
+    The probability mass on the side the verdict names: ``sum_{x in g} O(x)`` for "no
+    anomaly", ``sum_{x not in g} O(x)`` (eq. 7's C) for "anomaly". Eq. 6's ``max_x O / |g|``
+    is this for ``|g| = 1`` only: in a transition interval it halves a sure verdict on purpose,
+    so that the other expert decides there, and is then no probability of being right. This is
+    the number whose calibration the classifier's temperature carries over to the expert.
+    """
+    anomaly, confidence = vlm_decision(probs, expected, class_names)
+    if anomaly:
+        return confidence
+    inside = sum(float(p) for p, c in zip(probs, class_names, strict=True) if c in expected)
+    return min(1.0, inside)
+
+
 class VLMExpert:
     """Per-skill VLM anomaly expert.
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import os
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -30,14 +31,22 @@ def write_temp_copy(text: str, stem: str) -> str:
 
     The name carries a hash of the content, so concurrent processes write the same file and a
     changed source never reuses a stale copy; the write is atomic (rename), so a concurrent
-    reader never sees half a file.
+    reader never sees half a file. Each writer renames a temporary file of its own: with one
+    shared name, two workers starting together both wrote it, the first renamed it away and
+    the second's rename found nothing (FileNotFoundError).
     """
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"{stem}_{digest}.urdf"
     if not path.exists() or path.read_text() != text:
-        tmp = path.with_suffix(f".{digest}.tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+        fd, tmp = tempfile.mkstemp(prefix=f"{path.stem}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.chmod(tmp, 0o644)  # as a plain write leaves it (mkstemp's file is private)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     return str(path)
 
 

@@ -22,7 +22,7 @@ from detectors import (
 )
 from detectors.bench import random_vlm
 from detectors.io import GMR_FORMAT_VERSION
-from detectors.vlm import vlm_decision
+from detectors.vlm import verdict_probability, vlm_decision
 
 G = ExpectedStates.from_table(
     [(0.0, 0.4, {"pre"}), (0.4, 0.6, {"pre", "effect"}), (0.6, 1.0, {"effect"})]
@@ -203,14 +203,18 @@ def test_vlm_learns_synthetic_frames():
     assert acc >= 0.95
     assert model.provenance["data"] == "synthetic"
     # Calibrated on the held-out episodes: a temperature, an ECE no worse, and frames unlike
-    # any training frame (uniform noise) far outside the feature density.
+    # any training frame (uniform noise) outside the feature density: beyond the 99th
+    # percentile of held-out frames (ratio 1) and several times their median. How far beyond
+    # moves with the weights' last digits, which the CPU's kernels set: 1.42 on an AMD EPYC
+    # (10 % of the noise frames below 1), more than 1.5 on the machine before; 0.61 with two
+    # training threads (hence one).
     cal = report["calibration"]
     assert cal["temperature"] == model.temperature > 0.0
     assert cal["ece_after"] <= cal["ece_before"] + 1e-9
     noise = np.random.default_rng(5).integers(0, 256, f2.shape, dtype=np.uint8)
     inside = model.ood_ratio_batch(f2, c2)
     outside = model.ood_ratio_batch(noise, c2)
-    assert np.median(inside) < 1.5 < np.median(outside)
+    assert np.median(inside) < 0.5 and np.median(outside) > max(1.0, 4 * np.median(inside))
 
 
 def test_a_calibrated_vlm_file_keeps_its_temperature_and_density(tmp_path):
@@ -427,3 +431,40 @@ def test_training_through_the_direct_calls_equals_the_modules():
         out[name] = logits, net.stem[1].running_var.clone(), net.stem[0].weight.grad.clone()
     for a, b in zip(out["direct"], out["modules"], strict=True):
         assert torch.equal(a, b)
+
+
+def test_the_verdict_probability_is_eq_6_without_the_transition_halving():
+    names = ("pre", "effect", "unsatisfied")
+    both = frozenset({"pre", "effect"})
+    sure = [0.98, 0.01, 0.01]
+    # A sure "normal" in a two-state interval: eq. 6 says 0.49, its probability of being right
+    # is the mass inside g.
+    assert vlm_decision(sure, both, names) == (False, pytest.approx(0.49))
+    assert verdict_probability(sure, both, names) == pytest.approx(0.99)
+    # One expected state: the two agree.
+    assert verdict_probability(sure, frozenset({"pre"}), names) == pytest.approx(0.98)
+    # An anomaly verdict: eq. 7's mass outside g, unchanged.
+    odd = [0.1, 0.1, 0.8]
+    assert verdict_probability(odd, both, names) == vlm_decision(odd, both, names)[1]
+
+
+def test_a_calibrated_classifier_gives_a_calibrated_verdict_probability_not_eq_6():
+    """Frames whose label is drawn from the classifier's own probabilities (a calibrated
+    classifier): the verdict's probability is calibrated, eq. 6's halved confidence is not."""
+    from detectors.calibration import expected_calibration_error
+
+    rng = np.random.default_rng(3)
+    names = ("pre", "effect", "unsatisfied")
+    both = frozenset({"pre", "effect"})
+    probs = rng.dirichlet([0.3, 0.3, 0.3], 4000)
+    labels = [rng.choice(3, p=p) for p in probs]
+    right = np.array(
+        [
+            vlm_decision(p, both, names)[0] == (names[y] not in both)
+            for p, y in zip(probs, labels, strict=True)
+        ]
+    )
+    eq6 = np.array([vlm_decision(p, both, names)[1] for p in probs])
+    verdict = np.array([verdict_probability(p, both, names) for p in probs])
+    assert expected_calibration_error(verdict, right) < 0.03
+    assert expected_calibration_error(eq6, right) > 0.2

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import pybullet_data
 import pytest
 
 from robots.panda import resolve_urdf
-from robots.visual_model import ASSET_DIR, camera_urdf
+from robots.visual_model import ASSET_DIR, camera_urdf, write_temp_copy
 
 PANDA = resolve_urdf("franka_panda/panda.urdf")
 MANIFEST = json.loads((ASSET_DIR / "manifest.json").read_text())
@@ -84,3 +85,32 @@ def test_camera_urdf_keeps_the_arm_in_three_paints(client):
     }
     greys = sorted({c[0] for c in colours if c[0] == c[1]})
     assert greys[0] <= 0.3 and greys[-1] == 1.0 and any(0.4 <= x <= 0.6 for x in greys)
+
+
+def test_concurrent_writers_of_one_copy_all_get_the_whole_file(tmp_path, monkeypatch):
+    """Workers that start together write the same copy: none may fail, none read half a file
+    (one shared temporary name made the later renames fail, demo.recheck_vlm_expert's
+    two workers on box grasping)."""
+    import threading
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    text = "<robot name='r'>" + "x" * 200_000 + "</robot>"
+    for round_ in range(10):
+        barrier = threading.Barrier(8)
+        results, errors = [], []
+
+        def write(stem, barrier=barrier, results=results, errors=errors):
+            barrier.wait()
+            try:
+                results.append(Path(write_temp_copy(text, stem)).read_text())
+            except Exception as err:  # noqa: BLE001 - the test reports any failure
+                errors.append(err)
+
+        threads = [threading.Thread(target=write, args=(f"copy{round_}",)) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors, errors
+        assert results == [text] * 8
+    assert not list(tmp_path.glob("*.tmp"))  # no temporary file left behind
