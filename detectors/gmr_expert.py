@@ -25,6 +25,7 @@ a group or has no modality left.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
@@ -155,6 +156,50 @@ class GMRExpert:
             raise ValueError(f"no demonstrations for skills {missing_skills}; have {sorted(demos)}")
         models = {s: fit_gmr(demos[s], spec, seed=seed) for s, spec in specs.items()}
         return cls(models, alpha=alpha, name=name, missing=missing)
+
+    def refit(
+        self,
+        executions: Mapping[str, Sequence[Mapping[str, np.ndarray]]],
+        seed: int = 0,
+        **spec_changes,
+    ) -> GMRExpert:
+        """This expert fitted again on executions of your own, each skill with its own spec.
+
+        What an executor other than the one the models were trained on needs: the paper's
+        thresholds (eq. 4's D_max, the largest training distance per component) admit only
+        courses within the spread of the training executions, and another executor's course
+        of the same task can lie a few millimetres outside it (``examples/``: the scripted
+        executor's pour is 5.5 mm from the DMP executions' mean at progress 0.62, where their
+        spread is 1.6 mm). The spec (inputs, outputs, K, regularisation, floor), alpha,
+        alpha_normal, name and missing policy are kept, the data changes, and so may fields of
+        the refitted skills' specs (``spec_changes``, e.g. ``min_threshold=2.5`` for
+        executions cleaner than a person's demonstrations: a program's executions differ only
+        by what the scene varies, and a training sample's distance under the covariance of N
+        executions that differ by an offset cannot exceed about sqrt(N - 1)).
+
+        Args:
+            executions: Per skill id, a list of nominal executions, each a mapping feature
+                group -> (T, d) array, the groups and units of :meth:`Monitor.expects`.
+                Skills left out keep their model.
+            seed: Seed of every refitted skill's k-means initialisation.
+
+        Raises:
+            ValueError: A skill the expert has no model for, or a spec field it lacks.
+        """
+        unknown = sorted(set(executions) - set(self.models))
+        if unknown:
+            raise ValueError(
+                f"GMR expert {self.name!r}: no model for skills {unknown} to refit; it has "
+                f"{sorted(self.models)}"
+            )
+        unknown = sorted(set(spec_changes) - {f.name for f in dataclasses.fields(GMRSpec)})
+        if unknown:
+            raise ValueError(f"GMRSpec has no fields {unknown}")
+        models = dict(self.models)
+        for skill, episodes in executions.items():
+            spec = dataclasses.replace(self.models[skill].spec, **spec_changes)
+            models[skill] = fit_gmr(episodes, spec, seed=seed)
+        return GMRExpert(models, self.alpha, self.name, self.missing, self.alpha_normal)
 
     @property
     def skills(self) -> tuple[str, ...]:

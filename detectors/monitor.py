@@ -126,6 +126,20 @@ class Monitor:
             entry["frame_shape"] = self.frame_shape
         return out
 
+    def replace_expert(self, name: str, expert: Expert) -> None:
+        """Put ``expert`` in place of the expert called ``name`` (e.g. a GMR expert refitted
+        on your executor's executions, :meth:`GMRExpert.refit`); fusion, filter and tie order
+        stay. Call before a skill starts: ``reset`` begins its execution afresh."""
+        if name not in self.experts:
+            raise ValueError(
+                f"no expert {name!r} to replace; the monitor has {sorted(self.experts)}"
+            )
+        if not isinstance(expert, Expert):
+            raise ValueError(
+                f"expert {name!r} ({type(expert).__name__}) lacks name/reset(skill)/step(obs)"
+            )
+        self.experts[name] = expert
+
     def reset(self, skill: str) -> None:
         """Start a skill execution (ValueError if an expert does not know ``skill``)."""
         for ex in self.experts.values():

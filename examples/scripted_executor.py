@@ -14,6 +14,15 @@ one is due, and stops the arm when the decision says anomaly.
 
 The scenario file gives the simulated scene only (its anomaly, randomisation, rates and
 camera); the monitor is ``Monitor.from_directory("models/TASK")``.
+
+The shipped GMR was trained on the project's own DMP executions, and the paper's thresholds
+admit only courses within their spread: this executor's nominal pour lies a few millimetres
+outside it, and the shipped GMR stops it. ``--own-gmr N`` does what a user of another
+executor does: it records N nominal executions of this executor (no monitor, seeds of their
+own), refits the GMR's skills on them with the shipped specs (``GMRExpert.refit``) and
+monitors with that GMR beside the shipped VLM:
+
+    .venv/bin/python examples/scripted_executor.py scenarios/pouring/nominal.yaml --own-gmr 8
 """
 
 from __future__ import annotations
@@ -30,6 +39,9 @@ from skills.keyframes import ReferenceMotion
 from skills.quaternion import pose_in_frame, quat_conjugate, quat_multiply, quat_to_rotvec
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+# The recorded executions' seeds: none of the scenario files' (100-2000) nor their episodes'.
+RECORDING_SEEDS = 50_000
 
 
 @dataclass
@@ -63,16 +75,30 @@ def features_for(robot, spec: dict, progress: float) -> dict[str, np.ndarray]:
     return {name: measured[name] for name in spec["features"]}
 
 
-def run(scenario_path: str, seed: int | None = None, quiet: bool = False) -> dict:
-    """Execute the task once under the monitor; returns per-skill logs, harm and the stop."""
+def run(
+    scenario_path: str,
+    seed: int | None = None,
+    quiet: bool = False,
+    monitor: Monitor | None = None,
+    record: bool = False,
+) -> dict:
+    """Execute the task once under the monitor; returns per-skill logs, harm and the stop.
+
+    Args:
+        monitor: The monitor; default ``Monitor.from_directory("models/TASK")``.
+        record: Run without judging (no camera, no stop) and return each skill's features
+            too (``result["features"][skill]``: group -> (T, d) array), to train on.
+    """
     inputs = load_inputs(scenario_path, seed=seed, need_models=False)
     scenario, task = inputs.scenario, inputs.task
-    monitor = Monitor.from_directory(MODELS / task.name)
+    if monitor is None:
+        monitor = Monitor.from_directory(MODELS / task.name)
     expects = monitor.expects()
+    recorded: dict[str, list[dict]] = {skill.id: [] for skill in task.skills}
     world = build_world(scenario, task, episode_rng(scenario, 0))
     robot = world.robot
     steps_per_tick = scenario.rates.control_steps_per_monitor
-    camera_period = scenario.camera.period if scenario.camera else None
+    camera_period = scenario.camera.period if scenario.camera and not record else None
     logs = {skill.id: SkillLog() for skill in task.skills}
     stopped = None
     next_frame_t = 0.0
@@ -99,12 +125,16 @@ def run(scenario_path: str, seed: int | None = None, quiet: bool = False) -> dic
                 if camera_period is not None and t + 1e-9 >= next_frame_t:
                     frame, next_frame_t = robot.render(), t + camera_period
                     log.frames += 1
+                features = features_for(robot, expects[skill.id], progress)
+                if record:
+                    recorded[skill.id].append(features)
+                    continue
                 obs = Observation(
                     t=t,
                     skill=skill.id,
                     description=expects[skill.id]["description"],
                     progress=progress,
-                    features=features_for(robot, expects[skill.id], progress),
+                    features=features,
                     frame=frame,
                 )
                 decision = monitor.step(obs)
@@ -131,15 +161,74 @@ def run(scenario_path: str, seed: int | None = None, quiet: bool = False) -> dic
                 f"{sorted(log.judged_by)}, alarm: {log.alarm_t}"
             )
         print(f"stopped: {stopped}; task success: {success}; harm: {harm}")
-    return {"skills": logs, "stopped": stopped, "harm": harm, "success": success}
+    result = {"skills": logs, "stopped": stopped, "harm": harm, "success": success}
+    if record:
+        result["features"] = {
+            skill: {group: np.stack([tick[group] for tick in ticks]) for group in ticks[0]}
+            for skill, ticks in recorded.items()
+            if ticks
+        }
+    return result
+
+
+def own_gmr_monitor(
+    task_name: str, runs: int, first_seed: int = RECORDING_SEEDS, min_threshold: float = 2.5
+) -> Monitor:
+    """The task's monitor with its GMR refitted on ``runs`` nominal executions of this
+    executor (``scenarios/TASK/nominal.yaml`` on seeds ``first_seed`` on), the VLM shipped.
+
+    ``min_threshold`` floors every threshold: this program repeats its course to a fraction
+    of a millimetre, so without a floor the training maxima sit below 1 (pouring, 8 runs:
+    the pour's distance 0.44-0.95) and the next run's own scatter crosses them."""
+    nominal = str(SCENARIOS / task_name / "nominal.yaml")
+    monitor = Monitor.from_directory(MODELS / task_name)
+    executions: dict[str, list[dict]] = {skill: [] for skill in monitor.experts["gmr"].skills}
+    for i in range(runs):
+        features = run(nominal, seed=first_seed + i, quiet=True, monitor=monitor, record=True)
+        for skill, groups in features["features"].items():
+            if skill in executions:
+                executions[skill].append(groups)
+    gmr = monitor.experts["gmr"].refit(executions, min_threshold=min_threshold)
+    monitor.replace_expert("gmr", gmr)
+    return monitor
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", help="scenario YAML file (the simulated scene)")
     parser.add_argument("--seed", type=int, help="override the scenario's seed")
+    parser.add_argument(
+        "--own-gmr",
+        type=int,
+        metavar="N",
+        help="refit the GMR on N nominal executions of this executor first",
+    )
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=1,
+        metavar="K",
+        help="run K times, on seeds --seed (default the scenario's) to --seed + K - 1",
+    )
     args = parser.parse_args()
-    run(args.scenario, args.seed)
+    inputs = load_inputs(args.scenario, need_models=False)
+    monitor = None
+    if args.own_gmr:
+        monitor = own_gmr_monitor(inputs.task.name, args.own_gmr)
+    if args.runs == 1:
+        run(args.scenario, args.seed, monitor=monitor)
+        return
+    first = inputs.scenario.seed if args.seed is None else args.seed
+    stopped = spilled = 0
+    for seed in range(first, first + args.runs):
+        result = run(args.scenario, seed, quiet=True, monitor=monitor)
+        stopped += result["stopped"] is not None
+        spilled += result["harm"].get("spilled_ml", 0.0) > 0.0
+        print(f"seed {seed}: stopped {result['stopped']}, task success {result['success']}")
+    print(
+        f"{args.runs} runs (seeds {first}-{first + args.runs - 1}): stopped {stopped}, "
+        f"a drop spilled in {spilled}"
+    )
 
 
 if __name__ == "__main__":

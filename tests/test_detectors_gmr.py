@@ -311,3 +311,40 @@ def test_a_pickled_expert_judges_as_the_original():
         a, b = expert.step(obs), copy.step(obs)
         assert (a.anomaly, a.confidence, a.details) == (b.anomaly, b.confidence, b.details)
         assert not a.anomaly  # on the training curve
+
+
+def test_a_refitted_expert_accepts_its_own_executor_course_and_keeps_settings():
+    """A second executor whose force runs 1 N above the demonstrations': the shipped expert
+    flags its course, the expert refitted on its executions does not, and still flags +3 N."""
+    trained = GMRExpert(_expert().models, alpha=LN3, alpha_normal=4.0, name="mine")
+    rng = np.random.default_rng(8)
+    own = _demos(rng)
+    for e in own:
+        e["force"] = e["force"] + np.array([1.0, 0.0, 0.0])  # N
+    refitted = trained.refit({"push": own}, min_threshold=1.5)
+    s = 0.5
+    pos = np.array([s, np.sin(3 * s), np.cos(2 * s)])
+    course = np.array([3.5, -0.5, 1.0])  # the second executor's nominal force at s = 0.5
+    assert trained.step(_obs(pos, course)).anomaly
+    assert not refitted.step(_obs(pos, course)).anomaly
+    assert refitted.step(_obs(pos, course + np.array([3.0, 0.0, 0.0]))).anomaly
+    assert (refitted.alpha, refitted.alpha_normal, refitted.name) == (LN3, 4.0, "mine")
+    assert refitted.models["push"].spec.min_threshold == 1.5
+    assert trained.models["push"].spec.min_threshold == 0.0  # the original is untouched
+    with pytest.raises(ValueError, match="no model for skills \\['lift'\\]"):
+        trained.refit({"lift": own})
+    with pytest.raises(ValueError, match="no fields \\['threshold'\\]"):
+        trained.refit({"push": own}, threshold=2.0)
+
+
+def test_a_monitor_judges_with_the_expert_put_in_place_of_one():
+    from detectors import Monitor
+
+    monitor = Monitor({"gmr": _expert()})
+    strict = GMRExpert(_expert().models, alpha=LN3)
+    monitor.replace_expert("gmr", strict)
+    assert monitor.experts["gmr"] is strict
+    with pytest.raises(ValueError, match="no expert 'vlm' to replace"):
+        monitor.replace_expert("vlm", strict)
+    with pytest.raises(ValueError, match="lacks name/reset"):
+        monitor.replace_expert("gmr", object())

@@ -56,6 +56,16 @@ def test_the_example_monitors_both_pouring_skills_and_stops_a_moved_glass_before
 
 @pytest.mark.slow
 @pytest.mark.needs_models
-def test_the_example_pours_a_nominal_pour_unstopped():
-    nominal = _example().run(str(REPO / "scenarios/pouring/nominal.yaml"), quiet=True)
+def test_with_the_gmr_refitted_on_its_own_runs_the_example_pours_unstopped_and_stops_overshoot():
+    """The shipped pour GMR admits only courses within its DMP executions' spread, which the
+    example's minimum-jerk course leaves by 5 mm (README, Plugging): a user of another
+    executor refits the GMR on its own nominal executions (8 here, seeds of their own)."""
+    example = _example()
+    monitor = example.own_gmr_monitor("pouring", runs=8)
+    nominal = example.run(str(REPO / "scenarios/pouring/nominal.yaml"), quiet=True, monitor=monitor)
     assert nominal["stopped"] is None and nominal["success"]
+    overshoot = example.run(
+        str(REPO / "scenarios/pouring/overshoot.yaml"), quiet=True, monitor=monitor
+    )
+    assert overshoot["stopped"] is not None and overshoot["stopped"][0] == "pour"
+    assert overshoot["harm"]["spilled_ml"] == 0.0  # ml: stopped before a drop left the glass
