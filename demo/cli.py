@@ -210,7 +210,19 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from demo.evaluation import evaluate, format_table
 
     split = args.split or "dev"
-    result = evaluate(args.task, workers=args.workers, progress=not args.quiet, split=split)
+    if args.first_episode < 0 or args.scale < 1:
+        raise UserError(
+            f"eval: --first-episode must be >= 0 and --scale >= 1 (got {args.first_episode}, "
+            f"{args.scale})"
+        )
+    result = evaluate(
+        args.task,
+        workers=args.workers,
+        progress=not args.quiet,
+        split=split,
+        first_episode=args.first_episode,
+        scale=args.scale,
+    )
     print(json.dumps(result) if args.json else format_table(result))
     return 0
 
@@ -614,6 +626,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     _add_split(ev)
+    ev.add_argument(
+        "--first-episode",
+        type=int,
+        default=0,
+        help="first episode of each scenario (another evaluation set of the same composition)",
+    )
+    ev.add_argument(
+        "--scale", type=int, default=1, help="episodes per scenario times this (default 1)"
+    )
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)
 

@@ -4,7 +4,10 @@ The evaluation set runs the task's scenarios open loop (policy ``none``) with se
 own (``default_rng([EVAL_SEED + scenario index, episode])``: disjoint from the training stream
 and from the scenarios' seeds). That set is ``--split dev``: the README's earlier tables were
 read from it, so choices were made looking at it. ``--split test`` draws the same counts from
-the test stream (:mod:`demo.seeds`), which reported figures use.
+the test stream (:mod:`demo.seeds`), which reported figures use. ``--first-episode K`` and
+``--scale M`` draw another evaluation set of the same composition from the same stream:
+episodes ``K .. K + M n - 1`` of each scenario whose set has ``n`` (the default set is
+``K = 0``, ``M = 1``), so a table can be checked on episodes no one has looked at.
 
 Every method is scored after the 8-tick majority filter (reset at each skill, as in the
 monitor): GMR alone, VLM alone, the MoE as the scenario's fusion rule logged it, and every
@@ -180,21 +183,43 @@ def score(runs: list[dict]) -> list[dict]:
     return rows
 
 
+def evaluation_jobs(
+    task_name: str,
+    split: Split = "dev",
+    first_episode: int = 0,
+    scale: int = 1,
+    episodes: dict[str, int] | None = None,
+) -> list[EvalJob]:
+    """The evaluation set's episodes: per scenario of the task, ``scale`` times its count in
+    ``episodes`` (default :data:`EVAL_EPISODES`; 5 for a scenario it does not name) from
+    episode ``first_episode`` on."""
+    if first_episode < 0 or scale < 1:
+        raise ValueError(f"need first_episode >= 0 and scale >= 1, got {first_episode}, {scale}")
+    plan = episodes or EVAL_EPISODES.get(task_name, {})
+    jobs = []
+    for index, path in enumerate(task_scenarios(task_name)):
+        n = plan.get(path.stem, 5) * scale
+        jobs += [
+            EvalJob(str(path), index, e, split) for e in range(first_episode, first_episode + n)
+        ]
+    return jobs
+
+
 def evaluate(
     task_name: str,
     workers: int = 2,
     progress: bool = True,
     episodes: dict[str, int] | None = None,
     split: Split = "dev",
+    first_episode: int = 0,
+    scale: int = 1,
 ) -> dict:
     """Build the evaluation set of a split, run it open loop, score every method overall and
-    per anomaly."""
+    per anomaly. ``first_episode`` and ``scale``: each scenario's ``n`` episodes become
+    episodes ``first_episode .. first_episode + scale * n - 1``."""
     task = load_task(task_name)
-    plan = episodes or EVAL_EPISODES.get(task_name, {})
-    jobs = []
-    for index, path in enumerate(task_scenarios(task_name)):
-        n = plan.get(path.stem, 5)
-        jobs += [EvalJob(str(path), index, e, split) for e in range(n)]
+    jobs = evaluation_jobs(task_name, split, first_episode, scale, episodes)
+    plan = {k: v * scale for k, v in (episodes or EVAL_EPISODES.get(task_name, {})).items()}
     runs = list(parallel_map(_run, jobs, workers, f"eval {task_name}", progress))
     per_anomaly = {}
     for anomaly in sorted({r["anomaly"] for r in runs}):
@@ -207,6 +232,7 @@ def evaluate(
     return {
         "task": task.name,
         "split": split,
+        "first_episode": first_episode,
         "episodes": len(runs),
         "episodes_per_scenario": {k: v for k, v in plan.items() if v},
         "skill_executions": {
@@ -267,7 +293,8 @@ def format_table(result: dict) -> str:
     lines = [
         f"{result['task']}, {result.get('split', 'dev')} split: {result['episodes']} open-loop "
         "episodes "
-        f"({se['successful']} successful, {se['unsuccessful']} unsuccessful skill "
+        + (f"from episode {result['first_episode']} " if result.get("first_episode") else "")
+        + f"({se['successful']} successful, {se['unsuccessful']} unsuccessful skill "
         f"executions); ours (paper)",
         table(rows, header),
         "",

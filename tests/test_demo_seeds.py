@@ -52,3 +52,21 @@ def test_a_seed_beyond_one_word_or_an_unknown_split_is_refused():
         episode_entropy(SEED_MAX + 1, 0)
     with pytest.raises(ValueError, match="split"):
         episode_entropy(1, 0, "validation")
+
+
+def test_another_evaluation_set_has_the_same_composition_and_no_episode_in_common():
+    from demo.evaluation import EVAL_EPISODES, evaluation_jobs
+
+    shipped = evaluation_jobs("pouring", "test")
+    fresh = evaluation_jobs("pouring", "test", first_episode=100, scale=3)
+
+    def count(jobs, stem):
+        return sum(j.scenario_path.endswith(f"/{stem}.yaml") for j in jobs)
+
+    for stem, n in EVAL_EPISODES["pouring"].items():
+        assert count(shipped, stem) == n and count(fresh, stem) == 3 * n, stem
+    episodes = [{(j.scenario_path, j.episode) for j in jobs} for jobs in (shipped, fresh)]
+    assert not episodes[0] & episodes[1]
+    assert min(j.episode for j in fresh) == 100
+    with pytest.raises(ValueError, match="scale >= 1"):
+        evaluation_jobs("pouring", "test", scale=0)
