@@ -30,11 +30,19 @@ decides. ``details["raw_confidence"]`` keeps eqs. 6-7's value.
 
 Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
 classifier would see an upscaled image with detail it never saw in training.
+
+The classifier reads which skill it judges from the description's words, and a frame at a
+skill boundary is one skill's ``effect`` and the next one's ``pre``: with words it has never
+seen (``<unk>``) it cannot tell them apart (README, Known limitations: a wording with no known
+word made the VLM alone alarm in every held-out episode). ``details["known_words"]`` is the
+share of the description's words in the model's vocabulary, and a description with fewer
+than :data:`KNOWN_WORDS_WARNING` of them known warns once.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -48,6 +56,20 @@ from detectors.vlm_model import CLASS_NAMES, VLMModel
 _PROGRESS_TOL = 1e-6
 # The recommended max_frame_age, in camera periods (see the module docstring).
 RECOMMENDED_FRAME_PERIODS = 3
+# A description with fewer of its words in the VLM's vocabulary than this warns (once).
+KNOWN_WORDS_WARNING = 0.5
+
+
+def known_word_share(model: object, description: str) -> float:
+    """The share of ``description``'s words in ``model``'s vocabulary; NaN for a model without
+    a word tokenizer (a stand-in) or a description without words."""
+    tokenizer = getattr(model, "tokenizer", None)
+    if tokenizer is None or not hasattr(tokenizer, "index"):
+        return math.nan
+    words = tokenizer.words(description)
+    if not words:
+        return math.nan
+    return sum(w in tokenizer.index for w in words) / len(words)
 
 
 @dataclass(frozen=True)
@@ -161,6 +183,7 @@ class VLMExpert:
                 f"{max_frame_age}; recommended: {RECOMMENDED_FRAME_PERIODS} camera periods"
             )
         self.model = model
+        self._known_words: dict[str, float] = {}  # per description text, computed once
         self.expected = {
             s: g
             if isinstance(g, ExpectedStates)
@@ -236,6 +259,11 @@ class VLMExpert:
         details = dict(zip(self._keys, np.asarray(probs).tolist(), strict=True))
         details["n_expected"] = float(len(expected))
         details["progress"] = float(obs.progress)
+        known = self._known_words.get(obs.description)
+        if known is None:
+            known = self._known_words[obs.description] = self._check_words(obs)
+        if not math.isnan(known):
+            details["known_words"] = known
         if not math.isnan(ood):
             # A frame unlike the training frames: the softmax's confidence says nothing there,
             # so it is scaled down and the other experts decide.
@@ -246,6 +274,19 @@ class VLMExpert:
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)
         self._last_t = obs.t
         return self._last
+
+    def _check_words(self, obs: Observation) -> float:
+        """The description's known-word share, with a warning when most words are unknown."""
+        known = known_word_share(self.model, obs.description)
+        if known < KNOWN_WORDS_WARNING:
+            warnings.warn(
+                f"VLM expert {self.name!r}, skill {obs.skill!r}: {100 * (1 - known):.0f} % of "
+                f"the words of {obs.description!r} are unknown to the model, which then cannot "
+                "tell which skill it judges; pass the description it was trained with "
+                "(Monitor.expects()[skill]['description'])",
+                stacklevel=3,
+            )
+        return known
 
     def _held(self, t: float) -> ExpertOutput:
         """The answer on a tick without a frame: the held verdict, an abstention, or stale."""

@@ -1,5 +1,7 @@
 """VLM expert eqs. 6-7, expected-state tables, hold/abstain, model I/O, synthetic learning."""
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -468,3 +470,29 @@ def test_a_calibrated_classifier_gives_a_calibrated_verdict_probability_not_eq_6
     verdict = np.array([verdict_probability(p, both, names) for p in probs])
     assert expected_calibration_error(verdict, right) < 0.03
     assert expected_calibration_error(eq6, right) > 0.2
+
+
+def test_the_expert_reports_how_much_of_the_description_it_can_read_and_warns_once():
+    import warnings
+
+    from detectors.vlm import known_word_share
+
+    model = random_vlm()
+    expert = VLMExpert(model, {"pour": [(0.0, 1.0, {"pre", "effect"})]})
+    frame = np.zeros((64, 64, 3), np.uint8)
+    expert.reset("pour")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the trained wording: no warning
+        known = expert.step(
+            Observation(0.0, "pour", "pour the juice into the glass", 0.1, {}, frame)
+        )
+    assert known.details["known_words"] == 1.0
+    own = "tip my carafe until the tumbler is full"  # 1 of 8 words known ("the")
+    assert known_word_share(model, own) == pytest.approx(1 / 8)
+    with pytest.warns(UserWarning, match="88 % of the words .* are unknown"):
+        out = expert.step(Observation(0.1, "pour", own, 0.2, {}, frame))
+    assert out.details["known_words"] == pytest.approx(1 / 8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per description
+        expert.step(Observation(0.2, "pour", own, 0.3, {}, frame))
+    assert math.isnan(known_word_share(object(), own))  # a stand-in without a tokenizer
