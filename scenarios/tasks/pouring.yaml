@@ -97,7 +97,11 @@ training:
   # autonomous runs at fill 0.4-0.9 (autonomous_variety) and 10 VLM pours at 0.4-0.7 (a scene)
   # let the GMR pass a half-full bottle (alpha 4.48, ECE 0.015), but the VLM still called the
   # end of 16 of 20 half-full pours `pre` (187 ml in the glass), and the empty bottle was then
-  # confirmed 2.4 s into the pour, not 0.08 s.
+  # confirmed 2.4 s into the pour, not 0.08 s. In session 22 the VLM's nominal pours (and so
+  # glass_aside's) all at fill 0.4-0.9 (variety, the shipped GMR kept): held-out accuracy
+  # 0.941 against 0.990, early stopping at epoch 19, and on 20 dev episodes the VLM alone
+  # alarmed in 14 nominal pours (shipped: none of 50 test ones), 17 under the held-out light
+  # and all 20 half-full ones (README Generalisation).
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
