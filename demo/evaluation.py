@@ -183,6 +183,15 @@ def score(runs: list[dict]) -> list[dict]:
     return rows
 
 
+def episode_plan(
+    task_name: str, episodes: dict[str, int] | None = None, scale: int = 1
+) -> dict[str, int]:
+    """Episodes per scenario stem: ``scale`` times ``episodes`` (default
+    :data:`EVAL_EPISODES`); a scenario it does not name gets 5 (:func:`evaluation_jobs`)."""
+    plan = episodes or EVAL_EPISODES.get(task_name, {})
+    return {stem: n * scale for stem, n in plan.items()}
+
+
 def evaluation_jobs(
     task_name: str,
     split: Split = "dev",
@@ -195,10 +204,10 @@ def evaluation_jobs(
     episode ``first_episode`` on."""
     if first_episode < 0 or scale < 1:
         raise ValueError(f"need first_episode >= 0 and scale >= 1, got {first_episode}, {scale}")
-    plan = episodes or EVAL_EPISODES.get(task_name, {})
+    plan = episode_plan(task_name, episodes, scale)
     jobs = []
     for index, path in enumerate(task_scenarios(task_name)):
-        n = plan.get(path.stem, 5) * scale
+        n = plan.get(path.stem, 5 * scale)
         jobs += [
             EvalJob(str(path), index, e, split) for e in range(first_episode, first_episode + n)
         ]
@@ -219,7 +228,7 @@ def evaluate(
     episodes ``first_episode .. first_episode + scale * n - 1``."""
     task = load_task(task_name)
     jobs = evaluation_jobs(task_name, split, first_episode, scale, episodes)
-    plan = {k: v * scale for k, v in (episodes or EVAL_EPISODES.get(task_name, {})).items()}
+    plan = episode_plan(task_name, episodes, scale)
     runs = list(parallel_map(_run, jobs, workers, f"eval {task_name}", progress))
     per_anomaly = {}
     for anomaly in sorted({r["anomaly"] for r in runs}):

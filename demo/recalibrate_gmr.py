@@ -75,12 +75,22 @@ def recalibrate(task_name: str, workers: int = 2, write: bool = False) -> dict:
     return calibration
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m demo.recalibrate_gmr", description=__doc__)
+def task_command_arguments(
+    prog: str, description: str, write_help: str, argv: list[str] | None
+) -> argparse.Namespace:
+    """``TASK [--workers N] [--write]``, the arguments of the commands that measure a shipped
+    model directory's calibration again (this one and :mod:`demo.recheck_vlm_expert`)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("task")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--write", action="store_true", help="write the result into models/TASK")
-    args = parser.parse_args(argv)
+    parser.add_argument("--write", action="store_true", help=write_help)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = task_command_arguments(
+        "python -m demo.recalibrate_gmr", __doc__, "write the result into models/TASK", argv
+    )
     c = recalibrate(args.task, args.workers, args.write)
     print(
         f"{args.task}: GMR verdicts right on {100 * c['verdicts_right']:.1f} % of "

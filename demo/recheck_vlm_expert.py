@@ -13,12 +13,11 @@ It prints the stored and the recomputed ECE side by side, so a mismatch shows at
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
 from demo.models import models_dir
-from demo.recalibrate_gmr import validation_episodes
+from demo.recalibrate_gmr import task_command_arguments, validation_episodes
 from demo.task import load_task
 from demo.training import _vlm_expert_reliability, labelled
 from detectors import VLMModel
@@ -45,11 +44,9 @@ def recheck(task_name: str, workers: int = 2, write: bool = False) -> tuple[dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m demo.recheck_vlm_expert", description=__doc__)
-    parser.add_argument("task")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--write", action="store_true", help="write the block into models/TASK")
-    args = parser.parse_args(argv)
+    args = task_command_arguments(
+        "python -m demo.recheck_vlm_expert", __doc__, "write the block into models/TASK", argv
+    )
     stored, block = recheck(args.task, args.workers, args.write)
     was = stored.get("ece")
     print(
