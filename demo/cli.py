@@ -222,9 +222,25 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         split=split,
         first_episode=args.first_episode,
         scale=args.scale,
+        overrides=_single_overrides(args.set),
     )
     print(json.dumps(result) if args.json else format_table(result))
     return 0
+
+
+def _single_overrides(sets: list[str] | None) -> tuple[tuple[str, object], ...]:
+    """``--set KEY=VALUE`` options with one value each (a grid is ``moe-demo sweep``'s)."""
+    from demo.sweep import parse_set
+
+    overrides = []
+    for text in sets or ():
+        key, values = parse_set(text)
+        if len(values) != 1:
+            raise UserError(f"--set {text!r}: one value per key here (a grid: moe-demo sweep)")
+        if key in dict(overrides):
+            raise UserError(f"--set: each key once, got {key!r} twice")
+        overrides.append((key, values[0]))
+    return tuple(overrides)
 
 
 def _cmd_facts(args: argparse.Namespace) -> int:
@@ -634,6 +650,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--scale", type=int, default=1, help="episodes per scenario times this (default 1)"
+    )
+    ev.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="set a field of every scenario by its dotted path, e.g. rates.monitor_hz=40 "
+        "(repeatable): Table I of another setting on the same episodes",
     )
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_cmd_eval)

@@ -42,6 +42,7 @@ import numpy as np
 from demo.episode import filtered_predictions, run_episode
 from demo.parallel import parallel_map
 from demo.rollout import load_inputs
+from demo.scenario import Overrides, load_scenario_and_task
 from demo.seeds import Split
 from demo.task import load_task
 from demo.training import task_scenarios
@@ -110,10 +111,16 @@ class EvalJob:
     scenario_index: int
     episode: int
     split: Split = "dev"
+    overrides: Overrides = ()  # scenario fields by dotted path (``eval --set``)
 
 
 def _run(job: EvalJob) -> dict:
-    inputs = load_inputs(job.scenario_path, seed=EVAL_SEED + job.scenario_index, split=job.split)
+    inputs = load_inputs(
+        job.scenario_path,
+        seed=EVAL_SEED + job.scenario_index,
+        split=job.split,
+        overrides=job.overrides,
+    )
     scenario = inputs.scenario
     _, arrays, _ = run_episode(inputs, job.episode, policy="none")
     keep = {k: v for k, v in arrays.items() if not k.startswith("feature/")}
@@ -163,6 +170,7 @@ def score(runs: list[dict]) -> list[dict]:
         per_case = metrics.case_f1(truths, p, cases, 0.5)
         runs_ = metrics.runs_per_anomaly(truths, p, cases)
         delay = metrics.detection_delay(truths, p, dt)
+        early = metrics.early_warnings(truths, p)
         mean = delay["mean_s"]
         rows.append(
             {
@@ -178,6 +186,11 @@ def score(runs: list[dict]) -> list[dict]:
                 "runs_max": runs_["max"],
                 "delay_s": None if mean is None or np.isnan(mean) else float(mean),
                 "missed": int(delay["missed"]),
+                # false-positive ticks before their episode's anomaly onset (early warnings)
+                "fp_ticks": early["fp"],
+                "fp_early_ticks": early["early"],
+                "fp_early": None if np.isnan(early["share"]) else 100 * early["share"],
+                "f1_early_ok": 100 * early["f1_early_ok"],
             }
         )
     return rows
@@ -198,18 +211,28 @@ def evaluation_jobs(
     first_episode: int = 0,
     scale: int = 1,
     episodes: dict[str, int] | None = None,
+    overrides: Overrides = (),
 ) -> list[EvalJob]:
     """The evaluation set's episodes: per scenario of the task, ``scale`` times its count in
     ``episodes`` (default :data:`EVAL_EPISODES`; 5 for a scenario it does not name) from
-    episode ``first_episode`` on."""
+    episode ``first_episode`` on, each scenario with ``overrides`` applied.
+
+    Raises:
+        ValueError: ``first_episode < 0`` or ``scale < 1``.
+        ConfigError: A scenario with the overrides does not fit the schema (checked here,
+            before anything runs).
+    """
     if first_episode < 0 or scale < 1:
         raise ValueError(f"need first_episode >= 0 and scale >= 1, got {first_episode}, {scale}")
     plan = episode_plan(task_name, episodes, scale)
     jobs = []
     for index, path in enumerate(task_scenarios(task_name)):
+        if overrides:
+            load_scenario_and_task(path, overrides)  # a bad key or value fails before any run
         n = plan.get(path.stem, 5 * scale)
         jobs += [
-            EvalJob(str(path), index, e, split) for e in range(first_episode, first_episode + n)
+            EvalJob(str(path), index, e, split, tuple(overrides))
+            for e in range(first_episode, first_episode + n)
         ]
     return jobs
 
@@ -222,12 +245,15 @@ def evaluate(
     split: Split = "dev",
     first_episode: int = 0,
     scale: int = 1,
+    overrides: Overrides = (),
 ) -> dict:
     """Build the evaluation set of a split, run it open loop, score every method overall and
     per anomaly. ``first_episode`` and ``scale``: each scenario's ``n`` episodes become
-    episodes ``first_episode .. first_episode + scale * n - 1``."""
+    episodes ``first_episode .. first_episode + scale * n - 1``. ``overrides`` set scenario
+    fields of every scenario by dotted path (``(("rates.monitor_hz", 40),)``): Table I of
+    another setting on the same episodes."""
     task = load_task(task_name)
-    jobs = evaluation_jobs(task_name, split, first_episode, scale, episodes)
+    jobs = evaluation_jobs(task_name, split, first_episode, scale, episodes, overrides)
     plan = episode_plan(task_name, episodes, scale)
     runs = list(parallel_map(_run, jobs, workers, f"eval {task_name}", progress))
     per_anomaly = {}
@@ -242,6 +268,7 @@ def evaluate(
         "task": task.name,
         "split": split,
         "first_episode": first_episode,
+        "overrides": dict(overrides),
         "episodes": len(runs),
         "episodes_per_scenario": {k: v for k, v in plan.items() if v},
         "skill_executions": {
@@ -284,6 +311,8 @@ def format_table(result: dict) -> str:
                 fmt(row["runs"]),
                 f"{fmt(row['delay_s'])}" + (f" ({fmt(ref['delay_s'])})" if ref else ""),
                 row["missed"],
+                fmt(row.get("fp_early"), 0),
+                fmt(row.get("f1_early_ok"), 1),
             ]
         )
     header = [
@@ -297,6 +326,8 @@ def format_table(result: dict) -> str:
         "runs",
         "Del s",
         "missed",
+        "early FP %",
+        "F1 early ok",
     ]
     se = result["skill_executions"]
     lines = [
@@ -304,12 +335,16 @@ def format_table(result: dict) -> str:
         "episodes "
         + (f"from episode {result['first_episode']} " if result.get("first_episode") else "")
         + f"({se['successful']} successful, {se['unsuccessful']} unsuccessful skill "
-        f"executions); ours (paper)",
+        f"executions)"
+        + "".join(f", {k}={v}" for k, v in result.get("overrides", {}).items())
+        + "; ours (paper)",
         table(rows, header),
         "",
         "F1@50 IoU: the paper's reading (an anomalous skill execution detected when the IoU of "
         "its anomaly and its alarm exceeds 50 %); F1@50 seg: MS-TCN's segmental F1; runs: "
-        "alarm runs per flagged anomalous execution",
+        "alarm runs per flagged anomalous execution; early FP %: the share of false-positive "
+        "ticks that come before their episode's anomaly onset (early warnings); F1 early ok: "
+        "frame F1 without counting those",
         "",
         "per anomaly type (F1 / F1@50 IoU / runs / delay s):",
     ]

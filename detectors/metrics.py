@@ -16,6 +16,7 @@ import numpy as np
 __all__ = [
     "case_f1",
     "detection_delay",
+    "early_warnings",
     "frame_scores",
     "runs_per_anomaly",
     "segmental_f1",
@@ -214,4 +215,35 @@ def detection_delay(truth: Sequence, pred: Sequence, dt: float) -> dict:
         "per_episode": per,
         "missed": missed,
         "n_anomalous": n_anom,
+    }
+
+
+def early_warnings(truth: Sequence, pred: Sequence) -> dict:
+    """How many false-positive ticks are early warnings, and the frame F1 without them.
+
+    An early warning is a predicted anomaly tick before the first ground-truth anomaly tick of
+    an episode that has one (the same onset as :func:`detection_delay`'s, where such a tick
+    makes the delay negative): the aim of an overshooting pour is wrong seconds before a drop
+    falls, and the ground truth begins with the drop. Frame-wise scores count those ticks as
+    false positives, so a monitor that warns early, which is what prevention needs, scores a
+    lower precision than one that waits. Ticks after the onset, and any alarm in an episode
+    without ground-truth anomaly, are false positives as before.
+
+    Returns:
+        ``fp``: false-positive ticks; ``early``: those that are early warnings; ``share``:
+        ``early / fp`` (NaN without false positives); ``f1_early_ok``: frame-wise F1 with the
+        early warnings left out of the count (neither false nor true positives), in [0, 1].
+    """
+    tp = fp = fn = early = 0
+    for t, p in _episodes(truth, pred):
+        tp += int(np.sum(t & p))
+        fp += int(np.sum(~t & p))
+        fn += int(np.sum(t & ~p))
+        if t.any():
+            early += int(np.sum(p[: int(np.argmax(t))]))
+    return {
+        "fp": fp,
+        "early": early,
+        "share": early / fp if fp else math.nan,
+        "f1_early_ok": _ratio(2 * tp, 2 * tp + (fp - early) + fn),
     }

@@ -70,3 +70,27 @@ def test_another_evaluation_set_has_the_same_composition_and_no_episode_in_commo
     assert min(j.episode for j in fresh) == 100
     with pytest.raises(ValueError, match="scale >= 1"):
         evaluation_jobs("pouring", "test", scale=0)
+
+
+def test_eval_set_changes_every_scenario_of_the_evaluation_set():
+    from demo.evaluation import evaluation_jobs
+    from demo.scenario import load_scenario
+
+    jobs = evaluation_jobs("box_grasping", "test", overrides=(("rates.monitor_hz", 40),))
+    assert {j.overrides for j in jobs} == {(("rates.monitor_hz", 40),)}
+    rates = {load_scenario(j.scenario_path, j.overrides).rates.monitor_hz for j in jobs}
+    assert rates == {40.0}  # 25 ms between monitor ticks in every scenario
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("rates.monitor_hz=20,40", "one value per key"),
+        ("rates.nonsense=3", "nominal.yaml: rates.nonsense: unknown key"),
+    ],
+)
+def test_eval_refuses_a_grid_or_an_unknown_key_with_status_2(capsys, setting, message):
+    from demo.cli import main
+
+    assert main(["eval", "box_grasping", "--set", setting]) == 2
+    assert message in capsys.readouterr().err

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from detectors.metrics import detection_delay, frame_scores, segmental_f1
+from detectors.metrics import detection_delay, early_warnings, frame_scores, segmental_f1
 
 
 def b(s):
@@ -38,6 +38,26 @@ def test_early_detection_gives_negative_delay_and_misses_are_counted():
     assert d["per_episode"][1] == pytest.approx(0.2)
     assert d["per_episode"][2] is None and d["missed"] == 1
     assert d["mean_s"] == pytest.approx(-0.05)
+
+
+def test_early_warnings_are_the_false_positives_before_an_episodes_onset():
+    # Episode 0: alarm ticks 1-2 before the onset at 4 (early), 6-7 true. Episode 1: tick 7
+    # after the anomaly ended is a plain false positive. Episode 2 has no anomaly: its alarm
+    # is a false alarm, never an early warning.
+    truth = [b("00001111"), b("00011000"), b("00000000")]
+    pred = [b("01100011"), b("00011001"), b("00100000")]
+    w = early_warnings(truth, pred)
+    assert (w["fp"], w["early"]) == (4, 2)
+    assert w["share"] == pytest.approx(0.5)
+    # TP 4, FN 2 (ticks 4-5 of episode 0), FP 4 of which 2 early: F1 = 8 / (8 + 2 + 2).
+    assert w["f1_early_ok"] == pytest.approx(8 / 12)
+    assert frame_scores(truth, pred)["f1"] == pytest.approx(8 / 14)
+
+
+def test_early_warnings_without_false_positives():
+    w = early_warnings([b("0011")], [b("0011")])
+    assert (w["fp"], w["early"]) == (0, 0) and math.isnan(w["share"])
+    assert w["f1_early_ok"] == pytest.approx(1.0)
 
 
 def test_segmental_f1_two_gt_segments():
