@@ -11,6 +11,10 @@ seed: 1100
 rates:
   physics_hz: 1000
   control_hz: 1000
+  # 20 Hz: with the 10 Hz camera the 8-tick majority filter needs three wrong VLM frames in a
+  # row. 40 Hz halves every delay (the filter's floor 0.10 s, not 0.20 s) but needs only two,
+  # and on dev episodes stopped 26 of 30 nominal grasps under the held-out moved camera, against
+  # 17 of 30 (README, Table I: `moe-demo sweep ... --set rates.monitor_hz=20,40`).
   monitor_hz: 20
 camera:
   eye: [0.45, 0.55, 0.32]
