@@ -627,7 +627,7 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     with the temperature and the OOD weight; and the verdict's probability
     (:func:`detectors.vlm.verdict_probability`: eq. 6 without its ``1/|g|``), which is what
     a calibrated expert's confidence would be."""
-    from detectors.calibration import in_distribution_weight
+    from detectors.calibration import in_distribution_weight, scene_ood_ratio
     from detectors.vlm import verdict_probability, vlm_decision
 
     tables = expected_state_tables(task.skills)
@@ -640,14 +640,23 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     labels = np.concatenate([e["labels"] for e in episodes])
     probs = model.predict_proba_batch(frames, texts)
     ood = model.ood_ratio_batch(frames, texts)
+    # The expert's weight uses the larger of the frame's ratio and its skill execution's
+    # running median (detectors.vlm): one execution per episode and skill, frames in order.
+    execution = [(n, k) for n, e in enumerate(episodes) for k in e["skills"]]
     conf, conf_ood, verdict_p, in_transition, correct = [], [], [], [], []
-    for p, k, s, y, r in zip(probs, skills, progress, labels, ood, strict=True):
+    seen: dict[tuple, list[float]] = {}
+    for p, k, s, y, r, x in zip(probs, skills, progress, labels, ood, execution, strict=True):
         expected = tables[k](float(s))
         anomaly, c = vlm_decision(p, expected, model.class_names)
         conf.append(c)
         verdict_p.append(verdict_probability(p, expected, model.class_names))
         in_transition.append(len(expected) > 1)
-        conf_ood.append(c * (1.0 if np.isnan(r) else in_distribution_weight(r, *model.ood_band)))
+        if np.isnan(r):
+            conf_ood.append(c)
+        else:
+            seen.setdefault(x, []).append(float(r))
+            ratio = max(float(r), scene_ood_ratio(seen[x]))
+            conf_ood.append(c * in_distribution_weight(ratio, *model.ood_band))
         correct.append(anomaly == (model.class_names[int(y)] not in expected))
     rel = reliability(np.asarray(conf), np.asarray(correct))
     rel_ood = reliability(np.asarray(conf_ood), np.asarray(correct))

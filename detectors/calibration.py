@@ -24,7 +24,7 @@ uncalibrated softmax is not that (a network trained to a small loss says 0.95 wh
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -234,6 +234,23 @@ def in_distribution_weight(ratio: float, full: float = 1.0, zero: float = 2.0) -
     return (zero - ratio) / (zero - full)
 
 
+def scene_ood_ratio(ratios: Sequence[float]) -> float:
+    """The scene's OOD ratio: the median of the ratios of a skill execution's frames so far.
+
+    One frame's ratio moves with what the frame shows (the arm's pose, the stream, the box
+    half hidden by the gripper), while a change of scene (a camera moved, another light) lasts
+    the whole execution. The median of the frames so far measures the scene; it ignores one
+    odd frame, which an anomaly's own frame may well be, so an anomaly in a familiar scene
+    keeps the VLM's weight. NaN ratios (no density) are left out; NaN if none is left.
+
+    Why: under the held-out moved box camera the VLM's decisive frames had ratios of 0.95-1.2
+    while the rotation's frames before them had a median of 1.5-1.7 (dev episodes; nominal
+    ones at most 0.43), so the frame's own ratio let a VLM that had never seen that view decide.
+    """
+    finite = [float(r) for r in ratios if not math.isnan(r)]
+    return float(np.median(finite)) if finite else math.nan
+
+
 __all__ = [
     "ECE_BINS",
     "FeatureDensity",
@@ -243,5 +260,6 @@ __all__ = [
     "gmr_confidence_of",
     "in_distribution_weight",
     "reliability",
+    "scene_ood_ratio",
     "softmax",
 ]

@@ -24,9 +24,11 @@ ever. Recommended: three camera periods (:data:`RECOMMENDED_FRAME_PERIODS`), e.g
 The classifier's probabilities are temperature-scaled (:mod:`detectors.calibration`). When the
 model carries a feature density, each frame also gets an out-of-distribution ratio
 (``details["ood"]``: 1 is the 99th percentile of held-out training-like frames), and the
-confidence is multiplied by :func:`~detectors.calibration.in_distribution_weight` of it (whole
-up to ``ood_band[0]``, none from ``ood_band[1]``): on a scene the VLM has not seen, the GMR
-decides. ``details["raw_confidence"]`` keeps eqs. 6-7's value.
+skill execution's frames so far a scene ratio, their median
+(:func:`~detectors.calibration.scene_ood_ratio`, ``details["ood_scene"]``). The confidence is
+multiplied by :func:`~detectors.calibration.in_distribution_weight` of the larger of the two
+(whole up to ``ood_band[0]``, none from ``ood_band[1]``): on a frame, or in a scene, the VLM
+has not seen, the GMR decides. ``details["raw_confidence"]`` keeps eqs. 6-7's value.
 
 Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
 classifier would see an upscaled image with detail it never saw in training.
@@ -48,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detectors.calibration import in_distribution_weight
+from detectors.calibration import in_distribution_weight, scene_ood_ratio
 from detectors.contracts import ExpertOutput, Observation
 from detectors.vlm_model import CLASS_NAMES, VLMModel
 
@@ -207,6 +209,7 @@ class VLMExpert:
         self._skill: str | None = None
         self._last_t: float | None = None  # time of the held frame, s
         self._start_t: float | None = None  # time of the skill's first tick, s
+        self._ratios: list[float] = []  # this skill execution's frames' OOD ratios
 
     @property
     def skills(self) -> tuple[str, ...]:
@@ -226,6 +229,7 @@ class VLMExpert:
         self._table(skill)
         self._skill, self._last = skill, None
         self._last_t = self._start_t = None
+        self._ratios = []
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Classify ``obs.frame`` if there is one, else repeat the last output of this skill.
@@ -265,10 +269,13 @@ class VLMExpert:
         if not math.isnan(known):
             details["known_words"] = known
         if not math.isnan(ood):
-            # A frame unlike the training frames: the softmax's confidence says nothing there,
-            # so it is scaled down and the other experts decide.
-            weight = in_distribution_weight(ood, *self.model.ood_band)
+            # A frame, or a scene, unlike the training frames: the softmax's confidence says
+            # nothing there, so it is scaled down and the other experts decide.
+            self._ratios.append(float(ood))
+            scene = scene_ood_ratio(self._ratios)
+            weight = in_distribution_weight(max(ood, scene), *self.model.ood_band)
             details["ood"] = float(ood)
+            details["ood_scene"] = scene
             details["raw_confidence"] = float(conf)
             conf *= weight
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)

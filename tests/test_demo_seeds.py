@@ -76,10 +76,10 @@ def test_eval_set_changes_every_scenario_of_the_evaluation_set():
     from demo.evaluation import evaluation_jobs
     from demo.scenario import load_scenario
 
-    jobs = evaluation_jobs("box_grasping", "test", overrides=(("rates.monitor_hz", 40),))
-    assert {j.overrides for j in jobs} == {(("rates.monitor_hz", 40),)}
+    jobs = evaluation_jobs("box_grasping", "test", overrides=(("rates.monitor_hz", 20),))
+    assert {j.overrides for j in jobs} == {(("rates.monitor_hz", 20),)}
     rates = {load_scenario(j.scenario_path, j.overrides).rates.monitor_hz for j in jobs}
-    assert rates == {40.0}  # 25 ms between monitor ticks in every scenario
+    assert rates == {20.0}  # 50 ms between monitor ticks in every scenario, not 25
 
 
 @pytest.mark.parametrize(

@@ -263,6 +263,59 @@ def test_the_vlm_expert_gives_up_its_confidence_on_unfamiliar_frames(ood, weight
     assert out.confidence == pytest.approx(0.5 * weight)
 
 
+class SequenceOODModel(OODModel):
+    """A stand-in whose frames' OOD ratios come from a list, one per call."""
+
+    def __init__(self, ratios):
+        super().__init__(None)
+        self.ratios = list(ratios)
+
+    def predict(self, frame, description):
+        return self.probs, self.ratios.pop(0)
+
+
+def _frames_of(expert, n, skill="pour"):
+    frame = np.zeros((64, 64, 3), np.uint8)
+    return [
+        expert.step(
+            Observation(
+                t=0.1 * i, skill=skill, description="d", progress=0.1, features={}, frame=frame
+            )
+        )
+        for i in range(n)
+    ]
+
+
+def test_an_unfamiliar_scene_takes_the_vlms_weight_though_one_frame_looks_familiar():
+    # A moved camera: the skill's frames so far at 1.6 and 1.7, then one at 1.0 (the frame
+    # alone would keep its whole confidence). The scene's median, 1.6, leaves 40 % of it.
+    expert = VLMExpert(SequenceOODModel([1.6, 1.7, 1.0]), {"pour": G})
+    expert.reset("pour")
+    out = _frames_of(expert, 3)[-1]
+    assert out.details["ood"] == 1.0 and out.details["ood_scene"] == pytest.approx(1.6)
+    assert out.confidence == pytest.approx(0.5 * 0.4)
+
+
+def test_one_odd_frame_in_a_familiar_scene_is_judged_by_its_own_ratio():
+    # An anomaly's own frame may be unusual: the scene's median stays at 0.3, the frame's 1.8
+    # sets the weight (0.2), and the next familiar frame has its whole confidence again.
+    expert = VLMExpert(SequenceOODModel([0.2, 0.3, 1.8, 0.3]), {"pour": G})
+    expert.reset("pour")
+    outs = _frames_of(expert, 4)
+    assert outs[2].details["ood_scene"] == pytest.approx(0.3)
+    assert outs[2].confidence == pytest.approx(0.5 * 0.2)
+    assert outs[3].confidence == pytest.approx(0.5)
+
+
+def test_the_scene_ratio_starts_afresh_with_each_skill_execution():
+    expert = VLMExpert(SequenceOODModel([1.8, 1.8, 0.4]), {"pour": G})
+    expert.reset("pour")
+    _frames_of(expert, 2)
+    expert.reset("pour")  # a retry: a new execution, perhaps from another camera view
+    out = _frames_of(expert, 1)[0]
+    assert out.details["ood_scene"] == pytest.approx(0.4) and out.confidence == pytest.approx(0.5)
+
+
 def test_vlm_training_says_when_its_wall_time_limit_ended_it():
     # A limit far below one epoch's time: training stops after its first epoch and says why,
     # since such weights depend on how busy the machine was.

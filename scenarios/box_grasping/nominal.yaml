@@ -11,11 +11,12 @@ seed: 1100
 rates:
   physics_hz: 1000
   control_hz: 1000
-  # 20 Hz: with the 10 Hz camera the 8-tick majority filter needs three wrong VLM frames in a
-  # row. 40 Hz halves every delay (the filter's floor 0.10 s, not 0.20 s) but needs only two,
-  # and on dev episodes stopped 26 of 30 nominal grasps under the held-out moved camera, against
-  # 17 of 30 (README, Table I: `moe-demo sweep ... --set rates.monitor_hz=20,40`).
-  monitor_hz: 20
+  # 40 Hz, as pouring's 50 Hz: the 8-tick majority filter confirms 0.10 s after an anomaly
+  # shows (5 ticks), not 0.20 s as at 20 Hz; the 10 Hz camera's verdict holds for 4 ticks, so
+  # the VLM needs two frames to agree (three at 20 Hz). On dev episodes (README, Table I) every
+  # box anomaly was decided about twice as fast, nominal grasps 0 of 30 stopped at either rate,
+  # and with the box turned 10 deg (held out) 5 of 30 against 3 of 30.
+  monitor_hz: 40
 camera:
   eye: [0.45, 0.55, 0.32]
   target: [0.5, 0.0, 0.14]
