@@ -132,6 +132,16 @@ class TrainingSettings:
     seed: int = field(
         default=1_000_000, metadata={"min": 0, "doc": "training stream, disjoint from scenarios"}
     )
+    monitor_hz: float | None = field(
+        default=None,
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "Hz of the ticks training records at (demonstrations, autonomous runs, "
+            "VLM data and the calibration's rows); null: the scenario files' rates.monitor_hz. "
+            "The models need not run at it: the GMR regresses states, the VLM sees frames",
+        },
+    )
     variability: Variability = field(default_factory=Variability)
     dmp_basis: int = field(default=30, metadata={"min": 2, "max": 500, "doc": "basis functions"})
     phase_stop_gain: float = field(

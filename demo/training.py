@@ -50,6 +50,16 @@ DMP_SUBSTEP = 0.005  # s: 0.2 mm RMS against 1 ms substeps, at half the cost
 DEFAULT_ALPHA = 2.0
 
 
+def training_rates(task: TaskDefinition, scenario: Scenario) -> Scenario:
+    """``scenario`` with the monitor rate training records at (``training.monitor_hz``, if the
+    task file sets one): the models are then made as they were at that rate, whatever rate
+    the scenario files run the monitor at."""
+    hz = task.training.monitor_hz
+    if hz is None or hz == scenario.rates.monitor_hz:
+        return scenario
+    return replace(scenario, rates=replace(scenario.rates, monitor_hz=float(hz)))
+
+
 def task_scenarios(task: str) -> list[Path]:
     """The task's scenario files, nominal first."""
     paths = sorted((SCENARIOS_DIR / task).glob("*.yaml"))
@@ -129,10 +139,10 @@ def autonomous_scenario(task: TaskDefinition, nominal: Scenario) -> Scenario:
     """
     variety = task.training.autonomous_variety
     if not variety:
-        return nominal
+        return training_rates(task, nominal)
     path = SCENARIOS_DIR / task.name / "nominal.yaml"
     try:
-        return load_scenario(path, tuple(variety.items()))
+        return training_rates(task, load_scenario(path, tuple(variety.items())))
     except ConfigError as err:
         raise ConfigError(
             f"scenarios/tasks/{task.name}.yaml", "training.autonomous_variety", str(err)
@@ -353,7 +363,7 @@ def vlm_data_scenarios(task: TaskDefinition) -> list[tuple[str, Path, Scenario]]
 
     def varied(path: Path, keys: Mapping[str, Any]) -> Scenario:
         overrides = {**plan.variety.get("*", {}), **plan.variety.get(path.stem, {}), **keys}
-        return load_scenario(path, tuple(overrides.items()))
+        return training_rates(task, load_scenario(path, tuple(overrides.items())))
 
     out = [(path.stem, path, varied(path, {})) for path in paths]
     out += [(name, nominal, varied(nominal, keys)) for name, keys in plan.scenes.items()]
@@ -454,7 +464,8 @@ def train_task(
     t_start = time.perf_counter()
     task = load_task(task_name)
     plan = task.training
-    scenario = nominal_scenario(task_name)
+    running = nominal_scenario(task_name)  # what the monitor runs at (the manifest says it)
+    scenario = training_rates(task, running)
     directory = out_dir or models_dir(task_name, scenario.models)
     directory.mkdir(parents=True, exist_ok=True)
 
@@ -496,6 +507,7 @@ def train_task(
         "demo_attempts": int(max((d["attempt"] for d in demos), default=-1) + 1),
         "autonomous_runs": plan.autonomous_runs,
         "autonomous_variety": dict(plan.autonomous_variety),
+        "monitor_hz": scenario.rates.monitor_hz,  # the ticks training recorded at
         "autonomous_attempts": int(max((r["attempt"] for r in autonomous), default=-1) + 1),
         "gmr_samples": {
             s: int(sum(len(next(iter(e.values()))) for e in eps)) for s, eps in gmr_data.items()
@@ -507,7 +519,7 @@ def train_task(
     }
     save_dmps(directory / "dmps.json", dmps, provenance)
     save_gmr_expert(gmr, directory / "gmr.npz", provenance)
-    write_manifest(task, scenario, directory)  # what a client's monitor needs to be fed
+    write_manifest(task, running, directory)  # what a client's monitor needs to be fed
     log(
         f"DMPs and GMR from {plan.kinesthetic_demos} demonstrations "
         f"+ {plan.autonomous_runs} autonomous runs -> {directory}"
@@ -521,7 +533,7 @@ def train_task(
         provenance["gmr_alpha"] = gmr.alpha  # chosen on the VLM's validation episodes
         provenance["gmr_alpha_normal"] = gmr.alpha_normal
         save_gmr_expert(gmr, directory / "gmr.npz", provenance)
-        write_manifest(task, scenario, directory)
+        write_manifest(task, running, directory)
     elif (directory / "provenance.json").exists():  # keep the record of the VLM left in place
         previous = json.loads((directory / "provenance.json").read_text())
         if "vlm" in previous:

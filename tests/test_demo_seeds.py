@@ -94,3 +94,20 @@ def test_eval_refuses_a_grid_or_an_unknown_key_with_status_2(capsys, setting, me
 
     assert main(["eval", "box_grasping", "--set", setting]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_training_records_at_the_task_files_rate_not_the_monitors():
+    # Box grasping's monitor runs at 40 Hz; its models were recorded at 20 Hz, and training
+    # keeps that rate (training.monitor_hz) so that `moe-demo train` makes them again.
+    from demo.scenario import nominal_scenario
+    from demo.task import load_task
+    from demo.training import autonomous_scenario, training_rates, vlm_data_plan
+
+    task = load_task("box_grasping")
+    running = nominal_scenario("box_grasping")
+    assert running.rates.monitor_hz == 40.0
+    assert training_rates(task, running).rates.monitor_hz == 20.0  # 50 ms between ticks
+    assert autonomous_scenario(task, running).rates.monitor_hz == 20.0
+    assert {s.rates.monitor_hz for _, s, _ in vlm_data_plan(task)} == {20.0}
+    pouring = load_task("pouring")  # no training rate: the scenario's own
+    assert training_rates(pouring, nominal_scenario("pouring")).rates.monitor_hz == 50.0

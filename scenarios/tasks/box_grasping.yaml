@@ -96,6 +96,12 @@ skills:
       min_threshold: 2.5
     retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
 training:
+  # The shipped models were recorded at 20 Hz, the box monitor's rate until 5ecab9d; the
+  # monitor now runs at 40 Hz (scenarios/box_grasping/nominal.yaml). Training keeps 20 Hz so
+  # that `moe-demo train box_grasping` makes the shipped models again (at 40 Hz the alpha's
+  # calibration rows would be 3794 ticks, not 1894, and the VLM's validation 522 frames, not
+  # 521: other models, and every box figure to measure again).
+  monitor_hz: 20
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
   autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
   vlm:
