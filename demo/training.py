@@ -57,7 +57,13 @@ def training_rates(task: TaskDefinition, scenario: Scenario) -> Scenario:
     hz = task.training.monitor_hz
     if hz is None or hz == scenario.rates.monitor_hz:
         return scenario
-    return replace(scenario, rates=replace(scenario.rates, monitor_hz=float(hz)))
+    try:
+        rates = replace(scenario.rates, monitor_hz=float(hz))
+    except ValueError as err:  # a rate the control loop cannot tick on
+        raise ConfigError(
+            f"scenarios/tasks/{task.name}.yaml", "training.monitor_hz", str(err)
+        ) from None
+    return replace(scenario, rates=rates)
 
 
 def task_scenarios(task: str) -> list[Path]:

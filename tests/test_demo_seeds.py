@@ -111,3 +111,17 @@ def test_training_records_at_the_task_files_rate_not_the_monitors():
     assert {s.rates.monitor_hz for _, s, _ in vlm_data_plan(task)} == {20.0}
     pouring = load_task("pouring")  # no training rate: the scenario's own
     assert training_rates(pouring, nominal_scenario("pouring")).rates.monitor_hz == 50.0
+
+
+def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_key():
+    from dataclasses import replace
+
+    from demo.config import ConfigError
+    from demo.scenario import nominal_scenario
+    from demo.task import load_task
+    from demo.training import training_rates
+
+    task = load_task("box_grasping")
+    task = replace(task, training=replace(task.training, monitor_hz=30.0))  # 1000 / 30 Hz
+    with pytest.raises(ConfigError, match="training.monitor_hz"):
+        training_rates(task, nominal_scenario("box_grasping"))
