@@ -98,9 +98,9 @@ skills:
 training:
   # The shipped models were recorded at 20 Hz, the box monitor's rate until 5ecab9d; the
   # monitor now runs at 40 Hz (scenarios/box_grasping/nominal.yaml). Training keeps 20 Hz so
-  # that `moe-demo train box_grasping` makes the shipped models again (at 40 Hz the alpha's
-  # calibration rows would be 3794 ticks, not 1894, and the VLM's validation 522 frames, not
-  # 521: other models, and every box figure to measure again).
+  # that `moe-demo train box_grasping` trains on what the shipped models were trained on (at
+  # 40 Hz the alpha's calibration rows would be 3794 ticks, not 1894, and the VLM's validation
+  # 522 frames, not 521: other data, and every box figure to measure again; README, Table I).
   monitor_hz: 20
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
   autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
