@@ -35,6 +35,7 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
     """Per scenario, over its closed-loop logs (policy other than ``none``): ticks with an OOD
     ratio, its median and 95th percentile, the shares past ``band``, and the deciders."""
     ratios: dict[str, list[np.ndarray]] = defaultdict(list)
+    scenes: dict[str, list[np.ndarray]] = defaultdict(list)  # vlm/ood_scene, logs since 5ecab9d
     deciders: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     runs: dict[str, int] = defaultdict(int)
     for path in paths:
@@ -47,6 +48,9 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
             if "vlm/ood" in log.files:
                 r = log["vlm/ood"]
                 ratios[scenario].append(r[np.isfinite(r)])
+            if "vlm/ood_scene" in log.files:
+                r = log["vlm/ood_scene"]
+                scenes[scenario].append(r[np.isfinite(r)])
             if "vlm/confidence" in log.files and "gmr/confidence" in log.files:
                 # Winner-takes-all with the VLM first on ties (the shipped tie order).
                 vlm, gmr = log["vlm/confidence"], log["gmr/confidence"]
@@ -56,6 +60,7 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
     rows = []
     for scenario in sorted(runs):
         r = np.concatenate(ratios[scenario]) if ratios[scenario] else np.zeros(0)
+        scene = np.concatenate(scenes[scenario]) if scenes[scenario] else np.zeros(0)
         decided = deciders[scenario]
         total = sum(decided.values())
         rows.append(
@@ -67,6 +72,9 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
                 "p95": float(np.quantile(r, 0.95)) if len(r) else float("nan"),
                 "past_full": float(np.mean(r > band[0])) if len(r) else float("nan"),
                 "past_zero": float(np.mean(r >= band[1])) if len(r) else float("nan"),
+                # ticks whose scene ratio (the skill's frames' median so far) passes the band's
+                # start: where the scene, not the frame, takes the VLM's weight
+                "scene_past_full": float(np.mean(scene > band[0])) if len(scene) else float("nan"),
                 "decided": {k: v / total for k, v in sorted(decided.items())} if total else {},
             }
         )
@@ -75,13 +83,16 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
 
 def ood_table(rows: list[dict]) -> str:
     lines = [
-        f"{'scenario':<40}  {'runs':>4}  {'median':>6}  {'p95':>6}  {'>1':>6}  {'>=2':>6}  decided",
-        f"{'-' * 40}  {'-' * 4}  {'-' * 6}  {'-' * 6}  {'-' * 6}  {'-' * 6}  {'-' * 7}",
+        f"{'scenario':<40}  {'runs':>4}  {'median':>6}  {'p95':>6}  {'>1':>6}  {'>=2':>6}  "
+        f"{'scene>1':>7}  decided",
+        f"{'-' * 40}  {'-' * 4}  {'-' * 6}  {'-' * 6}  {'-' * 6}  {'-' * 6}  {'-' * 7}  {'-' * 7}",
     ]
     for row in rows:
         decided = ", ".join(f"{k} {v:.0%}" for k, v in row["decided"].items())
+        scene = row.get("scene_past_full", float("nan"))
+        scene_text = "-" if np.isnan(scene) else f"{scene:.1%}"
         lines.append(
             f"{row['scenario']:<40}  {row['runs']:>4}  {row['median']:>6.2f}  {row['p95']:>6.2f}"
-            f"  {row['past_full']:>6.1%}  {row['past_zero']:>6.1%}  {decided}"
+            f"  {row['past_full']:>6.1%}  {row['past_zero']:>6.1%}  {scene_text:>7}  {decided}"
         )
     return "\n".join(lines)
