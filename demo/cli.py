@@ -229,18 +229,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _single_overrides(sets: list[str] | None) -> tuple[tuple[str, object], ...]:
-    """``--set KEY=VALUE`` options with one value each (a grid is ``moe-demo sweep``'s)."""
-    from demo.sweep import parse_set
+    """``--set KEY=VALUE`` options with one value each: the sweep's grid of one point."""
+    from demo.sweep import grid
 
-    overrides = []
-    for text in sets or ():
-        key, values = parse_set(text)
-        if len(values) != 1:
-            raise UserError(f"--set {text!r}: one value per key here (a grid: moe-demo sweep)")
-        if key in dict(overrides):
-            raise UserError(f"--set: each key once, got {key!r} twice")
-        overrides.append((key, values[0]))
-    return tuple(overrides)
+    points = grid(sets or [])
+    if len(points) != 1:
+        raise UserError(
+            f"--set {' '.join(sets or [])!r}: one value per key here, not a grid of "
+            f"{len(points)} points (a grid: moe-demo sweep)"
+        )
+    return points[0]
 
 
 def _cmd_facts(args: argparse.Namespace) -> int:

@@ -148,11 +148,12 @@ def autonomous_scenario(task: TaskDefinition, nominal: Scenario) -> Scenario:
         return training_rates(task, nominal)
     path = SCENARIOS_DIR / task.name / "nominal.yaml"
     try:
-        return training_rates(task, load_scenario(path, tuple(variety.items())))
+        varied = load_scenario(path, tuple(variety.items()))
     except ConfigError as err:
         raise ConfigError(
             f"scenarios/tasks/{task.name}.yaml", "training.autonomous_variety", str(err)
         ) from None
+    return training_rates(task, varied)  # outside the try: its own error names its own key
 
 
 def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDMP]:
@@ -645,7 +646,7 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     with the temperature and the OOD weight; and the verdict's probability
     (:func:`detectors.vlm.verdict_probability`: eq. 6 without its ``1/|g|``), which is what
     a calibrated expert's confidence would be."""
-    from detectors.calibration import in_distribution_weight, scene_ood_ratio
+    from detectors.calibration import familiarity_weight
     from detectors.vlm import verdict_probability, vlm_decision
 
     tables = expected_state_tables(task.skills)
@@ -658,8 +659,8 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
     labels = np.concatenate([e["labels"] for e in episodes])
     probs = model.predict_proba_batch(frames, texts)
     ood = model.ood_ratio_batch(frames, texts)
-    # The expert's weight uses the larger of the frame's ratio and its skill execution's
-    # running median (detectors.vlm): one execution per episode and skill, frames in order.
+    # The expert's weight (detectors.vlm) reads the skill execution's frames so far: one
+    # execution per episode and skill, frames in order.
     execution = [(n, k) for n, e in enumerate(episodes) for k in e["skills"]]
     conf, conf_ood, verdict_p, in_transition, correct = [], [], [], [], []
     seen: dict[tuple, list[float]] = {}
@@ -673,8 +674,7 @@ def _vlm_expert_reliability(model, task: TaskDefinition, episodes: list[dict]) -
             conf_ood.append(c)
         else:
             seen.setdefault(x, []).append(float(r))
-            ratio = max(float(r), scene_ood_ratio(seen[x]))
-            conf_ood.append(c * in_distribution_weight(ratio, *model.ood_band))
+            conf_ood.append(c * familiarity_weight(seen[x], model.ood_band))
         correct.append(anomaly == (model.class_names[int(y)] not in expected))
     rel = reliability(np.asarray(conf), np.asarray(correct))
     rel_ood = reliability(np.asarray(conf_ood), np.asarray(correct))

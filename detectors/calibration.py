@@ -251,10 +251,18 @@ def scene_ood_ratio(ratios: Sequence[float]) -> float:
     return float(np.median(finite)) if finite else math.nan
 
 
+def familiarity_weight(ratios: Sequence[float], band: tuple[float, float] = (1.0, 2.0)) -> float:
+    """The share of its confidence the VLM keeps on the latest of a skill execution's frames:
+    :func:`in_distribution_weight` of the larger of that frame's ratio (``ratios[-1]``) and
+    the scene's (:func:`scene_ood_ratio` of ``ratios``, the execution's frames so far)."""
+    return in_distribution_weight(max(float(ratios[-1]), scene_ood_ratio(ratios)), *band)
+
+
 __all__ = [
     "ECE_BINS",
     "FeatureDensity",
     "expected_calibration_error",
+    "familiarity_weight",
     "fit_gmr_alpha",
     "fit_temperature",
     "gmr_confidence_of",

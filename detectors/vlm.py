@@ -26,9 +26,10 @@ model carries a feature density, each frame also gets an out-of-distribution rat
 (``details["ood"]``: 1 is the 99th percentile of held-out training-like frames), and the
 skill execution's frames so far a scene ratio, their median
 (:func:`~detectors.calibration.scene_ood_ratio`, ``details["ood_scene"]``). The confidence is
-multiplied by :func:`~detectors.calibration.in_distribution_weight` of the larger of the two
-(whole up to ``ood_band[0]``, none from ``ood_band[1]``): on a frame, or in a scene, the VLM
-has not seen, the GMR decides. ``details["raw_confidence"]`` keeps eqs. 6-7's value.
+multiplied by :func:`~detectors.calibration.familiarity_weight`, the band's weight of the
+larger of the two (whole up to ``ood_band[0]``, none from ``ood_band[1]``): on a frame, or in
+a scene, the VLM has not seen, the GMR decides. ``details["raw_confidence"]`` keeps eqs.
+6-7's value.
 
 Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
 classifier would see an upscaled image with detail it never saw in training.
@@ -50,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detectors.calibration import in_distribution_weight, scene_ood_ratio
+from detectors.calibration import familiarity_weight, scene_ood_ratio
 from detectors.contracts import ExpertOutput, Observation
 from detectors.vlm_model import CLASS_NAMES, VLMModel
 
@@ -272,10 +273,9 @@ class VLMExpert:
             # A frame, or a scene, unlike the training frames: the softmax's confidence says
             # nothing there, so it is scaled down and the other experts decide.
             self._ratios.append(float(ood))
-            scene = scene_ood_ratio(self._ratios)
-            weight = in_distribution_weight(max(ood, scene), *self.model.ood_band)
+            weight = familiarity_weight(self._ratios, self.model.ood_band)
             details["ood"] = float(ood)
-            details["ood_scene"] = scene
+            details["ood_scene"] = scene_ood_ratio(self._ratios)
             details["raw_confidence"] = float(conf)
             conf *= weight
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)

@@ -119,9 +119,17 @@ def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_ke
     from demo.config import ConfigError
     from demo.scenario import nominal_scenario
     from demo.task import load_task
-    from demo.training import training_rates
+    from demo.training import autonomous_scenario, training_rates
 
     task = load_task("box_grasping")
     task = replace(task, training=replace(task.training, monitor_hz=30.0))  # 1000 / 30 Hz
     with pytest.raises(ConfigError, match="training.monitor_hz"):
         training_rates(task, nominal_scenario("box_grasping"))
+    # With a variety for the autonomous runs, the error still names the rate's key, not the
+    # variety's.
+    varied = replace(
+        task, training=replace(task.training, autonomous_variety={"randomisation.friction": 0.5})
+    )
+    with pytest.raises(ConfigError) as err:
+        autonomous_scenario(varied, nominal_scenario("box_grasping"))
+    assert err.value.key == "training.monitor_hz"
