@@ -26,6 +26,14 @@ class PouringConfig:
     glass_inner_radius: float = field(default=0.04, metadata={"min": 0.02, "max": 0.1})
     glass_height: float = field(default=0.10, metadata={"min": 0.04, "max": 0.25})
     glass_wall: float = field(default=0.004, metadata={"min": 0.001, "max": 0.02})
+    glass_clear: bool = field(
+        default=False,
+        metadata={
+            "doc": "a clear glass: the camera sees the juice through its wall (false: an opaque"
+            " cup, whose juice shows only through the opening; the shipped pouring models were"
+            " trained so, and a clear glass needs a retrained VLM: README, Generalisation)"
+        },
+    )
     bottle_body_radius: float = field(default=0.032, metadata={"min": 0.015, "max": 0.06})
     bottle_body_height: float = field(default=0.13, metadata={"min": 0.05, "max": 0.3})
     bottle_neck_radius: float = field(default=0.013, metadata={"min": 0.006, "max": 0.03})

@@ -184,6 +184,23 @@ def _visual_body(client: int, shape: int) -> int:
     )
 
 
+def clear_column_radius(glass: GlassGeometry) -> float:
+    """Radius (m) of a juice column that shows around a clear glass: beyond the corners of the
+    wall's polygon (:func:`create_glass`), by half a millimetre."""
+    r_mid = glass.inner_radius + glass.wall / 2.0
+    half_len = r_mid * np.tan(np.pi / GLASS_SEGMENTS) + glass.wall / 2.0
+    return float(np.hypot(r_mid + glass.wall / 2.0, half_len)) + 0.0005
+
+
+def seen_through_glass(
+    juice: tuple[float, float, float, float], glass: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    """The colour of juice seen through a clear glass's wall: half the juice's, half the
+    glass's (opaque: the renderer draws no blending)."""
+    mixed = 0.5 * np.asarray(juice[:3]) + 0.5 * np.asarray(glass[:3])
+    return (*mixed.tolist(), 1.0)
+
+
 class LiquidVisuals:
     """Visual-only markers for the stream, the juice in the glass and the spilled juice.
 
@@ -194,6 +211,17 @@ class LiquidVisuals:
         stream_markers: Spheres showing particles in flight (subsampled if more fly).
         puddle_markers: Flat discs on the table at spill points (the first ones are kept).
         table_z: Table top height (m).
+        glass_rgba: The glass's colour if it is clear, None for an opaque cup. The CPU
+            renderer draws every shape opaque (it has no blending), so a clear glass hid the
+            juice below the part of its surface the opening shows: 170 ml (3.4 cm of juice)
+            looked like an empty glass to the monitor's camera. For a clear glass the juice
+            column is drawn just outside the wall, as the glass filled to that level looks,
+            in the juice's colour mixed half and half with the glass's (what the wall's tint
+            and reflections do to it), so that juice seen through the glass and a puddle beside
+            it, seen directly, differ in colour as they do to a camera (with the column in the
+            juice's own colour, the VLM confused a drip's puddle at the glass's foot with the
+            glass's juice: dripping confirmed 4.9 s after the first drop, against 0.2 s,
+            median of 20 dev episodes). An opaque cup's column stays inside the wall.
     """
 
     def __init__(
@@ -204,6 +232,7 @@ class LiquidVisuals:
         stream_markers: int,
         puddle_markers: int,
         table_z: float,
+        glass_rgba: tuple[float, float, float, float] | None = None,
     ):
         self.client = client
         self.glass = glass
@@ -218,15 +247,18 @@ class LiquidVisuals:
         self.puddle = [_visual_body(client, disc) for _ in range(puddle_markers)]
         # The juice column is as tall as the glass; it is lowered so that only the liquid's
         # height shows above the glass bottom, the rest hides inside the (opaque) table.
+        clear = glass_rgba is not None
+        seen = seen_through_glass(rgba, glass_rgba) if clear else rgba
         column = pb.createVisualShape(
             pb.GEOM_CYLINDER,
-            radius=glass.inner_radius * 0.97,
+            radius=clear_column_radius(glass) if clear else glass.inner_radius * 0.97,
             length=glass.height,
-            rgbaColor=rgba,
+            rgbaColor=seen,
             physicsClientId=client,
         )
         self.column = _visual_body(client, column)
         self.rgba = rgba
+        self._colour = {self.column: seen}  # a marker's colour when shown, if not the juice's
         self._hidden: set[int] = set()
         for body in (*self.stream, *self.puddle, self.column):
             self._hide(body)
@@ -248,7 +280,8 @@ class LiquidVisuals:
         c = self.client
         pb.resetBasePositionAndOrientation(body, position, (0.0, 0.0, 0.0, 1.0), c)
         if body in self._hidden:
-            pb.changeVisualShape(body, -1, rgbaColor=self.rgba, physicsClientId=c)
+            rgba = self._colour.get(body, self.rgba)
+            pb.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=c)
             self._hidden.discard(body)
 
     def update(

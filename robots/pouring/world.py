@@ -112,7 +112,13 @@ class PouringWorld(TaskWorld):
             {"glass": self.glass_id, "pour_target": self.target_id, "bottle": self.bottle_id}
         )
         self.visuals = LiquidVisuals(
-            c, self.glass_geometry, juice, cfg.stream_markers, cfg.puddle_markers, self.table_z
+            c,
+            self.glass_geometry,
+            juice,
+            cfg.stream_markers,
+            cfg.puddle_markers,
+            self.table_z,
+            glass_rgba=glass_rgba if cfg.glass_clear else None,
         )
         self._mass_set = self._bottle_mass()
         self._liquid_every = max(1, round(self.world.rates.physics_hz / cfg.liquid_hz))

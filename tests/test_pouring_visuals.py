@@ -1,0 +1,55 @@
+"""What the monitor's camera shows of the juice in the glass (the VLM's evidence for `effect`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demo.rollout import build_rollout, load_inputs
+from robots.pouring.scene import LiquidVisuals, seen_through_glass
+
+ML = 1e-6  # m^3
+
+
+@pytest.fixture(scope="module")
+def pouring():
+    inputs = load_inputs("scenarios/pouring/nominal.yaml")
+    with build_rollout(
+        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
+    ) as rollout:
+        yield rollout.world
+
+
+def _juice_pixels(world, visuals: LiquidVisuals, volume_ml: float) -> int:
+    """Pixels of the monitor's frame that show the juice column with ``volume_ml`` in the glass."""
+    visuals.update(np.zeros((0, 3)), world.glass_base, volume_ml * ML, [])
+    n = int((world.robot.camera.body_mask() == visuals.column).sum())
+    visuals.update(np.zeros((0, 3)), world.glass_base, 0.0, [])  # hidden again
+    return n
+
+
+def test_a_clear_glass_shows_its_juice_where_an_opaque_cup_hides_it(pouring):
+    """170 ml (3.4 cm of juice: what a half-full bottle pours) in a clear glass shows to the
+    camera, more the fuller the glass; in an opaque cup (the task file's glass, which the
+    shipped models were trained on) the camera, looking down at about 30 degrees, sees no juice
+    below about half the glass's height: the renderer has no transparency, so a half-full pour
+    looks like an empty glass there."""
+    world = pouring
+    assert not world.config.glass_clear
+    cup = world.visuals
+    glass_rgba = (0.75, 0.85, 0.9, 1.0)
+    clear = LiquidVisuals(
+        world.world.client, world.glass_geometry, cup.rgba, 0, 0, world.table_z, glass_rgba
+    )
+    seen = [_juice_pixels(world, clear, v) for v in (50.0, 170.0, 300.0)]
+    assert 0 < seen[0] < seen[1] < seen[2]
+    assert seen[1] >= 20  # of 80 x 80: a band the VLM can read
+    assert _juice_pixels(world, cup, 170.0) == 0
+    assert _juice_pixels(world, cup, 300.0) > 0  # its surface shows through the opening
+
+
+def test_juice_seen_through_the_glass_differs_from_a_puddle():
+    """Half the juice's colour and half the glass's: a puddle (the juice itself) stays distinct."""
+    juice, glass = (1.0, 0.55, 0.05, 1.0), (0.75, 0.85, 0.9, 1.0)
+    seen = seen_through_glass(juice, glass)
+    np.testing.assert_allclose(seen, (0.875, 0.7, 0.475, 1.0))
