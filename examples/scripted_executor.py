@@ -54,12 +54,15 @@ class SkillLog:
     alarm_t: float | None = None
 
 
-def features_for(robot, spec: dict, progress: float) -> dict[str, np.ndarray]:
+def features_for(
+    robot, spec: dict, progress: float, force_at_start: np.ndarray
+) -> dict[str, np.ndarray]:
     """The feature groups one skill's monitor reads, from the arm's measurements.
 
     ``spec`` is ``monitor.expects()[skill]``: ``pos_rel`` (m) and ``rot_rel`` (rad, rotation
     vector from the skill's reference orientation) are the TCP pose in the skill's feature
-    frame, ``force`` (N) the external force in the base frame, ``progress`` in [0, 1].
+    frame, ``force`` (N) the external force in the base frame, ``force_change`` (N) the force
+    minus ``force_at_start`` (its reading at the skill's first tick), ``progress`` in [0, 1].
     """
     p, q = robot.tcp_pose()
     p_obj, q_obj = robot.object_pose(spec["feature_frame"])
@@ -70,6 +73,7 @@ def features_for(robot, spec: dict, progress: float) -> dict[str, np.ndarray]:
         "rot_rel": quat_to_rotvec(quat_multiply(quat_conjugate(q_ref), q_rel)),
         "force": robot.wrench()[:3],
         "torque": robot.wrench()[3:],
+        "force_change": robot.wrench()[:3] - force_at_start,
         "progress": np.array([progress]),
     }
     return {name: measured[name] for name in spec["features"]}
@@ -113,6 +117,7 @@ def run(
             positions, quaternions, twists = motion.sample_many(times * robot.control_period)
             monitor.reset(skill.id)
             log = logs[skill.id]
+            force_at_start = None  # the skill's first tick sets it
             for i in range(len(times)):
                 robot.command(positions[i], quaternions[i], twists[i])
                 robot.step()
@@ -125,7 +130,9 @@ def run(
                 if camera_period is not None and t + 1e-9 >= next_frame_t:
                     frame, next_frame_t = robot.render(), t + camera_period
                     log.frames += 1
-                features = features_for(robot, expects[skill.id], progress)
+                if force_at_start is None:
+                    force_at_start = robot.wrench()[:3].copy()
+                features = features_for(robot, expects[skill.id], progress, force_at_start)
                 if record:
                     recorded[skill.id].append(features)
                     continue

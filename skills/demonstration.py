@@ -121,6 +121,7 @@ def perform_reference(
         times, positions, quats = [], [], []
         ticks: dict[str, list[np.ndarray]] = {}
         setpoints = motion.sample_many(np.arange(n_steps + 1) * dt)
+        force_at_start = None  # force_change's reference: the skill's first tick (as executed)
         for i in range(n_steps + 1):
             t = i * dt
             p_d, q_d, twist = setpoints[0][i], setpoints[1][i], setpoints[2][i]
@@ -138,7 +139,12 @@ def perform_reference(
             step += 1
             if step % steps_per_tick == 0:
                 progress = min(1.0, (t + dt) / motion.duration)
-                feats = compute_features(robot, skill.features_frame, q_ref, progress)
+                feats = compute_features(
+                    robot, skill.features_frame, q_ref, progress, force_at_start
+                )
+                if force_at_start is None:
+                    force_at_start = feats["force"].copy()
+                    feats["force_change"] = np.zeros(3)
                 for callback in on_tick:
                     callback(skill.id, progress, feats)
                 for name, value in feats.items():

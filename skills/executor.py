@@ -210,6 +210,9 @@ class TaskExecutor:
         self._steps = 0
         self._setpoint: dict[str, np.ndarray] | None = None  # the last command, base frame
         self._off_course: tuple[str, ...] = ()  # feature groups held off the course (a wait)
+        # Per skill, the wrist force when its current try began at progress 0 (N, base frame):
+        # force_change's reference, kept when a try resumes mid-skill.
+        self._force_at_start: dict[str, np.ndarray] = {}
 
     def _command(self, p: np.ndarray, q: np.ndarray, v=None, w=None) -> None:
         """Send a setpoint (pose, twist) to the robot and remember it."""
@@ -327,6 +330,8 @@ class TaskExecutor:
         robot, dmp = self.robot, self.dmps[skill.id]
         robot.set_gains(np.asarray(skill.stiffness))
         self._reset_monitor(skill)
+        if progress == 0.0:
+            self._force_at_start.pop(skill.id, None)  # the try's first tick sets it
         start, start_twist = robot.tcp_pose(), None
         if self._setpoint is not None and progress > 0.0:
             # A resume goes on from the setpoint (and its twist) the recovery left it at.
@@ -508,7 +513,7 @@ class TaskExecutor:
             skill=skill.id,
             description=skill.description,
             progress=float(progress),
-            features=compute_features(robot, skill.features_frame, q_ref, progress),
+            features=self._features(skill, q_ref, progress),
             frame=frame,
             off_course=self._off_course,
         )
@@ -537,6 +542,19 @@ class TaskExecutor:
                         return None
                     return self._react(skill, progress, motion, decision, q_ref)
         return None
+
+    def _features(
+        self, skill: SkillDefinition, q_ref: np.ndarray, progress: float
+    ) -> dict[str, np.ndarray]:
+        """The tick's feature groups; the first tick of a try from the skill's start sets the
+        reference of ``force_change`` (the sensor is read on ticks only, so the reference is
+        a reading like every other)."""
+        start = self._force_at_start.get(skill.id)
+        features = compute_features(self.robot, skill.features_frame, q_ref, progress, start)
+        if start is None:
+            self._force_at_start[skill.id] = features["force"].copy()
+            features["force_change"] = np.zeros(3)
+        return features
 
     def _react(
         self,

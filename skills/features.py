@@ -9,6 +9,10 @@ Feature groups (SI units):
   a rotation vector would flip.
 * ``force`` (3,): external force on the tool, base frame, N.
 * ``torque`` (3,): external torque on the tool, base frame, Nm.
+* ``force_change`` (3,): ``force`` minus its value when the skill began (progress 0), N; a
+  resumed skill keeps the start of the try it resumes. What a held object has lost or gained
+  since the skill began: a bottle that pours gets lighter, an empty one does not, whatever it
+  weighed at the start.
 * ``progress`` (1,): skill progress in [0, 1].
 """
 
@@ -19,7 +23,14 @@ import numpy as np
 from skills.quaternion import pose_in_frame, quat_conjugate, quat_multiply, quat_to_rotvec
 from skills.robot import Robot
 
-FEATURE_SIZES = {"pos_rel": 3, "rot_rel": 3, "force": 3, "torque": 3, "progress": 1}
+FEATURE_SIZES = {
+    "pos_rel": 3,
+    "rot_rel": 3,
+    "force": 3,
+    "torque": 3,
+    "force_change": 3,
+    "progress": 1,
+}
 
 # What a client must hand the monitor per group: (unit, frame, meaning). "object" stands for
 # the skill's feature frame (its ``feature_object``, else its ``object``), named per skill in
@@ -34,6 +45,12 @@ FEATURE_DOCS = {
     ),
     "force": ("N", "base", "external force on the tool (wrist F/T sensor, low-passed)"),
     "torque": ("Nm", "base", "external torque on the tool"),
+    "force_change": (
+        "N",
+        "base",
+        "force minus its value when the skill began (progress 0; a resumed skill keeps the "
+        "start of the try it resumes)",
+    ),
     "progress": ("1", "-", "skill progress in [0, 1], monotone"),
 }
 
@@ -51,17 +68,22 @@ def compute_features(
     frame: str,
     reference_orientation: np.ndarray,
     progress: float,
+    force_at_start: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """All feature groups at this instant (see the module docstring)."""
+    """All feature groups at this instant (see the module docstring); ``force_change`` only
+    given ``force_at_start`` (N, base frame: the force when the skill began)."""
     p, q = robot.tcp_pose()
     p_obj, q_obj = robot.object_pose(frame)
     p_rel, q_rel = pose_in_frame(p, q, p_obj, q_obj)
     rot_rel = quat_to_rotvec(quat_multiply(quat_conjugate(reference_orientation), q_rel))
     wrench = robot.wrench()
-    return {
+    features = {
         "pos_rel": p_rel,
         "rot_rel": rot_rel,
         "force": wrench[:3].copy(),
         "torque": wrench[3:].copy(),
         "progress": np.array((progress,)),
     }
+    if force_at_start is not None:
+        features["force_change"] = wrench[:3] - force_at_start
+    return features

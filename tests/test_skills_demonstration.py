@@ -110,3 +110,16 @@ def test_batched_sampling_equals_step_by_step():
         np.testing.assert_allclose(p[i], p1, atol=1e-12)
         np.testing.assert_allclose(q[i], q1, atol=1e-12)
         np.testing.assert_allclose(tw[i], tw1, atol=1e-12)
+
+
+def test_force_change_is_measured_from_each_skills_first_tick():
+    """A held load that lightens by 1 N/s: each skill's force_change starts at 0 N and grows
+    with the time since that skill began, as the executor measures it."""
+    robot = _robot()
+    robot.force_field = lambda t, x: np.array((0.0, 0.0, -5.0 + t))
+    records = perform_reference(robot, SKILLS, np.random.default_rng(0), NO_VARIABILITY)
+    for record in records:
+        force, change = record.features["force"], record.features["force_change"]
+        np.testing.assert_allclose(change[0], 0.0, atol=1e-12)
+        np.testing.assert_allclose(change, force - force[0], atol=1e-12)
+        assert change[-1, 2] > 0.5  # lighter by the skill's duration

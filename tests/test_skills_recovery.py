@@ -44,8 +44,21 @@ class TickLog:
         return np.array([getattr(t, name) for t in self.ticks])
 
 
-def _run(alarm, skill=SKILL, moved=False, max_retries=2, settle_time=0.3, settle_timeout=3.0):
-    robot = FakeRobot(position=START[0], orientation=START[1], objects={"target": OBJECT})
+def _run(
+    alarm,
+    skill=SKILL,
+    moved=False,
+    max_retries=2,
+    settle_time=0.3,
+    settle_timeout=3.0,
+    force_field=None,
+):
+    robot = FakeRobot(
+        position=START[0],
+        orientation=START[1],
+        objects={"target": OBJECT},
+        force_field=force_field,
+    )
     monitor = Monitor(alarm)
     log = TickLog()
 
@@ -151,6 +164,38 @@ def test_a_resumed_skill_goes_on_from_its_phase():
     retried = progress[(attempt == 1) & (phase == "skill")]
     assert retried[0] >= interrupted - 1e-9  # no restart from 0
     assert np.linalg.norm(robot.tcp_pose()[0] - (OBJECT[0] + GOAL_IN_OBJECT)) < 2e-3
+
+
+def _draining(t, x):
+    """A held bottle that loses 1 N of weight per second (base frame, N)."""
+    return np.array((0.0, 0.0, -5.0 + t))
+
+
+@pytest.mark.parametrize("retry", ["restart", "resume"])
+def test_force_change_is_measured_from_the_start_of_the_try_a_resume_keeps(retry):
+    """force_change is the force minus its reading at the tick a try from the skill's start
+    began: 0 N there; a restarted try takes a new reference, a resumed one keeps the
+    interrupted try's (its bottle has lost what it lost), so its first tick already shows
+    the loss."""
+    skill = replace(SKILL, retry=retry)
+    outcome, _, _, log = _run(_in_window(0.45, 0.5), skill=skill, force_field=_draining)
+    assert outcome.status == "success"
+    ticks = [t for t in log.ticks if t.phase == "skill"]
+    force = np.array([t.observation.features["force"] for t in ticks])
+    change = np.array([t.observation.features["force_change"] for t in ticks])
+    attempt = np.array([t.attempt for t in ticks])
+    first = force[attempt == 0][0]
+    np.testing.assert_allclose(change[attempt == 0], force[attempt == 0] - first, atol=1e-12)
+    np.testing.assert_allclose(change[0], 0.0, atol=1e-12)
+    retried = attempt == 1
+    reference = force[retried][0] if retry == "restart" else first
+    np.testing.assert_allclose(change[retried], force[retried] - reference, atol=1e-12)
+    # the retry's first skill tick comes 1.55 s after the first try's (the retreat, the
+    # settle): the bottle is 1.55 N lighter by then, which a resume shows and a restart zeroes
+    lost = ticks[int(np.argmax(retried))].t - ticks[0].t
+    expected = 0.0 if retry == "restart" else lost
+    assert change[retried][0][2] == pytest.approx(expected, abs=1e-9)
+    assert lost > 1.0
 
 
 def test_a_resumed_skill_rejoins_its_course_in_motion():

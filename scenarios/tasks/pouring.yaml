@@ -71,7 +71,14 @@ skills:
       # empty one were both nominal, and an empty bottle passed the GMR (dev evaluation set:
       # empty-bottle F1 21 on the tilt, 60 on progress; README, Table I).
       inputs: [progress]
-      outputs: {distance: [pos_rel], force: [force]}
+      # A third modality, the force's change since the pour began (skills/features.py): what
+      # the bottle has lost. The force alone knows an empty bottle only while a full one still
+      # weighs more, up to about 40 % of the pour; from there a nominal bottle has drained to
+      # what an empty one weighs, and the empty bottle's alarm broke until g(s) let the VLM
+      # judge it at 80 % (README, Table I). The change keeps the evidence: from half the pour
+      # a nominal bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter
+      # (dev logs).
+      outputs: {distance: [pos_rel], force: [force], change: [force_change]}
       n_components: 10
       # The paper's thresholds, the largest training distance per component, with no floor:
       # the regularisation is the sensors' own repeatability only (pose repeatability 0.1 mm,
@@ -79,7 +86,7 @@ skills:
       # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
       # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
       # the floor (README, Table I).
-      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02}
+      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02}
       min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
