@@ -144,7 +144,6 @@ def perform_reference(
                 )
                 if force_at_start is None:
                     force_at_start = feats["force"].copy()
-                    feats["force_change"] = np.zeros(3)
                 for callback in on_tick:
                     callback(skill.id, progress, feats)
                 for name, value in feats.items():

@@ -553,7 +553,6 @@ class TaskExecutor:
         features = compute_features(self.robot, skill.features_frame, q_ref, progress, start)
         if start is None:
             self._force_at_start[skill.id] = features["force"].copy()
-            features["force_change"] = np.zeros(3)
         return features
 
     def _react(

@@ -70,8 +70,11 @@ def compute_features(
     progress: float,
     force_at_start: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """All feature groups at this instant (see the module docstring); ``force_change`` only
-    given ``force_at_start`` (N, base frame: the force when the skill began)."""
+    """All feature groups at this instant (see the module docstring).
+
+    ``force_at_start``: the force when the skill began (N, base frame), ``force_change``'s
+    reference; None on the skill's first tick, which is the reference (``force_change`` 0 N):
+    the caller keeps this tick's ``force`` for the ticks after."""
     p, q = robot.tcp_pose()
     p_obj, q_obj = robot.object_pose(frame)
     p_rel, q_rel = pose_in_frame(p, q, p_obj, q_obj)
@@ -84,6 +87,7 @@ def compute_features(
         "torque": wrench[3:].copy(),
         "progress": np.array((progress,)),
     }
-    if force_at_start is not None:
-        features["force_change"] = wrench[:3] - force_at_start
+    features["force_change"] = (
+        np.zeros(3) if force_at_start is None else wrench[:3] - force_at_start
+    )
     return features

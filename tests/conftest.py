@@ -7,6 +7,18 @@ import pytest
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
+@pytest.fixture(scope="module")
+def pouring():
+    """The pouring world of the nominal scenario, episode 0 (no monitor, nothing recorded)."""
+    from demo.rollout import build_rollout, load_inputs
+
+    inputs = load_inputs("scenarios/pouring/nominal.yaml")
+    with build_rollout(
+        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
+    ) as rollout:
+        yield rollout.world
+
+
 def pytest_collection_modifyitems(config, items):
     missing = [t for t in ("pouring", "box_grasping") if not (MODELS / t / "vlm.pt").exists()]
     if not missing:

@@ -3,21 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from demo.rollout import build_rollout, load_inputs
 from robots.pouring.scene import LiquidVisuals, seen_through_glass
 
 ML = 1e-6  # m^3
-
-
-@pytest.fixture(scope="module")
-def pouring():
-    inputs = load_inputs("scenarios/pouring/nominal.yaml")
-    with build_rollout(
-        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
-    ) as rollout:
-        yield rollout.world
 
 
 def _juice_pixels(world, visuals: LiquidVisuals, volume_ml: float) -> int:

@@ -4,21 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pybullet as pb
-import pytest
 
-from demo.rollout import build_rollout, load_inputs
 from robots.world import TABLE_RGBA
 
 TABLE_RGB = np.array(TABLE_RGBA[:3]) * 255  # the table's colour, as 8-bit
-
-
-@pytest.fixture(scope="module")
-def pouring():
-    inputs = load_inputs("scenarios/pouring/nominal.yaml")
-    with build_rollout(
-        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
-    ) as rollout:
-        yield rollout.world
 
 
 def _frames(world) -> tuple[np.ndarray, np.ndarray]:
