@@ -13,6 +13,9 @@ Feature groups (SI units):
   resumed skill keeps the start of the try it resumes. What a held object has lost or gained
   since the skill began: a bottle that pours gets lighter, an empty one does not, whatever it
   weighed at the start.
+* ``force_start`` (3,): the reference of ``force_change``, the force when the skill began, N.
+  Constant over a try: what the held object weighed then (a half-full bottle, an empty one),
+  an input a GMR can condition the force on.
 * ``progress`` (1,): skill progress in [0, 1].
 """
 
@@ -29,6 +32,7 @@ FEATURE_SIZES = {
     "force": 3,
     "torque": 3,
     "force_change": 3,
+    "force_start": 3,
     "progress": 1,
 }
 
@@ -50,6 +54,11 @@ FEATURE_DOCS = {
         "base",
         "force minus its value when the skill began (progress 0; a resumed skill keeps the "
         "start of the try it resumes)",
+    ),
+    "force_start": (
+        "N",
+        "base",
+        "force when the skill began, force_change's reference (constant over a try)",
     ),
     "progress": ("1", "-", "skill progress in [0, 1], monotone"),
 }
@@ -87,7 +96,7 @@ def compute_features(
         "torque": wrench[3:].copy(),
         "progress": np.array((progress,)),
     }
-    features["force_change"] = (
-        np.zeros(3) if force_at_start is None else wrench[:3] - force_at_start
-    )
+    start = wrench[:3].copy() if force_at_start is None else np.array(force_at_start, dtype=float)
+    features["force_change"] = wrench[:3] - start
+    features["force_start"] = start
     return features

@@ -23,6 +23,7 @@ world:
   discharge_coefficient: 0.35
   particle_volume_ml: 0.5
   start_position: [0.36, -0.2, 0.36]
+  glass_clear: true
 skills:
   - id: approach
     description: bring the bottle above the glass, upright
@@ -100,15 +101,7 @@ training:
   # fitted to N executions that differ by an offset cannot exceed about sqrt(N - 1) (1.7 for
   # N = 4), so with 4 the paper's rule sets thresholds that a fifth nominal execution passes.
   autonomous_runs: 8
-  # No fill variety yet (tried in session 21 on dev episodes, README Generalisation): the
-  # autonomous runs at fill 0.4-0.9 (autonomous_variety) and 10 VLM pours at 0.4-0.7 (a scene)
-  # let the GMR pass a half-full bottle (alpha 4.48, ECE 0.015), but the VLM still called the
-  # end of 16 of 20 half-full pours `pre` (187 ml in the glass), and the empty bottle was then
-  # confirmed 2.4 s into the pour, not 0.08 s. In session 22 the VLM's nominal pours (and so
-  # glass_aside's) all at fill 0.4-0.9 (variety, the shipped GMR kept): held-out accuracy
-  # 0.941 against 0.990, early stopping at epoch 19, and on 20 dev episodes the VLM alone
-  # alarmed in 14 nominal pours (shipped: none of 50 test ones), 17 under the held-out light
-  # and all 20 half-full ones (README Generalisation).
+  autonomous_variety: {randomisation.fill_level: [0.4, 0.9]}
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
@@ -123,6 +116,8 @@ training:
     # no longer held out for the VLM (scenarios/heldout/README.md).
     scenes:
       glass_aside: {randomisation.object_offset: [0.0, 0.11], randomisation.object_position: 0.07}
+      half_full_bottle: {randomisation.fill_level: [0.4, 0.7]}
+    episodes: {half_full_bottle: 10}
     # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
     # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raised subtle-overshoot
     # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50 (README).
