@@ -62,8 +62,8 @@ def features_for(
     ``spec`` is ``monitor.expects()[skill]``: ``pos_rel`` (m) and ``rot_rel`` (rad, rotation
     vector from the skill's reference orientation) are the TCP pose in the skill's feature
     frame, ``force`` (N) the external force in the base frame, ``force_change`` (N) the force
-    minus ``force_at_start`` (its reading at the skill's first tick), ``force_start`` (N) that
-    reading itself, ``progress`` in [0, 1].
+    minus ``force_at_start`` (its reading at the skill's first tick), ``held_weight`` (N) minus
+    that reading's z component, ``progress`` in [0, 1].
     """
     p, q = robot.tcp_pose()
     p_obj, q_obj = robot.object_pose(spec["feature_frame"])
@@ -75,7 +75,7 @@ def features_for(
         "force": robot.wrench()[:3],
         "torque": robot.wrench()[3:],
         "force_change": robot.wrench()[:3] - force_at_start,
-        "force_start": np.array(force_at_start, dtype=float),
+        "held_weight": -np.asarray(force_at_start, dtype=float)[2:3],
         "progress": np.array([progress]),
     }
     return {name: measured[name] for name in spec["features"]}

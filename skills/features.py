@@ -13,9 +13,9 @@ Feature groups (SI units):
   resumed skill keeps the start of the try it resumes. What a held object has lost or gained
   since the skill began: a bottle that pours gets lighter, an empty one does not, whatever it
   weighed at the start.
-* ``force_start`` (3,): the reference of ``force_change``, the force when the skill began, N.
-  Constant over a try: what the held object weighed then (a half-full bottle, an empty one),
-  an input a GMR can condition the force on.
+* ``held_weight`` (1,): minus the base-z component of ``force_change``'s reference, N: what the
+  tool held weighed when the skill began (constant over a try). A half-full bottle and an
+  empty one differ in it from the first tick, whatever they lose later.
 * ``progress`` (1,): skill progress in [0, 1].
 """
 
@@ -32,7 +32,7 @@ FEATURE_SIZES = {
     "force": 3,
     "torque": 3,
     "force_change": 3,
-    "force_start": 3,
+    "held_weight": 1,
     "progress": 1,
 }
 
@@ -55,10 +55,11 @@ FEATURE_DOCS = {
         "force minus its value when the skill began (progress 0; a resumed skill keeps the "
         "start of the try it resumes)",
     ),
-    "force_start": (
+    "held_weight": (
         "N",
         "base",
-        "force when the skill began, force_change's reference (constant over a try)",
+        "minus the z force when the skill began (force_change's reference): the held "
+        "object's weight then, constant over a try",
     ),
     "progress": ("1", "-", "skill progress in [0, 1], monotone"),
 }
@@ -98,5 +99,5 @@ def compute_features(
     }
     start = wrench[:3].copy() if force_at_start is None else np.array(force_at_start, dtype=float)
     features["force_change"] = wrench[:3] - start
-    features["force_start"] = start
+    features["held_weight"] = -start[2:3]
     return features

@@ -37,14 +37,14 @@ skills:
       - {start: 0.9, end: 1.0, states: [effect]}
     gmr:
       inputs: [progress]
-      outputs: {distance: [pos_rel], force: [force]}
+      outputs: {distance: [pos_rel], force: [force], weight: [held_weight]}
       n_components: 10
       # The glass stands +-3 cm apart between episodes: the start of the approach varies with
       # it, and 12 executions do not cover the placement square's corners. The floor stays
       # here, where it is shown needed: with the pour's sensor-only regularisation and no
       # floor, 3 of 50 nominal dev pours alarmed in the approach's first 0.2 s (distance
       # epsilon 1.01-1.12, the glass 2.7 cm off centre); with these settings none did.
-      noise: {progress: 0.01, pos_rel: 0.035, force: 1.0}
+      noise: {progress: 0.01, pos_rel: 0.035, force: 1.0, held_weight: 0.1}
       min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.12, 0.33], rpy_deg: [0, -90, 0]}
@@ -79,7 +79,7 @@ skills:
       # judge it at 80 % (README, Table I). The change keeps the evidence: from half the pour
       # a nominal bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter
       # (dev logs).
-      outputs: {distance: [pos_rel], force: [force], change: [force_change]}
+      outputs: {distance: [pos_rel], force: [force], change: [force_change], weight: [held_weight]}
       n_components: 10
       # The paper's thresholds, the largest training distance per component, with no floor:
       # the regularisation is the sensors' own repeatability only (pose repeatability 0.1 mm,
@@ -87,7 +87,7 @@ skills:
       # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
       # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
       # the floor (README, Table I).
-      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02}
+      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02, held_weight: 0.1}
       min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
