@@ -101,7 +101,7 @@ training:
   # fitted to N executions that differ by an offset cannot exceed about sqrt(N - 1) (1.7 for
   # N = 4), so with 4 the paper's rule sets thresholds that a fifth nominal execution passes.
   autonomous_runs: 8
-  autonomous_variety: {randomisation.fill_level: [0.4, 0.9]}
+  autonomous_variety: {randomisation.fill_level: [0.3, 0.9]}
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
     # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
