@@ -123,3 +123,9 @@ def test_force_change_is_measured_from_each_skills_first_tick():
         np.testing.assert_allclose(change[0], 0.0, atol=1e-12)
         np.testing.assert_allclose(change, force - force[0], atol=1e-12)
         assert change[-1, 2] > 0.5  # lighter by the skill's duration
+        # the weight each skill began with: 5 N less the 1 N/s its load lost before it
+        weight = record.features["held_weight"]
+        assert weight.shape == (len(force), 1)
+        np.testing.assert_allclose(weight, -force[0, 2], atol=1e-12)
+    first, second = (r.features["held_weight"][0, 0] for r in records[:2])
+    assert first - second > 0.5  # the second skill began later, with a lighter load

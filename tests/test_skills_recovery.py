@@ -196,6 +196,12 @@ def test_force_change_is_measured_from_the_start_of_the_try_a_resume_keeps(retry
     expected = 0.0 if retry == "restart" else lost
     assert change[retried][0][2] == pytest.approx(expected, abs=1e-9)
     assert lost > 1.0
+    # held_weight is minus the reference's z force: what the bottle weighed when its try
+    # began, constant over the try; a restart weighs the lighter bottle anew
+    weight = np.array([t.observation.features["held_weight"] for t in ticks])[:, 0]
+    np.testing.assert_allclose(weight[attempt == 0], -first[2], atol=1e-12)
+    np.testing.assert_allclose(weight[retried], -reference[2], atol=1e-12)
+    assert weight[retried][0] == pytest.approx(-first[2] - (lost - expected), abs=1e-9)
 
 
 def test_a_resumed_skill_rejoins_its_course_in_motion():

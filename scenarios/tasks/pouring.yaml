@@ -23,6 +23,9 @@ world:
   discharge_coefficient: 0.35
   particle_volume_ml: 0.5
   start_position: [0.36, -0.2, 0.36]
+  # A clear glass: the camera sees the juice through its wall. PyBullet's CPU renderer draws no
+  # transparency, and an opaque glass hid 170 ml (a half-full bottle's pour) from the VLM,
+  # which then called the end of such a pour `pre` (README, Generalisation).
   glass_clear: true
 skills:
   - id: approach
@@ -37,6 +40,11 @@ skills:
       - {start: 0.9, end: 1.0, states: [effect]}
     gmr:
       inputs: [progress]
+      # weight: what the bottle weighed when the skill began (skills/features.py), judged
+      # against the bottles the training held (fills 0.3-0.9, below). The force itself cannot
+      # keep an empty bottle apart from nominal ones once their fills vary: within the
+      # approach's 1 N regularisation, and in the pour a nominal bottle drains to an empty
+      # one's weight (README, Generalisation).
       outputs: {distance: [pos_rel], force: [force], weight: [held_weight]}
       n_components: 10
       # The glass stands +-3 cm apart between episodes: the start of the approach varies with
@@ -44,7 +52,7 @@ skills:
       # here, where it is shown needed: with the pour's sensor-only regularisation and no
       # floor, 3 of 50 nominal dev pours alarmed in the approach's first 0.2 s (distance
       # epsilon 1.01-1.12, the glass 2.7 cm off centre); with these settings none did.
-      noise: {progress: 0.01, pos_rel: 0.035, force: 1.0, held_weight: 0.1}
+      noise: {progress: 0.01, pos_rel: 0.035, force: 1.0, held_weight: 0.3}
       min_threshold: 2.5
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.12, 0.33], rpy_deg: [0, -90, 0]}
@@ -78,7 +86,7 @@ skills:
       # what an empty one weighs, and the empty bottle's alarm broke until g(s) let the VLM
       # judge it at 80 % (README, Table I). The change keeps the evidence: from half the pour
       # a nominal bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter
-      # (dev logs).
+      # (dev logs). And, as in the approach, the weight the bottle began the pour with.
       outputs: {distance: [pos_rel], force: [force], change: [force_change], weight: [held_weight]}
       n_components: 10
       # The paper's thresholds, the largest training distance per component, with no floor:
@@ -86,8 +94,11 @@ skills:
       # Franka Panda datasheet; the external-force estimate's sample-to-sample fluctuation
       # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
       # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
-      # the floor (README, Table I).
-      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02, held_weight: 0.1}
+      # the floor (README, Table I). held_weight is one tick's reading, taken as the arm
+      # starts to move: 0.3 N. Over 8 nominal dev pours it spread 0.2 N beyond what their
+      # fills explain, one 0.5 N above the rest; with 0.1 N that pour stopped (weight epsilon
+      # 1.01, 1 of 20 dev nominal pours).
+      noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02, held_weight: 0.3}
       min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
     retreat: {position: [0.0, -0.1, 0.33], rpy_deg: [0, -90, 0]}
@@ -101,6 +112,13 @@ training:
   # fitted to N executions that differ by an offset cannot exceed about sqrt(N - 1) (1.7 for
   # N = 4), so with 4 the paper's rule sets thresholds that a fifth nominal execution passes.
   autonomous_runs: 8
+  # Bottles 30-90 % full in the autonomous runs (the demonstrations and the scenario files:
+  # 75-85 %), so that a user's half-full bottle is a nominal pour to the GMR, while an empty
+  # one weighs 0.7 N less than the lightest it was taught (the `weight` modality). With 0.4-0.9
+  # the eight runs' lightest bottle was above some half-full (0.45-0.55) ones: 6 of 20 dev
+  # half-full pours stopped by the weight at epsilon 1.01-1.22; with 0.3-0.9, none.
+  # Fill variety without the weight modality (session 24) let the empty bottle pass the
+  # approach and broke its alarm in the pour (dev Table I MoE F1 81.8 against 91.4).
   autonomous_variety: {randomisation.fill_level: [0.3, 0.9]}
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
@@ -116,6 +134,8 @@ training:
     # no longer held out for the VLM (scenarios/heldout/README.md).
     scenes:
       glass_aside: {randomisation.object_offset: [0.0, 0.11], randomisation.object_position: 0.07}
+      # Pours from bottles 40-70 % full: the glass ends 150-250 ml full, and `effect` must be
+      # read from less juice (through the clear glass).
       half_full_bottle: {randomisation.fill_level: [0.4, 0.7]}
     episodes: {half_full_bottle: 10}
     # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
