@@ -136,24 +136,51 @@ def _autonomous(args: tuple) -> dict:
     }
 
 
-def autonomous_scenario(task: TaskDefinition, nominal: Scenario) -> Scenario:
-    """The scenario the autonomous runs execute: the nominal one with the task file's
-    ``training.autonomous_variety`` applied (as ``moe-demo sweep --set`` would).
+def autonomous_scenarios(task: TaskDefinition, nominal: Scenario, count: int) -> list[Scenario]:
+    """The scenarios the autonomous runs execute, one per run: the nominal one with the task
+    file's ``training.autonomous_variety`` applied (as ``moe-demo sweep --set`` would).
+
+    A variety range ``[low, high]`` is spread evenly over the runs, run i at
+    ``low + (high - low) i / (count - 1)``, so that the runs reach both ends of the range: the
+    paper's thresholds are the largest training distance, and where 8 runs drew a pouring
+    fill from 0.3-0.9 at random, the heaviest bottle is below 0.85 in half of trainings
+    (``(0.55 / 0.6)^8``), lighter than bottles the scenario files hold (0.75-0.85). Any other
+    value is applied to every run as given.
 
     Raises:
         ConfigError: A key or value the scenario schema refuses, naming the task file's key.
     """
     variety = task.training.autonomous_variety
     if not variety:
-        return training_rates(task, nominal)
+        return [training_rates(task, nominal)] * count
     path = SCENARIOS_DIR / task.name / "nominal.yaml"
-    try:
-        varied = load_scenario(path, tuple(variety.items()))
-    except ConfigError as err:
-        raise ConfigError(
-            f"scenarios/tasks/{task.name}.yaml", "training.autonomous_variety", str(err)
-        ) from None
-    return training_rates(task, varied)  # outside the try: its own error names its own key
+    runs = []
+    for i in range(count):
+        point = {key: _spread(value, i, count) for key, value in variety.items()}
+        try:
+            varied = load_scenario(path, tuple(point.items()))
+        except ConfigError as err:
+            raise ConfigError(
+                f"scenarios/tasks/{task.name}.yaml", "training.autonomous_variety", str(err)
+            ) from None
+        runs.append(training_rates(task, varied))  # outside the try: its error names its key
+    return runs
+
+
+def _spread(value: Any, i: int, count: int) -> Any:
+    """Run ``i`` of ``count``'s share of a variety value: a range ``[low, high]`` of numbers
+    becomes the point ``[v, v]`` (still a range, so the episode's generator draws as it would
+    from the range), evenly spaced from low to high; anything else stays."""
+    numbers = (
+        isinstance(value, (list, tuple))
+        and len(value) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+    if not numbers:
+        return value
+    low, high = (float(v) for v in value)
+    v = low if count < 2 else low + (high - low) * i / (count - 1)
+    return [v, v]
 
 
 def fit_dmps(task: TaskDefinition, records: list[list]) -> dict[str, CartesianDMP]:
@@ -401,7 +428,7 @@ def _map(fn: Callable, jobs: Sequence, workers: int, desc: str, progress: bool) 
 
 def _successful(
     fn: Callable,
-    prefix: list,
+    prefixes: list,
     count: int,
     seed: int,
     stage: int,
@@ -409,23 +436,33 @@ def _successful(
     desc: str,
     progress: bool,
 ) -> list[dict]:
-    """``count`` successful runs of ``fn`` (the GMR learns what success looks like): seeds
-    ``(seed, stage, i)`` for i = 0, 1, ... until enough succeeded (at most 3x ``count``)."""
-    done: list[dict] = []
-    attempt = 0
-    while len(done) < count and attempt < 3 * count:
-        batch = list(range(attempt, attempt + (count - len(done))))
-        jobs = [(*prefix[0], (seed, stage, i)) for i in batch]
-        for i, result in zip(batch, _map(fn, jobs, workers, desc, progress), strict=True):
+    """``count`` successful runs of ``fn`` (the GMR learns what success looks like): run
+    ``j`` takes the job arguments ``prefixes[j % len(prefixes)]``, seeds are
+    ``(seed, stage, i)`` for i = 0, 1, ..., and a failed run is tried again with the next
+    unused seed and its own arguments, until all succeeded (at most 3x ``count`` attempts).
+    In the order of their seeds."""
+    seeds = {run: run for run in range(count)}
+    done: dict[int, dict] = {}
+    attempt = count  # the next unused seed
+    tries = 0
+    pending = list(range(count))
+    while pending and tries < 3 * count:
+        jobs = [(*prefixes[run % len(prefixes)], (seed, stage, seeds[run])) for run in pending]
+        failed = []
+        for run, result in zip(pending, _map(fn, jobs, workers, desc, progress), strict=True):
+            tries += 1
             if result["success"]:
-                done.append({**result, "attempt": i})
-        attempt = batch[-1] + 1
-    if len(done) < count:
+                done[run] = {**result, "attempt": seeds[run]}
+            else:
+                seeds[run], attempt = attempt, attempt + 1
+                failed.append(run)
+        pending = failed
+    if pending:
         raise RuntimeError(
             f"{desc}: only {len(done)} of {count} runs succeeded in "
-            f"{attempt} attempts; check the task's keyframes"
+            f"{tries} attempts; check the task's keyframes"
         )
-    return done[:count]
+    return sorted(done.values(), key=lambda run: run["attempt"])
 
 
 # The libraries whose numerics shape the models: the simulated demonstrations (pybullet, numpy),
@@ -494,7 +531,7 @@ def train_task(
             gmr_data[skill.id].append(rec[i].features)
     autonomous = _successful(
         _autonomous,
-        [(autonomous_scenario(task, scenario), task, dmps)],
+        [(run, task, dmps) for run in autonomous_scenarios(task, scenario, plan.autonomous_runs)],
         plan.autonomous_runs,
         plan.seed,
         1,

@@ -101,13 +101,13 @@ def test_training_records_at_the_task_files_rate_not_the_monitors():
     # keeps that rate (training.monitor_hz) so that `moe-demo train` makes them again.
     from demo.scenario import nominal_scenario
     from demo.task import load_task
-    from demo.training import autonomous_scenario, training_rates, vlm_data_plan
+    from demo.training import autonomous_scenarios, training_rates, vlm_data_plan
 
     task = load_task("box_grasping")
     running = nominal_scenario("box_grasping")
     assert running.rates.monitor_hz == 40.0
     assert training_rates(task, running).rates.monitor_hz == 20.0  # 50 ms between ticks
-    assert autonomous_scenario(task, running).rates.monitor_hz == 20.0
+    assert {s.rates.monitor_hz for s in autonomous_scenarios(task, running, 3)} == {20.0}
     assert {s.rates.monitor_hz for _, s, _ in vlm_data_plan(task)} == {20.0}
     pouring = load_task("pouring")  # no training rate: the scenario's own
     assert training_rates(pouring, nominal_scenario("pouring")).rates.monitor_hz == 50.0
@@ -119,7 +119,7 @@ def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_ke
     from demo.config import ConfigError
     from demo.scenario import nominal_scenario
     from demo.task import load_task
-    from demo.training import autonomous_scenario, training_rates
+    from demo.training import autonomous_scenarios, training_rates
 
     task = load_task("box_grasping")
     task = replace(task, training=replace(task.training, monitor_hz=30.0))  # 1000 / 30 Hz
@@ -131,5 +131,29 @@ def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_ke
         task, training=replace(task.training, autonomous_variety={"randomisation.friction": 0.5})
     )
     with pytest.raises(ConfigError) as err:
-        autonomous_scenario(varied, nominal_scenario("box_grasping"))
+        autonomous_scenarios(varied, nominal_scenario("box_grasping"), 2)
     assert err.value.key == "training.monitor_hz"
+
+
+def test_autonomous_runs_spread_a_variety_range_evenly_from_end_to_end():
+    # Pouring's 8 autonomous runs hold bottles 30-90 % full: one at each end and six evenly
+    # between (0.3, 0.386, ..., 0.9), not 8 random draws whose heaviest would be lighter than
+    # 85 % in half of trainings. A value that is not a range applies to every run.
+    from dataclasses import replace
+
+    from demo.scenario import nominal_scenario
+    from demo.task import load_task
+    from demo.training import autonomous_scenarios
+
+    task = load_task("pouring")
+    variety = {"randomisation.fill_level": [0.3, 0.9], "randomisation.friction": 0.5}
+    task = replace(task, training=replace(task.training, autonomous_variety=variety))
+    runs = autonomous_scenarios(task, nominal_scenario("pouring"), 8)
+    fills = [r.randomisation.fill_level for r in runs]
+    np.testing.assert_allclose([f[0] for f in fills], np.linspace(0.3, 0.9, 8), atol=1e-12)
+    assert all(low == high for low, high in fills)
+    assert {r.randomisation.friction for r in runs} == {0.5}
+    assert (
+        autonomous_scenarios(task, nominal_scenario("pouring"), 1)[0].randomisation.fill_level[0]
+        == 0.3
+    )
