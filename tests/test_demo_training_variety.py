@@ -39,7 +39,8 @@ WIDER = {
 
 def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
     task = _with_vlm(load_task("pouring"), variety=WIDER)
-    scenarios = {name: s for name, _, s in vlm_data_scenarios(task) if name != "glass_aside"}
+    scenes = task.training.vlm.scenes  # applied after the variety: their own values
+    scenarios = {name: s for name, _, s in vlm_data_scenarios(task) if name not in scenes}
     for name, scenario in scenarios.items():
         assert scenario.randomisation.object_position == 0.07, name  # glass within +-7 cm
         assert scenario.randomisation.camera_target_jitter == 0.03, name
@@ -49,7 +50,7 @@ def test_the_variety_widens_every_file_and_one_anomaly_of_its_own():
 
 
 def test_without_a_variety_the_data_is_collected_in_the_files_as_they_are():
-    task = _with_vlm(load_task("pouring"), variety={}, scenes={})
+    task = _with_vlm(load_task("pouring"), variety={}, scenes={}, episodes={})
     for name, path, scenario in vlm_data_scenarios(task):
         assert scenario == load_scenario(path), name
 
@@ -83,7 +84,7 @@ def test_a_scene_is_the_nominal_file_with_its_own_keys_collected_after_the_files
         load_task("pouring"), scenes={"glass_aside": aside}, episodes={"glass_aside": 12}
     )
     plan = vlm_data_plan(task)
-    files = vlm_data_plan(_with_vlm(load_task("pouring"), scenes={}))
+    files = vlm_data_plan(_with_vlm(load_task("pouring"), scenes={}, episodes={}))
     assert plan[: len(files)] == files  # the files' episodes (and their seeds) as before
     name, scenario, n = plan[-1]
     assert (name, n) == ("glass_aside", 12)
@@ -95,9 +96,11 @@ def test_a_scene_is_the_nominal_file_with_its_own_keys_collected_after_the_files
 def test_a_scene_named_like_a_file_or_with_a_bad_key_is_refused():
     task = load_task("pouring")
     with pytest.raises(ConfigError, match="training.vlm.scenes.overshoot: a scenario file"):
-        vlm_data_scenarios(_with_vlm(task, scenes={"overshoot": {}}))
+        vlm_data_scenarios(_with_vlm(task, scenes={"overshoot": {}}, episodes={}))
     with pytest.raises(ConfigError, match="object_ofset"):
-        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {"randomisation.object_ofset": 0.1}}))
+        vlm_data_scenarios(
+            _with_vlm(task, scenes={"aside": {"randomisation.object_ofset": 0.1}}, episodes={})
+        )
     with pytest.raises(ConfigError, match="training.vlm.episodes.asid: no scenario file"):
         vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}, episodes={"asid": 3}))
 
@@ -107,7 +110,7 @@ def test_a_scene_needs_the_tasks_nominal_file(monkeypatch):
     files = [p for p in task_scenarios("pouring") if p.stem != "nominal"]
     monkeypatch.setattr("demo.training.task_scenarios", lambda name: files)
     with pytest.raises(ConfigError, match="training.vlm.scenes.aside: .*has none"):
-        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}))
+        vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}, episodes={}))
 
 
 def test_each_episode_draws_its_wording_from_the_description_and_the_paraphrases():

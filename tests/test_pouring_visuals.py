@@ -19,17 +19,16 @@ def _juice_pixels(world, visuals: LiquidVisuals, volume_ml: float) -> int:
 
 def test_a_clear_glass_shows_its_juice_where_an_opaque_cup_hides_it(pouring):
     """170 ml (3.4 cm of juice: what a half-full bottle pours) in a clear glass shows to the
-    camera, more the fuller the glass; in an opaque cup (the task file's glass, which the
-    shipped models were trained on) the camera, looking down at about 30 degrees, sees no juice
-    below about half the glass's height: the renderer has no transparency, so a half-full pour
-    looks like an empty glass there."""
+    camera, more the fuller the glass; in an opaque cup (``world.glass_clear: false``) the
+    camera, looking down at about 30 degrees, sees no juice below about half the glass's
+    height: the renderer has no transparency, so a half-full pour looks like an empty glass
+    there."""
     world = pouring
-    assert not world.config.glass_clear
-    cup = world.visuals
-    glass_rgba = (0.75, 0.85, 0.9, 1.0)
-    clear = LiquidVisuals(
-        world.world.client, world.glass_geometry, cup.rgba, 0, 0, world.table_z, glass_rgba
-    )
+    assert world.config.glass_clear  # the task file's glass
+    rgba, glass_rgba = world.visuals.rgba, (0.75, 0.85, 0.9, 1.0)
+    client, geometry, table_z = world.world.client, world.glass_geometry, world.table_z
+    clear = LiquidVisuals(client, geometry, rgba, 0, 0, table_z, glass_rgba)
+    cup = LiquidVisuals(client, geometry, rgba, 0, 0, table_z, None)
     seen = [_juice_pixels(world, clear, v) for v in (50.0, 170.0, 300.0)]
     assert 0 < seen[0] < seen[1] < seen[2]
     assert seen[1] >= 20  # of 80 x 80: a band the VLM can read
