@@ -125,8 +125,9 @@ class TrainingSettings:
         metadata={
             "doc": "what the autonomous runs vary beyond the nominal scenario: {dotted "
             "scenario key: value}, applied to scenarios/TASK/nominal.yaml before validation, "
-            "e.g. {randomisation.fill_level: [0.4, 0.9]}: the GMR learns from executions "
-            "with what a user's setup varies (the demonstrations, and so the DMPs, do not)"
+            "e.g. {randomisation.fill_level: [0.3, 0.9]}: the GMR learns from executions "
+            "with what a user's setup varies (the demonstrations, and so the DMPs, do not); a "
+            "range [low, high] is spread evenly over the runs, from low to high"
         },
     )
     seed: int = field(
