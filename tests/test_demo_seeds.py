@@ -157,3 +157,20 @@ def test_autonomous_runs_spread_a_variety_range_evenly_from_end_to_end():
         autonomous_scenarios(task, nominal_scenario("pouring"), 1)[0].randomisation.fill_level[0]
         == 0.3
     )
+
+
+def _fails_on_seeds_1_and_2(args):
+    fill, (_, _, i) = args
+    return {"success": i not in (1, 2), "fill": fill}
+
+
+def test_a_failed_training_run_is_tried_again_with_a_new_seed_and_its_own_fill():
+    # Run 1 (fill 0.5) fails on seed 1 and on seed 2, the next unused one, and succeeds on
+    # seed 3: its fill is kept over every try, so a failure cannot leave a stratum of the
+    # variety untaught.
+    from demo.training import _successful
+
+    runs = _successful(_fails_on_seeds_1_and_2, [(0.3,), (0.5,)], 2, 7, 1, 1, "runs", False)
+    assert [(r["fill"], r["attempt"]) for r in runs] == [(0.3, 0), (0.5, 3)]
+    with pytest.raises(RuntimeError, match="only 0 of 1 runs succeeded in 3 attempts"):
+        _successful(lambda args: {"success": False}, [(0.3,)], 1, 7, 1, 1, "runs", False)
