@@ -95,9 +95,10 @@ skills:
       # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
       # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
       # the floor (README, Table I). held_weight is one tick's reading, taken as the arm
-      # starts to move: 0.3 N. Over 8 nominal dev pours it spread 0.2 N beyond what their
-      # fills explain, one 0.5 N above the rest; with 0.1 N that pour stopped (weight epsilon
-      # 1.01, 1 of 20 dev nominal pours).
+      # starts to move: 0.3 N, its spread over 8 nominal dev pours beyond what their fills
+      # explain (one reading 0.5 N above the rest). The regularisation did not keep that
+      # pour from stopping (weight epsilon 1.01 with 0.1 N and with 0.3 N: it scales the
+      # distance and the threshold alike); the autonomous runs spread to 90 % did (below).
       noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02, held_weight: 0.3}
       min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
