@@ -138,7 +138,18 @@ training:
       # Pours from bottles 40-70 % full: the glass ends 150-250 ml full, and `effect` must be
       # read from less juice (through the clear glass).
       half_full_bottle: {randomisation.fill_level: [0.4, 0.7]}
-    episodes: {half_full_bottle: 10}
+    # Dripping twice over (10 episodes, not 5): with the clear glass a drop can fall in front of
+    # the juice seen through its wall, and 5 episodes left the VLM slow to see it (dev, 60
+    # dripping episodes closed loop: upper quartile of the delay 4.35 s, with 10: 0.17 s).
+    episodes: {half_full_bottle: 10, dripping: 10}
+    # Every VLM-data episode's colours drawn +-0.3 per object (the juice +-0.09; the scenario
+    # files: 0.1). A user's glass need not be the taught light blue, and a glass tinted
+    # towards the juice's orange is what the VLM misread: every VLM false alarm among 60 dev
+    # pours of heldout/pouring/lighting.yaml (4 of them) had a glass whose blue channel was
+    # 0.61-0.71, below the 0.8 that +-0.1 reaches; +-0.2 left 3 of them (README,
+    # Generalisation).
+    variety:
+      '*': {randomisation.colour_jitter: 0.3}
     # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
     # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raised subtle-overshoot
     # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50 (README).
