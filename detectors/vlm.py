@@ -38,8 +38,9 @@ The classifier reads which skill it judges from the description's words, and a f
 skill boundary is one skill's ``effect`` and the next one's ``pre``: with words it has never
 seen (``<unk>``) it cannot tell them apart (README, Known limitations: a wording with no known
 word made the VLM alone alarm in every held-out episode). ``details["known_words"]`` is the
-share of the description's words in the model's vocabulary, and a description with fewer
-than :data:`KNOWN_WORDS_WARNING` of them known warns once.
+share of the description's words in the model's vocabulary, and the confidence is multiplied
+by it (the trained wordings: 1, no change; none known: 0, the other experts decide); a
+description with fewer than :data:`KNOWN_WORDS_WARNING` of them known also warns once.
 """
 
 from __future__ import annotations
@@ -264,11 +265,17 @@ class VLMExpert:
         details = dict(zip(self._keys, np.asarray(probs).tolist(), strict=True))
         details["n_expected"] = float(len(expected))
         details["progress"] = float(obs.progress)
+        raw = float(conf)
         known = self._known_words.get(obs.description)
         if known is None:
             known = self._known_words[obs.description] = self._check_words(obs)
         if not math.isnan(known):
+            # Which skill the frame is judged for, the model reads from the words it knows: a
+            # verdict is worth the share of the description it could read, so that with a
+            # wording it has never seen the other experts decide.
             details["known_words"] = known
+            details["raw_confidence"] = raw
+            conf *= known
         if not math.isnan(ood):
             # A frame, or a scene, unlike the training frames: the softmax's confidence says
             # nothing there, so it is scaled down and the other experts decide.
@@ -276,7 +283,7 @@ class VLMExpert:
             weight = familiarity_weight(self._ratios, self.model.ood_band)
             details["ood"] = float(ood)
             details["ood_scene"] = scene_ood_ratio(self._ratios)
-            details["raw_confidence"] = float(conf)
+            details["raw_confidence"] = raw
             conf *= weight
         self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)
         self._last_t = obs.t

@@ -549,3 +549,27 @@ def test_the_expert_reports_how_much_of_the_description_it_can_read_and_warns_on
         warnings.simplefilter("error")  # once per description
         expert.step(Observation(0.2, "pour", own, 0.3, {}, frame))
     assert math.isnan(known_word_share(object(), own))  # a stand-in without a tokenizer
+
+
+def test_a_description_the_model_cannot_read_leaves_the_decision_to_the_other_experts():
+    import warnings
+
+    model = random_vlm()
+    expert = VLMExpert(model, {"pour": [(0.0, 1.0, {"pre"})]})
+    frame = np.zeros((64, 64, 3), np.uint8)
+    expert.reset("pour")
+    trained = expert.step(Observation(0.0, "pour", "pour the juice into the glass", 0.1, {}, frame))
+    assert trained.confidence == pytest.approx(trained.details["raw_confidence"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the unknown wording's warning
+        own = expert.step(
+            Observation(0.1, "pour", "tip my carafe until the tumbler is full", 0.2, {}, frame)
+        )
+        unread = expert.step(
+            Observation(0.2, "pour", "tip my carafe till tumbler brims", 0.3, {}, frame)
+        )
+    # one word of eight known: an eighth of what eqs. 6-7 give
+    assert own.confidence == pytest.approx(own.details["raw_confidence"] / 8)
+    assert own.details["raw_confidence"] > 0.0
+    assert unread.details["known_words"] == 0.0
+    assert unread.confidence == 0.0  # no word known: no say in the fusion
