@@ -17,25 +17,22 @@ from collections.abc import Sequence
 import numpy as np
 import pybullet as pb
 
-from demo.rollout import build_world, episode_rng, load_inputs
+from demo.rollout import RunInputs, build_world, episode_rng, load_inputs
 
 
-def episode_draws(path: str, episode: int, split: str | None = None) -> dict:
-    """``{"light": (x, y, z), "colours": {object name: (r, g, b)}}`` of one episode's world."""
-    inputs = load_inputs(path, need_models=False, split=split)
-    world = build_world(inputs.scenario, inputs.task, episode_rng(inputs.scenario, episode))
-    client = world.world.client
-    try:
+def episode_draws(inputs: RunInputs, episode: int) -> dict:
+    """``{"light": (x, y, z), "colours": {object name: (r, g, b)}}`` of one episode's world
+    (``inputs``: :func:`demo.rollout.load_inputs` of the scenario, models not needed)."""
+    rng = episode_rng(inputs.scenario, episode)
+    with build_world(inputs.scenario, inputs.task, rng) as world:
         colours = {}
         for name, body in world.robot.objects.items():
-            shapes = pb.getVisualShapeData(body, physicsClientId=client)
+            shapes = pb.getVisualShapeData(body, physicsClientId=world.world.client)
             if shapes:  # a frame marker (pour_target, box_target) has none
                 colours[name] = tuple(float(c) for c in shapes[0][7][:3])
         camera = world.robot.camera
         light = None if camera is None else tuple(float(v) for v in camera.light_direction)
-        return {"light": light, "colours": colours}
-    finally:
-        pb.disconnect(client)
+    return {"light": light, "colours": colours}
 
 
 def _row(episode: int, draws: dict, near: np.ndarray | None) -> str:
@@ -63,8 +60,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         near = np.array([float(v) for v in args.near.split(",")])
         if near.shape != (3,):
             parser.error(f"--near {args.near!r}: give three numbers, e.g. 1,0.55,0.05")
+    inputs = load_inputs(args.scenario, need_models=False, split=args.split)
     for episode in range(args.first_episode, args.first_episode + args.episodes):
-        print(_row(episode, episode_draws(args.scenario, episode, args.split), near))
+        print(_row(episode, episode_draws(inputs, episode), near))
     return 0
 
 
