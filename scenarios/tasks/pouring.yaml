@@ -140,7 +140,8 @@ training:
       half_full_bottle: {randomisation.fill_level: [0.4, 0.7]}
     # Dripping twice over (10 episodes, not 5): with the clear glass a drop can fall in front of
     # the juice seen through its wall, and 5 episodes left the VLM slow to see it (dev, 60
-    # dripping episodes closed loop: upper quartile of the delay 4.35 s, with 10: 0.17 s).
+    # dripping episodes closed loop: upper quartile of the delay 4.35 s; with 10 and the
+    # colours below 1.49 s, with 10 and colours +-0.2 0.17 s).
     episodes: {half_full_bottle: 10, dripping: 10}
     # Every VLM-data episode's colours drawn +-0.3 per object (the juice +-0.09; the scenario
     # files: 0.1). A user's glass need not be the taught light blue, and a glass tinted
