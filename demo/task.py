@@ -102,6 +102,17 @@ class VLMDataSettings:
             "file's description and these"
         },
     )
+    pixel_density_components: int = field(
+        default=0,
+        metadata={
+            "min": 0,
+            "max": 1000,
+            "doc": "principal components of a pixel-space density of the VLM's training "
+            "frames (detectors.pixel_density), a second OOD ratio that a moved camera or "
+            "another scene raises where the network's features may not; 0: none (the "
+            "feature density alone)",
+        },
+    )
     text_dropout: float = field(
         default=0.0,
         metadata={

@@ -786,6 +786,7 @@ def _train_vlm_stage(
         epochs=plan.epochs,
         time_limit_s=plan.time_limit_s,
         text_dropout=plan.text_dropout,
+        pixel_density_components=plan.pixel_density_components,
         seed=vlm_train_seed(task),
         progress=progress,
     )

@@ -234,6 +234,14 @@ def in_distribution_weight(ratio: float, full: float = 1.0, zero: float = 2.0) -
     return (zero - ratio) / (zero - full)
 
 
+def frame_ood_ratio(*ratios: float) -> float:
+    """A frame's OOD ratio from its densities' ratios (feature, pixel, ...): the largest, as
+    a frame unlike the training frames by any one measure is unlike them; NaN ratios (no such
+    density) are left out, NaN if none is left."""
+    finite = [float(r) for r in ratios if not math.isnan(r)]
+    return max(finite) if finite else math.nan
+
+
 def scene_ood_ratio(ratios: Sequence[float]) -> float:
     """The scene's OOD ratio: the median of the ratios of a skill execution's frames so far.
 

@@ -23,7 +23,8 @@ ever. Recommended: three camera periods (:data:`RECOMMENDED_FRAME_PERIODS`), e.g
 
 The classifier's probabilities are temperature-scaled (:mod:`detectors.calibration`). When the
 model carries a feature density, each frame also gets an out-of-distribution ratio
-(``details["ood"]``: 1 is the 99th percentile of held-out training-like frames), and the
+(``details["ood"]``: 1 is the 99th percentile of held-out training-like frames; with a pixel
+density too, the larger of the two ratios, the pixel one also in ``details["ood_pixel"]``), and the
 skill execution's frames so far a scene ratio, their median
 (:func:`~detectors.calibration.scene_ood_ratio`, ``details["ood_scene"]``). The confidence is
 multiplied by :func:`~detectors.calibration.familiarity_weight`, the band's weight of the
@@ -52,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detectors.calibration import familiarity_weight, scene_ood_ratio
+from detectors.calibration import familiarity_weight, frame_ood_ratio, scene_ood_ratio
 from detectors.contracts import ExpertOutput, Observation
 from detectors.vlm_model import CLASS_NAMES, VLMModel
 
@@ -256,9 +257,14 @@ class VLMExpert:
         check_frame(obs.frame)
         self._check_size(obs.frame)
         expected = g(obs.progress)
-        predict = getattr(self.model, "predict", None)
-        if predict is not None:
-            probs, ood = predict(obs.frame, obs.description)
+        pixel_ood = math.nan
+        if hasattr(self.model, "predict_with_ood_parts"):
+            probs, feature_ood, pixel_ood = self.model.predict_with_ood_parts(
+                obs.frame, obs.description
+            )
+            ood = frame_ood_ratio(feature_ood, pixel_ood)
+        elif hasattr(self.model, "predict"):
+            probs, ood = self.model.predict(obs.frame, obs.description)
         else:  # a stand-in model with class probabilities only
             probs, ood = self.model.predict_proba(obs.frame, obs.description), math.nan
         anomaly, conf = vlm_decision(probs, expected, self.model.class_names)
@@ -282,6 +288,8 @@ class VLMExpert:
             self._ratios.append(float(ood))
             weight = familiarity_weight(self._ratios, self.model.ood_band)
             details["ood"] = float(ood)
+            if not math.isnan(pixel_ood):
+                details["ood_pixel"] = float(pixel_ood)
             details["ood_scene"] = scene_ood_ratio(self._ratios)
             details["raw_confidence"] = raw
             conf *= weight

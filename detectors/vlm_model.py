@@ -33,7 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.modules import module as _module_state
 
-from detectors.calibration import FeatureDensity, softmax
+from detectors.calibration import FeatureDensity, frame_ood_ratio, softmax
 from detectors.io import (
     CHECKSUM_KEY,
     check_format,
@@ -43,6 +43,7 @@ from detectors.io import (
     unreadable_file_error,
     verify_checksum,
 )
+from detectors.pixel_density import PixelDensity
 
 VLM_FORMAT = "moe-demo/vlm"
 # 2: the header carries "sha256", the checksum of the weights and header (version 1 had none).
@@ -426,6 +427,9 @@ class VLMModel:
             out-of-distribution ratio of :meth:`predict`; None: no OOD score.
         ood_band: ``(full, zero)``: the VLM expert keeps its whole confidence up to OOD ratio
             ``full`` and none from ``zero`` on (:func:`in_distribution_weight`).
+        pixel_density: The training frames' density in pixel space
+            (:class:`~detectors.pixel_density.PixelDensity`): a second OOD ratio, of the scene
+            the camera sees rather than of the network's features; None: none.
     """
 
     def __init__(
@@ -441,6 +445,7 @@ class VLMModel:
         temperature: float = 1.0,
         density: FeatureDensity | None = None,
         ood_band: tuple[float, float] = (1.0, 2.0),
+        pixel_density: PixelDensity | None = None,
     ) -> None:
         if not 0.0 < temperature < math.inf:
             raise ValueError(f"temperature must be a positive number, got {temperature}")
@@ -449,6 +454,7 @@ class VLMModel:
         self.net = net.eval()
         self.temperature = float(temperature)
         self.density = density
+        self.pixel_density = pixel_density
         self.ood_band = (float(ood_band[0]), float(ood_band[1]))
         self.tokenizer = tokenizer
         self.img_size = int(img_size)
@@ -495,17 +501,29 @@ class VLMModel:
     def predict(self, frame: np.ndarray, description: str) -> tuple[np.ndarray, float]:
         """``(O(X | F, a_nl), OOD ratio)`` for one uint8 (H, W, 3) RGB frame.
 
-        The probabilities (shape (n_classes,)) are temperature-scaled; the ratio is the frame's
-        feature-density score over its held-out reference (NaN without a density).
+        The probabilities (shape (n_classes,)) are temperature-scaled; the ratio is the larger
+        of the frame's feature-density and pixel-density ratios
+        (:func:`~detectors.calibration.frame_ood_ratio`; NaN without either density).
         """
+        probs, features, pixels = self.predict_with_ood_parts(frame, description)
+        return probs, frame_ood_ratio(features, pixels)
+
+    def predict_with_ood_parts(
+        self, frame: np.ndarray, description: str
+    ) -> tuple[np.ndarray, float, float]:
+        """``(O(X | F, a_nl), feature-density ratio, pixel-density ratio)`` for one frame; a
+        ratio is NaN where the model carries no such density."""
         with torch.inference_mode():
             text, parts = self._text(description)
             hidden, logits = self.net.hidden_and_logits(self.to_tensor(frame), text, parts)
             logits = logits.numpy()
         probs = softmax(logits, self.temperature)[0]  # in float64: sums to 1 within 1e-16
-        if self.density is None:
-            return probs, math.nan
-        return probs, float(self.density.ratio(hidden.numpy())[0])
+        features = pixels = math.nan
+        if self.density is not None:
+            features = float(self.density.ratio(hidden.numpy())[0])
+        if self.pixel_density is not None:
+            pixels = float(self.pixel_density.ratio(frame)[0])
+        return probs, features, pixels
 
     def predict_proba(self, frame: np.ndarray, description: str) -> np.ndarray:
         """``O(X | F, a_nl)`` for one uint8 (H, W, 3) RGB frame: shape (n_classes,)."""
@@ -539,11 +557,23 @@ class VLMModel:
     def ood_ratio_batch(
         self, frames: np.ndarray, descriptions: Sequence[str], batch_size: int = 256
     ) -> np.ndarray:
-        """(N,) OOD ratios (NaN without a density)."""
+        """(N,) OOD ratios, as :meth:`predict` gives them (NaN without a density)."""
         hidden, _ = self.hidden_and_logits_batch(frames, descriptions, batch_size)
-        if self.density is None:
-            return np.full(len(hidden), np.nan)
-        return self.density.ratio(hidden)
+        n = len(hidden)
+        features = np.full(n, np.nan) if self.density is None else self.density.ratio(hidden)
+        if self.pixel_density is None:
+            return features
+        pixels = (
+            np.concatenate(
+                [
+                    self.pixel_density.ratio(frames[s : s + batch_size])
+                    for s in range(0, n, batch_size)
+                ]
+            )
+            if n
+            else np.zeros(0)
+        )
+        return np.array([frame_ood_ratio(f, p) for f, p in zip(features, pixels, strict=True)])
 
     # ------------------------------------------------------------------------------------ I/O
     def save(self, path: str | Path) -> None:
@@ -568,6 +598,8 @@ class VLMModel:
             "ood": None if self.density is None else self.density.to_dict(),
             "ood_band": list(self.ood_band),
         }
+        if self.pixel_density is not None:  # files without one stay as they were, bit for bit
+            blob["pixel_ood"] = self.pixel_density.to_dict()
         blob[CHECKSUM_KEY] = _blob_sha256(blob)
         torch.save(blob, Path(path))
 
@@ -589,6 +621,9 @@ class VLMModel:
             temperature=float(blob.get("temperature", 1.0)),
             density=None if blob.get("ood") is None else FeatureDensity.from_dict(blob["ood"]),
             ood_band=tuple(blob.get("ood_band", (1.0, 2.0))),
+            pixel_density=(
+                None if blob.get("pixel_ood") is None else PixelDensity.from_dict(blob["pixel_ood"])
+            ),
         )
 
     @classmethod

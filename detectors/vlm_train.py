@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from detectors.calibration import FeatureDensity, fit_temperature, reliability, softmax
+from detectors.pixel_density import PixelDensity
 from detectors.vlm_model import (
     CLASS_NAMES,
     PAD_ID,
@@ -72,6 +73,10 @@ class VLMTrainConfig:
             machine's load, and the report's ``stopped_by`` says ``"time_limit"``.
         calibrate: After training, fit the temperature on the held-out frames and the
             feature density for the OOD score (:func:`calibrate_vlm`).
+        pixel_density_components: With calibration, also fit a pixel-space density of this
+            many principal components on the training frames
+            (:class:`~detectors.pixel_density.PixelDensity`): a second OOD ratio, of the
+            scene rather than of the features. 0: none.
         progress: Show a tqdm progress bar.
     """
 
@@ -97,6 +102,7 @@ class VLMTrainConfig:
     num_threads: int | None = None
     time_limit_s: float | None = None
     calibrate: bool = True
+    pixel_density_components: int = 0
     progress: bool = True
 
 
@@ -329,7 +335,16 @@ def train_vlm(
         provenance={**dict(provenance or {}), "train": summary, "config": report["config"]},
     )
     if cfg.calibrate and len(va_idx) and len(tr_idx):
-        calibration = calibrate_vlm(model, frames, descriptions, labels, tr, va, cfg.seed)
+        calibration = calibrate_vlm(
+            model,
+            frames,
+            descriptions,
+            labels,
+            tr,
+            va,
+            cfg.seed,
+            pixel_components=cfg.pixel_density_components,
+        )
         report["calibration"] = calibration
         model.provenance["calibration"] = {
             k: v for k, v in calibration.items() if not k.startswith("reliability")
@@ -346,9 +361,11 @@ def calibrate_vlm(
     val_mask: np.ndarray,
     seed: int,
     max_density_frames: int = 20000,
+    pixel_components: int = 0,
 ) -> dict:
     """Fit the model's temperature on the held-out frames and its feature density on the
-    training frames (reference: the held-out frames), in place; report both.
+    training frames (reference: the held-out frames), in place; report both. With
+    ``pixel_components``, a pixel density (:class:`PixelDensity`) too, on the same frames.
 
     Returns:
         ``temperature``, the held-out ``ece_before`` / ``ece_after`` of the top-label
@@ -372,6 +389,16 @@ def calibrate_vlm(
     model.temperature = float(temperature)
     model.density = density
     ratios = density.ratio(h_val)
+    pixel_report = {}
+    if pixel_components > 0:
+        model.pixel_density = PixelDensity.fit(
+            frames[train], frames[val], n_components=pixel_components, seed=seed
+        )
+        pixel_report = {
+            "pixel_ood_components": int(model.pixel_density.components.shape[0]),
+            "pixel_ood_side": model.pixel_density.side,
+            "pixel_ood_reference": float(model.pixel_density.reference),
+        }
     return {
         "temperature": float(temperature),
         "ece_before": float(rel_before["ece"]),
@@ -380,6 +407,7 @@ def calibrate_vlm(
         "ood_reference": float(density.reference),
         "ood_val_ratio_median": float(np.median(ratios)),
         "ood_density_frames": len(train),
+        **pixel_report,
         "reliability_before": rel_before,
         "reliability_after": rel_after,
     }

@@ -573,3 +573,35 @@ def test_a_description_the_model_cannot_read_leaves_the_decision_to_the_other_ex
     assert own.details["raw_confidence"] > 0.0
     assert unread.details["known_words"] == 0.0
     assert unread.confidence == 0.0  # no word known: no say in the fusion
+
+
+def test_a_pixel_density_travels_with_the_vlm_file_and_takes_the_expert_s_weight(tmp_path):
+    """A VLM file with a pixel density (detectors/pixel_density.py) gives the same ratios
+    after loading; the frame's OOD ratio is the larger of the two densities', and a frame of
+    another scene (noise where a smooth scene was taught) leaves the expert no confidence."""
+    from detectors.calibration import FeatureDensity
+    from detectors.pixel_density import PixelDensity
+
+    model = random_vlm()
+    d = int(model.net.head[0].normalized_shape[0])
+    rng = np.random.default_rng(0)
+    model.density = FeatureDensity(rng.normal(size=(3, d)), np.eye(d) * 1e-6, 40.0)
+    taught = np.clip(rng.normal(120, 4, (60, 80, 80, 3)), 0, 255).astype(np.uint8)
+    model.pixel_density = PixelDensity.fit(taught[:50], taught[50:], n_components=8)
+    other = rng.integers(0, 256, (80, 80, 3), dtype=np.uint8)
+    model.save(tmp_path / "vlm.pt")
+    again = VLMModel.load(tmp_path / "vlm.pt")
+    text = "pour the juice into the glass"
+    _, features, pixels = again.predict_with_ood_parts(other, text)
+    assert pixels == pytest.approx(model.pixel_density.ratio(other)[0]) and pixels > 10.0
+    assert again.predict(other, text)[1] == pytest.approx(max(features, pixels))
+    batch = again.ood_ratio_batch(np.stack([taught[55], other]), [text, text])
+    assert batch[1] == pytest.approx(max(features, pixels))
+
+    expert = VLMExpert(again, {"pour": G})
+    expert.reset("pour")
+    obs = Observation(t=0.0, skill="pour", description=text, progress=0.1, features={}, frame=other)
+    out = expert.step(obs)
+    assert out.details["ood_pixel"] == pytest.approx(pixels)
+    assert out.details["ood"] == pytest.approx(max(features, pixels))
+    assert out.confidence == 0.0 and out.details["raw_confidence"] > 0.0
