@@ -112,8 +112,21 @@ training:
     # (README, Recovery), and 19 of 20 nominal grasps at a box 5 cm further away. A grasp
     # succeeds across that square (open loop, one episode each with the box 7 cm along +x, +y,
     # and at the corners (+7, +7) and (-7, -7) cm: all four held the box).
+    # And turned +-15 deg about their centres (the scenario files: never turned), so that a
+    # box a user did not square up is one the VLM has seen the like of: without it the VLM
+    # called a box turned 10 deg (held out) latched late or reached early, and stopped 5 of
+    # 30 dev grasps (1 of 30 with it; a grasp at +-15 deg succeeds open loop, 2 dev episodes
+    # each).
     variety:
-      nominal: {randomisation.object_position: 0.07}
+      nominal: {randomisation.object_position: 0.07, randomisation.object_yaw_deg: 15.0}
+    # A pixel-space density of the VLM's frames beside its feature density (detectors/
+    # pixel_density.py): the turned boxes above made the held-out moved camera (5 cm, 3 deg)
+    # look familiar to the features (7 of 30 dev grasps stopped by the VLM, 0 before), not
+    # to the pixels, whose residual off the training frames' 64 principal components is 3.7
+    # times the held-out reference there (frame median; nominal 0.16, turned 0.44; dev
+    # episodes 0-29). Extra views of moved cameras (pouring's `views`, +-2-3 cm) do the
+    # opposite: 14 of 30 moved-camera grasps stopped with +-3 cm.
+    pixel_density_components: 64
     episodes_per_scenario: 6
     # No `views` (pouring's extra viewpoint per frame; tried at 3cf96dc with pouring's settings,
     # 334 s, validation accuracy 0.962): on held-out test episodes 600-619 it stopped 17 of 20
