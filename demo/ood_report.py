@@ -1,13 +1,14 @@
 """``moe-demo ood LOG.npz...``: how unfamiliar the VLM found each run's frames, and who decided.
 
 Every episode log of a VLM with a feature density carries ``vlm/ood`` per tick (the frame's
-squared Mahalanobis distance to the nearest training class over the 99th percentile of
-held-out frames: 1 is as unusual as the most unusual 1 % of frames like the training data; the
-verdict holds between frames, and so does the ratio). Per scenario (logs grouped by the name
-before ``_ep``), this reports the ratio's median and 95th percentile over the closed-loop runs'
-ticks, the share of ticks past the band where the VLM's confidence starts to fall (``full``)
-and where it is gone (``zero``), and the share of ticks each expert decided (the more
-confident one, the VLM on ties: winner-takes-all in the shipped tie order).
+squared Mahalanobis distance to the nearest training class over the 99th percentile of held-out
+frames: 1 is as unusual as the most unusual 1 % of frames like the training data; the verdict
+holds between frames, and so does the ratio; a VLM with a pixel density too logs the larger of
+its two ratios there, and the pixel one as ``vlm/ood_pixel``). Per scenario (logs grouped by
+the name before ``_ep``), this reports the ratio's median and 95th percentile over the closed-
+loop runs' ticks, the share of ticks past the band where the VLM's confidence starts to fall
+(``full``) and where it is gone (``zero``), and the share of ticks each expert decided (the
+more confident one, the VLM on ties: winner-takes-all in the shipped tie order).
 """
 
 from __future__ import annotations

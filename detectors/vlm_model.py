@@ -563,17 +563,11 @@ class VLMModel:
         features = np.full(n, np.nan) if self.density is None else self.density.ratio(hidden)
         if self.pixel_density is None:
             return features
-        pixels = (
-            np.concatenate(
-                [
-                    self.pixel_density.ratio(frames[s : s + batch_size])
-                    for s in range(0, n, batch_size)
-                ]
-            )
-            if n
-            else np.zeros(0)
-        )
-        return np.array([frame_ood_ratio(f, p) for f, p in zip(features, pixels, strict=True)])
+        chunks = [
+            self.pixel_density.ratio(frames[s : s + batch_size]) for s in range(0, n, batch_size)
+        ]
+        pixels = np.concatenate(chunks) if chunks else np.zeros(0)
+        return np.fmax(features, pixels)  # frame_ood_ratio per frame: a NaN side is left out
 
     # ------------------------------------------------------------------------------------ I/O
     def save(self, path: str | Path) -> None:
