@@ -18,8 +18,9 @@ subspace:
 with ``mu`` the training frames' mean and ``U`` (k, D) their first ``k`` principal directions
 (orthonormal rows). ``reference`` is the score's 99th percentile on held-out frames like the
 training ones, so :meth:`PixelDensity.ratio` reads as the feature density's does: 1 is "as
-unusual as the most unusual 1 % of held-out training-like frames". A frame costs one (k, D)
-projection: about 10 microseconds at the shipped ``side = 20``, ``k = 64``.
+unusual as the most unusual 1 % of held-out training-like frames". A frame costs a resize and
+two (k, D) products: about 0.07 ms at box grasping's ``side = 20``, ``k = 64`` (one thread,
+beside a test run; the VLM's own forward pass about 1.2 ms).
 """
 
 from __future__ import annotations
