@@ -234,12 +234,13 @@ def in_distribution_weight(ratio: float, full: float = 1.0, zero: float = 2.0) -
     return (zero - ratio) / (zero - full)
 
 
-def frame_ood_ratio(*ratios: float) -> float:
+def frame_ood_ratio(*ratios: float | np.ndarray) -> float | np.ndarray:
     """A frame's OOD ratio from its densities' ratios (feature, pixel, ...): the largest, as
     a frame unlike the training frames by any one measure is unlike them; NaN ratios (no such
-    density) are left out, NaN if none is left."""
-    finite = [float(r) for r in ratios if not math.isnan(r)]
-    return max(finite) if finite else math.nan
+    density) are left out, NaN if none is left. Numbers give a float; (N,) arrays, one ratio
+    per frame, give the (N,) ratios frame by frame."""
+    largest = np.fmax.reduce(np.broadcast_arrays(*(np.asarray(r, float) for r in ratios)))
+    return float(largest) if np.ndim(largest) == 0 else largest
 
 
 def scene_ood_ratio(ratios: Sequence[float]) -> float:

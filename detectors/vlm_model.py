@@ -567,7 +567,7 @@ class VLMModel:
             self.pixel_density.ratio(frames[s : s + batch_size]) for s in range(0, n, batch_size)
         ]
         pixels = np.concatenate(chunks) if chunks else np.zeros(0)
-        return np.fmax(features, pixels)  # frame_ood_ratio per frame: a NaN side is left out
+        return frame_ood_ratio(features, pixels)
 
     # ------------------------------------------------------------------------------------ I/O
     def save(self, path: str | Path) -> None:

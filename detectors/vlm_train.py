@@ -377,8 +377,9 @@ def calibrate_vlm(
     train = np.flatnonzero(train_mask)
     if len(train) > max_density_frames:  # the density needs a few thousand frames, not all
         train = np.sort(np.random.default_rng(seed).choice(train, max_density_frames, False))
-    h_val, z_val = model.hidden_and_logits_batch(frames[val], [texts[i] for i in val])
-    h_tr, _ = model.hidden_and_logits_batch(frames[train], [texts[i] for i in train])
+    val_frames, train_frames = frames[val], frames[train]  # gathered once: the densities' input
+    h_val, z_val = model.hidden_and_logits_batch(val_frames, [texts[i] for i in val])
+    h_tr, _ = model.hidden_and_logits_batch(train_frames, [texts[i] for i in train])
     y_val = np.asarray(labels)[val]
     before = softmax(z_val)
     temperature = fit_temperature(z_val, y_val)
@@ -392,7 +393,7 @@ def calibrate_vlm(
     pixel_report = {}
     if pixel_components > 0:
         model.pixel_density = PixelDensity.fit(
-            frames[train], frames[val], n_components=pixel_components, seed=seed
+            train_frames, val_frames, n_components=pixel_components, seed=seed
         )
         pixel_report = {
             "pixel_ood_components": int(model.pixel_density.components.shape[0]),

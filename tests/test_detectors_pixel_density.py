@@ -51,6 +51,9 @@ def test_the_frame_ratio_is_the_larger_of_the_densities_and_ignores_a_missing_on
     assert frame_ood_ratio(0.4, 2.5) == 2.5
     assert frame_ood_ratio(1.2, float("nan")) == 1.2
     assert np.isnan(frame_ood_ratio(float("nan"), float("nan")))
+    # Frame by frame for (N,) arrays, as VLMModel.ood_ratio_batch gives them
+    per_frame = frame_ood_ratio(np.array([0.4, 1.2, np.nan]), np.array([2.5, np.nan, np.nan]))
+    np.testing.assert_array_equal(per_frame, [2.5, 1.2, np.nan])
 
 
 def test_bad_frames_and_too_few_of_them_are_refused():
