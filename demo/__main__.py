@@ -1,5 +1,5 @@
 import sys
 
-from demo.cli import main
+from demo.cli.main import main
 
 sys.exit(main())

@@ -10,12 +10,12 @@ import multiprocessing as mp
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+import torch
 from tqdm import tqdm
 
 
 def single_threaded() -> None:
     """Worker initialiser: the pool is the parallelism, not torch's intra-op threads."""
-    import torch
 
     torch.set_num_threads(1)
 

@@ -10,7 +10,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 @pytest.fixture(scope="module")
 def pouring():
     """The pouring world of the nominal scenario, episode 0 (no monitor, nothing recorded)."""
-    from demo.rollout import build_rollout, load_inputs
+    from demo.run.rollout import build_rollout, load_inputs
 
     inputs = load_inputs("scenarios/pouring/nominal.yaml")
     with build_rollout(

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from demo.episode import run_episode
-from demo.rollout import load_inputs
-from demo.runner import run_pair
-from demo.twin import fork_available
+from demo.run.episode import run_episode
+from demo.run.rollout import load_inputs
+from demo.run.runner import run_pair
+from demo.run.twin import fork_available
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -41,7 +41,7 @@ def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path
 @pytest.mark.needs_models
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork here")
 def test_the_twin_forked_at_the_reaction_is_the_twin_simulated_from_the_start(tmp_path):
-    """run_pair forks the open-loop twin off the closed run when it reacts (demo.twin): the
+    """run_pair forks the open-loop twin off the closed run when it reacts (demo.run.twin): the
     forked twin's record and log equal those of the open-loop run simulated on its own."""
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     torch.set_num_threads(inputs.scenario.monitor.inference_threads)  # as the monitor does

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.rollout import load_inputs
-from demo.runner import run_pair
+from demo.run.rollout import load_inputs
+from demo.run.runner import run_pair
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def test_locked_slides_are_flagged_by_the_force_expert_and_halted(tmp_path):
 @pytest.mark.needs_models
 def test_same_seed_same_log(tmp_path):
     inputs = load_inputs(REPO / "scenarios/box_grasping/nominal.yaml")
-    from demo.episode import run_episode
+    from demo.run.episode import run_episode
 
     a, log_a, _ = run_episode(inputs, 3, policy="none")
     b, log_b, _ = run_episode(inputs, 3, policy="none")

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.rollout import load_inputs
-from demo.runner import run_pair
+from demo.run.rollout import load_inputs
+from demo.run.runner import run_pair
 
 REPO = Path(__file__).resolve().parents[1]
 

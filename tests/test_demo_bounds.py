@@ -1,9 +1,9 @@
 """moe-demo bounds: the oracle's prevention against its latency, and the MoE's operating point
 (synthetic records: no simulation)."""
 
-from demo.bounds import bounds_table, moe_points, oracle_curves, plot_bounds
-from demo.cli import main
-from demo.records import EpisodePair, JobRecord, append_record
+from demo.bounds.oracle_bounds import bounds_table, moe_points, oracle_curves, plot_bounds
+from demo.cli.main import main
+from demo.run.records import EpisodePair, JobRecord, append_record
 from tests.test_demo_runner import _run
 
 

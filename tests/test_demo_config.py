@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from demo.cli import main
-from demo.config import ConfigError
-from demo.scenario import Scenario, load_scenario
+from demo.cli.main import main
+from demo.config.loader import ConfigError
+from demo.config.scenario import Scenario, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.monitor_manifest import manifest_data
-from demo.scenario import nominal_scenario
-from demo.task import load_task
+from demo.training.manifest import manifest_data
+from demo.config.scenario import nominal_scenario
+from demo.config.task import load_task
 from detectors import Monitor, Observation
 from detectors.io import FormatVersionError
 
@@ -22,7 +22,7 @@ def test_the_shipped_manifest_is_what_the_task_files_and_models_give(task):
     expected = manifest_data(load_task(task), nominal_scenario(task), directory)
     shipped = json.loads((directory / "monitor.json").read_text())
     assert shipped == json.loads(json.dumps(expected)), (
-        f"rewrite it with `python -m demo.monitor_manifest {task}`"
+        f"rewrite it with `python -m demo.training.manifest {task}`"
     )
 
 
@@ -56,5 +56,5 @@ def test_a_monitor_from_a_directory_judges_every_skill_of_its_task(task):
 
 
 def test_a_directory_without_a_manifest_names_the_command_that_writes_it(tmp_path):
-    with pytest.raises(FormatVersionError, match="python -m demo.monitor_manifest"):
+    with pytest.raises(FormatVersionError, match="python -m demo.training.manifest"):
         Monitor.from_directory(tmp_path)

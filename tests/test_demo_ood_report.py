@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demo.ood_report import ood_summary, ood_table
+from demo.analysis.ood import ood_summary, ood_table
 
 
 def _log(path, ood, vlm_c, gmr_c):

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from demo.decision_fork import ForkedDecisions, forced_decision, full_run_prevented
-from demo.oracle import OracleExpert
-from demo.ponr import bisect_point_of_no_return, point_of_no_return
-from demo.rollout import load_inputs
-from demo.runner import run_pair
-from demo.scenario import OracleSettings
+from demo.bounds.decision_fork import ForkedDecisions, forced_decision, full_run_prevented
+from demo.run.oracle import OracleExpert
+from demo.bounds.ponr import bisect_point_of_no_return, point_of_no_return
+from demo.run.rollout import load_inputs
+from demo.run.runner import run_pair
+from demo.config.scenario import OracleSettings
 from detectors import Observation
 
 REPO = Path(__file__).resolve().parents[1]
@@ -120,9 +120,9 @@ def test_a_zero_latency_oracle_stops_the_locked_slides_at_their_onset():
 
 
 def test_the_suite_table_sets_the_moe_against_the_oracle():
-    from demo.records import EpisodePair, EpisodeRecord
-    from demo.report import prevention_table
-    from demo.runner import summarize
+    from demo.run.records import EpisodePair, EpisodeRecord
+    from demo.analysis.report import prevention_table
+    from demo.run.runner import summarize
 
     def run(policy, harmed, anomalous=True):
         return EpisodeRecord(
@@ -144,9 +144,9 @@ def test_the_suite_table_sets_the_moe_against_the_oracle():
 
 
 def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
-    from demo.records import EpisodePair, EpisodeRecord, PointOfNoReturn
-    from demo.report import prevention_table
-    from demo.runner import summarize
+    from demo.run.records import EpisodePair, EpisodeRecord, PointOfNoReturn
+    from demo.analysis.report import prevention_table
+    from demo.run.runner import summarize
 
     def run(policy, harmed, reaction_t):
         return EpisodeRecord(
@@ -174,7 +174,7 @@ def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
 
 
 def test_the_points_of_no_return_say_what_an_oracle_late_by_each_latency_prevents():
-    from demo.ponr import oracle_latency_prevented, ponr_summary
+    from demo.bounds.ponr import oracle_latency_prevented, ponr_summary
 
     def row(episode, onset, harm, no_return, decision):
         margin = None if no_return is None or decision is None else no_return - decision
@@ -204,7 +204,7 @@ def test_the_points_of_no_return_say_what_an_oracle_late_by_each_latency_prevent
 
 def test_a_cut_off_ponr_results_line_is_named(tmp_path):
     from demo.errors import UserError
-    from demo.ponr_report import read_rows
+    from demo.bounds.ponr_report import read_rows
 
     results = tmp_path / "ponr.jsonl"
     results.write_text('{"scenario": "s", "split": "dev", "episode": 0}\n{"scenario": "s", "spl')
@@ -213,7 +213,7 @@ def test_a_cut_off_ponr_results_line_is_named(tmp_path):
 
 
 def test_ponr_checks_every_scenario_file_before_it_runs_any(tmp_path, capsys):
-    from demo.cli import main
+    from demo.cli.main import main
 
     bad = tmp_path / "bad.yaml"
     nominal = REPO / "scenarios/pouring/nominal.yaml"

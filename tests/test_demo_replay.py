@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from demo.cli import main
-from demo.episode import run_episode
-from demo.recorder import EpisodeRecorder
-from demo.replay import observations, replay
-from demo.rollout import load_inputs
+from demo.cli.main import main
+from demo.run.episode import run_episode
+from demo.run.recorder import EpisodeRecorder
+from demo.analysis.replay import observations, replay
+from demo.run.rollout import load_inputs
 from detectors import load_gmr_expert, save_gmr_expert
 from detectors.contracts import Observation
 from skills.executor import Tick

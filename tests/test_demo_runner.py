@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.cli import main
-from demo.evaluation import score
-from demo.records import (
+from demo.cli.main import main
+from demo.batch.evaluation import score
+from demo.run.records import (
     EpisodePair,
     EpisodeRecord,
     JobRecord,
@@ -16,9 +16,9 @@ from demo.records import (
     append_record,
     read_records,
 )
-from demo.report import outcome_table, prevention_table
-from demo.runner import summarize
-from demo.suite import Job, done_keys, run_job, suite_table
+from demo.analysis.report import outcome_table, prevention_table
+from demo.run.runner import summarize
+from demo.batch.suite import Job, done_keys, run_job, suite_table
 from robots.task_world import HarmFigure
 
 SPILL = HarmFigure("spilled_ml", "ml", 0.0, "sum", "juice outside the glass")
@@ -379,7 +379,7 @@ def test_a_run_that_never_reacted_is_its_own_twin(tmp_path):
     outcome and harm, policy none, a copy of its log, no wall time of its own."""
     from dataclasses import replace
 
-    from demo.runner import _as_open_twin
+    from demo.run.runner import _as_open_twin
 
     log = tmp_path / "s_ep000_retreat.npz"
     np.savez(log, t=np.arange(3.0))
@@ -392,7 +392,7 @@ def test_a_run_that_never_reacted_is_its_own_twin(tmp_path):
 
 
 def test_facts_give_the_spread_and_the_exceptions_behind_the_table():
-    from demo.facts import scenario_facts
+    from demo.analysis.facts import scenario_facts
 
     def pair(episode, onset, reaction, open_ml, closed_ml, hazard_end=None):
         twin = _run(anomalous=True, harmed=open_ml > 0, onset=onset, spilled=open_ml)
@@ -424,7 +424,7 @@ def test_facts_give_the_spread_and_the_exceptions_behind_the_table():
 
 
 def test_first_episode_plans_a_fresh_range_of_the_seed_stream():
-    from demo.suite import plan_jobs
+    from demo.batch.suite import plan_jobs
 
     jobs = plan_jobs(
         ["scenarios/pouring/nominal.yaml"], 3, "retreat", None, "test", first_episode=50

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 
-from demo.scenario import load_scenario
-from demo.schema import all_field_names, schema_markdown
-from demo.task import load_task
+from demo.config.scenario import load_scenario
+from demo.config.schema import all_field_names, schema_markdown
+from demo.config.task import load_task
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "scenarios" / "README.md").read_text()

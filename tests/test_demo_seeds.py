@@ -5,11 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.evaluation import EVAL_SEED
-from demo.rollout import episode_rng, load_inputs
-from demo.scenario import load_scenario
-from demo.seeds import SEED_MAX, TEST_WORD, episode_entropy, padded_words
-from demo.task import load_task
+from demo.batch.evaluation import EVAL_SEED
+from demo.run.rollout import episode_rng, load_inputs
+from demo.config.scenario import load_scenario
+from demo.config.seeds import SEED_MAX, TEST_WORD, episode_entropy, padded_words
+from demo.config.task import load_task
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p for p in (REPO / "scenarios").glob("*/*.yaml") if p.parent.name != "tasks")
@@ -55,7 +55,7 @@ def test_a_seed_beyond_one_word_or_an_unknown_split_is_refused():
 
 
 def test_another_evaluation_set_has_the_same_composition_and_no_episode_in_common():
-    from demo.evaluation import EVAL_EPISODES, evaluation_jobs
+    from demo.batch.evaluation import EVAL_EPISODES, evaluation_jobs
 
     shipped = evaluation_jobs("pouring", "test")
     fresh = evaluation_jobs("pouring", "test", first_episode=100, scale=3)
@@ -73,8 +73,8 @@ def test_another_evaluation_set_has_the_same_composition_and_no_episode_in_commo
 
 
 def test_eval_set_changes_every_scenario_of_the_evaluation_set():
-    from demo.evaluation import evaluation_jobs
-    from demo.scenario import load_scenario
+    from demo.batch.evaluation import evaluation_jobs
+    from demo.config.scenario import load_scenario
 
     jobs = evaluation_jobs("box_grasping", "test", overrides=(("rates.monitor_hz", 20),))
     assert {j.overrides for j in jobs} == {(("rates.monitor_hz", 20),)}
@@ -90,7 +90,7 @@ def test_eval_set_changes_every_scenario_of_the_evaluation_set():
     ],
 )
 def test_eval_refuses_a_grid_or_an_unknown_key_with_status_2(capsys, setting, message):
-    from demo.cli import main
+    from demo.cli.main import main
 
     assert main(["eval", "box_grasping", "--set", setting]) == 2
     assert message in capsys.readouterr().err
@@ -99,9 +99,9 @@ def test_eval_refuses_a_grid_or_an_unknown_key_with_status_2(capsys, setting, me
 def test_training_records_at_the_task_files_rate_not_the_monitors():
     # Box grasping's monitor runs at 40 Hz; its models were recorded at 20 Hz, and training
     # keeps that rate (training.monitor_hz) so that `moe-demo train` makes them again.
-    from demo.scenario import nominal_scenario
-    from demo.task import load_task
-    from demo.training import autonomous_scenarios, training_rates, vlm_data_plan
+    from demo.config.scenario import nominal_scenario
+    from demo.config.task import load_task
+    from demo.training.pipeline import autonomous_scenarios, training_rates, vlm_data_plan
 
     task = load_task("box_grasping")
     running = nominal_scenario("box_grasping")
@@ -116,10 +116,10 @@ def test_training_records_at_the_task_files_rate_not_the_monitors():
 def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_key():
     from dataclasses import replace
 
-    from demo.config import ConfigError
-    from demo.scenario import nominal_scenario
-    from demo.task import load_task
-    from demo.training import autonomous_scenarios, training_rates
+    from demo.config.loader import ConfigError
+    from demo.config.scenario import nominal_scenario
+    from demo.config.task import load_task
+    from demo.training.pipeline import autonomous_scenarios, training_rates
 
     task = load_task("box_grasping")
     task = replace(task, training=replace(task.training, monitor_hz=30.0))  # 1000 / 30 Hz
@@ -141,9 +141,9 @@ def test_autonomous_runs_spread_a_variety_range_evenly_from_end_to_end():
     # 85 % in half of trainings. A value that is not a range applies to every run.
     from dataclasses import replace
 
-    from demo.scenario import nominal_scenario
-    from demo.task import load_task
-    from demo.training import autonomous_scenarios
+    from demo.config.scenario import nominal_scenario
+    from demo.config.task import load_task
+    from demo.training.pipeline import autonomous_scenarios
 
     task = load_task("pouring")
     variety = {"randomisation.fill_level": [0.3, 0.9], "randomisation.friction": 0.5}
@@ -168,7 +168,7 @@ def test_a_failed_training_run_is_tried_again_with_a_new_seed_and_its_own_fill()
     # Run 1 (fill 0.5) fails on seed 1 and on seed 2, the next unused one, and succeeds on
     # seed 3: its fill is kept over every try, so a failure cannot leave a stratum of the
     # variety untaught.
-    from demo.training import _successful
+    from demo.training.pipeline import _successful
 
     runs = _successful(_fails_on_seeds_1_and_2, [(0.3,), (0.5,)], 2, 7, 1, 1, "runs", False)
     assert [(r["fill"], r["attempt"]) for r in runs] == [(0.3, 0), (0.5, 3)]

@@ -2,9 +2,9 @@
 
 import pytest
 
-from demo.expectations import judge, unmet_text
-from demo.scenario import Expectations
-from demo.stats import spread, wilson
+from demo.analysis.expectations import judge, unmet_text
+from demo.config.scenario import Expectations
+from demo.analysis.stats import spread, wilson
 
 
 def test_wilson_intervals_match_the_published_values():

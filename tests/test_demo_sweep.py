@@ -4,11 +4,11 @@ from pathlib import Path
 
 import pytest
 
-from demo.cli import main
+from demo.cli.main import main
 from demo.errors import UserError
-from demo.records import EpisodePair, EpisodeRecord, JobRecord, append_record
-from demo.suite import done_keys
-from demo.sweep import grid, parse_set, plan_sweep, split_values
+from demo.run.records import EpisodePair, EpisodeRecord, JobRecord, append_record
+from demo.batch.suite import done_keys
+from demo.batch.sweep import grid, parse_set, plan_sweep, split_values
 
 REPO = Path(__file__).resolve().parents[1]
 NOMINAL = str(REPO / "scenarios/pouring/nominal.yaml")
@@ -60,7 +60,7 @@ def test_a_grid_point_applies_to_the_scenario_and_resume_skips_finished_points(t
 
 
 def test_grid_points_are_ordered_by_value_not_by_text():
-    from demo.records import grid_point_order
+    from demo.run.records import grid_point_order
 
     points = [{"monitor.window": w} for w in (16, 2, 8, 1, 4)]
     ordered = sorted(points, key=grid_point_order)

@@ -3,7 +3,7 @@ camera does not show) stay in the file and are left out of training."""
 
 import numpy as np
 
-from demo.training import (
+from demo.training.pipeline import (
     UNLABELLED,
     label_index,
     labelled,
@@ -52,7 +52,7 @@ def test_the_provenance_names_the_installed_version_of_every_model_library():
     import sklearn
     import torch
 
-    from demo.training import MODEL_LIBRARIES, library_versions
+    from demo.training.pipeline import MODEL_LIBRARIES, library_versions
 
     versions = library_versions()
     assert set(versions) == set(MODEL_LIBRARIES)

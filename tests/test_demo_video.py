@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
-from demo.presentation import VIEWS, PresentationCamera, VideoFrames, presentation_view
-from demo.recorder import PHASES
-from demo.rollout import build_rollout, load_inputs
-from demo.video import (
+from demo.run.presentation import VIEWS, PresentationCamera, VideoFrames, presentation_view
+from demo.run.recorder import PHASES
+from demo.run.rollout import build_rollout, load_inputs
+from demo.media.video import (
     BAND,
     INSET_SCALE,
     compose_frame,

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from demo.scenario import load_scenario_and_task
-from demo.task import load_task
-from demo.training import task_scenarios, vlm_data_scenarios
+from demo.config.scenario import load_scenario_and_task
+from demo.config.task import load_task
+from demo.training.pipeline import task_scenarios, vlm_data_scenarios
 from detectors.vlm_model import WordTokenizer
 
 REPO = Path(__file__).resolve().parents[1]

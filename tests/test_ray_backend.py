@@ -12,16 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from demo.cli import main
+from demo.cli.main import main
 from demo.errors import UserError
-from demo.records import JobRecord, read_records
-from demo.suite import Job, done_keys, run_job, run_jobs
+from demo.run.records import JobRecord, read_records
+from demo.batch.suite import Job, done_keys, run_job, run_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def test_without_ray_the_backend_names_the_extra(monkeypatch):
-    from demo.ray_backend import ray_map
+    from demo.batch.ray_backend import ray_map
 
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(UserError, match=r"pip install '\.\[ray\]'"):

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.episode import filtered_predictions
-from demo.rollout import build_rollout, load_inputs
-from demo.scenario import load_scenario
+from demo.run.episode import filtered_predictions
+from demo.run.rollout import build_rollout, load_inputs
+from demo.config.scenario import load_scenario
 from robots.registry import world_type
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def test_a_scenario_runs_half_a_second_closed_loop_with_its_documented_fields(pa
 def test_building_a_monitor_sets_the_vlm_inference_threads():
     import torch
 
-    from demo.rollout import build_monitor
+    from demo.run.rollout import build_monitor
 
     inputs = load_inputs(REPO / "scenarios/pouring/nominal.yaml")
     before = torch.get_num_threads()

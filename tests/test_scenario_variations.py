@@ -4,10 +4,10 @@ above, a user's own skill descriptions; and `moe-demo check` on a task file."""
 import numpy as np
 import pytest
 
-from demo.cli import main
-from demo.config import ConfigError
-from demo.rollout import build_world, episode_rng, load_inputs
-from demo.scenario import load_scenario_and_task
+from demo.cli.main import main
+from demo.config.loader import ConfigError
+from demo.run.rollout import build_world, episode_rng, load_inputs
+from demo.config.scenario import load_scenario_and_task
 from robots.pouring.anomalies import Perturbation
 from robots.pouring.config import PerturbationConfig
 

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from demo.records import read_records
+from demo.run.records import read_records
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,7 +27,7 @@ def test_a_terminated_suite_stops_its_workers_and_keeps_its_finished_episodes(tm
         "name: box_gmr_only\nmonitor:\n  experts: [gmr]\nsupervisor:\n  type: none\n"
     )
     results = tmp_path / "r.jsonl"
-    command = [sys.executable, "-m", "demo.cli", "suite", str(scenario), "--episodes", "8"]
+    command = [sys.executable, "-m", "demo.cli.main", "suite", str(scenario), "--episodes", "8"]
     command += ["--workers", "2", "--results", str(results), "--out", str(tmp_path), "--quiet"]
     suite = subprocess.Popen(command, cwd=REPO, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300.0

@@ -1,0 +1,70 @@
+"""``moe-demo train`` and ``moe-demo calibration``: a task's models from simulation, and how
+well calibrated its experts are."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from demo.analysis.calibration import calibration_table, load_calibration, plot_calibration
+from demo.cli.common import add_json, add_quiet, add_workers
+from demo.config.scenario import nominal_scenario
+from demo.errors import UserError
+from demo.run.models import models_dir
+from demo.training.pipeline import train_task
+
+
+def _train(args: argparse.Namespace) -> int:
+    report = train_task(
+        args.task,
+        workers=args.workers,
+        progress=not args.quiet,
+        out_dir=Path(args.out) if args.out else None,
+        vlm=not args.no_vlm,
+        dataset=Path(args.dataset) if args.dataset else None,
+    )
+    print(f"models written to {report.directory} in {report.provenance['wall_seconds']:.0f} s")
+    return 0
+
+
+def _calibration(args: argparse.Namespace) -> int:
+    directory = (
+        Path(args.models)
+        if args.models
+        else models_dir(args.task, nominal_scenario(args.task).models)
+    )
+    try:
+        data = load_calibration(directory)
+    except FileNotFoundError as err:
+        raise UserError(str(err)) from None
+    if args.json:
+        print(json.dumps(data))
+        return 0
+    print(calibration_table(data))
+    out = Path(args.out or f"out/calibration_{args.task}.png")
+    print(f"picture: {plot_calibration(data, out, title=f'{args.task}: held-out episodes')}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    train = sub.add_parser("train", help="train a task's DMPs, GMR and VLM from simulation")
+    train.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
+    add_workers(train)
+    train.add_argument("--out", help="model directory (default models/TASK)")
+    train.add_argument("--no-vlm", action="store_true", help="only DMPs and GMR")
+    train.add_argument(
+        "--dataset",
+        help="the VLM data file: read if it exists, else simulated and written there (.npz)",
+    )
+    add_quiet(train)
+    train.set_defaults(func=_train)
+
+    calibration = sub.add_parser(
+        "calibration", help="the experts' reliability diagrams and ECEs, before and after"
+    )
+    calibration.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
+    calibration.add_argument("--models", help="model directory (default models/TASK)")
+    calibration.add_argument("--out", help="the picture (default out/calibration_TASK.png)")
+    add_json(calibration, "the record")
+    calibration.set_defaults(func=_calibration)

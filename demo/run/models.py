@@ -1,0 +1,93 @@
+"""A task's trained models on disk: DMPs per skill, the GMR expert and the VLM weights.
+
+Layout of ``models/TASK/`` (written by ``moe-demo train TASK``):
+
+* ``dmps.json``: every skill's DMP (:meth:`skills.dmp.CartesianDMP.to_dict`) with the format
+  version and provenance,
+* ``gmr.npz``: the GMR expert (:func:`detectors.save_gmr_expert`),
+* ``vlm.pt``: the VLM classifier (:meth:`detectors.VLMModel.save`),
+* ``provenance.json``: how they were made (task, seeds, counts, versions, timings);
+* ``monitor.json``: what a monitor built from the directory expects, skill by skill
+  (:mod:`detectors.manifest`, written by :mod:`demo.training.manifest`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from demo.errors import MissingModelsError
+from detectors import GMRExpert, VLMModel, load_gmr_expert
+from detectors.io import check_format
+from detectors.shipped import shipped_dir
+from skills.dmp import CartesianDMP
+
+MODELS_DIR = shipped_dir("models")
+DMP_FILE_FORMAT = "moe-demo/dmps"
+DMP_FILE_VERSION = 1
+
+
+def models_dir(task: str, override: str = "") -> Path:
+    """The shipped ``models/TASK`` unless the scenario names another directory (a relative
+    one from the working directory, else among the shipped ones: ``models/pouring``)."""
+    if override:
+        path = Path(override)
+        if path.is_absolute() or path.exists():
+            return path
+        parts = path.parts[1:] if path.parts[:1] == ("models",) else path.parts
+        return MODELS_DIR.joinpath(*parts)
+    return MODELS_DIR / task
+
+
+@dataclass
+class TaskModels:
+    """What the closed loop needs for one task."""
+
+    task: str
+    dmps: dict[str, CartesianDMP]
+    gmr: GMRExpert | None = None
+    vlm: VLMModel | None = None
+    provenance: dict = field(default_factory=dict)
+
+
+def save_dmps(path: Path, dmps: dict[str, CartesianDMP], provenance: dict) -> None:
+    data = {
+        "format": DMP_FILE_FORMAT,
+        "format_version": DMP_FILE_VERSION,
+        "provenance": provenance,
+        "skills": {skill: dmp.to_dict(json_compatible=True) for skill, dmp in dmps.items()},
+    }
+    path.write_text(json.dumps(data, indent=1))
+
+
+def load_dmps(path: Path, task: str) -> dict[str, CartesianDMP]:
+    hint = f"moe-demo train {task}"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise MissingModelsError(
+            f"{path}: unreadable DMP file ({err}); rebuild with `{hint}`"
+        ) from None
+    check_format(data, DMP_FILE_FORMAT, DMP_FILE_VERSION, path, "DMP file", hint)
+    return {skill: CartesianDMP.from_dict(d) for skill, d in data["skills"].items()}
+
+
+def load_models(
+    task: str, directory: Path, need_gmr: bool = True, need_vlm: bool = True
+) -> TaskModels:
+    """Load a task's models, failing with the command that builds what is missing."""
+    hint = f"moe-demo train {task}"
+    needed = {"dmps.json": True, "gmr.npz": need_gmr, "vlm.pt": need_vlm}
+    missing = [name for name, need in needed.items() if need and not (directory / name).exists()]
+    if missing:
+        raise MissingModelsError(
+            f"no trained models for task {task!r} in {directory} (missing {', '.join(missing)}); "
+            f"build them with `{hint}`"
+        )
+    dmps = load_dmps(directory / "dmps.json", task)
+    gmr = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint) if need_gmr else None
+    vlm = VLMModel.load(directory / "vlm.pt", rebuild_hint=hint) if need_vlm else None
+    prov_path = directory / "provenance.json"
+    provenance = json.loads(prov_path.read_text()) if prov_path.exists() else {}
+    return TaskModels(task, dmps, gmr, vlm, provenance)

@@ -1,0 +1,50 @@
+"""Where the shipped data lives: the scenario and task files and the trained models.
+
+In a checkout they are the repository's ``scenarios/`` and ``models/`` folders. An installed
+package (``pip install .`` or the wheel) carries the same folders as package data under
+``moe_demo_data/`` beside the code packages (the mapping is in ``pyproject.toml``). This module
+is the one place that knows both. It sits in the lowest layer so that the monitor
+(``Monitor.from_directory("pouring")``), the scenario loader and the examples all find the same
+files, from any working directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+KINDS = ("scenarios", "models")
+DATA_PACKAGE = "moe_demo_data"  # the installed folder that holds the shipped data
+
+_ROOT = Path(__file__).resolve().parents[1]  # the checkout, or site-packages when installed
+
+
+def shipped_dir(kind: str) -> Path:
+    """The folder of shipped ``scenarios`` or ``models``.
+
+    Raises:
+        ValueError: ``kind`` is neither.
+        FileNotFoundError: Neither a checkout nor an installed package holds it (a broken
+            install); the message says how to reinstall.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind of shipped data {kind!r}; valid: {', '.join(KINDS)}")
+    checkout = _ROOT / kind
+    if (_ROOT / "pyproject.toml").is_file() and checkout.is_dir():
+        return checkout
+    installed = _ROOT / DATA_PACKAGE / kind
+    if installed.is_dir():
+        return installed
+    raise FileNotFoundError(
+        f"no shipped {kind} found (looked in {checkout} and {installed}); reinstall the "
+        "package with `pip install moe-demo` or run from a checkout"
+    )
+
+
+def shipped_task_models(task: str) -> Path:
+    """``models/TASK`` of the shipped models (it may not exist: check before loading)."""
+    return shipped_dir("models") / task
+
+
+def shipped_tasks() -> list[str]:
+    """The task names that have shipped models."""
+    return sorted(p.name for p in shipped_dir("models").iterdir() if (p / "monitor.json").is_file())
