@@ -15,7 +15,7 @@ from skills.library import (
     RelativePose,
     SkillDefinition,
 )
-from skills.motion import Halt, MotionError, MotionLimits, MoveTo
+from skills.motion import Halt, MotionError, MotionLimits, MotionState, MotionTarget, MoveTo
 from skills.robot import Robot
 from skills.supervisor import POLICIES, SupervisorConfig, make_policy
 
@@ -32,6 +32,8 @@ __all__ = [
     "Keyframe",
     "MotionError",
     "MotionLimits",
+    "MotionState",
+    "MotionTarget",
     "MoveTo",
     "Outcome",
     "ReferenceMotion",

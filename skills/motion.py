@@ -31,7 +31,15 @@ import ruckig
 
 from skills.quaternion import check_quaternion, quat_error, quat_from_rotvec, quat_multiply
 
-__all__ = ["Halt", "MotionError", "MotionLimits", "MoveTo", "left_jacobian"]
+__all__ = [
+    "Halt",
+    "MotionError",
+    "MotionLimits",
+    "MotionState",
+    "MotionTarget",
+    "MoveTo",
+    "left_jacobian",
+]
 
 
 # Below this a rate or a remaining displacement is rounding, not motion (1e-10 m is a tenth of
@@ -90,6 +98,46 @@ class MotionLimits:
         )
 
 
+@dataclass(frozen=True, eq=False)
+class MotionState:
+    """Where a motion starts: the TCP's pose, twist and acceleration, base frame.
+
+    Checked by the motion that starts from it (shapes, finite values, a unit quaternion).
+
+    Attributes:
+        position: (3,), m.
+        quaternion: (4,), xyzw.
+        linear_velocity: (3,), m/s; zero if None.
+        angular_velocity: (3,), rad/s; zero if None.
+        linear_acceleration: (3,), m/s^2; zero if None.
+        angular_acceleration: (3,), rad/s^2; zero if None.
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    linear_velocity: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None
+    linear_acceleration: np.ndarray | None = None
+    angular_acceleration: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class MotionTarget:
+    """Where a :class:`MoveTo` ends: a pose, and the twist it passes it at, base frame.
+
+    Attributes:
+        position: (3,), m.
+        quaternion: (4,), xyzw.
+        linear_velocity: (3,), m/s; at rest if None.
+        angular_velocity: (3,), rad/s; at rest if None.
+    """
+
+    position: np.ndarray
+    quaternion: np.ndarray
+    linear_velocity: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None
+
+
 def _vec3(x: np.ndarray | None, name: str) -> np.ndarray:
     if x is None:
         return np.zeros(3)
@@ -117,17 +165,7 @@ def left_jacobian(r: np.ndarray) -> np.ndarray:
 class _CartesianMotion:
     """Shared online ruckig loop over ``x = [p, r]``; subclasses set the target."""
 
-    def __init__(
-        self,
-        position: np.ndarray,
-        quaternion: np.ndarray,
-        linear_velocity: np.ndarray | None,
-        angular_velocity: np.ndarray | None,
-        linear_acceleration: np.ndarray | None,
-        angular_acceleration: np.ndarray | None,
-        limits: MotionLimits,
-        dt: float,
-    ) -> None:
+    def __init__(self, start: MotionState, limits: MotionLimits, dt: float) -> None:
         if not isinstance(limits, MotionLimits):
             raise ValueError(f"limits must be a MotionLimits, got {type(limits).__name__}")
         try:
@@ -136,8 +174,8 @@ class _CartesianMotion:
             raise ValueError(f"dt must be a number of seconds, got {dt!r}") from None
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be finite and > 0 (s), got {dt}")
-        p0 = _vec3(position, "position")
-        q0 = np.asarray(quaternion, dtype=float)
+        p0 = _vec3(start.position, "position")
+        q0 = np.asarray(start.quaternion, dtype=float)
         if q0.shape != (4,):
             raise ValueError(f"quaternion must have shape (4,) xyzw, got {q0.shape}")
         self._q0 = check_quaternion(q0, "quaternion") / np.linalg.norm(q0)
@@ -147,16 +185,16 @@ class _CartesianMotion:
         self._dx = _without_rounding(
             np.concatenate(
                 [
-                    _vec3(linear_velocity, "linear_velocity"),
-                    _vec3(angular_velocity, "angular_velocity"),
+                    _vec3(start.linear_velocity, "linear_velocity"),
+                    _vec3(start.angular_velocity, "angular_velocity"),
                 ]
             )
         )
         self._ddx = _without_rounding(
             np.concatenate(
                 [
-                    _vec3(linear_acceleration, "linear_acceleration"),
-                    _vec3(angular_acceleration, "angular_acceleration"),
+                    _vec3(start.linear_acceleration, "linear_acceleration"),
+                    _vec3(start.angular_acceleration, "angular_acceleration"),
                 ]
             )
         )
@@ -232,10 +270,9 @@ class Halt(_CartesianMotion):
     """Jerk-limited stop from the current state to rest, then hold (velocity interface).
 
     Args:
-        position, quaternion: Current TCP pose, base frame.
-        linear_velocity, angular_velocity: Current twist (m/s, rad/s), base frame; zero if None.
-        linear_acceleration, angular_acceleration: Current accelerations; zero if None.
-        limits: Per-axis limits.
+        start: Current TCP pose, twist (m/s, rad/s; zero if None) and accelerations (zero if
+            None), base frame.
+        limits: Per-axis limits; the defaults if None.
         dt: Control period (s) of :meth:`step`.
 
     Raises:
@@ -244,26 +281,9 @@ class Halt(_CartesianMotion):
     """
 
     def __init__(
-        self,
-        position: np.ndarray,
-        quaternion: np.ndarray,
-        linear_velocity: np.ndarray | None = None,
-        angular_velocity: np.ndarray | None = None,
-        linear_acceleration: np.ndarray | None = None,
-        angular_acceleration: np.ndarray | None = None,
-        limits: MotionLimits | None = None,
-        dt: float = 1e-3,
+        self, start: MotionState, limits: MotionLimits | None = None, dt: float = 1e-3
     ) -> None:
-        super().__init__(
-            position,
-            quaternion,
-            linear_velocity,
-            angular_velocity,
-            linear_acceleration,
-            angular_acceleration,
-            MotionLimits() if limits is None else limits,
-            dt,
-        )
+        super().__init__(start, MotionLimits() if limits is None else limits, dt)
 
     def _configure(self, inp: ruckig.InputParameter) -> None:
         inp.control_interface = ruckig.ControlInterface.Velocity
@@ -283,14 +303,12 @@ class MoveTo(_CartesianMotion):
     :meth:`step` after the end reports the target pose at rest.
 
     Args:
-        position, quaternion: Current TCP pose, base frame.
-        target_position, target_quaternion: Target pose, base frame.
-        linear_velocity, angular_velocity: Current twist (m/s, rad/s), base frame; zero if None.
-        linear_acceleration, angular_acceleration: Current accelerations; zero if None.
-        limits: Per-axis limits.
+        start: Current TCP pose, twist (m/s, rad/s; zero if None) and accelerations (zero if
+            None), base frame.
+        target: Target pose, and the twist at it (m/s, rad/s; rest if None), base frame;
+            each twist component within the limits.
+        limits: Per-axis limits; the defaults if None.
         dt: Control period (s) of :meth:`step`.
-        target_linear_velocity, target_angular_velocity: Twist at the target (m/s, rad/s),
-            base frame; rest if None. Each component within the limits.
 
     Raises:
         ValueError: On bad shapes, NaN, non-unit quaternions, bad dt or limits, a target twist
@@ -300,31 +318,23 @@ class MoveTo(_CartesianMotion):
 
     def __init__(
         self,
-        position: np.ndarray,
-        quaternion: np.ndarray,
-        target_position: np.ndarray,
-        target_quaternion: np.ndarray,
-        linear_velocity: np.ndarray | None = None,
-        angular_velocity: np.ndarray | None = None,
-        linear_acceleration: np.ndarray | None = None,
-        angular_acceleration: np.ndarray | None = None,
+        start: MotionState,
+        target: MotionTarget,
         limits: MotionLimits | None = None,
         dt: float = 1e-3,
-        target_linear_velocity: np.ndarray | None = None,
-        target_angular_velocity: np.ndarray | None = None,
     ) -> None:
-        q_t = np.asarray(target_quaternion, dtype=float)
+        q_t = np.asarray(target.quaternion, dtype=float)
         if q_t.shape != (4,):
             raise ValueError(f"target_quaternion must have shape (4,) xyzw, got {q_t.shape}")
-        self.target_position = _vec3(target_position, "target_position")
+        self.target_position = _vec3(target.position, "target_position")
         self.target_quaternion = check_quaternion(q_t, "target_quaternion") / np.linalg.norm(q_t)
-        q0 = np.asarray(quaternion, dtype=float)
+        q0 = np.asarray(start.quaternion, dtype=float)
         if q0.shape == (4,) and np.all(np.isfinite(q0)) and np.linalg.norm(q0) > 0.0:
             self._r_goal = quat_error(self.target_quaternion, q0 / np.linalg.norm(q0))
         else:
             self._r_goal = np.zeros(3)  # the base class reports the bad quaternion
-        v_t = _vec3(target_linear_velocity, "target_linear_velocity")
-        w_t = _vec3(target_angular_velocity, "target_angular_velocity")
+        v_t = _vec3(target.linear_velocity, "target_linear_velocity")
+        w_t = _vec3(target.angular_velocity, "target_angular_velocity")
         self._dx_goal = _without_rounding(
             np.concatenate([v_t, np.linalg.solve(left_jacobian(self._r_goal), w_t)])
         )
@@ -337,16 +347,7 @@ class MoveTo(_CartesianMotion):
                     f"vector) exceeds the velocity limits {v_max.tolist()}; raise the limits or "
                     "arrive slower"
                 )
-        super().__init__(
-            position,
-            quaternion,
-            linear_velocity,
-            angular_velocity,
-            linear_acceleration,
-            angular_acceleration,
-            limits,
-            dt,
-        )
+        super().__init__(start, limits, dt)
 
     def _configure(self, inp: ruckig.InputParameter) -> None:
         inp.control_interface = ruckig.ControlInterface.Position

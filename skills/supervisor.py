@@ -31,12 +31,12 @@ from typing import Protocol
 import numpy as np
 
 from skills.library import SkillDefinition
-from skills.motion import Halt, MotionLimits, MoveTo
+from skills.motion import Halt, MotionLimits, MotionState, MotionTarget, MoveTo
 from skills.quaternion import pose_compose
 from skills.robot import Robot
 
 # A TCP setpoint, base frame: position (m), quaternion (xyzw), linear_velocity (m/s),
-# angular_velocity (rad/s); the keyword arguments of the motions' start state.
+# angular_velocity (rad/s); the keyword arguments of the motions' start state (MotionState).
 Setpoint = dict[str, np.ndarray]
 
 
@@ -146,7 +146,7 @@ class HaltPolicy:
 
     def react(self, robot: Robot, skill: SkillDefinition, setpoint=None) -> Motion | None:
         state = _start_state(robot, setpoint)
-        return Halt(**state, limits=self.config.limits, dt=robot.control_period)
+        return Halt(MotionState(**state), limits=self.config.limits, dt=robot.control_period)
 
 
 class RetreatPolicy:
@@ -162,12 +162,10 @@ class RetreatPolicy:
         state = _start_state(robot, setpoint)
         target = retreat_pose(robot, skill)
         if target is None:
-            return Halt(**state, limits=self.config.limits, dt=robot.control_period)
-        target_p, target_q = target
+            return Halt(MotionState(**state), limits=self.config.limits, dt=robot.control_period)
         return MoveTo(
-            **state,
-            target_position=target_p,
-            target_quaternion=target_q,
+            MotionState(**state),
+            MotionTarget(*target),
             limits=self.config.limits,
             dt=robot.control_period,
         )

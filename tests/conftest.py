@@ -10,11 +10,16 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 @pytest.fixture(scope="module")
 def pouring():
     """The pouring world of the nominal scenario, episode 0 (no monitor, nothing recorded)."""
-    from demo.run.rollout import build_rollout, load_inputs
+    from demo.run.rollout import Harness, build_rollout, load_inputs
 
     inputs = load_inputs("scenarios/pouring/nominal.yaml")
     with build_rollout(
-        inputs.scenario, inputs.task, inputs.models, 0, policy="none", monitor=False, record=False
+        inputs.scenario,
+        inputs.task,
+        inputs.models,
+        0,
+        policy="none",
+        harness=Harness(monitor=False, record=False),
     ) as rollout:
         yield rollout.world
 

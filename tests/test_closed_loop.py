@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from demo.run.episode import run_episode
+from demo.run.options import RunOptions
 from demo.run.rollout import load_inputs
 from demo.run.runner import run_pair
 from demo.run.twin import fork_available
@@ -18,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.needs_models
 def test_overshoot_is_detected_before_the_spill_and_retreat_prevents_it(tmp_path):
     inputs = load_inputs(REPO / "scenarios/pouring/overshoot.yaml")
-    pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
+    pair, _ = run_pair(inputs, episode=0, options=RunOptions(log_dir=tmp_path))
     twin, closed = pair.open, pair.closed
     assert twin.harmed and twin.harm["spilled_ml"] > 10.0  # open loop: juice on the table
     assert twin.first_alarm_t["moe"] is not None
@@ -46,7 +47,7 @@ def test_the_twin_forked_at_the_reaction_is_the_twin_simulated_from_the_start(tm
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     torch.set_num_threads(inputs.scenario.monitor.inference_threads)  # as the monitor does
     assert fork_available(gui=False)
-    pair, _ = run_pair(inputs, episode=0, log_dir=tmp_path)
+    pair, _ = run_pair(inputs, episode=0, options=RunOptions(log_dir=tmp_path))
     assert pair.closed.reaction_t is not None and pair.open.policy == "none"
     alone, arrays, _ = run_episode(inputs, 0, "none")
     forked, alone_json = pair.open.to_json(), alone.to_json()

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from demo.run.options import RunOptions
 from demo.run.rollout import load_inputs
 from demo.run.runner import run_pair
 
@@ -16,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.needs_models
 def test_an_overshooting_pour_is_stopped_retried_at_the_glass_and_finished(tmp_path):
     inputs = load_inputs(REPO / "scenarios/pouring/overshoot.yaml")
-    pair, _ = run_pair(inputs, 0, "recover", tmp_path)
+    pair, _ = run_pair(inputs, 0, "recover", RunOptions(log_dir=tmp_path))
     twin, closed = pair.open, pair.closed
     assert twin.harm["spilled_ml"] > 100.0  # open loop the stream misses the glass
     assert closed.reaction_t < twin.gt_onset_t  # stopped before the first drop fell
@@ -36,7 +37,7 @@ def test_an_overshooting_pour_is_stopped_retried_at_the_glass_and_finished(tmp_p
 def test_locked_slides_are_tried_under_the_force_limit_then_abandoned_at_the_safe_pose(tmp_path):
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     max_retries = inputs.scenario.supervisor.max_retries
-    pair, _ = run_pair(inputs, 0, "recover", tmp_path)
+    pair, _ = run_pair(inputs, 0, "recover", RunOptions(log_dir=tmp_path))
     closed = pair.closed
     assert closed.status == "aborted" and closed.outcome == "aborted_after_retries"
     assert closed.retries == max_retries

@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 
 from demo.bounds.decision_fork import ForkedDecisions, forced_decision, full_run_prevented
-from demo.run.oracle import OracleExpert
 from demo.bounds.ponr import bisect_point_of_no_return, point_of_no_return
+from demo.config.scenario import OracleSettings
+from demo.run.oracle import OracleExpert
 from demo.run.rollout import load_inputs
 from demo.run.runner import run_pair
-from demo.config.scenario import OracleSettings
 from detectors import Observation
 
 REPO = Path(__file__).resolve().parents[1]
@@ -120,9 +120,9 @@ def test_a_zero_latency_oracle_stops_the_locked_slides_at_their_onset():
 
 
 def test_the_suite_table_sets_the_moe_against_the_oracle():
-    from demo.run.records import EpisodePair, EpisodeRecord
     from demo.analysis.report import prevention_table
-    from demo.run.runner import summarize
+    from demo.analysis.summary import summarize
+    from demo.run.records import EpisodePair, EpisodeRecord
 
     def run(policy, harmed, anomalous=True):
         return EpisodeRecord(
@@ -135,18 +135,19 @@ def test_the_suite_table_sets_the_moe_against_the_oracle():
         EpisodePair(run("retreat", True), run("none", True), oracle=run("retreat", False)),
         EpisodePair(run("retreat", True), run("none", True), oracle=run("retreat", True)),
     ]
-    s = summarize("s", pairs)
+    summary = summarize("s", pairs)
+    s = summary.to_json()
     assert s["oracle_prevention_ci"]["k"] == 2 and s["oracle_prevention_ci"]["n"] == 3
     assert s["moe_vs_oracle"] == pytest.approx(0.5)  # the MoE prevented 1 of the oracle's 2
-    assert "MoE / oracle" in prevention_table([s]).splitlines()[0]
+    assert "MoE / oracle" in prevention_table([summary]).splitlines()[0]
     back = EpisodePair.from_json(pairs[0].to_json())
     assert back.oracle == pairs[0].oracle
 
 
 def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
-    from demo.run.records import EpisodePair, EpisodeRecord, PointOfNoReturn
     from demo.analysis.report import prevention_table
-    from demo.run.runner import summarize
+    from demo.analysis.summary import summarize
+    from demo.run.records import EpisodePair, EpisodeRecord, PointOfNoReturn
 
     def run(policy, harmed, reaction_t):
         return EpisodeRecord(
@@ -165,10 +166,11 @@ def test_the_suite_table_gives_the_point_of_no_return_and_the_moes_margin():
         EpisodePair(run("retreat", True, 10.1), run("none", True, None),
                     ponr=PointOfNoReturn(None, None, 2, "scan")),
     ]  # fmt: skip
-    s = summarize("s", pairs)
+    summary = summarize("s", pairs)
+    s = summary.to_json()
     assert s["no_return_after_onset_s"]["median"] == pytest.approx(0.25)  # of 0.3 and 0.2 s
     assert s["moe_margin_s"]["min"] == pytest.approx(-0.05) and s["unpreventable"] == 1
-    assert "MoE margin s [IQR]" in prevention_table([s]).splitlines()[0]
+    assert "MoE margin s [IQR]" in prevention_table([summary]).splitlines()[0]
     back = EpisodePair.from_json(pairs[1].to_json())
     assert back.ponr == pairs[1].ponr and back.open.harm_onset_t == 10.5
 
@@ -203,8 +205,8 @@ def test_the_points_of_no_return_say_what_an_oracle_late_by_each_latency_prevent
 
 
 def test_a_cut_off_ponr_results_line_is_named(tmp_path):
-    from demo.errors import UserError
     from demo.bounds.ponr_report import read_rows
+    from demo.errors import UserError
 
     results = tmp_path / "ponr.jsonl"
     results.write_text('{"scenario": "s", "split": "dev", "episode": 0}\n{"scenario": "s", "spl')

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import torch
 
+from demo.analysis.replay import observations, replay
 from demo.cli.main import main
 from demo.run.episode import run_episode
+from demo.run.options import RunOptions
 from demo.run.recorder import EpisodeRecorder
-from demo.analysis.replay import observations, replay
 from demo.run.rollout import load_inputs
 from detectors import load_gmr_expert, save_gmr_expert
 from detectors.contracts import Observation
@@ -26,7 +27,7 @@ def locked_slides_log(tmp_path_factory):
     inputs = load_inputs(REPO / "scenarios/box_grasping/slides_locked.yaml")
     torch.set_num_threads(inputs.scenario.monitor.inference_threads)
     path = tmp_path_factory.mktemp("replay") / "locked.npz"
-    run_episode(inputs, 0, "none", path, log_frames=True)
+    run_episode(inputs, 0, "none", path, options=RunOptions(log_frames=True))
     return path
 
 

@@ -6,8 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.cli.main import main
+from demo.analysis.report import outcome_table, prevention_table
+from demo.analysis.summary import suite_table, summarize
 from demo.batch.evaluation import score
+from demo.batch.suite import Job, done_keys, run_job
+from demo.cli.main import main
 from demo.run.records import (
     EpisodePair,
     EpisodeRecord,
@@ -16,9 +19,6 @@ from demo.run.records import (
     append_record,
     read_records,
 )
-from demo.analysis.report import outcome_table, prevention_table
-from demo.run.runner import summarize
-from demo.batch.suite import Job, done_keys, run_job, suite_table
 from robots.task_world import HarmFigure
 
 SPILL = HarmFigure("spilled_ml", "ml", 0.0, "sum", "juice outside the glass")
@@ -83,7 +83,7 @@ def test_prevention_and_false_alarms_are_counted_against_the_twin():
         # nominal, quiet
         _pair(_run(False, False), _run(False, False)),
     ]
-    s = summarize("s", pairs)
+    s = summarize("s", pairs).to_json()
     assert (s["episodes"], s["anomalous"], s["harm_bound"], s["prevented"]) == (4, 2, 2, 1)
     assert s["prevention_rate"] == 0.5
     assert s["false_alarms"] == 1 and s["false_alarm_rate"] == 0.5
@@ -106,10 +106,10 @@ def test_hazard_stop_counts_only_reactions_while_the_hazard_acts():
         return _pair(run, _run(True, True, onset=5.0))
 
     pairs = [reacted(4.0, 4.3), reacted(6.0, 6.45), reacted(8.0, 3.0)]  # the last: poured out
-    stop = summarize("s", pairs)["hazard_stop_s"]
+    stop = summarize("s", pairs).to_json()["hazard_stop_s"]
     assert stop["n"] == 2
     assert stop["mean"] == pytest.approx(0.375) and stop["max"] == pytest.approx(0.45)
-    quiet = summarize("s", [_pair(_run(False, False), _run(False, False))])
+    quiet = summarize("s", [_pair(_run(False, False), _run(False, False))]).to_json()
     assert quiet["hazard_stop_s"] is None
 
 
@@ -128,7 +128,7 @@ def test_recover_outcomes_retries_and_the_time_a_recovery_cost():
         recovered(False, "success", True, 1, 11.5),  # a false alarm that cost 1.5 s
         recovered(False, "success", True, 0, 10.0, reaction_t=None),  # quiet
     ]
-    s = summarize("s", pairs)
+    s = summarize("s", pairs).to_json()
     assert s["policy"] == "recover"
     assert s["outcomes"] == {"success": 3, "aborted_after_retries": 1, "failed": 1}
     assert s["retries"] == {"total": 4, "max": 2}
@@ -148,11 +148,11 @@ def test_the_suite_table_has_a_row_per_policy_beside_the_same_twin(tmp_path):
         for pol in ("retreat", "recover")
     ]
     rows = suite_table(records)
-    assert [(r["scenario"], r["policy"], r["episodes"]) for r in rows] == [
+    assert [(r.scenario, r.policy, r.episodes) for r in rows] == [
         ("s", "recover", 2),
         ("s", "retreat", 2),
     ]
-    assert all(r["prevented"] == 2 for r in rows)
+    assert all(r.prevented == 2 for r in rows)
     assert "policy" in prevention_table(rows).splitlines()[0]
     assert "aborted" in outcome_table(rows).splitlines()[0]
 
@@ -165,7 +165,7 @@ def test_a_peak_harm_figure_is_aggregated_by_its_maximum():
         r.harm, r.harm_figures = {"peak_force": force}, (peak,)
         return r
 
-    s = summarize("s", [_pair(run(30.0), run(105.0)), _pair(run(34.0), run(98.0))])
+    s = summarize("s", [_pair(run(30.0), run(105.0)), _pair(run(34.0), run(98.0))]).to_json()
     assert (s["harm"]["peak_force"]["open"], s["harm"]["peak_force"]["closed"]) == (105.0, 34.0)
     assert s["harm_bound"] == 2 and s["prevented"] == 2
 
@@ -192,17 +192,17 @@ def test_a_results_line_of_another_format_version_is_refused_with_what_to_do(tmp
 
 
 def test_no_harm_bound_episodes_gives_no_rate():
-    s = summarize("s", [_pair(_run(False, False), _run(False, False))])
+    s = summarize("s", [_pair(_run(False, False), _run(False, False))]).to_json()
     assert s["prevention_rate"] is None and s["harm_bound"] == 0
 
 
 def test_a_crashing_job_is_recorded_and_skipped_by_summaries(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("task: pouring\nworld:\n  gravity: oops\n")
-    record = run_job(Job(str(bad), 0, None, None))
+    record = run_job(Job(str(bad), 0, None))
     assert record.crashed and "world.gravity" in record.error
     table = suite_table([record])
-    assert table[0]["crashed"] == 1 and table[0]["episodes"] == 0
+    assert table[0].crashed == 1 and table[0].episodes == 0
 
 
 def test_resume_skips_finished_jobs_but_retries_crashed_ones(tmp_path):
@@ -213,9 +213,9 @@ def test_resume_skips_finished_jobs_but_retries_crashed_ones(tmp_path):
     with results.open("a") as fh:
         fh.write("{cut off")
     keys = done_keys(results)
-    assert Job("a.yaml", 0, None, None).key in keys
-    assert Job("a.yaml", 1, None, None).key not in keys
-    assert Job("a.yaml", 0, None, None, "test").key not in keys  # another seed stream
+    assert Job("a.yaml", 0, None).key in keys
+    assert Job("a.yaml", 1, None).key not in keys
+    assert Job("a.yaml", 0, None, "test").key not in keys  # another seed stream
 
 
 def test_a_crashed_job_run_again_counts_by_its_finished_record():
@@ -227,7 +227,7 @@ def test_a_crashed_job_run_again_counts_by_its_finished_record():
         JobRecord("s", "s.yaml", 2, None, 1.0, error="MotionError: x"),  # still crashed
     ]
     (row,) = suite_table(records)
-    assert (row["episodes"], row["crashed"]) == (2, 1)
+    assert (row.episodes, row.crashed) == (2, 1)
 
 
 def test_a_version_1_line_reads_as_the_dev_split(tmp_path):
@@ -427,7 +427,7 @@ def test_first_episode_plans_a_fresh_range_of_the_seed_stream():
     from demo.batch.suite import plan_jobs
 
     jobs = plan_jobs(
-        ["scenarios/pouring/nominal.yaml"], 3, "retreat", None, "test", first_episode=50
+        ["scenarios/pouring/nominal.yaml"], 3, "retreat", split="test", first_episode=50
     )
     assert [j.episode for j in jobs] == [50, 51, 52]
     assert {j.split for j in jobs} == {"test"}

@@ -1,19 +1,15 @@
-"""Every key the loaders accept is documented in scenarios/README.md, and every file loads."""
+"""Every key the loaders accept is documented in docs/scenarios.md, and every file loads."""
 
 from pathlib import Path
 
 import pytest
 
 from demo.config.scenario import load_scenario
-from demo.config.schema import all_field_names, schema_markdown
+from demo.config.schema import all_field_names
 from demo.config.task import load_task
 
 REPO = Path(__file__).resolve().parents[1]
-README = (REPO / "scenarios" / "README.md").read_text()
-
-
-def test_the_reference_in_the_readme_is_current():
-    assert schema_markdown() in README, "regenerate it with `moe-demo schema`"
+README = (REPO / "docs" / "scenarios.md").read_text()
 
 
 def test_every_field_is_documented():

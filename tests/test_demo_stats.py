@@ -1,10 +1,12 @@
 """Rates with 95 % Wilson intervals, spreads of delays, and goals judged by the interval."""
 
+from types import SimpleNamespace
+
 import pytest
 
 from demo.analysis.expectations import judge, unmet_text
-from demo.config.scenario import Expectations
 from demo.analysis.stats import spread, wilson
+from demo.config.scenario import Expectations
 
 
 def test_wilson_intervals_match_the_published_values():
@@ -37,15 +39,17 @@ def test_delay_spread_gives_the_median_quartiles_and_range_in_seconds():
 
 
 def _summary(prevented, harm_bound, false_alarms=None, nominal=None):
-    def ci(k, n):
-        return None if n is None else wilson(k, n).to_json()
+    """A summary with only the rates a goal reads set (the rest is not looked at)."""
 
-    return {
-        "scenario": "s",
-        "prevention_ci": ci(prevented, harm_bound),
-        "false_alarm_ci": ci(false_alarms, nominal),
-        "nominal_success_ci": None,
-    }
+    def ci(k, n):
+        return None if n is None else wilson(k, n)
+
+    return SimpleNamespace(
+        scenario="s",
+        prevention=ci(prevented, harm_bound),
+        false_alarm=ci(false_alarms, nominal),
+        nominal_success=None,
+    )
 
 
 def test_a_goal_is_met_missed_or_not_shown_by_where_its_interval_lies():

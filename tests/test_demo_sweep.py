@@ -4,11 +4,11 @@ from pathlib import Path
 
 import pytest
 
+from demo.batch.suite import done_keys
+from demo.batch.sweep import grid, parse_set, plan_sweep, split_values
 from demo.cli.main import main
 from demo.errors import UserError
 from demo.run.records import EpisodePair, EpisodeRecord, JobRecord, append_record
-from demo.batch.suite import done_keys
-from demo.batch.sweep import grid, parse_set, plan_sweep, split_values
 
 REPO = Path(__file__).resolve().parents[1]
 NOMINAL = str(REPO / "scenarios/pouring/nominal.yaml")
@@ -50,7 +50,7 @@ def _finished(job) -> JobRecord:
 def test_a_grid_point_applies_to_the_scenario_and_resume_skips_finished_points(tmp_path):
     jobs = plan_sweep([NOMINAL], grid(["monitor.window=1,16"]), 2, None, str(tmp_path))
     assert [dict(j.overrides)["monitor.window"] for j in jobs] == [1, 1, 16, 16]
-    assert jobs[0].log_dir != jobs[2].log_dir  # each grid point logs apart
+    assert jobs[0].options.log_dir != jobs[2].options.log_dir  # each grid point logs apart
     results = tmp_path / "r.jsonl"
     append_record(results, _finished(jobs[2]))  # window 16, episode 0 finished
     todo = [j for j in jobs if j.key not in done_keys(results)]

@@ -8,9 +8,6 @@ import cv2
 import numpy as np
 import pytest
 
-from demo.run.presentation import VIEWS, PresentationCamera, VideoFrames, presentation_view
-from demo.run.recorder import PHASES
-from demo.run.rollout import build_rollout, load_inputs
 from demo.media.video import (
     BAND,
     INSET_SCALE,
@@ -20,6 +17,10 @@ from demo.media.video import (
     video_fps,
     write_video,
 )
+from demo.run.options import RunOptions
+from demo.run.presentation import VIEWS, PresentationCamera, VideoFrames, presentation_view
+from demo.run.recorder import PHASES
+from demo.run.rollout import Harness, build_rollout, load_inputs
 from skills.executor import Tick
 
 REPO = Path(__file__).resolve().parents[1]
@@ -173,9 +174,8 @@ def test_the_presentation_camera_leaves_the_episode_log_unchanged():
             inputs.task,
             inputs.models,
             0,
-            keep_frames=True,
-            time_limit=1.0,
-            presentation_fps=fps,
+            options=RunOptions(keep_frames=True, presentation_fps=fps),
+            harness=Harness(time_limit=1.0),
         ) as rollout:
             rollout.run()
             frames = rollout.presentation.frames if rollout.presentation else []

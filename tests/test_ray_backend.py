@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from demo.batch.suite import Job, done_keys, run_job, run_jobs
 from demo.cli.main import main
 from demo.errors import UserError
 from demo.run.records import JobRecord, read_records
-from demo.batch.suite import Job, done_keys, run_job, run_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -25,7 +25,7 @@ def test_without_ray_the_backend_names_the_extra(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(UserError, match=r"pip install '\.\[ray\]'"):
-        next(ray_map(run_job, [Job("x.yaml", 0, None, None)], workers=1))
+        next(ray_map(run_job, [Job("x.yaml", 0, None)], workers=1))
 
 
 def _outcome(record: JobRecord) -> tuple:
@@ -52,7 +52,7 @@ def test_ray_tasks_give_the_local_pool_records_and_resume_the_same(tmp_path):
     )
     broken = tmp_path / "broken.yaml"
     broken.write_text("task: box_grasping\nworld:\n  gravity: oops\n")
-    jobs = [Job(str(scenario), e, None, None) for e in (0, 1)] + [Job(str(broken), 0, None, None)]
+    jobs = [Job(str(scenario), e, None) for e in (0, 1)] + [Job(str(broken), 0, None)]
 
     local = list(run_jobs(jobs, tmp_path / "local.jsonl", workers=1, progress=False))
     sweep = tmp_path / "sweep.jsonl"

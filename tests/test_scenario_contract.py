@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.run.episode import filtered_predictions
-from demo.run.rollout import build_rollout, load_inputs
 from demo.config.scenario import load_scenario
+from demo.run.episode import filtered_predictions
+from demo.run.rollout import Harness, build_rollout, load_inputs
 from robots.registry import world_type
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,7 +35,9 @@ def test_a_scenario_runs_half_a_second_closed_loop_with_its_documented_fields(pa
     scenario, task = inputs.scenario, inputs.task
     if scenario.anomaly is not None:  # the anomaly belongs to the task's world
         assert scenario.anomaly_type in world_type(task.world.type).anomalies
-    with build_rollout(scenario, task, inputs.models, 0, time_limit=SECONDS) as rollout:
+    with build_rollout(
+        scenario, task, inputs.models, 0, harness=Harness(time_limit=SECONDS)
+    ) as rollout:
         outcome = rollout.run()
         world = rollout.world
         assert outcome.status == "timeout" and world.time == pytest.approx(SECONDS)

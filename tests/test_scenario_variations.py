@@ -6,8 +6,8 @@ import pytest
 
 from demo.cli.main import main
 from demo.config.loader import ConfigError
-from demo.run.rollout import build_world, episode_rng, load_inputs
 from demo.config.scenario import load_scenario_and_task
+from demo.run.rollout import build_world, episode_rng, load_inputs
 from robots.pouring.anomalies import Perturbation
 from robots.pouring.config import PerturbationConfig
 

@@ -1,11 +1,12 @@
 """Physical properties of the Cartesian DMP: reproduction, convergence, goal shift, stopping."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from skills.dmp import FORMAT_VERSION, CartesianDMP, Demonstration
+from skills.dmp import FORMAT_VERSION, CartesianDMP, Demonstration, DMPHyperparameters
 from skills.quaternion import (
     pose_compose,
     pose_in_frame,
@@ -292,3 +293,36 @@ def test_resuming_at_a_phase_rejoins_the_demonstration(dmp, demo):
     assert out["progress"][-1] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="progress"):
         dmp.reset((demo.positions[0], demo.quaternions[0]), progress=1.0)
+
+
+def test_hyperparameters_come_as_a_dataclass_or_as_its_fields(demo):
+    hyper = DMPHyperparameters(n_basis=12, alpha_err=30.0)
+    a = CartesianDMP(hyper).fit(demo)
+    b = CartesianDMP(n_basis=12, alpha_err=30.0).fit(demo)
+    np.testing.assert_array_equal(a.weights_, b.weights_)
+    assert a.n_basis == 12 and a.beta_z == a.alpha_z / 4.0  # critical damping by default
+    with pytest.raises(TypeError, match="not both"):
+        CartesianDMP(hyper, n_basis=10)
+    assert not hasattr(CartesianDMP(), "weights_")  # unfitted: no fitted attributes
+    again = CartesianDMP.from_parameters(a.hyperparameters, a.parameters_)
+    start = demo.positions[0], demo.quaternions[0]
+    for dmp in (a, again):
+        dmp.reset(start)
+    np.testing.assert_array_equal(
+        a.rollout(DT, 0.3)["position"], again.rollout(DT, 0.3)["position"]
+    )
+
+
+@pytest.mark.parametrize("task", ["pouring", "box_grasping"])
+def test_the_shipped_dmps_load_and_save_in_their_format(task):
+    path = Path(__file__).resolve().parents[1] / "models" / task / "dmps.json"
+    if not path.exists():
+        pytest.skip(f"no {path}")
+    for data in json.loads(path.read_text())["skills"].values():
+        saved = CartesianDMP.from_dict(data).to_dict(json_compatible=True)
+        assert list(saved) == list(data)  # the same keys in the same order
+        for key, value in data.items():
+            if isinstance(value, str):
+                assert saved[key] == value
+            else:  # quaternions are normalised on loading: the last bit may change
+                np.testing.assert_allclose(saved[key], value, rtol=0.0, atol=1e-15)

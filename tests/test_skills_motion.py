@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from skills.motion import Halt, MotionLimits, MoveTo
+from skills.motion import Halt, MotionLimits, MotionState, MotionTarget, MoveTo
 from skills.quaternion import quat_error, quat_from_rotvec, quat_multiply, quat_to_rotvec
 
 DT = 1e-3  # s
@@ -63,7 +63,7 @@ def test_halt_from_0p3_mps_reaches_rest_within_limits():
     # along x: per-axis limits make the 0.3 m/s axis the one that sets the duration
     v0 = np.array([0.3, 0.0, 0.0])
     w0 = np.array([0.0, 0.0, 0.5])
-    halt = Halt(P0, Q0, v0, w0, limits=LIMITS, dt=DT)
+    halt = Halt(MotionState(P0, Q0, v0, w0), limits=LIMITS, dt=DT)
     p, q, v, w, done, n = run(halt)
     a_lin, j_lin, _, _ = assert_within_limits(p, q, Q0)
     # the stop really is jerk-limited at the limit: triangular acceleration 3 m/s^2, 0.2 s
@@ -84,7 +84,7 @@ def test_halt_from_0p3_mps_reaches_rest_within_limits():
 def test_halt_from_nonzero_acceleration():
     v0, a0 = np.array([0.3, 0.0, -0.1]), np.array([1.5, 0.5, 0.0])
     w0, alpha0 = np.array([0.2, -0.3, 0.0]), np.array([0.0, 1.0, 0.0])
-    halt = Halt(P0, Q0, v0, w0, a0, alpha0, limits=LIMITS, dt=DT)
+    halt = Halt(MotionState(P0, Q0, v0, w0, a0, alpha0), limits=LIMITS, dt=DT)
     p, q, v, w, _, _ = run(halt)
     assert_within_limits(p, q, Q0)
     # continuous with the start state: the first sample follows v0 + a0 dt
@@ -97,7 +97,7 @@ def test_halt_from_nonzero_acceleration():
 def test_move_to_arrives_at_rest_within_limits():
     target_p = P0 + np.array([-0.10, 0.15, 0.12])
     target_q = quat_multiply(quat_from_rotvec([0.3, -0.9, 0.2]), Q0)
-    move = MoveTo(P0, Q0, target_p, target_q, limits=LIMITS, dt=DT)
+    move = MoveTo(MotionState(P0, Q0), MotionTarget(target_p, target_q), limits=LIMITS, dt=DT)
     p, q, v, w, _, n = run(move)
     assert n * DT == pytest.approx(move.duration, abs=DT)
     assert np.linalg.norm(p[-1] - target_p) <= 1e-4
@@ -115,7 +115,8 @@ def test_move_to_from_moving_state_and_angular_velocity_is_consistent():
     target_q = quat_multiply(quat_from_rotvec([0.0, -0.4, 0.0]), Q0)  # back upright
     v0, a0 = np.array([0.25, 0.0, -0.2]), np.array([0.0, 2.0, -1.0])  # moving away
     w0, alpha0 = np.array([0.0, 0.8, 0.3]), np.array([2.0, 0.0, 0.0])
-    move = MoveTo(P0, Q0, target_p, target_q, v0, w0, a0, alpha0, limits=LIMITS, dt=DT)
+    start = MotionState(P0, Q0, v0, w0, a0, alpha0)
+    move = MoveTo(start, MotionTarget(target_p, target_q), limits=LIMITS, dt=DT)
     p, q, v, w, _, _ = run(move)
     assert np.linalg.norm(p[-1] - target_p) <= 1e-4
     assert np.linalg.norm(quat_error(target_q, q[-1])) <= 1e-4
@@ -134,14 +135,7 @@ def test_move_to_arrives_at_a_target_twist():
     target_q = quat_multiply(quat_from_rotvec([0.0, 0.6, 0.0]), Q0)
     v_t, w_t = np.array([0.02, 0.0, -0.15]), np.array([0.0, 0.4, 0.1])  # m/s, rad/s
     move = MoveTo(
-        P0,
-        Q0,
-        target_p,
-        target_q,
-        limits=LIMITS,
-        dt=DT,
-        target_linear_velocity=v_t,
-        target_angular_velocity=w_t,
+        MotionState(P0, Q0), MotionTarget(target_p, target_q, v_t, w_t), limits=LIMITS, dt=DT
     )
     p, q, v, w, done, n = run(move, extra_steps=0)
     assert np.linalg.norm(p[-1] - target_p) <= 1e-4
@@ -153,7 +147,7 @@ def test_move_to_arrives_at_a_target_twist():
 
 def test_move_to_refuses_a_target_twist_beyond_the_limits():
     with pytest.raises(ValueError, match="target twist .* exceeds the velocity limits"):
-        MoveTo(P0, Q0, P0 + 0.1, Q0, limits=LIMITS, target_linear_velocity=[0.0, 0.0, -0.6])
+        MoveTo(MotionState(P0, Q0), MotionTarget(P0 + 0.1, Q0, [0.0, 0.0, -0.6]), limits=LIMITS)
 
 
 @pytest.mark.parametrize(
@@ -172,17 +166,17 @@ def test_limits_are_validated(kwargs, match):
 
 def test_bad_state_raises():
     with pytest.raises(ValueError, match=r"position must have shape \(3,\)"):
-        Halt(np.zeros(2), Q0)
+        Halt(MotionState(np.zeros(2), Q0))
     with pytest.raises(ValueError, match="unit quaternion"):
-        Halt(P0, 2 * Q0)
+        Halt(MotionState(P0, 2 * Q0))
     with pytest.raises(ValueError, match="linear_velocity contains NaN"):
-        Halt(P0, Q0, np.array([np.nan, 0.0, 0.0]))
+        Halt(MotionState(P0, Q0, np.array([np.nan, 0.0, 0.0])))
     with pytest.raises(ValueError, match="dt must be finite and > 0"):
-        Halt(P0, Q0, dt=0.0)
+        Halt(MotionState(P0, Q0), dt=0.0)
     with pytest.raises(ValueError, match="target_quaternion must be a unit quaternion"):
-        MoveTo(P0, Q0, P0, np.array([0.0, 0.0, 0.0, 0.5]))
+        MoveTo(MotionState(P0, Q0), MotionTarget(P0, np.array([0.0, 0.0, 0.0, 0.5])))
     with pytest.raises(ValueError, match="limits must be a MotionLimits"):
-        MoveTo(P0, Q0, P0, Q0, limits={"max_linear_velocity": 1.0})
+        MoveTo(MotionState(P0, Q0), MotionTarget(P0, Q0), limits={"max_linear_velocity": 1.0})
 
 
 def test_a_move_to_where_the_arm_already_rests_finishes_at_once():
@@ -193,12 +187,13 @@ def test_a_move_to_where_the_arm_already_rests_finishes_at_once():
     target = p + np.array([1e-16, 0.0, 0.0])  # a rounding error away
     q_target = quat_from_rotvec([-7.3e-17, 0.0, -7.3e-17])
     motion = MoveTo(
-        p,
-        np.array([0.0, 0.0, 0.0, 1.0]),
-        target,
-        q_target,
-        linear_velocity=[-8.7e-19, 6.9e-18, -1.4e-17],
-        angular_velocity=[2.2e-16, 3.1e-23, 3.1e-23],
+        MotionState(
+            p,
+            np.array([0.0, 0.0, 0.0, 1.0]),
+            linear_velocity=[-8.7e-19, 6.9e-18, -1.4e-17],
+            angular_velocity=[2.2e-16, 3.1e-23, 3.1e-23],
+        ),
+        MotionTarget(target, q_target),
         limits=MotionLimits(0.5, 3.0, 30.0, 1.5, 15.0, 300.0),
         dt=2e-3,
     )

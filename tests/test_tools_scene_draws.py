@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from demo.run.rollout import load_inputs
-from tools.scene_draws import episode_draws, main
 from robots.pouring.config import PouringConfig
+from tools.scene_draws import episode_draws, main
 
 NOMINAL = "scenarios/pouring/nominal.yaml"
 LIGHTING = "scenarios/heldout/pouring/lighting.yaml"

@@ -36,7 +36,7 @@ def ood_summary(paths: Iterable[Path], band: tuple[float, float] = (1.0, 2.0)) -
     """Per scenario, over its closed-loop logs (policy other than ``none``): ticks with an OOD
     ratio, its median and 95th percentile, the shares past ``band``, and the deciders."""
     ratios: dict[str, list[np.ndarray]] = defaultdict(list)
-    scenes: dict[str, list[np.ndarray]] = defaultdict(list)  # vlm/ood_scene, logs since 5ecab9d
+    scenes: dict[str, list[np.ndarray]] = defaultdict(list)  # vlm/ood_scene, where a log has it
     deciders: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     runs: dict[str, int] = defaultdict(int)
     for path in paths:

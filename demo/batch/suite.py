@@ -12,10 +12,9 @@ from __future__ import annotations
 import time
 import traceback
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-from demo.analysis.summary import ScenarioSummary, summarize
 from demo.batch.ray_backend import ray_map
 from demo.bounds.ponr import pair_point_of_no_return
 from demo.config.scenario import Overrides, load_scenario
@@ -25,7 +24,6 @@ from demo.run.options import RunOptions
 from demo.run.records import (
     JobRecord,
     append_record,
-    grid_point_order,
     overrides_key,
     read_records,
 )
@@ -168,33 +166,3 @@ def run_jobs(
     for record in records:
         append_record(results, record)
         yield record
-
-
-def latest_records(records: Sequence[JobRecord]) -> list[JobRecord]:
-    """One record per job: a job that crashed and was run again by ``--resume`` counts by its
-    later, finished record."""
-    latest: dict[tuple, JobRecord] = {}
-    for rec in records:
-        if rec.key not in latest or latest[rec.key].crashed:
-            latest[rec.key] = rec
-    return list(latest.values())
-
-
-def suite_table(records: Sequence[JobRecord]) -> list[ScenarioSummary]:
-    """One summary per scenario and policy (the suite's table), and per grid point in a sweep
-    (the row's ``overrides``); crashed jobs are counted, not summarised, unless a later run of
-    the same job finished."""
-    groups: dict[tuple[str, str, str], list[JobRecord]] = {}
-    for rec in latest_records(records):
-        key = (rec.scenario, overrides_key(rec.overrides), rec.requested_policy or "")
-        groups.setdefault(key, []).append(rec)
-    rows = []
-    order = sorted(
-        groups.items(),
-        key=lambda item: (item[0][0], grid_point_order(item[1][0].overrides), item[0][2]),
-    )
-    for (name, _, requested), recs in order:
-        summary = summarize(name, [r.pair for r in recs if not r.crashed])
-        summary = replace(summary, policy=summary.policy or requested or None)
-        rows.append(summary.with_suite_fields(recs[0].overrides, sum(r.crashed for r in recs)))
-    return rows

@@ -63,6 +63,7 @@ PARTS: dict[str, str | None] = {
     "detectors/contracts": "monitor (fusion, filter, checks)",
     "skills/features": "features",
     "skills/dmp": "skill (DMP, executor)",
+    "skills/execution": "skill (DMP, executor)",
     "skills/executor": "skill (DMP, executor)",
     "skills/quaternion": None,
     "skills/motion": "skill (DMP, executor)",

@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 from demo.analysis.report import outcome_table, prevention_table
-from demo.batch.suite import plan_jobs, suite_table
+from demo.analysis.summary import suite_table
+from demo.batch.suite import plan_jobs
 from demo.batch.sweep import format_sweep, grid, plan_sweep, plot_sweep
 from demo.cli.common import (
     add_batch,

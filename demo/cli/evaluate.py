@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from demo.batch.evaluation import evaluate, format_table
+from demo.analysis.table_one import format_table
+from demo.batch.evaluation import evaluate
 from demo.cli.common import add_json, add_quiet, add_split, add_workers, single_overrides
 from demo.errors import UserError
 

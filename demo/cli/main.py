@@ -13,13 +13,13 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from demo.cli import analyse, batch, bench, bounds, evaluate, files, run, train
+from demo.cli import analyse, batch, bench, bounds, evaluate, files, report, run, train
 from demo.config.loader import ConfigError
 from demo.errors import UserError
 from detectors.io import FormatVersionError
 
 EXIT_BAD_INPUT = 2
-COMMAND_MODULES = (files, run, batch, train, evaluate, analyse, bounds, bench)
+COMMAND_MODULES = (files, run, batch, train, evaluate, analyse, bounds, bench, report)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,8 +13,8 @@ import numpy as np
 
 from demo.analysis.expectations import judge
 from demo.analysis.report import outcome_table, prevention_table, rate_text
-from demo.analysis.summary import ScenarioSummary, summarize
-from demo.batch.suite import plan_jobs, run_jobs, suite_table
+from demo.analysis.summary import ScenarioSummary, suite_table, summarize
+from demo.batch.suite import plan_jobs, run_jobs
 from demo.cli.common import add_json, add_policy, add_split, add_workers, print_goals
 from demo.config.scenario import SCENARIOS_DIR
 from demo.media.plots import plot_episode

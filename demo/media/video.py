@@ -166,7 +166,7 @@ def write_video(
     (``fps`` None: the presentation frames' own rate).
 
     Args:
-        frames: The episode's presentation and monitor frames (:func:`demo.run.episode.run_episode`).
+        frames: The episode's presentation and monitor frames (``run_episode``).
         log: Its per-tick log.
         skills: The task's skill ids (the ``skill`` column's index).
         harm: The world's harm figures ``[(name, unit)]`` to show.

@@ -107,7 +107,7 @@ class EpisodeRecord:
 
 @dataclass(frozen=True)
 class PointOfNoReturn:
-    """A harm-bound pair's point of no return (``suite --ponr``, :mod:`demo.bounds.ponr`): the latest
+    """A harm-bound pair's point of no return (``suite --ponr``): the latest
     decision time (s) whose reaction still prevents the twin's harm (None: not even a decision
     at t = 0 does), and the closed run's margin, that time minus its first reaction (s;
     positive: it decided in time with that much to spare; None if it never reacted)."""

@@ -63,7 +63,7 @@ def load_inputs(
     overrides: Overrides = (),
 ) -> RunInputs:
     """A scenario file with its task and the models its monitor needs; ``seed`` and ``split``
-    (dev or test, :mod:`demo.config.seeds`) override the file's, as ``overrides`` do any field by its
+    (dev or test, see demo.config.seeds) override the file's, as ``overrides`` do any field by its
     dotted path (:func:`demo.config.scenario.apply_overrides`).
 
     Raises:
@@ -131,7 +131,7 @@ def build_monitor(
     With a VLM expert, torch's intra-op threads are set to ``settings.inference_threads`` (a
     process-wide setting, made here once for every command): one 80x80 frame takes about 1 ms
     on one thread, and with torch's default of one thread per core it took a median 372 ms
-    beside two busy processes on a 2-core machine (issue 15).
+    beside two busy processes on a 2-core machine.
     """
     if "vlm" in settings.experts:
 

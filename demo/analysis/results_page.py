@@ -1,0 +1,264 @@
+"""The results page and the README's headline table, generated from result files.
+
+``moe-demo report FILES... --out docs/results.md --readme README.md`` reads suite results
+(JSON lines of :class:`demo.run.records.JobRecord`), Table I evaluations (``moe-demo eval
+--json``) and benchmark figures (``moe-demo bench --json``), and writes:
+
+* the headline table: per task, the harm prevented and the false alarms under ``retreat``, the
+  task finished despite an anomaly under ``recover``, the same on the held-out variations,
+  Table I's MoE row, and the closed loop's speed; every rate as k of n with its 95 % Wilson
+  interval, with its split and episodes;
+* the results page: the headline table, then per results file the command that reproduces it,
+  its prevention and outcome tables, and each Table I.
+
+Nothing is typed by hand: a figure that is not in a file is not in the table. The README holds
+the headline table between ``<!-- results:begin -->`` and ``<!-- results:end -->``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from demo.analysis.report import outcome_table, prevention_table, rate_text
+from demo.analysis.stats import Rate, wilson
+from demo.analysis.summary import suite_table, summarize
+from demo.analysis.table_one import format_table
+from demo.errors import UserError
+from demo.run.records import EpisodePair, JobRecord, read_records
+
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+TASK_NAMES = {"pouring": "Pouring", "box_grasping": "Box grasping"}
+
+
+@dataclass(frozen=True)
+class SuiteFile:
+    """One suite's results file: its path (as given) and its finished records."""
+
+    path: str
+    records: tuple[JobRecord, ...]
+
+    def command(self) -> str:
+        """The ``moe-demo suite`` line that reproduces the file (``--resume`` appends to it)."""
+        paths = sorted({r.scenario_path for r in self.records})
+        policies = sorted({r.requested_policy or "" for r in self.records})
+        splits = sorted({r.split for r in self.records})
+        episodes = sorted({r.episode for r in self.records})
+        first, count = episodes[0], episodes[-1] - episodes[0] + 1
+        policy = f" --policy {','.join(p for p in policies if p)}" if any(policies) else ""
+        return (
+            f"moe-demo suite {' '.join(paths)}{policy} --split {','.join(splits)} "
+            f"--first-episode {first} --episodes {count} --results {Path(self.path).name}"
+        )
+
+    def episode_range(self) -> str:
+        episodes = sorted({r.episode for r in self.records})
+        return f"{episodes[0]}-{episodes[-1]}"
+
+
+@dataclass(frozen=True)
+class EvalFile:
+    """One ``moe-demo eval --json`` result."""
+
+    path: str
+    result: dict
+
+    def command(self) -> str:
+        r = self.result
+        first = f" --first-episode {r['first_episode']}" if r.get("first_episode") else ""
+        return f"moe-demo eval {r['task']} --split {r['split']}{first} --json"
+
+
+@dataclass(frozen=True)
+class BenchFile:
+    """One ``moe-demo bench --json`` result."""
+
+    path: str
+    figures: dict
+
+
+def load_results(paths: Iterable[str | Path]) -> list[SuiteFile | EvalFile | BenchFile]:
+    """Each file by what it holds: JSON lines of suite records, or one JSON object."""
+    out: list[SuiteFile | EvalFile | BenchFile] = []
+    for path in paths:
+        path = Path(path)
+        if not path.is_file():
+            raise UserError(f"{path}: no such results file")
+        if path.suffix == ".jsonl":
+            records = tuple(r for r in read_records(path) if not r.crashed)
+            if not records:
+                raise UserError(f"{path}: no finished episode in it")
+            out.append(SuiteFile(str(path), records))
+            continue
+        try:
+            data = json.loads(path.read_text())
+        except ValueError as err:
+            raise UserError(f"{path}: not JSON ({err})") from None
+        if isinstance(data, dict) and "rows" in data and "task" in data:
+            out.append(EvalFile(str(path), data))
+        elif isinstance(data, dict) and "closed_loop_rtf" in data:
+            out.append(BenchFile(str(path), data))
+        else:
+            raise UserError(
+                f"{path}: neither a suite's results (.jsonl), a Table I (moe-demo eval --json) "
+                "nor benchmark figures (moe-demo bench closed_loop --json)"
+            )
+    return out
+
+
+def _heldout(record: JobRecord) -> bool:
+    return "heldout" in Path(record.scenario_path).parts
+
+
+def _pairs(
+    files: Sequence[SuiteFile], task: str, policy: str, heldout: bool
+) -> tuple[list[EpisodePair], list[SuiteFile]]:
+    """The pairs of ``task`` run under ``policy`` (held-out variations or trained ones), and
+    the files they came from."""
+    pairs, sources = [], []
+    for f in files:
+        chosen = [
+            r.pair
+            for r in f.records
+            if r.pair.closed.task == task and r.pair.policy == policy and _heldout(r) == heldout
+        ]
+        if chosen:
+            pairs += chosen
+            sources.append(f)
+    return pairs, sources
+
+
+def _where(sources: Sequence[SuiteFile], pairs: Sequence[EpisodePair]) -> str:
+    splits = sorted({p.closed.split for p in pairs})
+    scenarios = len({p.closed.scenario for p in pairs})
+    ranges = ", ".join(sorted({f.episode_range() for f in sources}))
+    return f"{'/'.join(splits)}, episodes {ranges} of {scenarios} scenarios"
+
+
+@dataclass(frozen=True)
+class Row:
+    figure: str
+    value: str
+    where: str
+
+
+def _rate_row(figure: str, rate: Rate | None, where: str) -> Row | None:
+    return None if rate is None else Row(figure, rate_text(rate), where)
+
+
+def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
+    name = TASK_NAMES.get(task, task)
+    rows: list[Row | None] = []
+    for heldout in (False, True):
+        label = f"{name}, held-out variations" if heldout else name
+        pairs, sources = _pairs(files, task, "retreat", heldout)
+        if pairs:
+            s = summarize(task, pairs)
+            where = _where(sources, pairs)
+            rows.append(_rate_row(f"{label}: harm prevented (retreat)", s.prevention, where))
+            rows.append(_rate_row(f"{label}: false alarms on nominal runs", s.false_alarm, where))
+        pairs, sources = _pairs(files, task, "recover", heldout)
+        anomalous = [p for p in pairs if p.open.anomalous]
+        if anomalous:
+            done = wilson(sum(p.closed.success for p in anomalous), len(anomalous))
+            rows.append(
+                _rate_row(
+                    f"{label}: task finished despite an anomaly (recover)",
+                    done,
+                    _where(sources, anomalous),
+                )
+            )
+    return [r for r in rows if r is not None]
+
+
+def _eval_row(f: EvalFile) -> Row:
+    r = f.result
+    moe = next(row for row in r["rows"] if row["method"] == "moe")
+    paper = r.get("paper", {}).get("moe", {})
+
+    def cell(key: str) -> str:
+        ours = f"{moe[key]:.1f}"
+        return f"{ours} ({paper[key]:.1f})" if key in paper else ours
+
+    value = (
+        f"F1@50 {cell('f1_50_iou' if 'f1_50_iou' in moe else 'f1_50')}, frame F1 {cell('f1')}, "
+        f"delay {moe['delay_s']:+.2f} s"
+        + (f" ({paper['delay_s']:+.2f})" if "delay_s" in paper else "")
+    )
+    name = TASK_NAMES.get(r["task"], r["task"])
+    return Row(f"{name}: Table I, MoE (paper)", value, f"{r['split']}, {r['episodes']} episodes")
+
+
+def _bench_row(f: BenchFile) -> Row:
+    g = f.figures
+    value = (
+        f"{g['closed_loop_rtf']:.1f}x real time with monitor and camera "
+        f"({g['no_monitor_rtf']:.1f}x without)"
+    )
+    return Row("Closed-loop speed (2-core CPU)", value, "pouring nominal, open loop")
+
+
+def headline_rows(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> list[Row]:
+    suites = [f for f in results if isinstance(f, SuiteFile)]
+    tasks = sorted({r.pair.closed.task for f in suites for r in f.records})
+    rows = [row for task in tasks for row in _suite_rows(suites, task)]
+    rows += [_eval_row(f) for f in results if isinstance(f, EvalFile)]
+    rows += [_bench_row(f) for f in results if isinstance(f, BenchFile)]
+    return rows
+
+
+def headline_table(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> str:
+    """The headline table (Markdown): figure, value with its 95 % interval, where measured."""
+    lines = ["| figure | value [95 % interval] | split, episodes |", "|---|---|---|"]
+    lines += [f"| {r.figure} | {r.value} | {r.where} |" for r in headline_rows(results)]
+    return "\n".join(lines)
+
+
+def results_page(results: Sequence[SuiteFile | EvalFile | BenchFile], command: str) -> str:
+    """The whole results page (Markdown)."""
+    parts = [
+        "# Results",
+        "",
+        f"Generated by `{command}` from the result files in `docs/results/`; do not edit by "
+        "hand. Every rate is k of n episodes with its 95 % Wilson interval; every episode is "
+        "on the test seed stream, run once for these figures (no threshold, rate or limit was "
+        "chosen on them). Prevention is counted over the episodes whose open-loop twin (the "
+        "same episode with the supervisor off) caused harm, false alarms over the episodes "
+        "whose twin stayed nominal.",
+        "",
+        BEGIN,
+        headline_table(results),
+        END,
+    ]
+    for f in results:
+        if isinstance(f, SuiteFile):
+            table = suite_table(list(f.records))
+            parts += [
+                "",
+                f"## {Path(f.path).name}",
+                "",
+                "```",
+                f.command(),
+                "```",
+                "",
+                "```",
+                prevention_table(table),
+                "",
+                outcome_table(table),
+                "```",
+            ]
+        elif isinstance(f, EvalFile):
+            parts += ["", f"## {Path(f.path).name}", "", "```", f.command(), "```", ""]
+            parts += ["```", format_table(f.result), "```"]
+    return "\n".join(parts) + "\n"
+
+
+def replace_block(text: str, block: str, source: str) -> str:
+    """``text`` with the part between the results markers replaced by ``block``."""
+    if BEGIN not in text or END not in text:
+        raise UserError(f"{source}: no {BEGIN} ... {END} block to put the table in")
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n{block}\n{END}{tail}"

@@ -1,0 +1,60 @@
+"""``moe-demo report``: the results page and the README's headline table from result files."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from demo.analysis.results_page import headline_table, load_results, replace_block, results_page
+
+
+def _report(args: argparse.Namespace) -> int:
+    results = load_results(args.results)
+    command = "moe-demo report " + " ".join(args.results)
+    if args.out:
+        command += f" --out {args.out}"
+    if args.readme:
+        command += f" --readme {args.readme}"
+    page = results_page(results, command)
+    outputs = {}
+    if args.out:
+        outputs[Path(args.out)] = page
+    if args.readme:
+        readme = Path(args.readme)
+        outputs[readme] = replace_block(readme.read_text(), headline_table(results), str(readme))
+    if not outputs:
+        print(page, end="")
+        return 0
+    stale = [
+        path for path, text in outputs.items() if not path.exists() or path.read_text() != text
+    ]
+    if args.check:
+        for path in stale:
+            print(
+                f"{path}: differs from what the result files give; rerun: {command}",
+                file=sys.stderr,
+            )
+        return 1 if stale else 0
+    for path, text in outputs.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        print(f"wrote {path}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    report = sub.add_parser(
+        "report", help="the results page and the README's headline table from result files"
+    )
+    report.add_argument(
+        "results",
+        nargs="+",
+        help="suite results (.jsonl), Table I (eval --json) and bench --json files",
+    )
+    report.add_argument("--out", help="write the results page here (default: print it)")
+    report.add_argument("--readme", help="put the headline table into this README's block")
+    report.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 if a file is out of date"
+    )
+    report.set_defaults(func=_report)

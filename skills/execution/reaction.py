@@ -1,0 +1,80 @@
+"""The supervisor's reaction to an anomaly: its motion, then the end or a retry.
+
+On an anomaly in the skill or settle phase the policy plans a motion from the last commanded
+setpoint. The executor's ``on_reaction`` hook may branch the run there (True: this branch goes
+on open loop, under the ``none`` policy from then on). Otherwise the motion replaces the DMP;
+ticks go on in the reaction phase. After it, a recovering policy hands the skill back to be
+tried again (an :class:`~skills.execution.reports.Interruption` with the interrupted setpoint in
+the object's frame, so a retry can follow a moved object); any other policy ends the episode
+``halted`` after ``hold_time`` s at rest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from detectors.contracts import Decision
+from skills.execution.control import ControlLoop, Result
+from skills.execution.reports import Interruption
+from skills.library import SkillDefinition
+from skills.supervisor import NonePolicy, Policy, SupervisorConfig
+
+
+class Reactor:
+    """Runs the policy's reaction to an anomaly: the loop's
+    :class:`~skills.execution.control.AnomalyResponse`.
+
+    Args:
+        policy: The supervisor policy.
+        supervisor: Its settings (for the open-loop policy a branch switches to).
+        on_reaction: The branch hook (``ExecutorSettings.on_reaction``), or None.
+
+    Attributes:
+        policy: The policy in force (``none`` once the run was branched open loop).
+    """
+
+    def __init__(
+        self,
+        policy: Policy,
+        supervisor: SupervisorConfig,
+        on_reaction: Callable[[], bool] | None,
+    ) -> None:
+        self.policy = policy
+        self.supervisor = supervisor
+        self.on_reaction = on_reaction
+
+    def __call__(
+        self,
+        loop: ControlLoop,
+        skill: SkillDefinition,
+        progress: float,
+        decision: Decision,
+        q_ref: np.ndarray,
+    ) -> Result:
+        """React to ``decision`` (an anomaly) during ``skill`` at ``progress``; None when the
+        policy does nothing or the run goes on open loop."""
+        motion = self.policy.react(loop.robot, skill, loop.commander.setpoint)
+        if motion is None:
+            return None
+        if self.on_reaction is not None and self.on_reaction():
+            self.policy = NonePolicy(self.supervisor)  # this branch: open loop
+            return None
+        t_react = loop.robot.time()
+        loop.tally.record_reaction(t_react, decision.expert)
+        interrupted, interrupted_twist = loop.commander.in_frame(
+            loop.robot.object_pose(skill.object)
+        )
+        result = loop.follow(motion, skill, progress, "reaction", q_ref)
+        if result is not None:
+            return result
+        if self.policy.recovers:
+            return Interruption(decision, t_react, progress, interrupted, interrupted_twist)
+        return loop.end_at_rest(
+            skill,
+            progress,
+            "halted",
+            f"{self.policy.name} on an anomaly flagged by {decision.expert}",
+            decision,
+        )
