@@ -29,17 +29,14 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from demo.rollout import build_world, episode_rng, load_inputs
+from demo.run.rollout import build_world, episode_rng, load_inputs
 from detectors import Monitor, Observation
 from skills.keyframes import ReferenceMotion
 from skills.quaternion import pose_in_frame, quat_conjugate, quat_multiply, quat_to_rotvec
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 # The recorded executions' seeds: none of the scenario files' (100-2000) nor their episodes'.
 RECORDING_SEEDS = 50_000
 
@@ -98,7 +95,7 @@ def run(
     inputs = load_inputs(scenario_path, seed=seed, need_models=False)
     scenario, task = inputs.scenario, inputs.task
     if monitor is None:
-        monitor = Monitor.from_directory(MODELS / task.name)
+        monitor = Monitor.from_directory(task.name)  # the shipped models of the task
     expects = monitor.expects()
     recorded: dict[str, list[dict]] = {skill.id: [] for skill in task.skills}
     world = build_world(scenario, task, episode_rng(scenario, 0))
@@ -189,8 +186,8 @@ def own_gmr_monitor(
     ``min_threshold`` floors every threshold: this program repeats its course to a fraction
     of a millimetre, so without a floor the training maxima sit below 1 (pouring, 8 runs:
     the pour's distance 0.44-0.95) and the next run's own scatter crosses them."""
-    nominal = str(SCENARIOS / task_name / "nominal.yaml")
-    monitor = Monitor.from_directory(MODELS / task_name)
+    nominal = f"{task_name}/nominal.yaml"  # a shipped scenario by its name
+    monitor = Monitor.from_directory(task_name)
     executions: dict[str, list[dict]] = {skill: [] for skill in monitor.experts["gmr"].skills}
     for i in range(runs):
         features = run(nominal, seed=first_seed + i, quiet=True, monitor=monitor, record=True)
