@@ -78,6 +78,76 @@ def features_for(
     return {name: measured[name] for name in spec["features"]}
 
 
+@dataclass
+class _Execution:
+    """One execution's running state: the world, the monitor and what is logged."""
+
+    world: object
+    monitor: Monitor
+    expects: dict
+    steps_per_tick: int
+    camera_period: float | None  # s; None: no camera (recording, or a scenario without one)
+    record: bool
+    logs: dict[str, SkillLog]
+    recorded: dict[str, list[dict]]
+    next_frame_t: float = 0.0
+    last_command: tuple | None = None  # (position, quaternion) the arm was last sent to
+
+    def skill(self, skill) -> tuple | None:
+        """Follow one skill's keyframes under the monitor; (skill, t, expert) if it stopped."""
+        robot = self.world.robot
+        robot.set_gains(np.asarray(skill.stiffness))
+        keys = [(k.t, np.asarray(k.position, float), k.quaternion()) for k in skill.keyframes]
+        motion = ReferenceMotion.from_keyframes(
+            robot.tcp_pose(), keys, robot.object_pose(skill.object)
+        )
+        times = np.arange(round(motion.duration / robot.control_period) + 1)
+        positions, quaternions, twists = motion.sample_many(times * robot.control_period)
+        self.monitor.reset(skill.id)
+        force_at_start = None  # the skill's first tick sets it
+        for i in range(len(times)):
+            robot.command(positions[i], quaternions[i], twists[i])
+            self.last_command = (positions[i], quaternions[i])
+            robot.step()
+            if (i + 1) % self.steps_per_tick:
+                continue
+            progress = min(1.0, (i + 1) / (len(times) - 1))
+            if force_at_start is None:
+                force_at_start = robot.wrench()[:3].copy()
+            stopped = self._tick(skill.id, progress, force_at_start)
+            if stopped:
+                return stopped
+        return None
+
+    def _tick(self, skill_id: str, progress: float, force_at_start: np.ndarray) -> tuple | None:
+        """One monitor tick: the scene's events, a frame when due, the features, the decision."""
+        robot, log, t = self.world.robot, self.logs[skill_id], self.world.robot.time()
+        self.world.on_tick(skill_id, progress)  # the scene's scripted events (anomalies)
+        frame = None
+        if self.camera_period is not None and t + 1e-9 >= self.next_frame_t:
+            frame, self.next_frame_t = robot.render(), t + self.camera_period
+            log.frames += 1
+        features = features_for(robot, self.expects[skill_id], progress, force_at_start)
+        if self.record:
+            self.recorded[skill_id].append(features)
+            return None
+        obs = Observation(
+            t=t,
+            skill=skill_id,
+            description=self.expects[skill_id]["description"],
+            progress=progress,
+            features=features,
+            frame=frame,
+        )
+        decision = self.monitor.step(obs)
+        log.ticks += 1
+        log.judged_by |= {n for n, o in decision.experts.items() if o.confidence > 0}
+        if not decision.anomaly:
+            return None
+        log.alarm_t = t
+        return (skill_id, t, decision.expert)
+
+
 def run(
     scenario_path: str,
     seed: int | None = None,
@@ -88,7 +158,7 @@ def run(
     """Execute the task once under the monitor; returns per-skill logs, harm and the stop.
 
     Args:
-        monitor: The monitor; default ``Monitor.from_directory("models/TASK")``.
+        monitor: The monitor; default the task's shipped one (``Monitor.from_directory(TASK)``).
         record: Run without judging (no camera, no stop) and return each skill's features
             too (``result["features"][skill]``: group -> (T, d) array), to train on.
     """
@@ -96,82 +166,43 @@ def run(
     scenario, task = inputs.scenario, inputs.task
     if monitor is None:
         monitor = Monitor.from_directory(task.name)  # the shipped models of the task
-    expects = monitor.expects()
-    recorded: dict[str, list[dict]] = {skill.id: [] for skill in task.skills}
     world = build_world(scenario, task, episode_rng(scenario, 0))
-    robot = world.robot
-    steps_per_tick = scenario.rates.control_steps_per_monitor
-    camera_period = scenario.camera.period if scenario.camera and not record else None
-    logs = {skill.id: SkillLog() for skill in task.skills}
+    execution = _Execution(
+        world=world,
+        monitor=monitor,
+        expects=monitor.expects(),
+        steps_per_tick=scenario.rates.control_steps_per_monitor,
+        camera_period=scenario.camera.period if scenario.camera and not record else None,
+        record=record,
+        logs={skill.id: SkillLog() for skill in task.skills},
+        recorded={skill.id: [] for skill in task.skills},
+    )
     stopped = None
-    next_frame_t = 0.0
     try:
         for skill in task.skills:
-            robot.set_gains(np.asarray(skill.stiffness))
-            keys = [(k.t, np.asarray(k.position, float), k.quaternion()) for k in skill.keyframes]
-            motion = ReferenceMotion.from_keyframes(
-                robot.tcp_pose(), keys, robot.object_pose(skill.object)
-            )
-            times = np.arange(round(motion.duration / robot.control_period) + 1)
-            positions, quaternions, twists = motion.sample_many(times * robot.control_period)
-            monitor.reset(skill.id)
-            log = logs[skill.id]
-            force_at_start = None  # the skill's first tick sets it
-            for i in range(len(times)):
-                robot.command(positions[i], quaternions[i], twists[i])
-                robot.step()
-                if (i + 1) % steps_per_tick:
-                    continue
-                t = robot.time()
-                progress = min(1.0, (i + 1) / (len(times) - 1))
-                world.on_tick(skill.id, progress)  # the scene's scripted events (anomalies)
-                frame = None
-                if camera_period is not None and t + 1e-9 >= next_frame_t:
-                    frame, next_frame_t = robot.render(), t + camera_period
-                    log.frames += 1
-                if force_at_start is None:
-                    force_at_start = robot.wrench()[:3].copy()
-                features = features_for(robot, expects[skill.id], progress, force_at_start)
-                if record:
-                    recorded[skill.id].append(features)
-                    continue
-                obs = Observation(
-                    t=t,
-                    skill=skill.id,
-                    description=expects[skill.id]["description"],
-                    progress=progress,
-                    features=features,
-                    frame=frame,
-                )
-                decision = monitor.step(obs)
-                log.ticks += 1
-                log.judged_by |= {n for n, o in decision.experts.items() if o.confidence > 0}
-                if decision.anomaly:
-                    log.alarm_t = t
-                    stopped = (skill.id, t, decision.expert)
-                    break
+            stopped = execution.skill(skill)
             if stopped:
                 break
         # Stopped or done: hold the last commanded pose at rest for a second (your robot's
         # own stop), while what is in flight lands.
-        robot.command(positions[i], quaternions[i], np.zeros(6))
-        for _ in range(round(1.0 / robot.control_period)):
-            robot.step()
+        world.robot.command(*execution.last_command, np.zeros(6))
+        for _ in range(round(1.0 / world.robot.control_period)):
+            world.robot.step()
         harm, success = world.harm(), world.success()
     finally:
         world.close()
     if not quiet:
-        for skill_id, log in logs.items():
+        for skill_id, log in execution.logs.items():
             print(
                 f"{skill_id:12s} {log.ticks:4d} ticks, {log.frames:3d} frames, judged by "
                 f"{sorted(log.judged_by)}, alarm: {log.alarm_t}"
             )
         print(f"stopped: {stopped}; task success: {success}; harm: {harm}")
-    result = {"skills": logs, "stopped": stopped, "harm": harm, "success": success}
+    result = {"skills": execution.logs, "stopped": stopped, "harm": harm, "success": success}
     if record:
         result["features"] = {
             skill: {group: np.stack([tick[group] for tick in ticks]) for group in ticks[0]}
-            for skill, ticks in recorded.items()
+            for skill, ticks in execution.recorded.items()
             if ticks
         }
     return result

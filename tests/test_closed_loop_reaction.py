@@ -14,9 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.mark.needs_models
 def test_retreat_stops_the_flow_within_0_3_s_of_the_decision(tmp_path):
-    # A glass pulled away mid-pour: the reaction comes while the juice is flowing. (Episode 1:
-    # with the models of 7433e02, episode 0's VLM stops the pour before the glass moves, as
-    # episode 1's did with those of 1244424; early stops: README, Results.)
+    # A glass pulled away mid-pour: the reaction comes while the juice is flowing (a stop
+    # before the glass moves would leave no flow to stop; the first assertion rules it out).
     path = REPO / "scenarios/pouring/glass_moved_mid_pour.yaml"
     inputs = load_inputs(path)
     pair, _ = run_pair(inputs, episode=1)

@@ -1,6 +1,6 @@
-"""The held-out variation scenarios (scenarios/heldout/, issue 17): each loads with its task,
-changes one thing against the scenario it extends, has a seed of its own, and training never
-reads it. No simulation: files and dataclasses only."""
+"""The held-out variation scenarios (scenarios/heldout/): each loads with its task, changes one
+thing against the scenario it extends, has a seed of its own, and training never reads it.
+No simulation: files and dataclasses only."""
 
 from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
@@ -45,7 +45,7 @@ VARIATIONS = {
     ),
 }
 BOOKKEEPING = {"name", "seed", "expect"}
-HELDOUT_FALSE_ALARM_RATE = 0.05  # the issue's goal for the nominal variations
+HELDOUT_FALSE_ALARM_RATE = 0.05  # the nominal variations' goal (docs/scenarios.md)
 
 
 def _leaves(value, prefix=""):

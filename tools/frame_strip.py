@@ -1,12 +1,13 @@
-"""``python -m tools.frame_strip LOG.npz... --skill NAME --progress P1,P2,... --out PNG``: what
-the monitor's camera showed, and what the VLM made of it.
+"""Run ``python -m tools.frame_strip LOG.npz... --skill NAME --progress P1,P2,... --out PNG``
+when the VLM misjudges a skill in some episodes and you want to see what its camera showed:
+the frames at chosen points of the skill, episodes side by side, each with the VLM's verdict
+(e.g. a half-full pour into an opaque glass and into a clear one: does the camera see the
+juice?).
 
-One row per episode log (written with frames: ``moe-demo run --out DIR``), one picture per
-requested progress of the named skill: the first camera frame at or after that progress,
-enlarged, with the progress, the juice in the glass where the world logs it, and the VLM's
-most probable state with its probability. For looking at a handful of frames the monitor
-judged, side by side (README, Generalisation: a half-full pour in an opaque and a clear
-glass).
+One row per episode log (logs keep their frames by default: ``moe-demo run --out DIR``), one
+picture per requested progress of the named skill: the first camera frame at or after that
+progress, enlarged, with the progress, the juice in the glass where the world logs it, and the
+VLM's most probable state with its probability.
 """
 
 from __future__ import annotations

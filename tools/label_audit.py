@@ -1,11 +1,13 @@
-"""``python -m tools.label_audit TASK DATASET``: where the VLM's training labels contradict frames.
+"""Run ``python -m tools.label_audit TASK DATASET`` when a trained VLM calls frames of nominal
+runs wrong (e.g. ``unsatisfied`` late in good pours) and you want to know whether its training
+labels are the cause: it reports where the labels of a VLM dataset kept by
+``moe-demo train TASK --dataset FILE`` contradict frames that look alike.
 
-Issue 17's end-of-pour error: the VLM calls some frames of good pours ``unsatisfied`` though
-every nominal frame is labelled ``pre`` or ``effect`` (:func:`robots.pouring.labels.vlm_label`).
+A nominal pour's frames are all labelled ``pre`` or ``effect``
+(:func:`robots.pouring.labels.vlm_label`).
 If an anomaly episode has frames that look like a good pour's (a few drips on the table, a
 glass pushed 2 cm) but are labelled ``unsatisfied`` from simulator state, the network is
-taught two answers for one picture. This audit measures that on a VLM dataset kept by
-``moe-demo train TASK --dataset FILE``:
+taught two answers for one picture. The audit measures that:
 
 1. per skill and progress decile of the nominal episodes, the labels and what the model
    predicts (the error shows as predicted classes no frame there is labelled with);
@@ -161,7 +163,7 @@ def audit(task, episodes: list[dict], model) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m tools.label_audit", description=__doc__.split("\n")[0]
+        prog="python -m tools.label_audit", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("task", help="task name (scenarios/tasks/TASK.yaml)")
     parser.add_argument("dataset", type=Path, help="a VLM dataset from moe-demo train --dataset")
@@ -173,7 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from demo.training.pipeline import read_dataset
     from detectors.vlm_model import VLMModel
 
-    torch.set_num_threads(1)  # per-frame inference beside other jobs (issue 15)
+    torch.set_num_threads(1)  # torch's default, one thread per core, spins against other jobs
     task = load_task(args.task)
     model = VLMModel.load(args.model or Path("models") / task.name / "vlm.pt")
     for line in audit(task, read_dataset(args.dataset), model):

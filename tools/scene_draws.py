@@ -1,12 +1,13 @@
-"""``python -m tools.scene_draws SCENARIO [--first-episode K] [--episodes N] [--split S]``: what
-each episode of a scenario drew for the camera to see.
+"""Run ``python -m tools.scene_draws SCENARIO [--first-episode K] [--episodes N] [--split S]``
+when the monitor misjudges some episodes of a scenario and you want to know what those
+episodes have in common in what the camera sees: it lists each episode's drawn object colours
+and light direction (e.g. the VLM's false alarms under held-out colours come with glasses
+tinted towards the juice's orange).
 
 Builds each episode's world (no simulation, no models) and prints, per episode, every task
 object's colour (RGB of its first visual shape, 0-1) and the camera's light direction (base
 frame), with each colour's distance to a reference (``--near R,G,B``, e.g. the juice's
-1,0.55,0.05) if given. For finding what the episodes a monitor misjudged have in common
-(README, Generalisation: the VLM's false alarms under held-out colours came with glasses
-tinted towards the juice's orange).
+1,0.55,0.05) if given.
 """
 
 from __future__ import annotations

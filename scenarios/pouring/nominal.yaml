@@ -1,9 +1,9 @@
-# Nominal pouring: the base every pouring scenario extends. Every field: scenarios/README.md.
+# Nominal pouring: the base every pouring scenario extends. Every field: docs/scenarios.md.
 name: pouring_nominal
 task: pouring
 episodes: 20
-# Goals the suite checks (issue 16): rates over this scenario's nominal episodes and, in the
-# scenarios that extend this file, over their harm-bound ones.
+# Goals the suite checks: rates over this scenario's nominal episodes and, in the scenarios
+# that extend this file, over their harm-bound ones.
 expect:
   false_alarm_rate: 0.02
   task_success_rate: 0.97
@@ -39,7 +39,7 @@ monitor:
   # A GMR alarm decides; anything else goes to eq. 8, so the VLM's alarms still have to
   # outvote the GMR (detectors/fusion.py). The wrist's evidence of contact is not outvoted by
   # a confident camera "normal": on test episodes, pushes prevented 15 of 15 (eq. 8: 11),
-  # subtle overshoots 17 of 20 (2), nominal false alarms unchanged (README, Fusion).
+  # subtle overshoots 17 of 20 (2), nominal false alarms unchanged (rules: docs/design.md).
   fusion: gmr_alarm_first
   window: 8
   tie_order: [vlm, gmr]
@@ -48,7 +48,7 @@ supervisor:
   hold_time: 1.0
   # Un-tilting the bottle is what stops the juice, and the first few degrees count: a quicker
   # start of the rotation stops the flow 0.13-0.22 s after the decision instead of 0.22-0.32 s
-  # (20-episode suites, README; the defaults, 6 rad/s^2 and 60 rad/s^3, suit contact tasks).
+  # (20-episode suites; the defaults, 6 rad/s^2 and 60 rad/s^3, suit contact tasks).
   # Still far inside the Panda's Cartesian limits (2.5 rad/s, 25 rad/s^2, 12500 rad/s^3).
   limits:
     max_angular_acceleration: 15.0

@@ -1,4 +1,4 @@
-# Industrial box grasping with the passive spring gripper (paper, Experiments; issue 3).
+# Industrial box grasping with the passive spring gripper (paper, Experiments).
 # Keyframes are TCP poses in the box_target frame (origin at the box body's centre, the lip wall
 # facing the robot at x = -0.08 m, lip top at z = +0.07 m, lip underside at z = +0.058 m). The
 # TCP is the lock hook's tip (gripper frame (0.04, 0, 0.105) m). rpy_deg (180, 20, 0) is the
@@ -96,11 +96,10 @@ skills:
       min_threshold: 2.5
     retreat: {position: [-0.12, 0.0, 0.12], rpy_deg: [180, 20, 0]}
 training:
-  # The shipped models were recorded at 20 Hz, the box monitor's rate until 5ecab9d; the
-  # monitor now runs at 40 Hz (scenarios/box_grasping/nominal.yaml). Training keeps 20 Hz so
-  # that `moe-demo train box_grasping` trains on what the shipped models were trained on (at
-  # 40 Hz the alpha's calibration rows would be 3794 ticks, not 1894, and the VLM's validation
-  # 522 frames, not 521: other data, and every box figure to measure again; README, Table I).
+  # Training records at 20 Hz, while the monitor runs at 40 Hz (scenarios/box_grasping/
+  # nominal.yaml): at 20 Hz `moe-demo train box_grasping` trains on what the shipped models
+  # were trained on. At 40 Hz the alpha's calibration rows would be 3794 ticks, not 1894, and
+  # the VLM's validation 522 frames, not 521: other data, and other box figures.
   monitor_hz: 20
   kinesthetic_demos: 3   # the paper: 3 kinesthetic demonstrations ...
   autonomous_runs: 3     # ... plus 3 autonomous executions (24 skill examples)
@@ -109,7 +108,7 @@ training:
     # The nominal grasps' box within +-7 cm (the scenario files: +-1 cm), so that a grasp at a
     # box found again after box_missed (4-7 cm beyond the plan) or placed elsewhere by a user is
     # one the VLM has seen the like of: with +-1 cm, every retried box_missed grasp was flagged
-    # (README, Recovery), and 19 of 20 nominal grasps at a box 5 cm further away. A grasp
+    # (under recover), and 19 of 20 nominal grasps at a box 5 cm further away. A grasp
     # succeeds across that square (open loop, one episode each with the box 7 cm along +x, +y,
     # and at the corners (+7, +7) and (-7, -7) cm: all four held the box).
     # And turned +-15 deg about their centres (the scenario files: never turned), so that a
@@ -120,23 +119,21 @@ training:
     variety:
       nominal: {randomisation.object_position: 0.07, randomisation.object_yaw_deg: 15.0}
     # A pixel-space density of the VLM's frames beside its feature density (detectors/
-    # pixel_density.py): the turned boxes above made the held-out moved camera (5 cm, 3 deg)
-    # look familiar to the features (7 of 30 dev grasps stopped by the VLM, 0 before), not
-    # to the pixels, whose residual off the training frames' 64 principal components is 3.7
-    # times the held-out reference there (frame median; nominal 0.16, turned 0.44; dev
-    # episodes 0-29). Extra views of moved cameras (pouring's `views`, +-2-3 cm) do the
-    # opposite: 14 of 30 moved-camera grasps stopped with +-3 cm.
+    # pixel_density.py): the turned boxes above make the held-out moved camera (5 cm, 3 deg)
+    # look familiar to the features (7 of 30 dev grasps stopped by the VLM, 0 without the
+    # turned boxes), not to the pixels, whose residual off the training frames' 64 principal
+    # components is 3.7 times the held-out reference there (frame median; nominal 0.16,
+    # turned 0.44; dev episodes 0-29). Extra views of moved cameras (pouring's `views`,
+    # +-2-3 cm) do the opposite: 14 of 30 moved-camera grasps stopped with +-3 cm.
     pixel_density_components: 64
     episodes_per_scenario: 6
-    # No `views` (pouring's extra viewpoint per frame; tried at 3cf96dc with pouring's settings,
-    # 334 s, validation accuracy 0.962): on held-out test episodes 600-619 it stopped 17 of 20
-    # nominal grasps under the moved camera (the shipped models: 10 of 20, same episodes) and
-    # 18 of 20 under paraphrased descriptions (shipped: 0 of 20), every stop the VLM's, the
-    # paraphrased ones in the approach at 1.0 s (README, Generalisation: both VLMs read the
-    # text, and the paraphrase's unknown words move some frames between pre and effect).
+    # No `views` (pouring's extra viewpoint per frame): with pouring's settings the VLM stops
+    # 17 of 20 nominal grasps under the held-out moved camera (10 of 20 without) and 18 of 20
+    # under paraphrased descriptions (0 of 20 without), the paraphrased ones in the approach:
+    # the VLM reads the text, and unknown words move some frames between pre and effect.
     camera_hz: 5
     epochs: 40
-    # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). At 240 s it
-    # bound on a busy machine (3 epochs, held-out accuracy 0.80), and the weights then depend
-    # on the load (training warns).
+    # A guard only: the 40 epochs end training (2-3 minutes on an idle machine). A limit that
+    # binds (240 s on a busy machine: 3 epochs, held-out accuracy 0.80) makes the weights
+    # depend on the machine's load (training warns then).
     time_limit_s: 1200

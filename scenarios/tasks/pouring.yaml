@@ -25,7 +25,7 @@ world:
   start_position: [0.36, -0.2, 0.36]
   # A clear glass: the camera sees the juice through its wall. PyBullet's CPU renderer draws no
   # transparency, and an opaque glass hid 170 ml (a half-full bottle's pour) from the VLM,
-  # which then called the end of such a pour `pre` (README, Generalisation).
+  # which then called the end of such a pour `pre` (docs/limitations.md, The simulation).
   glass_clear: true
 skills:
   - id: approach
@@ -44,7 +44,7 @@ skills:
       # against the bottles the training held (fills 0.3-0.9, below). The force itself cannot
       # keep an empty bottle apart from nominal ones once their fills vary: within the
       # approach's 1 N regularisation, and in the pour a nominal bottle drains to an empty
-      # one's weight (README, Generalisation).
+      # one's weight.
       outputs: {distance: [pos_rel], force: [force], weight: [held_weight]}
       n_components: 10
       # The glass stands +-3 cm apart between episodes: the start of the approach varies with
@@ -75,30 +75,29 @@ skills:
       - {start: 0.3, end: 0.8, states: [pre, effect]}
       - {start: 0.8, end: 1.0, states: [effect]}
     gmr:
-      # Regressed on progress, not on the tilt (rot_rel, before 2026-12-18): the pour tilts back
-      # through the same angles with the bottle drained, so at a given tilt a full bottle and an
-      # empty one were both nominal, and an empty bottle passed the GMR (dev evaluation set:
-      # empty-bottle F1 21 on the tilt, 60 on progress; README, Table I).
+      # Regressed on progress, not on the tilt (rot_rel): the pour tilts back through the same
+      # angles with the bottle drained, so at a given tilt a full bottle and an empty one are
+      # both nominal, and an empty bottle passes a GMR on the tilt (dev evaluation set:
+      # empty-bottle F1 21 on the tilt, 60 on progress).
       inputs: [progress]
       # A third modality, the force's change since the pour began (skills/features.py): what
       # the bottle has lost. The force alone knows an empty bottle only while a full one still
       # weighs more, up to about 40 % of the pour; from there a nominal bottle has drained to
-      # what an empty one weighs, and the empty bottle's alarm broke until g(s) let the VLM
-      # judge it at 80 % (README, Table I). The change keeps the evidence: from half the pour
-      # a nominal bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter
-      # (dev logs). And, as in the approach, the weight the bottle began the pour with.
+      # what an empty one weighs. The change keeps the evidence: from half the pour a nominal
+      # bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter (dev logs).
+      # And, as in the approach, the weight the bottle began the pour with.
       outputs: {distance: [pos_rel], force: [force], change: [force_change], weight: [held_weight]}
       n_components: 10
       # The paper's thresholds, the largest training distance per component, with no floor:
       # the regularisation is the sensors' own repeatability only (pose repeatability 0.1 mm,
       # Franka Panda datasheet; the external-force estimate's sample-to-sample fluctuation
       # 0.02 N, franka_ros issue 404), and the 12 executions below supply the spread. With 4
-      # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold was
-      # the floor (README, Table I). held_weight is one tick's reading, taken as the arm
-      # starts to move: 0.3 N, its spread over 8 nominal dev pours beyond what their fills
-      # explain (one reading 0.5 N above the rest). The regularisation did not keep that
-      # pour from stopping (weight epsilon 1.01 with 0.1 N and with 0.3 N: it scales the
-      # distance and the threshold alike); the autonomous runs spread to 90 % did (below).
+      # executions, 1.5 N and 1.5 cm of regularisation and a 2.5 floor, every threshold is
+      # the floor. held_weight is one tick's reading, taken as the arm starts to move: 0.3 N,
+      # its spread over 8 nominal dev pours beyond what their fills explain (one reading 0.5 N
+      # above the rest). The regularisation does not keep that pour from stopping (weight
+      # epsilon 1.01 with 0.1 N and with 0.3 N: it scales the distance and the threshold
+      # alike); the autonomous runs' fills up to 90 % do (below).
       noise: {progress: 0.01, pos_rel: 0.0001, force: 0.02, force_change: 0.02, held_weight: 0.3}
       min_threshold: 0.0
     stiffness: [1500, 1500, 1500, 100, 100, 100]
@@ -116,23 +115,23 @@ training:
   # Bottles 30-90 % full in the autonomous runs (the demonstrations and the scenario files:
   # 75-85 %), so that a user's half-full bottle is a nominal pour to the GMR, while an empty
   # one weighs 0.7 N less than the lightest it was taught (the `weight` modality). With 0.4-0.9
-  # the eight runs' lightest bottle was above some half-full (0.45-0.55) ones: 6 of 20 dev
+  # the eight runs' lightest bottle is above some half-full (0.45-0.55) ones: 6 of 20 dev
   # half-full pours stopped by the weight at epsilon 1.01-1.22; with 0.3-0.9, none.
-  # Fill variety without the weight modality (session 24) let the empty bottle pass the
-  # approach and broke its alarm in the pour (dev Table I MoE F1 81.8 against 91.4).
+  # Without the weight modality, fill variety lets the empty bottle pass the approach and
+  # breaks its alarm in the pour (dev Table I MoE F1 81.8 against 91.4).
   autonomous_variety: {randomisation.fill_level: [0.3, 0.9]}
   vlm:
     # With 10 nominal episodes the VLM called mid-pour frames "unsatisfied" in 9 of 20 nominal
-    # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20 (README).
+    # pours (a small spill leaves the scene looking nominal); with 20, in 1 of 20.
     nominal_episodes: 20
     episodes_per_scenario: 5  # x 7 anomaly scenarios: the 15-minute training budget
     # Nominal pours at a glass a person has put aside: where glass_moved leaves it (10-14 cm
     # along 60-120 deg from where it stood) and where a recover run pours after the slide.
-    # Without them the VLM flagged every resumed pour there (20 of 20, README Recovery), the
+    # Without them the VLM flagged every resumed pour there (20 of 20 under recover), the
     # GMR alone (features in the glass frame) none. The square: x +-7 cm, y +4 to +18 cm;
     # open loop, one pour at each of (+-7, 4), (+-7, 18) and (0, 18) cm put every drop in the
-    # glass. It covers most of heldout/pouring/glass_far.yaml (y +3 to +9 cm), which is then
-    # no longer held out for the VLM (scenarios/heldout/README.md).
+    # glass. It covers most of heldout/pouring/glass_far.yaml (y +3 to +9 cm): for the VLM that
+    # file is interpolation (docs/scenarios.md, Held-out variations).
     scenes:
       glass_aside: {randomisation.object_offset: [0.0, 0.11], randomisation.object_position: 0.07}
       # Pours from bottles 40-70 % full: the glass ends 150-250 ml full, and `effect` must be
@@ -147,19 +146,17 @@ training:
     # files: 0.1). A user's glass need not be the taught light blue, and a glass tinted
     # towards the juice's orange is what the VLM misread: every VLM false alarm among 60 dev
     # pours of heldout/pouring/lighting.yaml (4 of them) had a glass whose blue channel was
-    # 0.61-0.71, below the 0.8 that +-0.1 reaches; +-0.2 left 3 of them (README,
-    # Generalisation).
+    # 0.61-0.71, below the 0.8 that +-0.1 reaches; +-0.2 left 3 of them.
     variety:
       '*': {randomisation.colour_jitter: 0.3}
     # No overshoot variety: 2-10 cm overshoots over 10 episodes, with the aim label's limit where
-    # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raised subtle-overshoot
-    # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50 (README).
-    # No wide `variety` or `paraphrases` (issue 17, tried at 485f884): the glass within +-7 cm,
-    # the camera's eye +-4 cm and aim +-3 cm, fill 0.4-0.9, colour 0.25 and light 0.5, 3-10 cm
-    # overshoots and three paraphrases per skill, over 30 nominal + 6 per anomaly episodes
-    # (9945 frames), left the VLM at held-out accuracy 0.78 (0.93 without): it fitted the
-    # training episodes' scenes (training loss 0.21, held-out loss rising from epoch 5), and
-    # mistook pre for effect. More episodes or stronger regularisation are the next try.
+    # spilling starts (robots/pouring/labels.py SPILL_ONSET_ALONG), raise subtle-overshoot
+    # prevention from 5 to 12 of 20 but nominal false alarms from 0 of 50 to 2 of 50.
+    # No wide `variety` or `paraphrases`: the glass within +-7 cm, the camera's eye +-4 cm and
+    # aim +-3 cm, fill 0.4-0.9, colour 0.25 and light 0.5, 3-10 cm overshoots and three
+    # paraphrases per skill, over 30 nominal + 6 per anomaly episodes, leave the VLM at
+    # held-out accuracy 0.78 (0.93 without): it fits the training episodes' scenes and
+    # mistakes pre for effect.
     # Each frame drawn once more from a camera moved +-2 cm per axis (eye and aim: about
     # +-1.7 deg) under a light turned +-0.4: the same state from another viewpoint, so the VLM
     # learns what the scene shows rather than where the camera stood (the episode's own

@@ -1,5 +1,5 @@
-# Held out from training (issue 17): training reads only scenarios/box_grasping/*.yaml
-# (demo/training.py task_scenarios), never scenarios/heldout/.
+# Held out from training: training reads only scenarios/box_grasping/*.yaml
+# (demo/config/scenario.py task_scenarios), never scenarios/heldout/.
 # Varied: where the scene stands. box_missed.yaml (the box 4-7 cm beyond where the robot plans)
 # with the whole scene shifted 5 cm along +x, as in box_offset.yaml: the plan (box_target) at
 # +4 to +6 cm, the box itself 8-13 cm from the task file's box_position. object_offset moves

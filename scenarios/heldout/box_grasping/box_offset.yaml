@@ -1,5 +1,5 @@
-# Held out from training (issue 17): training reads only scenarios/box_grasping/*.yaml
-# (demo/training.py task_scenarios), never scenarios/heldout/.
+# Held out from training: training reads only scenarios/box_grasping/*.yaml
+# (demo/config/scenario.py task_scenarios), never scenarios/heldout/.
 # Varied: where the box stands. It is shifted 5 cm along +x (away from the robot) from the task
 # file's box_position, and the base's +-1 cm jitter per axis is kept on top: x = +4 to +6 cm,
 # y = -1 to +1 cm. Training's box stands within +-1 cm, except in the VLM's nominal data (+-7 cm,

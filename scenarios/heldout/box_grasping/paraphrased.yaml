@@ -1,5 +1,5 @@
-# Held out from training (issue 17): training reads only scenarios/box_grasping/*.yaml
-# (demo/training.py task_scenarios), never scenarios/heldout/.
+# Held out from training: training reads only scenarios/box_grasping/*.yaml
+# (demo/config/scenario.py task_scenarios), never scenarios/heldout/.
 # Varied: the words the monitor is given for each of the four skills, a user's own, with no word
 # of the task file's descriptions nor of the wordings the VLM's data is labelled with
 # (scenarios/tasks/box_grasping.yaml, training.vlm.paraphrases). The motions are unchanged.

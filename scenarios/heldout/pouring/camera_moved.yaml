@@ -1,5 +1,5 @@
-# Held out from training (issue 17): training reads only scenarios/pouring/*.yaml
-# (demo/training.py task_scenarios), never scenarios/heldout/.
+# Held out from training: training reads only scenarios/pouring/*.yaml
+# (demo/config/scenario.py task_scenarios), never scenarios/heldout/.
 # Varied: the camera's pose. The eye moves 5.0 cm (3-D norm: +4 cm y, +3 cm z, from
 # [0.95, 0.3, 0.5]) and the optical axis turns 3.0 deg from the base's (a pan about the
 # camera's up axis, the same sense as the eye move's own turn; the target moves from

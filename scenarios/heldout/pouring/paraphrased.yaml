@@ -1,5 +1,5 @@
-# Held out from training (issue 17): training reads only scenarios/pouring/*.yaml
-# (demo/training.py task_scenarios), never scenarios/heldout/.
+# Held out from training: training reads only scenarios/pouring/*.yaml
+# (demo/config/scenario.py task_scenarios), never scenarios/heldout/.
 # Varied: the words the monitor is given for each skill, a user's own, with no word of the
 # task file's descriptions ("bring the bottle above the glass, upright"; "pour the juice from
 # the bottle into the glass") nor of the wordings the VLM's data is labelled with
