@@ -1,6 +1,6 @@
 """Multimodal anomaly detection with a mixture of experts (GMR + ConditionNET-style VLM).
 
-Notation and equations follow the paper's Methodology (``../shared/paper.tex``, eqs. 1-8):
+Notation and equations follow the paper's Methodology, eqs. 1-8 (``docs/design.md``):
 the GMR expert (:mod:`detectors.gmr`, :mod:`detectors.gmr_expert`), the VLM expert
 (:mod:`detectors.vlm_model`, :mod:`detectors.vlm_train`, :mod:`detectors.vlm`), the fusion rules
 (:mod:`detectors.fusion`), the majority filter (:mod:`detectors.filters`), the :class:`Monitor`

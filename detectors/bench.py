@@ -6,6 +6,7 @@ depend on the machine. Models are random (no training), which does not change th
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 
@@ -17,7 +18,7 @@ from detectors.gmr import GMRModel, GMRSpec
 from detectors.gmr_expert import GMRExpert
 from detectors.monitor import Monitor
 from detectors.vlm import ExpectedStates, VLMExpert
-from detectors.vlm_model import ConditionNet, VLMModel, WordTokenizer
+from detectors.vlm_model import ConditionNet, FrameNormalisation, VLMModel, WordTokenizer
 
 
 def _time_us(fn: Callable[[], object], n: int, warmup: int = 50) -> float:
@@ -66,7 +67,7 @@ def bench_gmr_vs_package(n_components: int = 10, d_in: int = 6, d_out: int = 3) 
     rng = np.random.default_rng(1)
     xs = rng.normal(size=(100, d_in + d_out))
     ours = _time_us(lambda: model.step(xs[0, :d_in], xs[0, d_in:]), n=5000)
-    try:
+    try:  # the gmr package is optional (the dev extra): the comparison is skipped without it
         from gmr import GMM
     except ImportError:
         return {"ours_us": ours, "gmr_package_us": None, "max_abs_diff": None}
@@ -112,7 +113,7 @@ def random_vlm(img_size: int = 64, seed: int = 0) -> VLMModel:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         net = ConditionNet(**arch)
-    return VLMModel(net, tok, img_size, mean=(0.5,) * 3, std=(0.25,) * 3, arch=arch)
+    return VLMModel(net, tok, FrameNormalisation(img_size, (0.5,) * 3, (0.25,) * 3), arch=arch)
 
 
 class _Threads:
@@ -182,6 +183,4 @@ def run_all() -> dict:
 
 
 if __name__ == "__main__":
-    import json
-
     print(json.dumps(run_all(), indent=2))

@@ -185,7 +185,7 @@ class FeatureDensity:
         quantile: float = 0.99,
     ) -> FeatureDensity:
         """Fit on training features and their labels; take the reference on ``held_out``."""
-        from sklearn.covariance import LedoitWolf
+        from sklearn.covariance import LedoitWolf  # imported here: sklearn import is slow
 
         h = np.asarray(features, float)
         y = np.asarray(labels, int)

@@ -39,7 +39,7 @@ class GMRSpec:
 
     Attributes:
         inputs: Feature groups (keys of ``Observation.features``) conditioned on, in order,
-            e.g. ``("pose_rel",)``.
+            e.g. ``("pos_rel", "rot_rel")`` (box grasping) or ``("progress",)`` (pouring).
         outputs: Output modalities, each a tuple of feature groups, e.g.
             ``{"force": ("force",), "distance": ("pos_rel",)}``. Each modality gets its own
             Mahalanobis distance and threshold (the paper's "per sensor modality").
@@ -274,120 +274,11 @@ class GMRModel:
         return out
 
     def _precompute(self) -> None:
-        k, d = self.means_.shape
-        di, do = self.d_in, self.d_out
-        if d != di + do or self.covariances_.shape != (k, d, d) or self.priors_.shape != (k,):
-            raise ValueError(
-                f"GMM parameter shapes do not match the spec: means {self.means_.shape}, "
-                f"covariances {self.covariances_.shape}, priors {self.priors_.shape}; expected "
-                f"K x {di + do} with {di} inputs and {do} outputs"
-            )
-        mu_i, mu_o = self.means_[:, :di], self.means_[:, di:]
-        s_ii = self.covariances_[:, :di, :di]
-        s_oi = self.covariances_[:, di:, :di]
-        s_oo = self.covariances_[:, di:, di:]
-        chol = np.linalg.cholesky(s_ii)  # (K, di, di), lower
-        eye = np.broadcast_to(np.eye(di), (k, di, di))
-        l_inv = np.linalg.solve(chol, eye)  # whitening: z = L^-1 (x - mu)
-        # A_k = S_OI S_II^-1 = (S_II^-1 S_IO)^T, via the Cholesky factor.
-        s_ii_inv = np.swapaxes(l_inv, 1, 2) @ l_inv
-        reg = s_oi @ s_ii_inv  # (K, do, di)
-        cond_cov = s_oo - reg @ np.swapaxes(s_oi, 1, 2)
-        cond_cov = 0.5 * (cond_cov + np.swapaxes(cond_cov, 1, 2))
-        log_det = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-        with np.errstate(divide="ignore"):
-            log_prior = np.log(self.priors_)
-        log_w = log_prior - 0.5 * (log_det + di * np.log(2.0 * np.pi))
-        # One stacked affine map gives both the whitened inputs and the component means.
-        white = l_inv.reshape(k * di, di)
-        white_off = -np.einsum("kij,kj->ki", l_inv, mu_i).reshape(k * di)
-        regm = reg.reshape(k * do, di)
-        reg_off = (mu_o - np.einsum("kij,kj->ki", reg, mu_i)).reshape(k * do)
-        slices = self.modality_slices()
-        mask = np.zeros((do, do))
-        for s in slices.values():
-            mask[s, s] = 1.0
-        self._pre = {
-            "G": np.ascontiguousarray(np.vstack([white, regm])),
-            "g0": np.concatenate([white_off, reg_off]),
-            "log_w": log_w,
-            "cond_cov": cond_cov,
-            "mask": mask,  # block-diagonal: one solve yields every modality's distance
-            "starts": np.array([s.start for s in slices.values()]),
-            "K": k,
-            "di": di,
-            "do": do,
-        }
-        self._precompute_step(s_ii_inv, reg, cond_cov, log_w, slices)
-
-    def _precompute_step(
-        self,
-        prec: np.ndarray,
-        reg: np.ndarray,
-        cond_cov: np.ndarray,
-        log_w: np.ndarray,
-        slices: Mapping[str, slice],
-    ) -> None:
-        """Fold a whole GMR step into one matrix ``Q`` acting on ``phi = [vec(x x^T), x, 1]``.
-
-        With ``x`` centred on the mixture's mean input, every quantity GMR needs per component
-        is linear in ``phi``: the log input density ``log w_k - 0.5 (x - mu_k)^T P_k (x - mu_k)``,
-        the component mean ``m_k = A_k x + b_k`` and the raw second moment ``S_k + m_k m_k^T``
-        (only the entries inside each modality's block, upper triangle). So a step is one
-        matrix-vector product, a softmax and one weighted sum; the per-modality covariance is
-        then ``E[S + m m^T] - mu mu^T``. Centring inputs and outputs on the mixture mean keeps
-        that subtraction well conditioned.
-        """
-        k, di, do = self._pre["K"], self._pre["di"], self._pre["do"]
-        xbar = self.priors_ @ self.means_
-        x0, y0 = xbar[:di], xbar[di:]
-        mu_i = self.means_[:, :di] - x0
-        b = self.means_[:, di:] - y0 - np.einsum("kij,kj->ki", reg, mu_i)  # m_k = A_k x + b_k
-        pairs = [
-            (i, j)
-            for s in slices.values()
-            for i in range(s.start, s.stop)
-            for j in range(i, s.stop)
-        ]
-        n_phi = di * di + di + 1
-        rows_per_k = 1 + do + len(pairs)
-        q = np.zeros((k, rows_per_k, n_phi))
-        pm = np.einsum("kij,kj->ki", prec, mu_i)
-        q[:, 0, : di * di] = -0.5 * prec.reshape(k, di * di)
-        q[:, 0, di * di : di * di + di] = pm
-        q[:, 0, -1] = log_w - 0.5 * np.einsum("ki,ki->k", mu_i, pm)
-        q[:, 1 : 1 + do, di * di : di * di + di] = reg
-        q[:, 1 : 1 + do, -1] = b
-        for r, (i, j) in enumerate(pairs):
-            ai, aj = reg[:, i, :], reg[:, j, :]
-            q[:, 1 + do + r, : di * di] = np.einsum("ka,kb->kab", ai, aj).reshape(k, di * di)
-            q[:, 1 + do + r, di * di : di * di + di] = ai * b[:, j, None] + aj * b[:, i, None]
-            q[:, 1 + do + r, -1] = b[:, i] * b[:, j] + cond_cov[:, i, j]
-        # Row layout of Q @ phi: K log-densities first, then per component [m_k, moments, 1].
-        q_lr = q[:, 0, :]
-        q_rest = np.concatenate([q[:, 1:, :], np.zeros((k, 1, n_phi))], axis=1)
-        q_rest[:, -1, -1] = 1.0  # the softmax normaliser comes out of the same weighted sum
-        self._pre["Q"] = np.ascontiguousarray(
-            np.vstack([q_lr, q_rest.reshape(k * (rows_per_k), n_phi)])
-        )
-        self._pre["x0"], self._pre["y0"] = x0, y0
-        # Per modality: (offset of its mean in the output vector, size, offset of its moments).
-        blocks, off = [], 0
-        for s in slices.values():
-            n = s.stop - s.start
-            blocks.append((s.start, n, off))
-            off += n * (n + 1) // 2
-        self._pre["blocks"] = blocks
-        self._pre["rows_per_k"] = rows_per_k
-        # Work buffer for phi (so step() allocates little); step() is therefore not re-entrant
-        # across threads for one model, which a monitor loop never needs.
-        phi = np.zeros(n_phi)
-        phi[-1] = 1.0
-        xx = phi[: di * di].reshape(di, di)
-        xc = phi[di * di : di * di + di]
-        xc_col = xc.reshape(di, 1)
-        y0l = y0.tolist()
-        self._fast = (k, self._pre["Q"], x0, y0l, rows_per_k, do, blocks, phi, xx, xc_col, xc)
+        """Every table a step or a batch needs that does not depend on the input (the module
+        docstring): :func:`_batch_tables` for :meth:`condition` and :meth:`distances`, then
+        :func:`_step_tables` for :meth:`step`."""
+        self._pre, s_ii_inv, reg = _batch_tables(self)
+        self._fast = _step_tables(self, self._pre, s_ii_inv, reg)
 
     # Pickling (a model sent to a worker process): the step's work buffers are views into one
     # array, and pickle copies each view apart, so the unpickled step would write the input
@@ -520,6 +411,121 @@ class GMRModel:
             "components": self.n_components,
             "modalities": modalities,
         }
+
+
+# ------------------------------------------------------------------------ precomputation
+def _batch_tables(model: GMRModel) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The batch tables of ``model`` (``GMRModel._pre``), the input precisions ``S_II^-1``
+    (K, di, di) and the regression matrices ``A_k`` (K, do, di).
+
+    Raises:
+        ValueError: The GMM parameters' shapes do not match the spec's group dimensions.
+    """
+    k, d = model.means_.shape
+    di, do = model.d_in, model.d_out
+    if d != di + do or model.covariances_.shape != (k, d, d) or model.priors_.shape != (k,):
+        raise ValueError(
+            f"GMM parameter shapes do not match the spec: means {model.means_.shape}, "
+            f"covariances {model.covariances_.shape}, priors {model.priors_.shape}; expected "
+            f"K x {di + do} with {di} inputs and {do} outputs"
+        )
+    mu_i, mu_o = model.means_[:, :di], model.means_[:, di:]
+    s_ii = model.covariances_[:, :di, :di]
+    s_oi = model.covariances_[:, di:, :di]
+    s_oo = model.covariances_[:, di:, di:]
+    chol = np.linalg.cholesky(s_ii)  # (K, di, di), lower
+    eye = np.broadcast_to(np.eye(di), (k, di, di))
+    l_inv = np.linalg.solve(chol, eye)  # whitening: z = L^-1 (x - mu)
+    # A_k = S_OI S_II^-1 = (S_II^-1 S_IO)^T, via the Cholesky factor.
+    s_ii_inv = np.swapaxes(l_inv, 1, 2) @ l_inv
+    reg = s_oi @ s_ii_inv  # (K, do, di)
+    cond_cov = s_oo - reg @ np.swapaxes(s_oi, 1, 2)
+    cond_cov = 0.5 * (cond_cov + np.swapaxes(cond_cov, 1, 2))
+    log_det = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(model.priors_)
+    log_w = log_prior - 0.5 * (log_det + di * np.log(2.0 * np.pi))
+    # One stacked affine map gives both the whitened inputs and the component means.
+    white = l_inv.reshape(k * di, di)
+    white_off = -np.einsum("kij,kj->ki", l_inv, mu_i).reshape(k * di)
+    regm = reg.reshape(k * do, di)
+    reg_off = (mu_o - np.einsum("kij,kj->ki", reg, mu_i)).reshape(k * do)
+    slices = model.modality_slices()
+    mask = np.zeros((do, do))
+    for s in slices.values():
+        mask[s, s] = 1.0
+    pre = {
+        "G": np.ascontiguousarray(np.vstack([white, regm])),
+        "g0": np.concatenate([white_off, reg_off]),
+        "log_w": log_w,
+        "cond_cov": cond_cov,
+        "mask": mask,  # block-diagonal: one solve yields every modality's distance
+        "starts": np.array([s.start for s in slices.values()]),
+        "K": k,
+        "di": di,
+        "do": do,
+    }
+    return pre, s_ii_inv, reg
+
+
+def _step_tables(model: GMRModel, pre: dict, prec: np.ndarray, reg: np.ndarray) -> tuple:
+    """Fold a whole GMR step into one matrix ``Q`` acting on ``phi = [vec(x x^T), x, 1]``;
+    adds ``Q``, ``x0``, ``y0``, ``blocks`` and ``rows_per_k`` to ``pre`` and returns the step's
+    tuple (``GMRModel._fast``).
+
+    With ``x`` centred on the mixture's mean input, every quantity GMR needs per component
+    is linear in ``phi``: the log input density ``log w_k - 0.5 (x - mu_k)^T P_k (x - mu_k)``,
+    the component mean ``m_k = A_k x + b_k`` and the raw second moment ``S_k + m_k m_k^T``
+    (only the entries inside each modality's block, upper triangle). So a step is one
+    matrix-vector product, a softmax and one weighted sum; the per-modality covariance is
+    then ``E[S + m m^T] - mu mu^T``. Centring inputs and outputs on the mixture mean keeps
+    that subtraction well conditioned.
+    """
+    k, di, do = pre["K"], pre["di"], pre["do"]
+    cond_cov, log_w, slices = pre["cond_cov"], pre["log_w"], model.modality_slices()
+    xbar = model.priors_ @ model.means_
+    x0, y0 = xbar[:di], xbar[di:]
+    mu_i = model.means_[:, :di] - x0
+    b = model.means_[:, di:] - y0 - np.einsum("kij,kj->ki", reg, mu_i)  # m_k = A_k x + b_k
+    pairs = [
+        (i, j) for s in slices.values() for i in range(s.start, s.stop) for j in range(i, s.stop)
+    ]
+    n_phi = di * di + di + 1
+    rows_per_k = 1 + do + len(pairs)
+    q = np.zeros((k, rows_per_k, n_phi))
+    pm = np.einsum("kij,kj->ki", prec, mu_i)
+    q[:, 0, : di * di] = -0.5 * prec.reshape(k, di * di)
+    q[:, 0, di * di : di * di + di] = pm
+    q[:, 0, -1] = log_w - 0.5 * np.einsum("ki,ki->k", mu_i, pm)
+    q[:, 1 : 1 + do, di * di : di * di + di] = reg
+    q[:, 1 : 1 + do, -1] = b
+    for r, (i, j) in enumerate(pairs):
+        ai, aj = reg[:, i, :], reg[:, j, :]
+        q[:, 1 + do + r, : di * di] = np.einsum("ka,kb->kab", ai, aj).reshape(k, di * di)
+        q[:, 1 + do + r, di * di : di * di + di] = ai * b[:, j, None] + aj * b[:, i, None]
+        q[:, 1 + do + r, -1] = b[:, i] * b[:, j] + cond_cov[:, i, j]
+    # Row layout of Q @ phi: K log-densities first, then per component [m_k, moments, 1].
+    q_lr = q[:, 0, :]
+    q_rest = np.concatenate([q[:, 1:, :], np.zeros((k, 1, n_phi))], axis=1)
+    q_rest[:, -1, -1] = 1.0  # the softmax normaliser comes out of the same weighted sum
+    pre["Q"] = np.ascontiguousarray(np.vstack([q_lr, q_rest.reshape(k * (rows_per_k), n_phi)]))
+    pre["x0"], pre["y0"] = x0, y0
+    # Per modality: (offset of its mean in the output vector, size, offset of its moments).
+    blocks, off = [], 0
+    for s in slices.values():
+        n = s.stop - s.start
+        blocks.append((s.start, n, off))
+        off += n * (n + 1) // 2
+    pre["blocks"] = blocks
+    pre["rows_per_k"] = rows_per_k
+    # Work buffer for phi (so step() allocates little); step() is therefore not re-entrant
+    # across threads for one model, which a monitor loop never needs.
+    phi = np.zeros(n_phi)
+    phi[-1] = 1.0
+    xx = phi[: di * di].reshape(di, di)
+    xc = phi[di * di : di * di + di]
+    xc_col = xc.reshape(di, 1)
+    return (k, pre["Q"], x0, y0.tolist(), rows_per_k, do, blocks, phi, xx, xc_col, xc)
 
 
 # --------------------------------------------------------------------------------- fitting

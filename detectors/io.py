@@ -23,12 +23,11 @@ import hashlib
 import json
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # avoid an import cycle: gmr_expert does not need io at import time
-    from detectors.gmr_expert import GMRExpert
+from detectors.gmr import GMRModel, GMRSpec
+from detectors.gmr_expert import GMRExpert
 
 GMR_FORMAT = "moe-demo/gmr"
 # 2: the header carries "sha256", the checksum of the contents (version 1 had none).
@@ -151,7 +150,7 @@ def save_gmr_expert(expert: GMRExpert, path: str | Path, provenance: Mapping | N
         "skills": {},
         "provenance": dict(provenance or {}),
     }
-    if expert.alpha_normal is not None:  # absent: the paper's one alpha (older files too)
+    if expert.alpha_normal is not None:  # absent: the paper's one alpha on both sides
         meta["alpha_normal"] = expert.alpha_normal
     arrays: dict[str, np.ndarray] = {}
     for i, (skill, m) in enumerate(expert.models.items()):
@@ -233,9 +232,6 @@ def load_gmr_expert(path: str | Path, rebuild_hint: str = "moe-demo train TASK")
 
 def gmr_expert_from_arrays(meta: Mapping, arrays: Mapping[str, np.ndarray]) -> GMRExpert:
     """The expert a GMR file's header and arrays describe (its layout: :func:`save_gmr_expert`)."""
-    from detectors.gmr import GMRModel, GMRSpec
-    from detectors.gmr_expert import GMRExpert
-
     models = {}
     for skill, s in meta["skills"].items():
         i = s["index"]

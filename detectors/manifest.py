@@ -14,6 +14,9 @@ that ``rot_rel`` is measured from. Beside the skills: the monitor's settings (ex
 fusion, majority-filter window, tie order, GMR alpha and alpha_normal, tick rate) and the
 camera's frame size and rate. Frames named ``object`` are the skill's feature frame
 (``feature_frame``).
+
+:func:`load_manifest` reads the file and :func:`build_experts` the experts beside it;
+:meth:`detectors.Monitor.from_directory` puts the two together.
 """
 
 from __future__ import annotations
@@ -24,7 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from detectors.io import FormatVersionError, check_format
+import torch
+
+from detectors.gmr_expert import GMRExpert
+from detectors.io import FormatVersionError, check_format, load_gmr_expert
+from detectors.vlm import ExpectedStates, VLMExpert
+from detectors.vlm_model import VLMModel
 
 MANIFEST_FILE = "monitor.json"
 MANIFEST_FORMAT = "moe-demo/monitor"
@@ -57,6 +65,11 @@ class MonitorManifest:
             return None
         return (int(self.camera["height"]), int(self.camera["width"]), 3)
 
+    def tie_order(self, names: Sequence[str]) -> list[str]:
+        """The settings' tie order of the experts ``names``; any it does not list after it."""
+        order = [n for n in self.settings["tie_order"] if n in names]
+        return order + [n for n in names if n not in order]
+
     def expects(self) -> dict[str, dict]:
         """Per skill id: description, feature groups, expected states, q_ref, camera."""
         return {
@@ -80,7 +93,7 @@ def load_manifest(directory: str | Path) -> MonitorManifest:
             (the message names the command that writes it).
     """
     path = Path(directory) / MANIFEST_FILE
-    hint = "moe-demo train TASK (or python -m demo.monitor_manifest TASK for existing models)"
+    hint = "moe-demo train TASK (or python -m demo.training.manifest TASK for existing models)"
     if not path.is_file():
         raise FormatVersionError(f"{path}: no such file; write it with `{hint}`")
     try:
@@ -95,32 +108,25 @@ def load_manifest(directory: str | Path) -> MonitorManifest:
     )
 
 
-def build_from_directory(
-    directory: str | Path,
+def build_experts(
+    manifest: MonitorManifest,
     experts: Sequence[str] | None = None,
     inference_threads: int | None = 1,
-):
-    """The task's monitor from a model directory, every skill included.
+) -> dict[str, Any]:
+    """The experts of a model directory (the manifest's own), every skill included.
 
     Args:
-        directory: A model directory with ``monitor.json``, ``gmr.npz`` and ``vlm.pt``.
+        manifest: The directory's :func:`load_manifest`; the models are read beside it
+            (``gmr.npz``, ``vlm.pt``).
         experts: Which experts (default: the manifest's, e.g. ``("gmr", "vlm")``).
         inference_threads: torch intra-op threads for the VLM (one per process is right for
             per-frame inference: torch's default of one per core spins against other
             processes); None leaves torch's setting alone.
 
     Returns:
-        A :class:`detectors.Monitor` whose :meth:`~detectors.Monitor.expects` describes its
-        inputs.
+        The experts by name, in the order ``gmr``, ``vlm`` (those asked for).
     """
-    from detectors.gmr_expert import GMRExpert
-    from detectors.io import load_gmr_expert
-    from detectors.monitor import Monitor
-    from detectors.vlm import ExpectedStates, VLMExpert
-    from detectors.vlm_model import VLMModel
-
-    directory = Path(directory)
-    manifest = load_manifest(directory)
+    directory = manifest.path.parent
     settings = manifest.settings
     names = tuple(experts) if experts is not None else tuple(settings["experts"])
     unknown = sorted(set(names) - {"gmr", "vlm"})
@@ -139,8 +145,6 @@ def build_from_directory(
         built["gmr"].provenance = loaded.provenance
     if "vlm" in names:
         if inference_threads is not None:
-            import torch
-
             torch.set_num_threads(int(inference_threads))
         model = VLMModel.load(directory / "vlm.pt", rebuild_hint=hint)
         tables = {
@@ -151,17 +155,7 @@ def build_from_directory(
             if s["expected_states"]
         }
         built["vlm"] = VLMExpert(model, tables)
-    order = [n for n in settings["tie_order"] if n in built]
-    order += [n for n in built if n not in order]
-    monitor = Monitor(
-        built,
-        fusion=settings["fusion"],
-        window=int(settings["window"]),
-        tie_order=order,
-        frame_shape=manifest.frame_shape() if "vlm" in built else None,
-    )
-    monitor.manifest = manifest
-    return monitor
+    return built
 
 
-__all__ = ["MANIFEST_FILE", "MonitorManifest", "build_from_directory", "load_manifest"]
+__all__ = ["MANIFEST_FILE", "MonitorManifest", "build_experts", "load_manifest"]

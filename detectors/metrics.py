@@ -1,9 +1,9 @@
 """Evaluation metrics over episodes of per-tick boolean labels (True = anomaly).
 
-Definitions follow DESIGN.md ("Ground truth and metrics"). Every function takes ``truth`` and
-``pred`` as sequences of per-episode 1-D boolean arrays of equal lengths. Fractions are in [0, 1];
-an undefined ratio (e.g. precision without any predicted anomaly) is 0, like scikit-learn's
-``zero_division=0``.
+Definitions follow ``docs/design.md`` ("Ground truth", "Metrics"). Every function takes
+``truth`` and ``pred`` as sequences of per-episode 1-D boolean arrays of equal lengths. Fractions
+are in [0, 1]; an undefined ratio (e.g. precision without any predicted anomaly) is 0, like
+scikit-learn's ``zero_division=0``.
 """
 
 from __future__ import annotations
@@ -227,7 +227,7 @@ def early_warnings(truth: Sequence, pred: Sequence) -> dict:
     falls, and the ground truth begins with the drop. Frame-wise scores count those ticks as
     false positives, so a monitor that warns early, which is what prevention needs, scores a
     lower precision than one that waits. Ticks after the onset, and any alarm in an episode
-    without ground-truth anomaly, are false positives as before.
+    without ground-truth anomaly, stay false positives.
 
     Returns:
         ``fp``: false-positive ticks; ``early``: those that are early warnings; ``share``:

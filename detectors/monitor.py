@@ -24,6 +24,8 @@ import numpy as np
 from detectors.contracts import Decision, ExpertOutput, Observation
 from detectors.filters import MajorityFilter
 from detectors.fusion import get_fusion
+from detectors.manifest import MonitorManifest, build_experts, load_manifest
+from detectors.shipped import resolve_model_dir
 from detectors.vlm import check_frame
 
 _PROGRESS_TOL = 1e-6
@@ -87,7 +89,7 @@ class Monitor:
         self.filter = MajorityFilter(window)
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
-        self.manifest = None  # a detectors.manifest.MonitorManifest, when built from a directory
+        self.manifest: MonitorManifest | None = None  # when built from a model directory
 
     @classmethod
     def from_directory(
@@ -97,11 +99,31 @@ class Monitor:
         inference_threads: int | None = 1,
     ) -> Monitor:
         """The task's monitor from a model directory (``models/TASK``), every skill included,
-        with the fusion, window and tie order it was evaluated with
-        (:func:`detectors.manifest.build_from_directory`)."""
-        from detectors.manifest import build_from_directory
+        with the fusion, window and tie order it was evaluated with.
 
-        return build_from_directory(directory, experts, inference_threads)
+        Args:
+            directory: A model directory with ``monitor.json``, ``gmr.npz`` and ``vlm.pt``, or
+                a shipped task's name (``"pouring"``, ``"box_grasping"``: the models that come
+                with the package, :func:`detectors.shipped.resolve_model_dir`).
+            experts: Which experts (default: the manifest's, e.g. ``("gmr", "vlm")``).
+            inference_threads: torch intra-op threads for the VLM (one per process is right
+                for per-frame inference: torch's default of one per core spins against other
+                processes); None leaves torch's setting alone.
+
+        Returns:
+            A monitor whose :meth:`expects` describes its inputs (from the manifest).
+        """
+        manifest = load_manifest(resolve_model_dir(directory))
+        built = build_experts(manifest, experts, inference_threads)
+        monitor = cls(
+            built,
+            fusion=manifest.settings["fusion"],
+            window=int(manifest.settings["window"]),
+            tie_order=manifest.tie_order(list(built)),
+            frame_shape=manifest.frame_shape() if "vlm" in built else None,
+        )
+        monitor.manifest = manifest
+        return monitor
 
     def expects(self) -> dict[str, dict]:
         """What to feed each skill's observations: per skill id, its feature groups (shape,

@@ -2,10 +2,11 @@
 
 The VLM's feature density (:class:`detectors.calibration.FeatureDensity`) lives in the
 network's own features, which training shapes to tell ``pre``, ``effect`` and ``unsatisfied``
-apart and so to ignore much of what a scene change alters: once box grasping's VLM data held
-boxes turned +-15 deg, the held-out moved camera (5 cm, 3 deg) looked familiar to it (frame
-ratio median 1.19, 1.38 before) and the VLM's wrong verdicts there decided (7 of 30 dev
-grasps stopped, 0 before; README, Generalisation). A moved camera, another table or another
+apart and so to ignore much of what a scene change alters: with boxes turned +-15 deg in box
+grasping's VLM data, the held-out moved camera (5 cm, 3 deg) looks familiar to it (frame ratio
+median 1.19; 1.38 without the turned boxes) and the VLM's wrong verdicts there decide (7 of 30
+dev grasps stopped; none without the turned boxes; README, Generalisation). A moved camera,
+another table or another
 light changes every pixel of the static background, which no skill's motion does, so the
 pixels themselves measure the scene.
 
@@ -72,7 +73,7 @@ class PixelDensity:
         seed: int = 0,
     ) -> PixelDensity:
         """Fit the subspace on ``frames`` and take the reference on ``held_out`` (uint8 RGB)."""
-        from sklearn.decomposition import PCA
+        from sklearn.decomposition import PCA  # imported here: sklearn import is slow
 
         x = pixel_vectors(frames, side)
         k = min(int(n_components), len(x) - 1, x.shape[1])

@@ -45,6 +45,27 @@ def shipped_task_models(task: str) -> Path:
     return shipped_dir("models") / task
 
 
+def resolve_model_dir(directory: str | Path) -> Path:
+    """A model directory by its path, else a shipped task's by its name: ``"pouring"`` (or
+    ``"models/pouring"`` from a folder that has no such directory).
+
+    Raises:
+        FileNotFoundError: Neither; the message lists the shipped tasks.
+    """
+    path = Path(directory)
+    if path.is_dir():
+        return path
+    parts = path.parts[1:] if path.parts[:1] == ("models",) else path.parts
+    if len(parts) == 1:
+        shipped = shipped_task_models(parts[0])
+        if shipped.is_dir():
+            return shipped
+    raise FileNotFoundError(
+        f"{directory}: no such model directory, nor a shipped task (shipped: "
+        f"{', '.join(shipped_tasks())}); train one with `moe-demo train TASK`"
+    )
+
+
 def shipped_tasks() -> list[str]:
     """The task names that have shipped models."""
     return sorted(p.name for p in shipped_dir("models").iterdir() if (p / "monitor.json").is_file())

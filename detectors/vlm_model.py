@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -279,6 +280,9 @@ class ConditionNet(nn.Module):
         dropout: Dropout in the transformers.
     """
 
+    # Ten hyper-parameters, kept as keyword arguments on purpose: a model file stores them as
+    # its ``arch`` mapping and rebuilds the network with ``ConditionNet(**arch)``, so these
+    # names and defaults are the file format (the shipped models/*/vlm.pt load through them).
     def __init__(
         self,
         vocab_size: int,
@@ -408,23 +412,32 @@ def resize_frames(frames: np.ndarray, size: int) -> np.ndarray:
     return np.stack([cv2.resize(f, (size, size), interpolation=cv2.INTER_AREA) for f in frames])
 
 
-class VLMModel:
-    """Trained network plus everything needed to use it: vocabulary, normalisation, classes.
+@dataclass(frozen=True)
+class FrameNormalisation:
+    """How a frame becomes the network's input: resized to ``img_size x img_size``
+    (:func:`resize_frames`), scaled to [0, 1], then ``(x - mean) / std`` per channel.
 
-    Args:
-        net: The network (put in eval mode).
-        tokenizer: Word tokenizer the network was trained with.
+    Attributes:
         img_size: Input side S in pixels.
         mean: Per-channel mean of the training frames, in [0, 1] (RGB).
         std: Per-channel standard deviation of the training frames.
-        arch: Keyword arguments that rebuild ``net`` (saved with the weights).
-        class_names: Output classes in logit order.
-        provenance: Free-form record of what made the model (scenario, seed, data, report).
-        temperature: Softmax temperature T fitted on held-out frames
-            (:func:`detectors.calibration.fit_temperature`); probabilities are
-            ``softmax(logits / T)``. 1: uncalibrated.
+    """
+
+    img_size: int
+    mean: Sequence[float]
+    std: Sequence[float]
+
+
+@dataclass(frozen=True)
+class VLMCalibration:
+    """What calibration on held-out frames fitted (:func:`detectors.vlm_train.calibrate_vlm`);
+    the defaults are an uncalibrated model without OOD score.
+
+    Attributes:
+        temperature: Softmax temperature T (:func:`detectors.calibration.fit_temperature`);
+            probabilities are ``softmax(logits / T)``. 1: uncalibrated.
         density: The training frames' feature density (:class:`FeatureDensity`), for the
-            out-of-distribution ratio of :meth:`predict`; None: no OOD score.
+            out-of-distribution ratio of :meth:`VLMModel.predict`; None: no OOD score.
         ood_band: ``(full, zero)``: the VLM expert keeps its whole confidence up to OOD ratio
             ``full`` and none from ``zero`` on (:func:`in_distribution_weight`).
         pixel_density: The training frames' density in pixel space
@@ -432,34 +445,54 @@ class VLMModel:
             the camera sees rather than of the network's features; None: none.
     """
 
+    temperature: float = 1.0
+    density: FeatureDensity | None = None
+    ood_band: tuple[float, float] = (1.0, 2.0)
+    pixel_density: PixelDensity | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.temperature < math.inf:
+            raise ValueError(f"temperature must be a positive number, got {self.temperature}")
+        band = self.ood_band
+        if not 0.0 < band[0] < band[1]:
+            raise ValueError(f"ood_band must be (full, zero) with 0 < full < zero, got {band}")
+
+
+class VLMModel:
+    """Trained network plus everything needed to use it: vocabulary, normalisation, classes.
+
+    Args:
+        net: The network (put in eval mode).
+        tokenizer: Word tokenizer the network was trained with.
+        normalisation: Input size and the training frames' channel statistics.
+        arch: Keyword arguments that rebuild ``net`` (saved with the weights).
+        class_names: Output classes in logit order.
+        provenance: Free-form record of what made the model (scenario, seed, data, report).
+        calibration: Temperature and OOD densities (default: uncalibrated, no OOD score);
+            they become the attributes ``temperature``, ``density``, ``ood_band`` and
+            ``pixel_density``, which calibration sets in place.
+    """
+
     def __init__(
         self,
         net: ConditionNet,
         tokenizer: WordTokenizer,
-        img_size: int,
-        mean: Sequence[float],
-        std: Sequence[float],
+        normalisation: FrameNormalisation,
         arch: Mapping,
         class_names: Sequence[str] = CLASS_NAMES,
         provenance: Mapping | None = None,
-        temperature: float = 1.0,
-        density: FeatureDensity | None = None,
-        ood_band: tuple[float, float] = (1.0, 2.0),
-        pixel_density: PixelDensity | None = None,
+        calibration: VLMCalibration | None = None,
     ) -> None:
-        if not 0.0 < temperature < math.inf:
-            raise ValueError(f"temperature must be a positive number, got {temperature}")
-        if not 0.0 < ood_band[0] < ood_band[1]:
-            raise ValueError(f"ood_band must be (full, zero) with 0 < full < zero, got {ood_band}")
+        cal = calibration if calibration is not None else VLMCalibration()
         self.net = net.eval()
-        self.temperature = float(temperature)
-        self.density = density
-        self.pixel_density = pixel_density
-        self.ood_band = (float(ood_band[0]), float(ood_band[1]))
+        self.temperature = float(cal.temperature)
+        self.density = cal.density
+        self.pixel_density = cal.pixel_density
+        self.ood_band = (float(cal.ood_band[0]), float(cal.ood_band[1]))
         self.tokenizer = tokenizer
-        self.img_size = int(img_size)
-        self.mean = np.asarray(mean, dtype=np.float32).reshape(3)
-        self.std = np.asarray(std, dtype=np.float32).reshape(3)
+        self.img_size = int(normalisation.img_size)
+        self.mean = np.asarray(normalisation.mean, dtype=np.float32).reshape(3)
+        self.std = np.asarray(normalisation.std, dtype=np.float32).reshape(3)
         self.arch = dict(arch)
         self.class_names = tuple(class_names)
         self.provenance = dict(provenance or {})
@@ -474,7 +507,8 @@ class VLMModel:
         batch = resize_frames(np.asarray(frames), self.img_size)
         batch = batch[None] if batch.ndim == 3 else batch
         # Cast to float32 while moving the channels first (one pass, the cast is exact), then
-        # the multiply-add in place: each element's float32 arithmetic as before, fewer passes.
+        # the multiply-add in place: the same float32 operations per element as a separate
+        # cast, scale and shift, in fewer passes over the batch.
         x = np.empty((len(batch), 3, *batch.shape[1:3]), dtype=np.float32)
         np.copyto(x, batch.transpose(0, 3, 1, 2))
         x *= self._scale_chw
@@ -592,7 +626,9 @@ class VLMModel:
             "ood": None if self.density is None else self.density.to_dict(),
             "ood_band": list(self.ood_band),
         }
-        if self.pixel_density is not None:  # files without one stay as they were, bit for bit
+        # The key only with a pixel density: a model without one (the shipped pouring VLM)
+        # saves the header, and so the checksum, of the file it was loaded from.
+        if self.pixel_density is not None:
             blob["pixel_ood"] = self.pixel_density.to_dict()
         blob[CHECKSUM_KEY] = _blob_sha256(blob)
         torch.save(blob, Path(path))
@@ -605,19 +641,11 @@ class VLMModel:
         return cls(
             net,
             WordTokenizer(blob["vocab"], blob["max_len"]),
-            img_size=blob["img_size"],
-            mean=blob["mean"],
-            std=blob["std"],
+            FrameNormalisation(blob["img_size"], blob["mean"], blob["std"]),
             arch=blob["arch"],
             class_names=blob["class_names"],
             provenance=blob["provenance"],
-            # Files written before calibration carry none of these: uncalibrated, no OOD score.
-            temperature=float(blob.get("temperature", 1.0)),
-            density=None if blob.get("ood") is None else FeatureDensity.from_dict(blob["ood"]),
-            ood_band=tuple(blob.get("ood_band", (1.0, 2.0))),
-            pixel_density=(
-                None if blob.get("pixel_ood") is None else PixelDensity.from_dict(blob["pixel_ood"])
-            ),
+            calibration=_calibration_of(blob),
         )
 
     @classmethod
@@ -652,6 +680,19 @@ class VLMModel:
             raise corrupted_file_error(
                 path, what, rebuild_hint, f"its contents are inconsistent ({exc})"
             ) from exc
+
+
+def _calibration_of(blob: Mapping) -> VLMCalibration:
+    """A weights file's calibration. A file may lack any of its entries (a model saved
+    uncalibrated has no temperature or density): each absent one takes its uncalibrated
+    default."""
+    ood, pixel_ood = blob.get("ood"), blob.get("pixel_ood")
+    return VLMCalibration(
+        temperature=float(blob.get("temperature", 1.0)),
+        density=None if ood is None else FeatureDensity.from_dict(ood),
+        ood_band=tuple(blob.get("ood_band", (1.0, 2.0))),
+        pixel_density=None if pixel_ood is None else PixelDensity.from_dict(pixel_ood),
+    )
 
 
 def _blob_sha256(blob: Mapping) -> str:

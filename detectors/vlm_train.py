@@ -20,7 +20,8 @@ import copy
 import dataclasses
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,7 @@ from detectors.vlm_model import (
     PAD_ID,
     UNK_ID,
     ConditionNet,
+    FrameNormalisation,
     VLMModel,
     WordTokenizer,
     resize_frames,
@@ -154,6 +156,70 @@ def _consistency(probs: torch.Tensor, ep: torch.Tensor, y: torch.Tensor) -> torc
     return (d2 * same).sum() / same.sum()
 
 
+@dataclass(frozen=True)
+class LabelledFrames:
+    """A VLM training set, one entry per frame.
+
+    Attributes:
+        frames: uint8 RGB frames, (N, H, W, 3).
+        descriptions: The skill description of each frame, (N,).
+        labels: Class index of each frame, (N,).
+        episode_ids: Episode of each frame, (N,); the held-out split is by episode.
+    """
+
+    frames: np.ndarray
+    descriptions: Sequence[str]
+    labels: np.ndarray
+    episode_ids: np.ndarray
+
+    def check(self, class_names: Sequence[str]) -> None:
+        """Raise ValueError unless the arrays are one consistent set over ``class_names``."""
+        frames, labels, episode_ids = self.frames, self.labels, self.episode_ids
+        n = len(frames)
+        if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
+            raise ValueError(
+                f"frames must be uint8 (N, H, W, 3), got {frames.dtype} {frames.shape}"
+            )
+        if len(self.descriptions) != n or labels.shape != (n,) or episode_ids.shape != (n,):
+            raise ValueError(
+                f"need one description, label and episode id per frame: {n} frames, "
+                f"{len(self.descriptions)} descriptions, labels {labels.shape}, "
+                f"episodes {episode_ids.shape}"
+            )
+        n_cls = len(class_names)
+        if n and (labels.min() < 0 or labels.max() >= n_cls):
+            raise ValueError(f"labels must be in [0, {n_cls}) for classes {list(class_names)}")
+
+
+@dataclass(frozen=True)
+class _Tensors:
+    """The training set as the optimisation reads it (every frame resized, on the CPU)."""
+
+    images: torch.Tensor  # uint8 (N, 3, S, S)
+    tokens: torch.Tensor  # (N, L) token ids
+    labels: torch.Tensor  # (N,) class indices
+    episodes: torch.Tensor  # (N,) episode codes 0..E-1
+    mean: torch.Tensor  # (1, 3, 1, 1) channel means in [0, 1]
+    std: torch.Tensor  # (1, 3, 1, 1) channel standard deviations
+    train: torch.Tensor  # indices of the training frames
+    val: torch.Tensor  # indices of the held-out frames
+
+    def normalised(self, idx: torch.Tensor) -> torch.Tensor:
+        """The frames ``idx``, scaled to [0, 1] and normalised (no augmentation)."""
+        return (self.images[idx].float() / 255.0 - self.mean) / self.std
+
+
+@dataclass
+class _Run:
+    """What the optimisation loop produced."""
+
+    best_loss: float
+    best_epoch: int
+    best_state: dict
+    history: list[dict]
+    stopped_by: str
+
+
 def train_vlm(
     frames: np.ndarray,
     descriptions: Sequence[str],
@@ -182,168 +248,38 @@ def train_vlm(
         held-out accuracy and confusion matrix (rows: truth, columns: prediction).
     """
     cfg = config or VLMTrainConfig()
-    frames = np.asarray(frames)
-    n = len(frames)
-    labels = np.asarray(labels)
-    episode_ids = np.asarray(episode_ids)
-    if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-        raise ValueError(f"frames must be uint8 (N, H, W, 3), got {frames.dtype} {frames.shape}")
-    if len(descriptions) != n or labels.shape != (n,) or episode_ids.shape != (n,):
-        raise ValueError(
-            f"need one description, label and episode id per frame: {n} frames, "
-            f"{len(descriptions)} descriptions, labels {labels.shape}, episodes {episode_ids.shape}"
-        )
+    data = LabelledFrames(
+        np.asarray(frames), descriptions, np.asarray(labels), np.asarray(episode_ids)
+    )
+    data.check(class_names)
     n_cls = len(class_names)
-    if n and (labels.min() < 0 or labels.max() >= n_cls):
-        raise ValueError(f"labels must be in [0, {n_cls}) for classes {list(class_names)}")
 
     t0 = time.perf_counter()
-    small = resize_frames(frames, cfg.img_size)
+    small = resize_frames(data.frames, cfg.img_size)
     tok = WordTokenizer.build(vocab_descriptions or sorted(set(descriptions)))
-    tr, va = split_by_episode(episode_ids, cfg.val_fraction, cfg.seed)
+    tr, va = split_by_episode(data.episode_ids, cfg.val_fraction, cfg.seed)
     mean = small[tr].reshape(-1, 3).mean(0) / 255.0
     std = np.maximum(small[tr].reshape(-1, 3).std(0) / 255.0, 1e-3)
-    arch = {
-        "vocab_size": len(tok.vocab),
-        "max_text_len": tok.max_len,
-        "n_classes": n_cls,
-        "img_size": cfg.img_size,
-        "d_model": cfg.d_model,
-        "n_heads": cfg.n_heads,
-        "state_layers": cfg.state_layers,
-        "text_layers": cfg.text_layers,
-        "cond_layers": cfg.cond_layers,
-        "dropout": cfg.dropout,
-    }
-    images = torch.from_numpy(np.ascontiguousarray(small.transpose(0, 3, 1, 2)))  # uint8
-    tokens = torch.tensor([tok.encode(d) for d in descriptions], dtype=torch.long)
-    y_all = torch.from_numpy(labels.astype(np.int64))
-    _, ep_codes = np.unique(episode_ids, return_inverse=True)
-    ep_all = torch.from_numpy(ep_codes.astype(np.int64))
-    mean_t = torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1)
-    std_t = torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1)
-    tr_idx = torch.from_numpy(np.flatnonzero(tr))
-    va_idx = torch.from_numpy(np.flatnonzero(va))
-
-    threads = torch.get_num_threads()
-    history: list[dict] = []
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg.seed)
-        if cfg.num_threads:
-            torch.set_num_threads(cfg.num_threads)
-        try:
-            gen = torch.Generator().manual_seed(cfg.seed)
-            net = ConditionNet(**arch)
-            opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-            steps_per_epoch = max(1, -(-len(tr_idx) // cfg.batch_size))
-            sched = torch.optim.lr_scheduler.OneCycleLR(
-                opt,
-                max_lr=cfg.lr,
-                total_steps=cfg.epochs * steps_per_epoch,
-                pct_start=WARMUP_FRACTION,
-            )
-
-            def evaluate(idx: torch.Tensor) -> tuple[float, float, np.ndarray]:
-                net.eval()
-                conf = np.zeros((n_cls, n_cls), dtype=np.int64)
-                loss_sum = 0.0
-                with torch.inference_mode():
-                    for s in range(0, len(idx), 512):
-                        b = idx[s : s + 512]
-                        x = (images[b].float() / 255.0 - mean_t) / std_t
-                        logits = net(x, tokens[b])
-                        loss_sum += float(F.cross_entropy(logits, y_all[b], reduction="sum"))
-                        np.add.at(conf, (y_all[b].numpy(), logits.argmax(1).numpy()), 1)
-                return loss_sum / max(len(idx), 1), np.trace(conf) / max(len(idx), 1), conf
-
-            best = (np.inf, -1, copy.deepcopy(net.state_dict()))
-            warmup_epochs = math.ceil(WARMUP_FRACTION * cfg.epochs)
-            bar = tqdm(range(cfg.epochs), desc="train VLM", disable=not cfg.progress)
-            stopped_by = "epochs"
-            for epoch in bar:
-                net.train()
-                perm = tr_idx[torch.randperm(len(tr_idx), generator=gen)]
-                tot = 0.0
-                for s in range(0, len(perm), cfg.batch_size):
-                    b = perm[s : s + cfg.batch_size]
-                    x = images[b].float() / 255.0
-                    if cfg.augment:
-                        x = _augment(x, cfg, gen)
-                    text = drop_text(tokens[b], cfg.text_dropout, gen)
-                    logits = net((x - mean_t) / std_t, text)
-                    loss = F.cross_entropy(logits, y_all[b])
-                    if cfg.consistency_weight > 0:
-                        probs = logits.softmax(-1)
-                        loss = loss + cfg.consistency_weight * _consistency(
-                            probs, ep_all[b], y_all[b]
-                        )
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    opt.step()
-                    sched.step()
-                    tot += float(loss.detach()) * len(b)
-                row = {"epoch": epoch, "train_loss": tot / max(len(perm), 1)}
-                if len(va_idx):
-                    row["val_loss"], row["val_acc"], _ = evaluate(va_idx)
-                    score = row["val_loss"]
-                else:
-                    score = row["train_loss"]
-                history.append(row)
-                bar.set_postfix({k: round(v, 4) for k, v in row.items() if k != "epoch"})
-                if score < best[0]:
-                    best = (score, epoch, copy.deepcopy(net.state_dict()))
-                # Patience counts from the end of the one-cycle warm-up at the earliest: while
-                # the learning rate rises the held-out loss is noisy, and a stop there kept
-                # epoch-5 weights of a 10k-frame set (held-out accuracy 0.78).
-                elif epoch - max(best[1], warmup_epochs) >= cfg.patience:
-                    stopped_by = "early_stopping"
-                    break
-                if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
-                    stopped_by = "time_limit"
-                    break
-            bar.close()
-            net.load_state_dict(best[2])
-            val_loss, val_acc, conf = evaluate(va_idx) if len(va_idx) else (np.nan, np.nan, None)
-        finally:
-            torch.set_num_threads(threads)
-
-    report = {
-        "n_train": int(tr.sum()),
-        "n_val": int(va.sum()),
-        "val_episodes": sorted(np.unique(episode_ids[va]).tolist()),
-        "best_epoch": int(best[1]),
-        "epochs_run": len(history),
-        "stopped_by": stopped_by,
-        "val_loss": float(val_loss),
-        "val_acc": float(val_acc),
-        "val_confusion": None if conf is None else conf.tolist(),
-        "history": history,
-        "time_s": time.perf_counter() - t0,
-        # What shaped the weights; the progress bar did not, so a quiet retrain writes the
-        # same file.
-        "config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "progress"},
-    }
+    arch = _arch(tok, n_cls, cfg)
+    tensors = _tensors(small, data, tok, (mean, std), (tr, va))
+    with _seeded(cfg):
+        net = ConditionNet(**arch)
+        run = _optimise(net, tensors, cfg, n_cls, t0)
+        net.load_state_dict(run.best_state)
+        evaluated = _evaluate(net, tensors, tensors.val, n_cls) if len(tensors.val) else None
+    report = _report(data.episode_ids, (tr, va), run, evaluated, cfg, t0)
     summary = {k: report[k] for k in ("n_train", "n_val", "best_epoch", "val_acc", "val_loss")}
     model = VLMModel(
         net,
         tok,
-        img_size=cfg.img_size,
-        mean=mean,
-        std=std,
+        FrameNormalisation(cfg.img_size, mean, std),
         arch=arch,
         class_names=class_names,
         provenance={**dict(provenance or {}), "train": summary, "config": report["config"]},
     )
-    if cfg.calibrate and len(va_idx) and len(tr_idx):
+    if cfg.calibrate and len(tensors.val) and len(tensors.train):
         calibration = calibrate_vlm(
-            model,
-            frames,
-            descriptions,
-            labels,
-            tr,
-            va,
-            cfg.seed,
-            pixel_components=cfg.pixel_density_components,
+            model, data, tr, va, cfg.seed, pixel_components=cfg.pixel_density_components
         )
         report["calibration"] = calibration
         model.provenance["calibration"] = {
@@ -352,11 +288,187 @@ def train_vlm(
     return model, report
 
 
+def _arch(tok: WordTokenizer, n_classes: int, cfg: VLMTrainConfig) -> dict:
+    """The network's keyword arguments, as the model file stores them (``arch``)."""
+    return {
+        "vocab_size": len(tok.vocab),
+        "max_text_len": tok.max_len,
+        "n_classes": n_classes,
+        "img_size": cfg.img_size,
+        "d_model": cfg.d_model,
+        "n_heads": cfg.n_heads,
+        "state_layers": cfg.state_layers,
+        "text_layers": cfg.text_layers,
+        "cond_layers": cfg.cond_layers,
+        "dropout": cfg.dropout,
+    }
+
+
+def _tensors(
+    small: np.ndarray,
+    data: LabelledFrames,
+    tok: WordTokenizer,
+    stats: tuple[np.ndarray, np.ndarray],
+    split: tuple[np.ndarray, np.ndarray],
+) -> _Tensors:
+    """The set as tensors: ``small`` (the resized frames), token ids, labels, episode codes,
+    the channel ``stats`` (mean, std) and the ``split`` (train, val masks) as indices."""
+    _, ep_codes = np.unique(data.episode_ids, return_inverse=True)
+    mean, std = stats
+    return _Tensors(
+        images=torch.from_numpy(np.ascontiguousarray(small.transpose(0, 3, 1, 2))),
+        tokens=torch.tensor([tok.encode(d) for d in data.descriptions], dtype=torch.long),
+        labels=torch.from_numpy(data.labels.astype(np.int64)),
+        episodes=torch.from_numpy(ep_codes.astype(np.int64)),
+        mean=torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1),
+        std=torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1),
+        train=torch.from_numpy(np.flatnonzero(split[0])),
+        val=torch.from_numpy(np.flatnonzero(split[1])),
+    )
+
+
+@contextmanager
+def _seeded(cfg: VLMTrainConfig) -> Iterator[None]:
+    """torch's global generator seeded with ``cfg.seed`` and ``cfg.num_threads`` threads;
+    the caller's generator state and thread count come back afterwards."""
+    threads = torch.get_num_threads()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        if cfg.num_threads:
+            torch.set_num_threads(cfg.num_threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(threads)
+
+
+def _evaluate(
+    net: ConditionNet, data: _Tensors, idx: torch.Tensor, n_cls: int
+) -> tuple[float, float, np.ndarray]:
+    """Mean cross-entropy, accuracy and confusion matrix (rows: truth) on the frames ``idx``."""
+    net.eval()
+    conf = np.zeros((n_cls, n_cls), dtype=np.int64)
+    loss_sum = 0.0
+    with torch.inference_mode():
+        for s in range(0, len(idx), 512):
+            b = idx[s : s + 512]
+            logits = net(data.normalised(b), data.tokens[b])
+            loss_sum += float(F.cross_entropy(logits, data.labels[b], reduction="sum"))
+            np.add.at(conf, (data.labels[b].numpy(), logits.argmax(1).numpy()), 1)
+    return loss_sum / max(len(idx), 1), np.trace(conf) / max(len(idx), 1), conf
+
+
+def _optimise(
+    net: ConditionNet, data: _Tensors, cfg: VLMTrainConfig, n_cls: int, t0: float
+) -> _Run:
+    """AdamW with a one-cycle schedule, epoch by epoch, keeping the weights of the epoch with
+    the lowest held-out loss (the training loss without held-out frames); stops after
+    ``cfg.epochs``, on patience or on ``cfg.time_limit_s`` (counted from ``t0``)."""
+    gen = torch.Generator().manual_seed(cfg.seed)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(1, -(-len(data.train) // cfg.batch_size))
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt,
+        max_lr=cfg.lr,
+        total_steps=cfg.epochs * steps_per_epoch,
+        pct_start=WARMUP_FRACTION,
+    )
+    run = _Run(np.inf, -1, copy.deepcopy(net.state_dict()), [], "epochs")
+    warmup_epochs = math.ceil(WARMUP_FRACTION * cfg.epochs)
+    bar = tqdm(range(cfg.epochs), desc="train VLM", disable=not cfg.progress)
+    for epoch in bar:
+        train_loss = _train_epoch(net, (opt, sched), data, cfg, gen)
+        row = {"epoch": epoch, "train_loss": train_loss}
+        if len(data.val):
+            row["val_loss"], row["val_acc"], _ = _evaluate(net, data, data.val, n_cls)
+            score = row["val_loss"]
+        else:
+            score = row["train_loss"]
+        run.history.append(row)
+        bar.set_postfix({k: round(v, 4) for k, v in row.items() if k != "epoch"})
+        if score < run.best_loss:
+            run.best_loss, run.best_epoch = score, epoch
+            run.best_state = copy.deepcopy(net.state_dict())
+        # Patience counts from the end of the one-cycle warm-up at the earliest: while the
+        # learning rate rises the held-out loss is noisy, and a stop there can keep the weights
+        # of an early epoch (epoch 5 of a 10k-frame set gave a held-out accuracy of 0.78).
+        elif epoch - max(run.best_epoch, warmup_epochs) >= cfg.patience:
+            run.stopped_by = "early_stopping"
+            break
+        if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
+            run.stopped_by = "time_limit"
+            break
+    bar.close()
+    return run
+
+
+def _train_epoch(
+    net: ConditionNet,
+    optimiser: tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LRScheduler],
+    data: _Tensors,
+    cfg: VLMTrainConfig,
+    gen: torch.Generator,
+) -> float:
+    """One pass over the training frames in ``gen``'s order; the mean training loss."""
+    opt, sched = optimiser
+    net.train()
+    perm = data.train[torch.randperm(len(data.train), generator=gen)]
+    tot = 0.0
+    for s in range(0, len(perm), cfg.batch_size):
+        b = perm[s : s + cfg.batch_size]
+        x = data.images[b].float() / 255.0
+        if cfg.augment:
+            x = _augment(x, cfg, gen)
+        text = drop_text(data.tokens[b], cfg.text_dropout, gen)
+        logits = net((x - data.mean) / data.std, text)
+        loss = F.cross_entropy(logits, data.labels[b])
+        if cfg.consistency_weight > 0:
+            probs = logits.softmax(-1)
+            loss = loss + cfg.consistency_weight * _consistency(
+                probs, data.episodes[b], data.labels[b]
+            )
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        tot += float(loss.detach()) * len(b)
+    return tot / max(len(perm), 1)
+
+
+def _report(
+    episode_ids: np.ndarray,
+    split: tuple[np.ndarray, np.ndarray],
+    run: _Run,
+    evaluated: tuple[float, float, np.ndarray] | None,
+    cfg: VLMTrainConfig,
+    t0: float,
+) -> dict:
+    """The training report: the split, the run, the best weights' held-out figures
+    (``evaluated``: loss, accuracy, confusion; None without held-out frames), the time since
+    ``t0`` and the settings."""
+    tr, va = split
+    val_loss, val_acc, conf = evaluated if evaluated is not None else (np.nan, np.nan, None)
+    return {
+        "n_train": int(tr.sum()),
+        "n_val": int(va.sum()),
+        "val_episodes": sorted(np.unique(episode_ids[va]).tolist()),
+        "best_epoch": int(run.best_epoch),
+        "epochs_run": len(run.history),
+        "stopped_by": run.stopped_by,
+        "val_loss": float(val_loss),
+        "val_acc": float(val_acc),
+        "val_confusion": None if conf is None else conf.tolist(),
+        "history": run.history,
+        "time_s": time.perf_counter() - t0,
+        # What shaped the weights; the progress bar did not, so a quiet retrain writes the
+        # same file.
+        "config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "progress"},
+    }
+
+
 def calibrate_vlm(
     model: VLMModel,
-    frames: np.ndarray,
-    descriptions: Sequence[str],
-    labels: np.ndarray,
+    data: LabelledFrames,
     train_mask: np.ndarray,
     val_mask: np.ndarray,
     seed: int,
@@ -372,21 +484,23 @@ def calibrate_vlm(
         probability, their reliability bins, and the OOD ``reference`` with the held-out
         frames' ratio quantiles.
     """
-    texts = list(descriptions)
+    texts = list(data.descriptions)
+    labels = np.asarray(data.labels)
     val = np.flatnonzero(val_mask)
     train = np.flatnonzero(train_mask)
     if len(train) > max_density_frames:  # the density needs a few thousand frames, not all
         train = np.sort(np.random.default_rng(seed).choice(train, max_density_frames, False))
-    val_frames, train_frames = frames[val], frames[train]  # gathered once: the densities' input
+    # Gathered once: the input of both densities.
+    val_frames, train_frames = data.frames[val], data.frames[train]
     h_val, z_val = model.hidden_and_logits_batch(val_frames, [texts[i] for i in val])
     h_tr, _ = model.hidden_and_logits_batch(train_frames, [texts[i] for i in train])
-    y_val = np.asarray(labels)[val]
-    before = softmax(z_val)
+    y_val = labels[val]
+    uncalibrated = softmax(z_val)
     temperature = fit_temperature(z_val, y_val)
-    after = softmax(z_val, temperature)
-    rel_before = reliability(before.max(1), before.argmax(1) == y_val)
-    rel_after = reliability(after.max(1), after.argmax(1) == y_val)
-    density = FeatureDensity.fit(h_tr, np.asarray(labels)[train], h_val, len(model.class_names))
+    calibrated = softmax(z_val, temperature)
+    rel_before = reliability(uncalibrated.max(1), uncalibrated.argmax(1) == y_val)
+    rel_after = reliability(calibrated.max(1), calibrated.argmax(1) == y_val)
+    density = FeatureDensity.fit(h_tr, labels[train], h_val, len(model.class_names))
     model.temperature = float(temperature)
     model.density = density
     ratios = density.ratio(h_val)

@@ -17,7 +17,7 @@ def _import_pybullet_quietly() -> None:
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 2)
     try:
-        import pybullet  # noqa: F401
+        import pybullet  # noqa: F401  (in here: fd 2 is silenced around this import only)
     finally:
         os.dup2(saved, 2)
         os.close(saved)

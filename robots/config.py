@@ -1,7 +1,8 @@
 """Frozen configuration dataclasses for the simulated world, arm, controller, sensors and camera.
 
-These are plain data: :mod:`demo.config` loads them from YAML and validates them (field metadata
-``min``/``max``/``choices`` give the allowed values, ``__post_init__`` checks what spans fields).
+These are plain data: :mod:`demo.config.loader` loads them from YAML and validates them (field
+metadata ``min``/``max``/``choices`` give the allowed values, ``__post_init__`` checks what spans
+fields).
 Units are SI; angles in rad unless a name says ``_deg``.
 """
 

@@ -24,7 +24,9 @@ import hashlib
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
+import pybullet_data
 
 OUT = Path(__file__).resolve().parent / "assets" / "panda_camera"
 MANIFEST = OUT / "manifest.json"
@@ -92,7 +94,7 @@ def _compact(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
 
 def decimate_mesh(source: Path, atlas: np.ndarray) -> list[dict]:
     """Write the paints of one visual mesh; returns their manifest entries."""
-    import fast_simplification
+    import fast_simplification  # optional (the dev extra): only remaking the meshes needs it
 
     positions, uvs, faces, face_uvs = read_obj(source)
     rgb = face_colours(uvs, face_uvs, atlas)
@@ -123,9 +125,7 @@ def decimate_mesh(source: Path, atlas: np.ndarray) -> list[dict]:
 
 
 def main() -> None:
-    import cv2
-    import fast_simplification
-    import pybullet_data
+    import fast_simplification  # optional (the dev extra): its version goes in the manifest
 
     visual = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes" / "visual"
     atlas = cv2.imread(str(visual / "colors.png"))[:, :, ::-1].astype(float)

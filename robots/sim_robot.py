@@ -19,6 +19,7 @@ from robots.disturbance import ExternalForce, apply_forces
 from robots.impedance import CartesianImpedanceController
 from robots.panda import Panda
 from robots.world import World
+from robots.wrench import WristSensor
 
 StepHook = Callable[[float], None]
 
@@ -46,8 +47,6 @@ class PandaSim:
         camera_eye_offset: np.ndarray | None = None,
         camera_target_offset: np.ndarray | None = None,
     ):
-        from robots.wrench import WristSensor  # local: keeps import cost off module load
-
         self.world = world
         self.rates = world.rates
         self.panda = Panda(world.client, robot)
@@ -225,7 +224,8 @@ class PandaSim:
 
     def before_frame(self) -> None:
         """Run the render hooks: call before any ``getCameraImage`` of this world (the monitor's
-        camera, or another, e.g. :mod:`demo.presentation`), so visual-only markers are in place."""
+        camera, or another, e.g. :mod:`demo.run.presentation`), so visual-only markers are in
+        place."""
         for hook in self._render_hooks:
             hook()
 

@@ -16,7 +16,7 @@ protocol); its ``object_pose`` names are listed by each world.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -52,6 +52,19 @@ class HarmFigure:
     doc: str = ""
 
 
+@dataclass(frozen=True)
+class SimSetup:
+    """The simulation set-up of a task world (each None: its default; the robot's is the
+    world's :meth:`TaskWorld.default_robot_config`)."""
+
+    world: WorldConfig | None = None
+    rates: RatesConfig | None = None
+    robot: RobotConfig | None = None
+    controller: ControllerConfig | None = None
+    sensors: SensorsConfig | None = None
+    camera: CameraConfig | None = None
+
+
 class TaskWorld:
     """A task scene around a simulated Panda. Subclasses build objects and define harm.
 
@@ -60,7 +73,9 @@ class TaskWorld:
         rng: The episode's generator; everything random in the episode is drawn from it.
         anomaly: The anomaly configuration (a registered dataclass) or None for nominal.
         randomisation: What varies between episodes.
-        world, rates, robot, controller, sensors, camera: The simulation set-up.
+        **setup: The simulation set-up, by the names of :class:`SimSetup`'s fields
+            (``world``, ``rates``, ``robot``, ``controller``, ``sensors``, ``camera``); an
+            unknown name is a TypeError.
     """
 
     def __init__(
@@ -69,52 +84,40 @@ class TaskWorld:
         rng: np.random.Generator,
         anomaly: Any | None = None,
         randomisation: RandomisationConfig | None = None,
-        world: WorldConfig | None = None,
-        rates: RatesConfig | None = None,
-        robot: RobotConfig | None = None,
-        controller: ControllerConfig | None = None,
-        sensors: SensorsConfig | None = None,
-        camera: CameraConfig | None = None,
+        **setup: Any,
     ):
-        from dataclasses import replace
-
         self.config = config
         self.rng = rng
         self.anomaly = anomaly
         self.randomisation = randomisation or RandomisationConfig()
-        r = self.randomisation
-        sensors = sensors or SensorsConfig()
-        noise = sample(r.wrench_noise, rng)
-        if noise > 0.0:
-            sensors = replace(sensors, force_noise_std=max(sensors.force_noise_std, noise))
-        if r.wrench_bias > 0.0:  # drawn only when asked for: other files keep their streams
-            bias = np.add(sensors.force_bias, rng.uniform(-r.wrench_bias, r.wrench_bias, 3))
-            sensors = replace(sensors, force_bias=tuple(bias.tolist()))
-        self.world = World(world, rates)
-        eye_offset = rng.uniform(-r.camera_jitter, r.camera_jitter, 3) if r.camera_jitter else None
-        # Drawn only when asked for, so that files without it keep their random streams.
-        target_offset = (
-            rng.uniform(-r.camera_target_jitter, r.camera_target_jitter, 3)
-            if r.camera_target_jitter
-            else None
-        )
+        self.setup = SimSetup(**setup)
+        # Drawn in this order (sensors, camera, light, then the scene): the order is what makes
+        # an episode reproducible from its generator.
+        sensors = _randomised_sensors(self.setup.sensors, self.randomisation, rng)
+        self.world = World(self.setup.world, self.setup.rates)
+        eye_offset, target_offset = _camera_offsets(self.randomisation, rng)
         self.robot = PandaSim(
             self.world,
-            robot or self.default_robot_config(),
-            controller,
+            self.setup.robot or self.default_robot_config(),
+            self.setup.controller,
             sensors,
-            camera,
+            self.setup.camera,
             rng=rng,
             camera_eye_offset=eye_offset,
             camera_target_offset=target_offset,
         )
-        if self.robot.camera is not None and r.light_jitter > 0.0:
-            light = np.array(self.robot.camera.light_direction)
-            light = light + rng.uniform(-r.light_jitter, r.light_jitter, 3)
-            self.robot.camera.light_direction = tuple(light.tolist())
+        self._jitter_light()
         self.build_scene()
         self.robot.add_step_hook(self.after_physics_step)
         self.robot.hold_current_pose()
+
+    def _jitter_light(self) -> None:
+        """Turn the camera's light direction by the randomisation's ``light_jitter``."""
+        jitter = self.randomisation.light_jitter
+        if self.robot.camera is not None and jitter > 0.0:
+            light = np.array(self.robot.camera.light_direction)
+            light = light + self.rng.uniform(-jitter, jitter, 3)
+            self.robot.camera.light_direction = tuple(light.tolist())
 
     # --- to be provided by each world -----------------------------------------------------
     def default_robot_config(self) -> RobotConfig:
@@ -197,3 +200,31 @@ class TaskWorld:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _randomised_sensors(
+    sensors: SensorsConfig | None, r: RandomisationConfig, rng: np.random.Generator
+) -> SensorsConfig:
+    """The wrist sensor's settings with the episode's drawn noise and bias."""
+    sensors = sensors or SensorsConfig()
+    noise = sample(r.wrench_noise, rng)
+    if noise > 0.0:
+        sensors = replace(sensors, force_noise_std=max(sensors.force_noise_std, noise))
+    if r.wrench_bias > 0.0:  # drawn only when asked for: other files keep their streams
+        bias = np.add(sensors.force_bias, rng.uniform(-r.wrench_bias, r.wrench_bias, 3))
+        sensors = replace(sensors, force_bias=tuple(bias.tolist()))
+    return sensors
+
+
+def _camera_offsets(
+    r: RandomisationConfig, rng: np.random.Generator
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The episode's shifts (m) of the camera's eye and target; each is drawn only when its
+    jitter is on, so that files without it keep their random streams."""
+    eye = rng.uniform(-r.camera_jitter, r.camera_jitter, 3) if r.camera_jitter else None
+    target = (
+        rng.uniform(-r.camera_target_jitter, r.camera_target_jitter, 3)
+        if r.camera_target_jitter
+        else None
+    )
+    return eye, target

@@ -8,7 +8,7 @@ import numpy as np
 import pybullet_data
 import pytest
 
-from demo.task import load_task
+from demo.config.task import load_task
 from robots.box_grasping import BoxGraspingConfig, BoxGraspingWorld, SlidesLockedConfig
 from robots.box_grasping import gripper as G
 from robots.registry import WORLD_CONFIGS, world_type

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_box_grasping_world import SEEDS, _warm, runs
 
-from demo.task import load_task
+from demo.config.task import load_task
 
 LABEL_SEEDS = SEEDS[:2]
 CONDITIONS = ["nominal", "box_missed", "slides_locked", "push_free_space", "pull_tensioning"]

@@ -40,7 +40,7 @@ def episode(condition: str, seed: int) -> dict:
     """One episode's per-tick log and final state as plain arrays (runs in a worker process)."""
     from dataclasses import replace
 
-    from demo.task import load_task
+    from demo.config.task import load_task
     from robots.box_grasping import BoxGraspingWorld
     from robots.config import RandomisationConfig
     from robots.registry import world_type

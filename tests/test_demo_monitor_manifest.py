@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.training.manifest import manifest_data
 from demo.config.scenario import nominal_scenario
 from demo.config.task import load_task
+from demo.training.manifest import manifest_data
 from detectors import Monitor, Observation
 from detectors.io import FormatVersionError
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from demo.batch.evaluation import EVAL_SEED
-from demo.run.rollout import episode_rng, load_inputs
 from demo.config.scenario import load_scenario
 from demo.config.seeds import SEED_MAX, TEST_WORD, episode_entropy, padded_words
 from demo.config.task import load_task
+from demo.run.rollout import episode_rng, load_inputs
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p for p in (REPO / "scenarios").glob("*/*.yaml") if p.parent.name != "tasks")

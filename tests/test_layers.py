@@ -34,36 +34,66 @@ DEMO_LAYERS = {
 }
 DEMO_FOUNDATIONS = {"errors", "parallel"}
 # In-function imports are for optional or heavy dependencies only.
-LAZY_IMPORTS_ALLOWED = {"matplotlib", "ray", "gmr"}  # gmr: the reference GMR, a dev extra
+# matplotlib and scikit-learn: heavy to import for a command that does not draw or fit;
+# ray, gmr (the reference GMR) and fast_simplification: optional extras.
+LAZY_IMPORTS_ALLOWED = {"matplotlib", "sklearn", "ray", "gmr", "fast_simplification"}
+# robots/__init__.py imports pybullet in a function that silences its build banner on fd 2.
+LAZY_IMPORT_EXCEPTIONS = {"robots/__init__.py": {"pybullet"}}
+
+
+def _is_type_checking(node: ast.AST) -> bool:
+    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
 
 
 def _import_nodes(path: Path) -> tuple[list, list]:
-    """(module-level, in-function or otherwise nested) import nodes of ``path``."""
+    """(imports run when the module loads, imports inside functions) of ``path``; imports
+    under ``if TYPE_CHECKING:`` are for annotations only and count as neither."""
     tree = ast.parse(path.read_text())
-    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
-    nested = [
+    typing_only = {
+        id(n) for block in ast.walk(tree) if _is_type_checking(block) for n in ast.walk(block)
+    }
+    in_functions = {
+        id(n)
+        for fn in ast.walk(tree)
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef))
+        for n in ast.walk(fn)
+    }
+    imports = [
         n
         for n in ast.walk(tree)
-        if isinstance(n, (ast.Import, ast.ImportFrom)) and n not in top
+        if isinstance(n, (ast.Import, ast.ImportFrom)) and id(n) not in typing_only
     ]
-    return top, nested
+    return (
+        [n for n in imports if id(n) not in in_functions],
+        [n for n in imports if id(n) in in_functions],
+    )
 
 
 def _names(nodes: list) -> set[str]:
+    """The modules imported: ``from pkg import mod`` names ``pkg.mod`` where that is a module
+    of the project, else ``pkg``."""
     names = set()
     for node in nodes:
         if isinstance(node, ast.Import):
             names |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            names.add(node.module)
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                names.add(sub if sub in MODULES else node.module)
     return names
+
+
+def _module_name(path: Path) -> str:
+    return ".".join(path.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+
+
+MODULES = {_module_name(p) for package in PACKAGES for p in (REPO / package).rglob("*.py")}
 
 
 def _modules(package: str) -> dict[str, set[str]]:
     out = {}
     for path in sorted((REPO / package).rglob("*.py")):
-        module = ".".join(path.relative_to(REPO).with_suffix("").parts)
-        out[module.removesuffix(".__init__")] = _names(sum(_import_nodes(path), []))
+        out[_module_name(path)] = _names(sum(_import_nodes(path), []))
     return out
 
 
@@ -107,7 +137,10 @@ def test_in_function_imports_are_only_for_optional_or_heavy_dependencies():
         for path in sorted((REPO / package).rglob("*.py")):
             _, nested = _import_nodes(path)
             roots = {name.split(".")[0] for name in _names(nested)}
-            stray = roots - LAZY_IMPORTS_ALLOWED
+            allowed = LAZY_IMPORTS_ALLOWED | LAZY_IMPORT_EXCEPTIONS.get(
+                path.relative_to(REPO).as_posix(), set()
+            )
+            stray = roots - allowed
             assert not stray, f"{path.relative_to(REPO)} imports {sorted(stray)} in a function"
 
 

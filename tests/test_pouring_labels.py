@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from demo.scenario import load_scenario
-from demo.task import load_task
+from demo.config.scenario import load_scenario
+from demo.config.task import load_task
 from robots.pouring import PouringWorld
 from robots.pouring.labels import LABEL_SPILL_PIXELS, vlm_label
 from robots.pouring.liquid import ML

@@ -15,7 +15,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from demo.task import load_task
+from demo.config.task import load_task
 from robots.config import RandomisationConfig, RatesConfig
 from robots.pouring import (
     DrippingConfig,

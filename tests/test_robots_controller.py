@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demo.controller_checks import compliance, make_sim, static_hold, track_minimum_jerk
+from demo.bench.controller_checks import compliance, make_sim, static_hold, track_minimum_jerk
 from robots.config import ControllerConfig, RatesConfig
 from robots.impedance import orientation_error
 
@@ -146,7 +146,7 @@ def _numpy_torques(controller, q_all, dq_all, pose, twist, pose_d, twist_d, refr
 
 
 def test_float_control_law_equals_the_numpy_expressions_bit_for_bit():
-    from demo.controller_checks import minimum_jerk
+    from demo.bench.controller_checks import minimum_jerk
 
     sim = make_sim()
     controller = sim.controller

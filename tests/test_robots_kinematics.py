@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demo.controller_checks import make_sim
+from demo.bench.controller_checks import make_sim
 from robots.kinematics import PANDA_Q_LOWER, PANDA_Q_UPPER, PandaKinematics
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from demo.controller_checks import make_sim
+from demo.bench.controller_checks import make_sim
 from robots.config import SensorsConfig
 from robots.disturbance import ExternalForce
 
@@ -92,7 +92,7 @@ def test_a_force_bias_offsets_the_free_air_reading_by_its_newtons():
 def test_the_randomised_bias_is_drawn_per_episode_within_its_range_and_read_at_rest():
     from dataclasses import replace
 
-    from demo.task import load_task
+    from demo.config.task import load_task
     from robots.box_grasping import BoxGraspingWorld
     from robots.config import RandomisationConfig
 

@@ -27,6 +27,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
+
+from demo.config.task import load_task
+from demo.training.pipeline import labelled, read_dataset, vlm_data_plan
+from detectors.vlm_model import VLMModel
 
 LATE = 0.5  # progress from which a frame counts as the skill's late part
 
@@ -94,7 +99,6 @@ def conflicts(
 def episode_scenarios(task) -> list[str]:
     """The scenario (file stem or ``training.vlm.scenes`` name) of each VLM-data episode, in
     the order training collects them."""
-    from demo.training.pipeline import vlm_data_plan
 
     return [name for name, _, n in vlm_data_plan(task) for _ in range(n)]
 
@@ -111,7 +115,6 @@ def audit(task, episodes: list[dict], model) -> list[str]:
             f"the dataset holds {len(episodes)} episodes, the task file's plan {len(names)}: "
             "audit a dataset with the task file it was collected with"
         )
-    from demo.training.pipeline import labelled
 
     episodes = [labelled(e) for e in episodes]  # frames that cannot show their state: no label
     per_frame = {
@@ -169,11 +172,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("dataset", type=Path, help="a VLM dataset from moe-demo train --dataset")
     parser.add_argument("--model", type=Path, help="the VLM file (default: models/TASK/vlm.pt)")
     args = parser.parse_args(argv)
-    import torch
-
-    from demo.config.task import load_task
-    from demo.training.pipeline import read_dataset
-    from detectors.vlm_model import VLMModel
 
     torch.set_num_threads(1)  # torch's default, one thread per core, spins against other jobs
     task = load_task(args.task)

@@ -20,9 +20,22 @@ import numpy as np
 from demo.batch.suite import plan_jobs, run_jobs
 from demo.bench.controller_checks import bench_control
 from demo.bench.profiling import format_profile, profile_episode
+from demo.config.scenario import Scenario
 from demo.run.episode import run_episode
-from demo.run.rollout import Harness, RunInputs, build_rollout, load_inputs
+from demo.run.rollout import Harness, Rollout, RunInputs, build_rollout, load_inputs
 from detectors import bench as dbench
+
+
+def _open_loop(
+    inputs: RunInputs, episode: int, monitor: bool = True, scenario: Scenario | None = None
+) -> Rollout:
+    """An unrecorded open-loop rollout of ``scenario`` (default the inputs'), with or without
+    its monitor: what the speed figures time."""
+    harness = Harness(monitor=monitor, record=False)
+    scenario = scenario or inputs.scenario
+    return build_rollout(
+        scenario, inputs.task, inputs.models, episode, policy="none", harness=harness
+    )
 
 
 def _monitored_rtf(inputs: RunInputs, episode: int = 0) -> float:
@@ -40,14 +53,7 @@ def _closed_loop(inputs: RunInputs, episodes: int = 1) -> dict:
     with_monitor, without = [], []
     for episode in range(episodes):
         with_monitor.append(_monitored_rtf(inputs, episode))
-        with build_rollout(
-            inputs.scenario,
-            inputs.task,
-            inputs.models,
-            episode,
-            policy="none",
-            harness=Harness(monitor=False, record=False),
-        ) as rollout:
+        with _open_loop(inputs, episode, monitor=False) as rollout:
             t = time.perf_counter()
             rollout.run()
             without.append(rollout.world.time / (time.perf_counter() - t))
@@ -73,15 +79,7 @@ def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
     rendering (the liquid's markers included) and the VLM's inference, medians over the
     episode's frames (the arm's share of the picture changes along the task)."""
 
-
-    with build_rollout(
-        inputs.scenario,
-        inputs.task,
-        inputs.models,
-        episode,
-        policy="none",
-        harness=Harness(record=False),
-    ) as rollout:
+    with _open_loop(inputs, episode) as rollout:
         if rollout.monitor is None or "vlm" not in rollout.monitor.experts:
             return {}
         robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
@@ -122,17 +120,8 @@ def _arm_render_ab(inputs: RunInputs, frames: int = 40) -> dict:
     meshes (``robot.visual``), rendered alternately in one process: the ratio holds on a noisy
     machine. The start scene, not an episode: both arms must show the same picture."""
 
-
-
     def rollout(scenario):
-        return build_rollout(
-            scenario,
-            inputs.task,
-            inputs.models,
-            0,
-            policy="none",
-            harness=Harness(monitor=False, record=False),
-        )
+        return _open_loop(inputs, 0, monitor=False, scenario=scenario)
 
     with rollout(inputs.scenario) as decimated:
         full_robot = replace(decimated.world.robot.panda.config, visual="full")
@@ -226,7 +215,6 @@ def run_bench(
             figures = _closed_loop_busy(inputs)
         return {**figures, "cpu_count": os.cpu_count()}
     if what == "profile":
-
         return profile_episode(scenario)
     control = bench_control()
     if what == "control":
@@ -278,7 +266,6 @@ def print_bench(figures: dict, as_json: bool) -> None:
         print(json.dumps(figures))
         return
     if "parts" in figures:  # a profile
-
         print(format_profile(figures))
         return
     for name, value in figures.items():

@@ -23,7 +23,7 @@ from robots.box_grasping.config import (
 from robots.config import sample
 from robots.disturbance import ExternalForce
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # for annotations only: the world imports this module
     from robots.box_grasping.world import BoxGraspingWorld
 
 

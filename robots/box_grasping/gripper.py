@@ -29,6 +29,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pybullet_data
+
 from robots.visual_model import write_temp_copy
 
 ASSET = Path(__file__).resolve().parents[1] / "assets" / "box_grasping" / "panda_box_gripper.urdf"
@@ -92,16 +94,22 @@ def _link(robot: ET.Element, name: str, mass: float, com, inertia: float, boxes)
         _box(link, "collision", centre, size)
 
 
-def _joint(robot, name, kind, parent, child, xyz, rpy="0 0 0", axis=None, limit=None) -> None:
+def _joint(
+    robot: ET.Element, name: str, kind: str, parent: str, child: str, xyz, rpy: str = "0 0 0"
+) -> ET.Element:
+    """A joint of ``kind`` from link ``parent`` to ``child`` at origin ``xyz``, ``rpy``."""
     j = ET.SubElement(robot, "joint", name=name, type=kind)
     ET.SubElement(j, "parent", link=parent)
     ET.SubElement(j, "child", link=child)
     ET.SubElement(j, "origin", xyz=" ".join(f"{v:g}" for v in xyz), rpy=rpy)
-    if axis is not None:
-        ET.SubElement(j, "axis", xyz=" ".join(f"{v:g}" for v in axis))
-    if limit is not None:
-        ET.SubElement(j, "limit", **{k: f"{v:g}" for k, v in limit.items()})
-        ET.SubElement(j, "dynamics", damping="0", friction="0")
+    return j
+
+
+def _moving(joint: ET.Element, axis, limit: dict[str, float]) -> None:
+    """Give a moving ``joint`` its ``axis``, ``limit`` and no damping or friction."""
+    ET.SubElement(joint, "axis", xyz=" ".join(f"{v:g}" for v in axis))
+    ET.SubElement(joint, "limit", **{k: f"{v:g}" for k, v in limit.items()})
+    ET.SubElement(joint, "dynamics", damping="0", friction="0")
 
 
 def generate(panda_urdf: str | Path) -> str:
@@ -129,13 +137,9 @@ def generate(panda_urdf: str | Path) -> str:
     )
     for name, side in zip(SLIDE_JOINTS, (1.0, -1.0), strict=True):
         link = name.replace("_joint", "")
-        _joint(
-            robot,
-            name,
-            "prismatic",
-            GRIPPER_LINK,
-            link,
-            (0, side * SLIDE_Y, 0),
+        slide = _joint(robot, name, "prismatic", GRIPPER_LINK, link, (0, side * SLIDE_Y, 0))
+        _moving(
+            slide,
             axis=(0, 0, -1),
             limit={"lower": 0.0, "upper": SLIDE_TRAVEL, "effort": 1000.0, "velocity": 2.0},
         )
@@ -168,8 +172,6 @@ def materialise_urdf() -> str:
 
     The copy's name carries a hash of its content (:func:`robots.visual_model.write_temp_copy`).
     """
-    import pybullet_data
-
     meshes = Path(pybullet_data.getDataPath()) / "franka_panda" / "meshes"
     text = ASSET.read_text().replace("package://meshes/", f"{meshes.as_posix()}/")
     return write_temp_copy(text, "moe_demo_panda_box_gripper")
@@ -177,8 +179,6 @@ def materialise_urdf() -> str:
 
 def main() -> None:
     """Regenerate the committed asset: ``python -m robots.box_grasping.gripper``."""
-    import pybullet_data
-
     ASSET.write_text(generate(Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"))
     print(f"wrote {ASSET}")
 

@@ -27,13 +27,15 @@ Objects: ``box`` (true pose) and ``box_target`` (the planning frame; equal to ``
 ``box_missed`` anomaly displaced the box).
 
 VLM labels (:meth:`BoxGraspingWorld.vlm_label`) are defined from the true box and gripper state
-only; the rules are listed there.
+only; the rules: :mod:`robots.box_grasping.labels`. The scene's bodies and draws:
+:mod:`robots.box_grasping.scene`.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -41,20 +43,14 @@ import pybullet as pb
 
 from robots.anomaly import make_injector
 from robots.box_grasping import gripper as G
+from robots.box_grasping import labels, scene
 from robots.box_grasping.anomalies import INJECTORS, BoxInjector
 from robots.box_grasping.config import BoxGraspingConfig
+from robots.box_grasping.scene import rotation_matrix
 from robots.camera import Camera
-from robots.config import RobotConfig, sample
+from robots.config import RobotConfig
 from robots.task_world import HarmFigure, TaskWorld
 from robots.world import weld_to_link
-
-BOX_COLOUR = np.array((0.25, 0.45, 0.75))
-LIP_COLOUR = np.array((0.15, 0.3, 0.55))
-LABEL_BELOW_RIM = 0.003  # m: feet this far below the rim's top without touching it passed it
-
-
-def _rot(quat: Any) -> np.ndarray:
-    return np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
 
 
 class BoxGraspingWorld(TaskWorld):
@@ -66,8 +62,6 @@ class BoxGraspingWorld(TaskWorld):
         robot = kwargs.get("robot")
         if robot is not None and robot.urdf.endswith(G.ASSET_NAME):
             # The committed asset references pybullet_data's meshes; load a resolved copy.
-            from dataclasses import replace
-
             kwargs["robot"] = replace(robot, urdf=G.materialise_urdf())
         rng = rng if rng is not None else np.random.default_rng(0)
         super().__init__(config or BoxGraspingConfig(), rng, **kwargs)
@@ -82,86 +76,53 @@ class BoxGraspingWorld(TaskWorld):
 
     # --- scene ----------------------------------------------------------------------------
     def build_scene(self) -> None:
-        cfg, r, rng = self.config, self.randomisation, self.rng
-        c = self.world.client
+        cfg, c = self.config, self.world.client
         self.client = c
-        panda = self.robot.panda
-        self.body = panda.body_id
-        names = {
-            pb.getJointInfo(self.body, j, physicsClientId=c)[1].decode(): j
-            for j in range(pb.getNumJoints(self.body, physicsClientId=c))
-        }
-        self.slide_joints = [names[n] for n in G.SLIDE_JOINTS]
-        self.gripper_link = names[G.SENSOR_JOINT]
-        self.tcp_link = panda.tcp_link
+        self.body = self.robot.panda.body_id
+        joints = scene.joint_indices(c, self.body)
+        self.slide_joints = [joints[n] for n in G.SLIDE_JOINTS]
+        self.gripper_link = joints[G.SENSOR_JOINT]
+        self.tcp_link = self.robot.panda.tcp_link
         hx, hy, hz = (s / 2.0 for s in cfg.box_size)
         self.half = np.array((hx, hy, hz))
         self.lip_top = hz
         self.lip_bottom = hz - cfg.lip_thickness
+        draws = scene.draw_randomisation(cfg, self.randomisation, self.rng)
+        # The anomaly draws its parameters after the scene's randomisation: moving this line
+        # would change every episode.
+        self.injector = make_injector(
+            INJECTORS, self.anomaly, self.rng, "box-grasping", BoxInjector
+        )
+        self._place_box(draws)
+        self._reset_mechanics()
+        self.injector.setup(self)
+        if not self.injector.locks_slides:
+            self._apply_springs()
 
-        # Randomisation, in a fixed order so that a seed fixes the episode.
-        xy = np.asarray(cfg.box_position, float) + np.asarray(r.object_offset)
-        if r.object_position > 0.0:
-            xy = xy + rng.uniform(-r.object_position, r.object_position, 2)
-        yaw = float(np.radians(r.object_yaw_offset_deg))
-        if r.object_yaw_deg > 0.0:
-            yaw += float(np.radians(rng.uniform(-r.object_yaw_deg, r.object_yaw_deg)))
-        friction = sample(r.friction, rng)
-        jitter = np.zeros(3)
-        if r.colour_jitter > 0.0:
-            jitter = rng.uniform(-r.colour_jitter, r.colour_jitter, 3)
-        self.injector = make_injector(INJECTORS, self.anomaly, rng, "box-grasping", BoxInjector)
-
-        top = self.world.config.table_height
-        quat = pb.getQuaternionFromEuler((0.0, 0.0, yaw))
-        target_pos = np.array((xy[0], xy[1], top + hz))
-        rot = _rot(quat)
-        offset = np.array((*self.injector.box_offset, 0.0))
-        box_pos = target_pos + rot @ offset
-        box_rgb = np.clip(BOX_COLOUR + jitter, 0.0, 1.0)
-        lip_rgb = np.clip(LIP_COLOUR + jitter, 0.0, 1.0)
-        lip_half = (cfg.lip_depth / 2.0, cfg.lip_width / 2.0, cfg.lip_thickness / 2.0)
-        lip_centre = (-hx - lip_half[0], 0.0, hz - lip_half[2])
-        col = pb.createCollisionShapeArray(
-            [pb.GEOM_BOX, pb.GEOM_BOX],
-            halfExtents=[(hx, hy, hz), lip_half],
-            collisionFramePositions=[(0.0, 0.0, 0.0), lip_centre],
-            physicsClientId=c,
+    def _place_box(self, draws: scene.BoxDraws) -> None:
+        """The true box (shifted by the injector's ``box_offset`` in the box frame) and the
+        planning frame ``box_target`` where the draws put the box, on the table."""
+        cfg, c = self.config, self.client
+        quat = pb.getQuaternionFromEuler((0.0, 0.0, draws.yaw))
+        target_pos = np.array(
+            (draws.xy[0], draws.xy[1], self.world.config.table_height + self.half[2])
         )
-        vis = pb.createVisualShapeArray(
-            [pb.GEOM_BOX, pb.GEOM_BOX],
-            halfExtents=[(hx, hy, hz), lip_half],
-            visualFramePositions=[(0.0, 0.0, 0.0), lip_centre],
-            rgbaColors=[(*box_rgb, 1.0), (*lip_rgb, 1.0)],
-            physicsClientId=c,
+        rot = rotation_matrix(quat)
+        box_pos = target_pos + rot @ np.array((*self.injector.box_offset, 0.0))
+        self.box = scene.create_box(c, cfg, (box_pos, quat), draws.jitter)
+        gripper_links = (self.gripper_link, *self.slide_joints)
+        scene.set_friction(
+            c, (self.box, draws.friction), (self.body, gripper_links, cfg.gripper_friction)
         )
-        self.box = pb.createMultiBody(
-            baseMass=cfg.box_mass,
-            baseCollisionShapeIndex=col,
-            baseVisualShapeIndex=vis,
-            basePosition=box_pos.tolist(),
-            baseOrientation=quat,
-            physicsClientId=c,
-        )
-        pb.changeDynamics(self.box, -1, lateralFriction=friction, physicsClientId=c)
-        for link in (self.gripper_link, *self.slide_joints):
-            pb.changeDynamics(
-                self.body, link, lateralFriction=cfg.gripper_friction, physicsClientId=c
-            )
-        # The planning frame: a body without collision or visual shape.
-        self.box_target = pb.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=-1,
-            baseVisualShapeIndex=-1,
-            basePosition=target_pos.tolist(),
-            baseOrientation=quat,
-            physicsClientId=c,
-        )
+        self.box_target = scene.create_frame(c, target_pos, quat)
         self.robot.objects.update({"box": self.box, "box_target": self.box_target})
         self.box_start = box_pos
-        self.friction = friction
+        self.friction = draws.friction
         self._target_pose = (target_pos, rot)
 
+    def _reset_mechanics(self) -> None:
+        """The springs, lock, contact and damage state at the episode's start."""
+        cfg = self.config
         self.spring_q0 = -cfg.spring_preload / cfg.spring_stiffness
         self.latched = False
         self.constraint = -1
@@ -179,9 +140,6 @@ class BoxGraspingWorld(TaskWorld):
         self.tensioned = False  # both slides were compressed >= lock_min_compression (VLM label)
         self.off_wall = False  # the feet left the rim or passed it (VLM label, sticky)
         self._cos_lock = float(np.cos(np.radians(cfg.lock_angle_deg)))
-        self.injector.setup(self)
-        if not self.injector.locks_slides:
-            self._apply_springs()
 
     # --- per physics step -----------------------------------------------------------------
     def _apply_springs(self) -> None:
@@ -240,9 +198,9 @@ class BoxGraspingWorld(TaskWorld):
         if min(self.slide_q) < cfg.lock_min_compression:
             return
         box_pos, box_quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=c)
-        rot_b = _rot(box_quat)
+        rot_b = rotation_matrix(box_quat)
         tcp = pb.getLinkState(self.body, self.tcp_link, physicsClientId=c)
-        rot_g = _rot(tcp[5])  # the TCP link shares the gripper body's orientation
+        rot_g = rotation_matrix(tcp[5])  # the TCP link shares the gripper body's orientation
         if float(-(rot_b.T @ rot_g[:, 2])[2]) < self._cos_lock:
             return
         x, y, z = rot_b.T @ (np.asarray(tcp[4]) - np.asarray(box_pos))
@@ -259,12 +217,13 @@ class BoxGraspingWorld(TaskWorld):
     # --- queries --------------------------------------------------------------------------
     def box_rotation(self) -> np.ndarray:
         """Rotation matrix of the true box frame in the base frame."""
-        return _rot(pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[1])
+        quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)[1]
+        return rotation_matrix(quat)
 
-    def _in_box_frame(self, point: np.ndarray) -> np.ndarray:
+    def in_box_frame(self, point: np.ndarray) -> np.ndarray:
         """A base-frame point (m) in the true box frame."""
         pos, quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)
-        return _rot(quat).T @ (np.asarray(point) - np.asarray(pos))
+        return rotation_matrix(quat).T @ (np.asarray(point) - np.asarray(pos))
 
     def box_displacement(self) -> float:
         """m, how far the box centre has moved from where it was placed."""
@@ -282,10 +241,11 @@ class BoxGraspingWorld(TaskWorld):
             origin, rot = self._target_pose
         else:
             pos, quat = pb.getBasePositionAndOrientation(self.box, physicsClientId=self.client)
-            origin, rot = np.asarray(pos), _rot(quat)
+            origin, rot = np.asarray(pos), rotation_matrix(quat)
         lowest = np.inf
+        tip = np.array((G.FOOT_TIP_X, 0.0, G.FOOT_BOTTOM_Z))  # in the slide's link frame
         for s in pb.getLinkStates(self.body, self.slide_joints, physicsClientId=self.client):
-            corner = np.asarray(s[4]) + _rot(s[5]) @ np.array((G.FOOT_TIP_X, 0.0, G.FOOT_BOTTOM_Z))
+            corner = np.asarray(s[4]) + rotation_matrix(s[5]) @ tip
             lowest = min(lowest, float((rot.T @ (corner - origin))[2]))
         return lowest
 
@@ -296,72 +256,12 @@ class BoxGraspingWorld(TaskWorld):
     # --- TaskWorld callbacks --------------------------------------------------------------
     def on_tick(self, skill: str, progress: float) -> None:
         self.injector.on_tick(self, skill, progress)
-        self._update_label_state()
-
-    def _update_label_state(self) -> None:
-        """The sticky facts :meth:`vlm_label` needs, updated every monitor tick."""
-        if self.latched or self.off_wall:
-            return
-        if min(self.slide_q) >= self.config.lock_min_compression:
-            self.tensioned = True
-        if not self.slide_contact and (
-            self.tensioned or self.lowest_foot_z() < self.lip_top - LABEL_BELOW_RIM
-        ):
-            self.off_wall = True
+        labels.update_label_state(self)
 
     def vlm_label(self, skill: str, progress: float, camera: Camera | None = None) -> str:
-        """The action state of the scene for the VLM's training labels (true box frame ``B``).
-
-        ``unsatisfied`` first, if a condition is violated and visible, in any skill:
-
-        * pushed: a person's force of at least 5 N acts on the gripper (it is deflected from
-          its path by force / stiffness, 1-3 cm in free space);
-        * knocked: the box, not latched, stands more than 1 cm from where it was placed;
-        * off the wall (sticky, updated every monitor tick in :meth:`on_tick`, until the lock
-          latches): no slide touches the box while either its feet are more than 3 mm below the
-          rim's top (they passed the rim beside it: ``box_missed``, or slid off it after a pull)
-          or the springs had been tensioned before (a pull lifted the gripper off the rim).
-
-        Otherwise ``effect`` if the skill's effect is reached, else ``pre``:
-
-        * ``approach``: the lowest slide-foot corner is at most 3 cm above the rim's top (and
-          not more than 3 mm below it). Only the height is judged: a box standing elsewhere than
-          planned shows when the feet should meet the rim (off the wall, in ``push_down``).
-        * ``push_down``: both slides are pushed in by at least ``lock_min_compression`` (the
-          springs are tensioned). Locked slides that do not move never get there: ``pre``.
-        * ``move_closer``: springs tensioned as above, and the hook tip (TCP) is at least 3 mm
-          below the rim's underside and outside the rim (``x_B <= -hx - lip_depth``).
-        * ``rotate``: the lock has latched (the gripper vertical, its hook under the rim); it
-          stays ``effect`` during the lift.
-
-        The same for every ``camera``: unlike pouring's puddle, no state here is checked
-        against what a frame shows.
-        """
-        if float(np.linalg.norm(self.robot.applied_force)) >= 5.0:
-            return "unsatisfied"
-        if not self.latched and (self.off_wall or self.box_displacement() > 0.01):
-            return "unsatisfied"
-        cfg = self.config
-        if skill == "approach":
-            above = self.lowest_foot_z() - self.lip_top
-            reached = -LABEL_BELOW_RIM <= above <= 0.03
-        elif skill == "push_down":
-            reached = min(self.slide_q) >= cfg.lock_min_compression
-        elif skill == "move_closer":
-            x, _, z = self._in_box_frame(self.robot.tcp_pose()[0])
-            reached = (
-                min(self.slide_q) >= cfg.lock_min_compression
-                and z <= self.lip_bottom - 0.003
-                and x <= -self.half[0] - cfg.lip_depth
-            )
-        elif skill == "rotate":
-            reached = self.latched
-        else:
-            raise ValueError(
-                f"no VLM label rule for skill {skill!r}; "
-                "valid: approach, push_down, move_closer, rotate"
-            )
-        return "effect" if reached else "pre"
+        """The VLM's training label; the rules: :func:`robots.box_grasping.labels.vlm_label`
+        (the same for every ``camera``)."""
+        return labels.vlm_label(self, skill)
 
     def ground_truth(self) -> bool:
         return self.injector.ground_truth(self)

@@ -25,7 +25,7 @@ from robots.pouring.config import (
     PerturbationConfig,
 )
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # for annotations only: the world imports this module
     from robots.pouring.world import PouringWorld
 
 
@@ -125,8 +125,8 @@ class Perturbation(PouringInjector):
                     sample(config.duration, rng),
                     np.radians(sample(config.direction_deg, rng)),
                     sample(config.rise_time, rng),
-                    # drawn last: a fixed elevation (the default) draws nothing, so the
-                    # scenario files' episodes are what they were
+                    # drawn last: a fixed elevation (the default) draws nothing, so a
+                    # scenario without an elevation range keeps its other draws
                     np.radians(sample(config.elevation_deg, rng)),
                 )
             )

@@ -9,6 +9,7 @@ in m^3, positions in m and velocities in m/s, all in the base frame.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -36,6 +37,25 @@ class BottleState(NamedTuple):
     ang: np.ndarray  # rad/s, angular velocity
 
 
+@dataclass(frozen=True)
+class FlowSettings:
+    """The scene's figures the liquid's flight and landing depend on.
+
+    Attributes:
+        grasp_height: m from the bottle's outside bottom up to the grasp point.
+        particle_volume: m^3 carried by each particle.
+        particle_radius: m, a particle's contact radius.
+        gravity: m/s^2 along z (negative: down).
+        table_z: m, the table top.
+    """
+
+    grasp_height: float
+    particle_volume: float
+    particle_radius: float
+    gravity: float
+    table_z: float
+
+
 class LiquidFlow:
     """Where the episode's juice is: in the bottle, clinging to its outside, in flight, in the
     glass or spilled.
@@ -44,11 +64,7 @@ class LiquidFlow:
         liquid: The bottle's fill and outflow model.
         glass: Glass geometry.
         volume: m^3 in the bottle at the start.
-        grasp_height: m from the bottle's outside bottom up to the grasp point.
-        particle_volume: m^3 carried by each particle.
-        particle_radius: m, a particle's contact radius.
-        gravity: m/s^2 along z (negative: down).
-        table_z: m, the table top.
+        settings: Grasp height, particles, gravity and table height.
         rng: The episode's liquid generator (particle scatter).
     """
 
@@ -57,19 +73,15 @@ class LiquidFlow:
         liquid: BottleLiquid,
         glass: GlassGeometry,
         volume: float,
-        grasp_height: float,
-        particle_volume: float,
-        particle_radius: float,
-        gravity: float,
-        table_z: float,
+        settings: FlowSettings,
         rng: np.random.Generator,
     ):
         self.liquid, self.bottle, self.glass = liquid, liquid.geometry, glass
-        self.grasp_height = grasp_height
-        self.particle_volume = particle_volume
-        self.gravity, self.table_z = gravity, table_z
+        self.grasp_height = settings.grasp_height
+        self.particle_volume = settings.particle_volume
+        self.gravity, self.table_z = settings.gravity, settings.table_z
         self.rng = rng
-        self.particles = Particles(radius=particle_radius)
+        self.particles = Particles(radius=settings.particle_radius)
         self.volume = volume  # m^3 in the bottle
         self.film = 0.0  # m^3 clinging outside the bottle (dripping)
         self._stream_acc = 0.0  # m^3 poured out, not yet emitted as a particle

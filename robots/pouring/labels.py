@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from robots.camera import Camera
 from robots.pouring.liquid import ML
 
-if TYPE_CHECKING:
-    from robots.camera import Camera
+if TYPE_CHECKING:  # for annotations only: the world imports this module
     from robots.pouring.world import PouringWorld
 
 LABEL_ABOVE_GLASS = 0.10  # m: TCP within this horizontal distance of the glass axis ...
@@ -22,16 +22,16 @@ LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
 # No label for "the glass moved": one frame cannot show where a glass stood before. A moved
 # glass violates the pour's precondition only where the bottle is not aimed at it (the aim rule
 # below), which the frame does show. Labelling every frame after a move `unsatisfied` (more than
-# 2 cm from where it first stood, before 7032b39) taught the VLM "a glass off its usual spot":
-# it called a glass found again after a retreat `unsatisfied` for the whole wait (recovery never
-# resumed a glass_moved episode, 0 of 20) and stopped half the nominal pours at a glass placed
+# 2 cm from where the glass first stood) teaches the VLM "a glass off its usual spot": a VLM so
+# trained calls a glass found again after a retreat `unsatisfied` for the whole wait (recovery
+# resumes no glass_moved episode, 0 of 20) and stops half the nominal pours at a glass placed
 # 6 cm further away (README, Recovery and Generalisation).
 # Pixels of puddle markers a frame must show for its spill to count as seen: a third of one
 # marker (a 2.8 cm disc on the table covers 13 px of the 80 px pouring camera when nothing hides
-# it, tests/test_pouring_labels.py). In the training data collected before this rule, a third
-# of the frames after a drip or a push's splash showed no marker at all (the bottle, the arm or
-# the glass in front), yet were labelled ``unsatisfied``: the VLM learnt to guess it at the end
-# of good pours.
+# it, tests/test_pouring_labels.py). Without this rule a third of the frames after a drip or a
+# push's splash, which show no marker at all (the bottle, the arm or the glass in front), would
+# be labelled ``unsatisfied``, and a VLM trained on them learns to guess it at the end of good
+# pours.
 LABEL_SPILL_PIXELS = 4
 # The pour's precondition, checked once the bottle is tilted this far (nominal pours reach
 # 45 deg about 2 s before the juice flows) ...
@@ -45,10 +45,11 @@ LABEL_AIM_ALONG = (-0.07, 0.0)  # m
 # and lands beyond it. Pour targets beyond the glass (a bottle 75-85 % full, tilt 45 deg and
 # more): 1 cm (mouth at most 1.9 cm before the axis) spilled nothing; 1.5 cm (1.4 cm) nothing
 # in two DMP executions, 0.5 ml with the reference motion; 2 cm (0.9 cm) 10-28 ml; 3 cm 95-195
-# ml (tests/test_pouring_labels.py). A label limit there was tried (at eb773fc, with 2-10 cm
-# overshoots in the VLM's data): subtle overshoots were prevented more often (12 of 20 against
-# 5 of 20) but the VLM alone then alarmed in 17 of 48 nominal pours (1 of 50 with this limit):
-# 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera (README).
+# ml (tests/test_pouring_labels.py). The aim rule does not use this nearer limit: with it (and
+# 2-10 cm overshoots in the VLM's data) subtle overshoots are prevented more often (12 of 20
+# against 5 of 20) but the VLM alone alarms in 17 of 48 nominal pours (1 of 50 with
+# LABEL_AIM_ALONG): 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera
+# (README).
 SPILL_ONSET_ALONG = -0.015  # m
 LABEL_AIM_ACROSS = 0.04  # m
 

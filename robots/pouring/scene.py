@@ -8,16 +8,12 @@ when the camera renders (:class:`LiquidVisuals`).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import pybullet as pb
 
 from robots.pouring.liquid import BottleGeometry, GlassGeometry
+from robots.sim_robot import PandaSim
 from robots.world import weld_to_link
-
-if TYPE_CHECKING:
-    from robots.sim_robot import PandaSim
 
 PARKED = (0.0, 0.0, -5.0)  # m, below the floor: where unused markers wait, out of view
 GLASS_SEGMENTS = 14  # + 2 bottom plates: createVisualShapeArray crashes beyond 16 shapes

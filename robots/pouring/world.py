@@ -23,7 +23,7 @@ from robots.config import RobotConfig, sample
 from robots.pouring import labels
 from robots.pouring.anomalies import INJECTORS, PouringInjector
 from robots.pouring.config import PouringConfig
-from robots.pouring.flow import BottleState, LiquidFlow
+from robots.pouring.flow import BottleState, FlowSettings, LiquidFlow
 from robots.pouring.liquid import ML, BottleGeometry, BottleLiquid, GlassGeometry
 from robots.pouring.scene import (
     START_REST_Q,
@@ -88,16 +88,15 @@ class PouringWorld(TaskWorld):
         self.initial_ml = self.injector.initial_fill_ml(fill * self.liquid.capacity / ML)
         self.initial_volume = self.initial_ml * ML  # m^3 in the bottle
         self.grasp_height = self.bottle_geometry.lip_height - cfg.grasp_below_lip
-        self.flow = LiquidFlow(
-            self.liquid,
-            self.glass_geometry,
-            self.initial_volume,
+        settings = FlowSettings(
             self.grasp_height,
             cfg.particle_volume_ml * ML,
             cfg.particle_radius,
             self.gravity,
             self.table_z,
-            liquid_rng,
+        )
+        self.flow = LiquidFlow(
+            self.liquid, self.glass_geometry, self.initial_volume, settings, liquid_rng
         )
 
         reset_arm(self.robot, cfg.start_position, cfg.bottle_neck_radius)
