@@ -114,7 +114,7 @@ def gmr_alarm_first(
     Why: the GMR judges the measured pose and wrist wrench, evidence of contact or of a wrong
     aim that a camera cannot refute, while eq. 8 compares two confidences that are not on one
     scale: a confident VLM "normal" outvotes the GMR's alarm until the GMR's epsilon has
-    grown. On test episodes (README, Fusion) this rule prevents 15 of 15 harm-bound pushes
+    grown. On test episodes this rule prevents 15 of 15 harm-bound pushes
     (eq. 8: 11) and 17 of 20 subtle overshoots (eq. 8: 2, the VLM deciding only after the
     first drop). The VLM's alarms still need to win eq. 8, so its confident errors are
     filtered as eq. 8 filters them, and it alone still decides what the GMR cannot see

@@ -12,7 +12,7 @@ towards 1 the farther epsilon is from it, on either side. The paper has one alph
 sides (``alpha_n = alpha``, the default). A "normal" verdict's confidence cannot exceed
 ``sigma(-alpha_n)`` (epsilon >= 0), 0.88 at alpha 2, however often such verdicts are right, and
 one alpha cannot fit both sides when the alarms' margins are ten times the normal ones
-(pouring's validation ticks, README Models); so ``alpha_normal`` may set the normal side's
+(pouring's validation ticks, docs/models.md); so ``alpha_normal`` may set the normal side's
 scale on its own, calibrated on held-out ticks like alpha. The expert reports an anomaly if any
 modality does; C is the highest C among anomalous modalities, or the highest overall when none is
 anomalous.

@@ -5,7 +5,7 @@ network's own features, which training shapes to tell ``pre``, ``effect`` and ``
 apart and so to ignore much of what a scene change alters: with boxes turned +-15 deg in box
 grasping's VLM data, the held-out moved camera (5 cm, 3 deg) looks familiar to it (frame ratio
 median 1.19; 1.38 without the turned boxes) and the VLM's wrong verdicts there decide (7 of 30
-dev grasps stopped; none without the turned boxes; README, Generalisation). A moved camera,
+dev grasps stopped; none without the turned boxes). A moved camera,
 another table or another
 light changes every pixel of the static background, which no skill's motion does, so the
 pixels themselves measure the scene.

@@ -37,7 +37,7 @@ classifier would see an upscaled image with detail it never saw in training.
 
 The classifier reads which skill it judges from the description's words, and a frame at a
 skill boundary is one skill's ``effect`` and the next one's ``pre``: with words it has never
-seen (``<unk>``) it cannot tell them apart (README, Known limitations: a wording with no known
+seen (``<unk>``) it cannot tell them apart (docs/limitations.md: a wording with no known
 word made the VLM alone alarm in every held-out episode). ``details["known_words"]`` is the
 share of the description's words in the model's vocabulary, and the confidence is multiplied
 by it (the trained wordings: 1, no change; none known: 0, the other experts decide); a

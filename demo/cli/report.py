@@ -16,7 +16,7 @@ def _report(args: argparse.Namespace) -> int:
         command += f" --out {args.out}"
     if args.readme:
         command += f" --readme {args.readme}"
-    page = results_page(results, command)
+    page = results_page(results)
     outputs = {}
     if args.out:
         outputs[Path(args.out)] = page

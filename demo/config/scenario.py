@@ -3,7 +3,7 @@
 Sections: ``task`` (a task name or file), ``world``, ``rates``, ``robot``, ``controller``,
 ``sensors``, ``camera``, ``randomisation``, ``anomaly`` (``type:`` picks the injector),
 ``monitor``, ``supervisor``, ``expect``, plus ``name``, ``episodes``, ``seed``, ``split`` and
-``models``. Every field is documented in ``scenarios/README.md``.
+``models``. Every field is documented in ``docs/scenarios.md``.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ ExpertName = Literal["gmr", "vlm", "oracle"]
 
 @dataclass(frozen=True)
 class OracleSettings:
-    """The oracle expert (``monitor.experts: [oracle]``, demo/oracle.py): a perfect detector
+    """The oracle expert (``monitor.experts: [oracle]``, demo/run/oracle.py): a perfect detector
     for bounds on prevention, not a monitor to deploy."""
 
     kind: Literal["onset", "harm", "at_time"] = field(
@@ -143,7 +143,8 @@ class Scenario:
         metadata={
             "min": 0,
             "max": SEED_MAX,
-            "doc": "episode i of the dev split draws from default_rng([seed, i]) (demo/seeds.py)",
+            "doc": "episode i of the dev split draws from default_rng([seed, i])"
+            " (demo/config/seeds.py)",
         },
     )
     split: Split = field(

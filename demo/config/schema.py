@@ -1,6 +1,6 @@
 """The scenario and task file reference, generated from the configuration dataclasses.
 
-``moe-demo schema`` prints it as Markdown; ``scenarios/README.md`` holds it, and a test keeps
+``moe-demo schema`` prints it as Markdown; ``docs/scenarios.md`` holds it, and a test keeps
 the two in step, so that every field a loader accepts is documented.
 """
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,8 @@ from demo.run.records import EpisodeRecord
 from demo.run.rollout import Harness, RunInputs, build_rollout
 from demo.run.twin import TwinFork
 from detectors import majority_filter_per_skill
+from robots.task_world import TaskWorld
+from skills.executor import Outcome
 
 METHODS = ("moe", "gmr", "vlm")
 
@@ -65,6 +67,74 @@ def _log_meta(inputs: RunInputs, episode: int, policy: str) -> dict[str, np.ndar
     return {"meta": np.array(json.dumps(meta))}
 
 
+@dataclass(frozen=True)
+class _Ending:
+    """What the world and the executor say when an episode ends (read before it closes)."""
+
+    outcome: Outcome
+    harm: dict[str, float]
+    figures: tuple
+    harmed: bool
+    hazard_end: float | None
+    success: bool
+    sim_seconds: float
+
+    @classmethod
+    def of(cls, world: TaskWorld, outcome: Outcome) -> _Ending:
+        return cls(
+            outcome=outcome,
+            harm=world.harm(),
+            figures=world.harm_figures(),
+            harmed=world.harmed(),
+            hazard_end=world.hazard_end_t(),
+            success=world.success() and outcome.status == "success",
+            sim_seconds=world.time,
+        )
+
+
+def _record(
+    inputs: RunInputs,
+    episode: int,
+    policy: str,
+    ending: _Ending,
+    arrays: dict[str, np.ndarray],
+    preds: dict[str, np.ndarray],
+    wall: float,
+) -> EpisodeRecord:
+    """The episode's record from its log: onsets and first alarms are the first ticks (s)."""
+    scenario, task, outcome = inputs.scenario, inputs.task, ending.outcome
+    gt = arrays["ground_truth"] > 0.5
+    harmed_ticks = arrays["harmed"] > 0.5
+    t = arrays["t"]
+    return EpisodeRecord(
+        scenario=scenario.name,
+        task=task.name,
+        world=task.world.type,
+        anomaly=scenario.anomaly_type,
+        episode=episode,
+        seed=scenario.seed,
+        split=scenario.split,
+        policy=policy,
+        status=outcome.status,
+        reason=outcome.reason,
+        reaction_t=outcome.reaction_t,
+        anomalous=bool(gt.any()),
+        gt_onset_t=float(t[np.argmax(gt)]) if gt.any() else None,
+        first_alarm_t={m: (float(t[np.argmax(p)]) if p.any() else None) for m, p in preds.items()},
+        false_alarm=bool(preds.get("moe", np.zeros(1, bool)).any() and not gt.any()),
+        harm=ending.harm,
+        harm_figures=ending.figures,
+        harmed=ending.harmed,
+        success=ending.success,
+        hazard_end_t=ending.hazard_end,
+        sim_seconds=ending.sim_seconds,
+        wall_seconds=wall,
+        retries=outcome.retries,
+        reaction_expert=outcome.reaction_expert,
+        harm_onset_t=float(t[np.argmax(harmed_ticks)]) if harmed_ticks.any() else None,
+    )
+
+
 def run_episode(
     inputs: RunInputs,
     episode: int,
@@ -92,59 +162,26 @@ def run_episode(
         frames and the presentation frames, each ``[(tick, frame)]``.
     """
     wall0 = time.perf_counter()
-    scenario, task, models = inputs.scenario, inputs.task, inputs.models
+    scenario = inputs.scenario
     with build_rollout(
         scenario,
-        task,
-        models,
+        inputs.task,
+        inputs.models,
         episode,
         policy=policy,
         options=options,
         harness=Harness(on_reaction=twin),
     ) as rollout:
         outcome = rollout.run()
-        world = rollout.world
         arrays = rollout.recorder.arrays()
         if options.log_frames:
             arrays |= rollout.recorder.frame_arrays()
-        harm, figures = world.harm(), world.harm_figures()
-        harmed, hazard_end = world.harmed(), world.hazard_end_t()
-        success = world.success() and outcome.status == "success"
-        sim_seconds = world.time
+        ending = _Ending.of(rollout.world, outcome)
     policy, wall = rollout.supervisor.type, time.perf_counter() - wall0
     if twin is not None and twin.in_child:
         policy, log_path, wall = "none", twin.log_path, twin.wall_seconds
     preds = filtered_predictions(arrays, scenario.monitor.window)
-    gt = arrays["ground_truth"] > 0.5
-    harmed_ticks = arrays["harmed"] > 0.5
-    t = arrays["t"]
-    record = EpisodeRecord(
-        scenario=scenario.name,
-        task=task.name,
-        world=task.world.type,
-        anomaly=scenario.anomaly_type,
-        episode=episode,
-        seed=scenario.seed,
-        split=scenario.split,
-        policy=policy,
-        status=outcome.status,
-        reason=outcome.reason,
-        reaction_t=outcome.reaction_t,
-        anomalous=bool(gt.any()),
-        gt_onset_t=float(t[np.argmax(gt)]) if gt.any() else None,
-        first_alarm_t={m: (float(t[np.argmax(p)]) if p.any() else None) for m, p in preds.items()},
-        false_alarm=bool(preds.get("moe", np.zeros(1, bool)).any() and not gt.any()),
-        harm=harm,
-        harm_figures=figures,
-        harmed=harmed,
-        success=success,
-        hazard_end_t=hazard_end,
-        sim_seconds=sim_seconds,
-        wall_seconds=wall,
-        retries=outcome.retries,
-        reaction_expert=outcome.reaction_expert,
-        harm_onset_t=float(t[np.argmax(harmed_ticks)]) if harmed_ticks.any() else None,
-    )
+    record = _record(inputs, episode, policy, ending, arrays, preds, wall)
     if log_path is not None:
         meta = _log_meta(inputs, episode, policy) if options.log_frames else {}
         write_log(log_path, arrays | meta, preds)

@@ -32,7 +32,7 @@ class PouringConfig:
             "doc": "a clear glass: the camera sees the juice through its wall (false: an opaque"
             " cup, whose juice shows only through the opening; the pouring task file's glass is"
             " clear, the shipped VLM was trained on it, and another glass needs a retrained VLM:"
-            " README, Generalisation)"
+            " docs/limitations.md)"
         },
     )
     bottle_body_radius: float = field(default=0.032, metadata={"min": 0.015, "max": 0.06})

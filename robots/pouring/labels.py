@@ -25,7 +25,7 @@ LABEL_POURED_ML = 100.0  # ml in the glass: juice visibly poured
 # 2 cm from where the glass first stood) teaches the VLM "a glass off its usual spot": a VLM so
 # trained calls a glass found again after a retreat `unsatisfied` for the whole wait (recovery
 # resumes no glass_moved episode, 0 of 20) and stops half the nominal pours at a glass placed
-# 6 cm further away (README, Recovery and Generalisation).
+# 6 cm further away.
 # Pixels of puddle markers a frame must show for its spill to count as seen: a third of one
 # marker (a 2.8 cm disc on the table covers 13 px of the 80 px pouring camera when nothing hides
 # it, tests/test_pouring_labels.py). Without this rule a third of the frames after a drip or a
@@ -48,8 +48,7 @@ LABEL_AIM_ALONG = (-0.07, 0.0)  # m
 # ml (tests/test_pouring_labels.py). The aim rule does not use this nearer limit: with it (and
 # 2-10 cm overshoots in the VLM's data) subtle overshoots are prevented more often (12 of 20
 # against 5 of 20) but the VLM alone alarms in 17 of 48 nominal pours (1 of 50 with
-# LABEL_AIM_ALONG): 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera
-# (README).
+# LABEL_AIM_ALONG): 1.4 cm between a good pour and the limit is 2 pixels of the 80 px camera.
 SPILL_ONSET_ALONG = -0.015  # m
 LABEL_AIM_ACROSS = 0.04  # m
 
