@@ -101,7 +101,7 @@ def test_training_records_at_the_task_files_rate_not_the_monitors():
     # keeps that rate (training.monitor_hz) so that `moe-demo train` makes them again.
     from demo.config.scenario import nominal_scenario
     from demo.config.task import load_task
-    from demo.training.pipeline import autonomous_scenarios, training_rates, vlm_data_plan
+    from demo.training.plan import autonomous_scenarios, training_rates, vlm_data_plan
 
     task = load_task("box_grasping")
     running = nominal_scenario("box_grasping")
@@ -119,7 +119,7 @@ def test_a_training_rate_the_control_loop_cannot_tick_on_names_the_task_files_ke
     from demo.config.loader import ConfigError
     from demo.config.scenario import nominal_scenario
     from demo.config.task import load_task
-    from demo.training.pipeline import autonomous_scenarios, training_rates
+    from demo.training.plan import autonomous_scenarios, training_rates
 
     task = load_task("box_grasping")
     task = replace(task, training=replace(task.training, monitor_hz=30.0))  # 1000 / 30 Hz
@@ -143,7 +143,7 @@ def test_autonomous_runs_spread_a_variety_range_evenly_from_end_to_end():
 
     from demo.config.scenario import nominal_scenario
     from demo.config.task import load_task
-    from demo.training.pipeline import autonomous_scenarios
+    from demo.training.plan import autonomous_scenarios
 
     task = load_task("pouring")
     variety = {"randomisation.fill_level": [0.3, 0.9], "randomisation.friction": 0.5}
@@ -168,7 +168,7 @@ def test_a_failed_training_run_is_tried_again_with_a_new_seed_and_its_own_fill()
     # Run 1 (fill 0.5) fails on seed 1 and on seed 2, the next unused one, and succeeds on
     # seed 3: its fill is kept over every try, so a failure cannot leave a stratum of the
     # variety untaught.
-    from demo.training.pipeline import _successful
+    from demo.training.collect import _successful
 
     runs = _successful(_fails_on_seeds_1_and_2, [(0.3,), (0.5,)], 2, 7, 1, 1, "runs", False)
     assert [(r["fill"], r["attempt"]) for r in runs] == [(0.3, 0), (0.5, 3)]

@@ -3,14 +3,9 @@ camera does not show) stay in the file and are left out of training."""
 
 import numpy as np
 
-from demo.training.pipeline import (
-    UNLABELLED,
-    label_index,
-    labelled,
-    read_dataset,
-    threshold_summary,
-    write_dataset,
-)
+from demo.training.calibrate import threshold_summary
+from demo.training.dataset import UNLABELLED, label_index, labelled, read_dataset, write_dataset
+from demo.training.pipeline import MODEL_LIBRARIES, library_versions
 
 
 def episode(labels: list[int]) -> dict:
@@ -51,8 +46,6 @@ def test_the_dataset_file_keeps_unlabelled_frames(tmp_path):
 def test_the_provenance_names_the_installed_version_of_every_model_library():
     import sklearn
     import torch
-
-    from demo.training.pipeline import MODEL_LIBRARIES, library_versions
 
     versions = library_versions()
     assert set(versions) == set(MODEL_LIBRARIES)

@@ -7,15 +7,10 @@ from types import MappingProxyType
 import pytest
 
 from demo.config.loader import ConfigError
-from demo.config.scenario import load_scenario
+from demo.config.scenario import load_scenario, task_scenarios
 from demo.config.task import VLMDataSettings, load_task
-from demo.training.pipeline import (
-    gmr_margin,
-    task_scenarios,
-    vlm_data_plan,
-    vlm_data_scenarios,
-    wordings,
-)
+from demo.training.calibrate import gmr_margin
+from demo.training.plan import vlm_data_plan, vlm_data_scenarios, wordings
 from detectors.contracts import ExpertOutput
 
 
@@ -108,7 +103,7 @@ def test_a_scene_named_like_a_file_or_with_a_bad_key_is_refused():
 def test_a_scene_needs_the_tasks_nominal_file(monkeypatch):
     task = load_task("pouring")
     files = [p for p in task_scenarios("pouring") if p.stem != "nominal"]
-    monkeypatch.setattr("demo.training.pipeline.task_scenarios", lambda name: files)
+    monkeypatch.setattr("demo.training.plan.task_scenarios", lambda name: files)
     with pytest.raises(ConfigError, match="training.vlm.scenes.aside: .*has none"):
         vlm_data_scenarios(_with_vlm(task, scenes={"aside": {}}, episodes={}))
 

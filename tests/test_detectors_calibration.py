@@ -100,7 +100,7 @@ def test_bad_calibration_input_is_refused():
 def test_training_keeps_the_gmr_alpha_when_the_fitted_one_raises_the_held_out_ece(monkeypatch):
     import types
 
-    import demo.training.pipeline as training
+    import demo.training.calibrate as training
 
     rng = np.random.default_rng(3)
     margin = rng.uniform(0.0, 3.0, 5000)
@@ -129,7 +129,7 @@ def test_training_fits_the_normal_side_its_own_alpha_when_one_cannot_fit_both():
     and brings the ECE under the issue's 0.05."""
     import types
 
-    import demo.training.pipeline as training
+    import demo.training.calibrate as training
 
     rng = np.random.default_rng(4)
     n_normal, n_alarm = 8000, 1600

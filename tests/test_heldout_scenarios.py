@@ -10,7 +10,7 @@ import yaml
 
 from demo.config.scenario import load_scenario_and_task
 from demo.config.task import load_task
-from demo.training.pipeline import task_scenarios, vlm_data_scenarios
+from demo.training.plan import task_scenarios, vlm_data_scenarios
 from detectors.vlm_model import WordTokenizer
 
 REPO = Path(__file__).resolve().parents[1]

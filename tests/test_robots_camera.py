@@ -140,7 +140,7 @@ def test_a_moved_camera_draws_the_scene_from_its_own_pose(pouring):
 
 def test_extra_training_views_move_within_their_jitter(pouring):
     from demo.config.task import ExtraViews
-    from demo.training.pipeline import moved_camera
+    from demo.training.collect import moved_camera
 
     camera = pouring.robot.camera
     views = ExtraViews(count=1, eye_jitter=0.02, target_jitter=0.01, light_jitter=0.4)

@@ -30,7 +30,8 @@ import numpy as np
 import torch
 
 from demo.config.task import load_task
-from demo.training.pipeline import labelled, read_dataset, vlm_data_plan
+from demo.training.dataset import labelled, read_dataset
+from demo.training.plan import vlm_data_plan
 from detectors.vlm_model import VLMModel
 
 LATE = 0.5  # progress from which a frame counts as the skill's late part

@@ -2,8 +2,8 @@
 
 The evaluation set runs the task's scenarios open loop (policy ``none``) with seeds of their
 own (``default_rng([EVAL_SEED + scenario index, episode])``: disjoint from the training stream
-and from the scenarios' seeds). That set is ``--split dev``: the README's earlier tables were
-read from it, so choices were made looking at it. ``--split test`` draws the same counts from
+and from the scenarios' seeds). That set is ``--split dev``: choices were made looking at
+it. ``--split test`` draws the same counts from
 the test stream (:mod:`demo.config.seeds`), which reported figures use. ``--first-episode K`` and
 ``--scale M`` draw another evaluation set of the same composition from the same stream:
 episodes ``K .. K + M n - 1`` of each scenario whose set has ``n`` (the default set is

@@ -1,7 +1,7 @@
 """Write a model directory's ``monitor.json`` (:mod:`detectors.manifest`) from the task files.
 
-``moe-demo train TASK`` writes it with the models. For models trained before the manifest
-existed, or after a task file's descriptions or expected states changed::
+``moe-demo train TASK`` writes it with the models. For a model directory without one, or
+after a task file's descriptions or expected states changed::
 
     python -m demo.training.manifest pouring [--models DIR]
 
