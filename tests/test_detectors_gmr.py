@@ -214,7 +214,7 @@ def test_a_modality_off_the_course_is_not_judged_and_an_input_off_it_abstains():
 def test_bad_input():
     ex = _expert()
     pos, f = np.zeros(3), np.zeros(3)
-    # A missing group is an error by default (issue 19: a typo must not switch the expert off);
+    # A missing group is an error by default (a typo must not switch the expert off);
     # an expert built with missing="abstain" abstains as every expert did before.
     with pytest.raises(ValueError, match=r"feature groups \['force'\] missing"):
         ex.step(Observation(0, "push", "", 0.0, {"pos": pos}))
@@ -295,8 +295,8 @@ def test_threshold_report_needs_a_calibrated_model():
 
 def test_a_pickled_expert_judges_as_the_original():
     # Models travel to worker processes by pickle (training's VLM-data episodes). The step's
-    # buffers are views into one array; unpickled as copies they had conditioned every tick
-    # on a zero input (76 % of a nominal pour's ticks called anomalous, 2026-12-18).
+    # buffers are views into one array; unpickled as copies they would condition every tick
+    # on a zero input (76 % of a nominal pour's ticks called anomalous).
     import pickle
 
     rng = np.random.default_rng(5)

@@ -1,4 +1,4 @@
-"""Issue 19, no silent wrong answer on bad input: each bad input is refused with a clear error.
+"""No silent wrong answer on bad input: each bad input is refused with a clear error.
 
 The models are small and synthetic (a pouring-like approach: progress -> position relative to
 the glass in m and wrist force in N; an untrained 16 x 16 VLM), never the shipped files.

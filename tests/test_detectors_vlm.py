@@ -340,7 +340,7 @@ def test_text_dropout_replaces_whole_descriptions_by_unknown_words_and_keeps_the
 
 
 def test_inference_encoders_equal_the_modules_bit_for_bit():
-    """The VLM's encoders skip the modules' per-call checks in inference (issue 15): the fused
+    """The VLM's encoders skip the modules' per-call checks in inference: the fused
     op they call must give what ``encoder(x)`` gives, and training must go through the module."""
     from detectors.vlm_model import ConditionNet
 
@@ -386,7 +386,7 @@ def _module_hidden_and_logits(net, images, text):
 
 
 def test_vlm_inference_equals_the_modules_bit_for_bit():
-    """Per-frame inference (issue 15) calls the stem's, the norms' and the head's forward
+    """Per-frame inference calls the stem's, the norms' and the head's forward
     directly, keeps each description's text terms and casts the frame in one pass: the
     probabilities and OOD ratio must be the modules' bit for bit, with and without a hook,
     and the frame's tensor the element-wise float32 normalisation of the resized frame."""

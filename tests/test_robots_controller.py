@@ -121,8 +121,8 @@ def test_rotation_setpoint_is_reached():
 
 
 def _numpy_torques(controller, q_all, dq_all, pose, twist, pose_d, twist_d, refresh):
-    """The control law as the numpy expressions the float code reproduces (before issue 15's
-    speed-up): the published figures were measured with these, so they must agree bit for bit."""
+    """The control law as plain numpy expressions, which the optimised float code reproduces:
+    the two must agree bit for bit."""
     from robots.impedance import _LAMBDA_REGULARISATION
 
     panda, config = controller.panda, controller.config

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from demo.analysis.report import outcome_table, prevention_table, rate_text
-from demo.analysis.stats import Rate, wilson
-from demo.analysis.summary import suite_table, summarize
+from demo.analysis.stats import wilson
+from demo.analysis.summary import suite_table
 from demo.analysis.table_one import format_table
 from demo.errors import UserError
 from demo.run.records import EpisodePair, JobRecord, read_records
@@ -36,6 +36,9 @@ REPORT_COMMAND = (
     "--readme README.md"
 )
 TASK_NAMES = {"pouring": "Pouring", "box_grasping": "Box grasping"}
+# Scenarios with a row of their own: the paper's headline case, an overshooting pour stopped
+# before it spills.
+HEADLINE_SCENARIOS = ("pouring_overshoot",)
 
 
 @dataclass(frozen=True)
@@ -57,10 +60,6 @@ class SuiteFile:
             f"moe-demo suite {' '.join(paths)}{policy} --split {','.join(splits)} "
             f"--first-episode {first} --episodes {count} --results {Path(self.path).name}"
         )
-
-    def episode_range(self) -> str:
-        episodes = sorted({r.episode for r in self.records})
-        return f"{episodes[0]}-{episodes[-1]}"
 
 
 @dataclass(frozen=True)
@@ -119,29 +118,23 @@ def _heldout(record: JobRecord) -> bool:
     return "heldout" in Path(record.scenario_path).parts
 
 
-def _pairs(
-    files: Sequence[SuiteFile], task: str, policy: str, heldout: bool
-) -> tuple[list[EpisodePair], list[SuiteFile]]:
-    """The pairs of ``task`` run under ``policy`` (held-out variations or trained ones), and
-    the files they came from."""
-    pairs, sources = [], []
-    for f in files:
-        chosen = [
-            r.pair
-            for r in f.records
-            if r.pair.closed.task == task and r.pair.policy == policy and _heldout(r) == heldout
-        ]
-        if chosen:
-            pairs += chosen
-            sources.append(f)
-    return pairs, sources
+def _pairs(files: Sequence[SuiteFile], task: str, policy: str, heldout: bool) -> list[EpisodePair]:
+    """The pairs of ``task`` run under ``policy``, of the held-out variations or the trained
+    scenarios."""
+    return [
+        r.pair
+        for f in files
+        for r in f.records
+        if r.pair.closed.task == task and r.pair.policy == policy and _heldout(r) == heldout
+    ]
 
 
-def _where(sources: Sequence[SuiteFile], pairs: Sequence[EpisodePair]) -> str:
-    splits = sorted({p.closed.split for p in pairs})
+def _where(pairs: Sequence[EpisodePair]) -> str:
+    """Split, how many scenarios the counted episodes come from, and the first episode."""
+    splits = "/".join(sorted({p.closed.split for p in pairs}))
     scenarios = len({p.closed.scenario for p in pairs})
-    ranges = ", ".join(sorted({f.episode_range() for f in sources}))
-    return f"{'/'.join(splits)}, episodes {ranges} of {scenarios} scenarios"
+    first = min(p.closed.episode for p in pairs)
+    return f"{splits}, {scenarios} scenario{'s' * (scenarios > 1)}, from episode {first}"
 
 
 @dataclass(frozen=True)
@@ -151,32 +144,53 @@ class Row:
     where: str
 
 
-def _rate_row(figure: str, rate: Rate | None, where: str) -> Row | None:
-    return None if rate is None else Row(figure, rate_text(rate), where)
+def _rate_row(figure: str, pairs: Sequence[EpisodePair], k: int) -> Row | None:
+    rate = wilson(k, len(pairs))
+    return None if rate is None else Row(figure, rate_text(rate), _where(pairs))
 
 
 def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
+    """Per task and kind of scenario (trained, held out): harm prevented and false alarms under
+    ``retreat``, the task finished despite an anomaly under ``recover``; and the headline
+    scenarios' own prevention."""
     name = TASK_NAMES.get(task, task)
     rows: list[Row | None] = []
     for heldout in (False, True):
         label = f"{name}, held-out variations" if heldout else name
-        pairs, sources = _pairs(files, task, "retreat", heldout)
-        if pairs:
-            s = summarize(task, pairs)
-            where = _where(sources, pairs)
-            rows.append(_rate_row(f"{label}: harm prevented (retreat)", s.prevention, where))
-            rows.append(_rate_row(f"{label}: false alarms on nominal runs", s.false_alarm, where))
-        pairs, sources = _pairs(files, task, "recover", heldout)
-        anomalous = [p for p in pairs if p.open.anomalous]
-        if anomalous:
-            done = wilson(sum(p.closed.success for p in anomalous), len(anomalous))
+        retreat = _pairs(files, task, "retreat", heldout)
+        bound = [p for p in retreat if p.open.harmed]
+        nominal = [p for p in retreat if not p.open.anomalous]
+        for scenario in HEADLINE_SCENARIOS:
+            own = [p for p in bound if p.closed.scenario == scenario]
             rows.append(
                 _rate_row(
-                    f"{label}: task finished despite an anomaly (recover)",
-                    done,
-                    _where(sources, anomalous),
+                    f"{label}, {scenario.removeprefix(task + '_')}: harm prevented (retreat)",
+                    own,
+                    sum(not p.closed.harmed for p in own),
                 )
             )
+        rows.append(
+            _rate_row(
+                f"{label}, all anomalies run: harm prevented (retreat)",
+                bound,
+                sum(not p.closed.harmed for p in bound),
+            )
+        )
+        rows.append(
+            _rate_row(
+                f"{label}: false alarms on nominal runs (retreat)",
+                nominal,
+                sum(p.closed.reaction_t is not None for p in nominal),
+            )
+        )
+        anomalous = [p for p in _pairs(files, task, "recover", heldout) if p.open.anomalous]
+        rows.append(
+            _rate_row(
+                f"{label}, all anomalies run: task finished (recover)",
+                anomalous,
+                sum(p.closed.success for p in anomalous),
+            )
+        )
     return [r for r in rows if r is not None]
 
 
