@@ -13,7 +13,7 @@ from demo.analysis.results_page import (
     headline_table,
     load_results,
     replace_block,
-    results_page,
+    results_block,
 )
 from demo.cli.main import main
 from demo.errors import UserError
@@ -42,7 +42,9 @@ def test_the_readme_table_is_the_reports(results):
 
 def test_the_results_page_is_the_reports(results):
     page = (REPO / "docs" / "results.md").read_text()
-    assert page == results_page(results), f"docs/results.md is stale: rerun {REPORT_COMMAND}"
+    assert replace_block(page, results_block(results), "docs/results.md") == page, (
+        f"docs/results.md is stale: rerun {REPORT_COMMAND}"
+    )
 
 
 def test_every_headline_rate_carries_its_count_interval_and_episodes(results):

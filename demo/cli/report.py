@@ -6,7 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from demo.analysis.results_page import headline_table, load_results, replace_block, results_page
+from demo.analysis.results_page import (
+    headline_table,
+    load_results,
+    new_results_page,
+    replace_block,
+    results_block,
+)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -16,15 +22,19 @@ def _report(args: argparse.Namespace) -> int:
         command += f" --out {args.out}"
     if args.readme:
         command += f" --readme {args.readme}"
-    page = results_page(results)
     outputs = {}
     if args.out:
-        outputs[Path(args.out)] = page
+        page = Path(args.out)
+        outputs[page] = (
+            replace_block(page.read_text(), results_block(results), str(page))
+            if page.exists()
+            else new_results_page(results)
+        )
     if args.readme:
         readme = Path(args.readme)
         outputs[readme] = replace_block(readme.read_text(), headline_table(results), str(readme))
     if not outputs:
-        print(page, end="")
+        print(new_results_page(results), end="")
         return 0
     stale = [
         path for path, text in outputs.items() if not path.exists() or path.read_text() != text
