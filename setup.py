@@ -23,9 +23,14 @@ def data_packages() -> dict[str, str]:
 
 
 DATA_PACKAGES = data_packages()
+# The robot's meshes and URDFs, inside the robots package: data folders declared the same way.
+ASSETS = [
+    "robots.assets",
+    *(f"robots.assets.{p}" for p in find_namespace_packages("robots/assets")),
+]
 
 setup(
-    packages=find_packages(include=CODE) + list(DATA_PACKAGES),
+    packages=find_packages(include=CODE) + ASSETS + list(DATA_PACKAGES),
     package_dir=DATA_PACKAGES,
-    package_data={"robots": ["assets/*", "assets/**/*"]} | {p: ["*"] for p in DATA_PACKAGES},
+    package_data={p: ["*"] for p in (*ASSETS, *DATA_PACKAGES)},
 )

@@ -71,7 +71,11 @@ class MonitorManifest:
         return order + [n for n in names if n not in order]
 
     def expects(self) -> dict[str, dict]:
-        """Per skill id: description, feature groups, expected states, q_ref, camera."""
+        """Per skill id: description, feature groups, expected states, q_ref, the frame shape,
+        and the rates the models were evaluated at: ``monitor_hz`` (one observation per tick)
+        and ``camera_hz`` (a new frame every ``monitor_hz / camera_hz`` ticks; None without a
+        camera)."""
+        camera_hz = self.camera.get("rate_hz") if self.camera else None
         return {
             s["id"]: {
                 "description": s["description"],
@@ -80,6 +84,8 @@ class MonitorManifest:
                 "expected_states": [list(row) for row in s["expected_states"]],
                 "reference_orientation": list(s["reference_orientation"]),
                 "frame_shape": self.frame_shape(),
+                "monitor_hz": float(self.settings["rate_hz"]),
+                "camera_hz": None if camera_hz is None else float(camera_hz),
             }
             for s in self.skills
         }

@@ -41,6 +41,9 @@ def test_a_monitor_from_a_directory_judges_every_skill_of_its_task(task):
         }
         assert spec["features"]["pos_rel"]["unit"] == "m"
         assert spec["features"]["pos_rel"]["frame"] == spec["feature_frame"]
+        scenario = nominal_scenario(task)  # the rates the models were evaluated at
+        assert spec["monitor_hz"] == pytest.approx(scenario.rates.monitor_hz)
+        assert spec["camera_hz"] == pytest.approx(scenario.camera.rate_hz)
         features = {g: np.zeros(f["shape"]) for g, f in spec["features"].items()}
         frame = np.full(spec["frame_shape"], 128, np.uint8)
         decision = monitor.step(Observation(0.1, skill, spec["description"], 0.5, features, frame))
