@@ -7,6 +7,7 @@ the ratios hold on a shared, noisy machine even when the absolute numbers move.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -20,18 +21,48 @@ import numpy as np
 from demo.batch.suite import plan_jobs, run_jobs
 from demo.bench.controller_checks import bench_control
 from demo.bench.profiling import format_profile, profile_episode
+from demo.config.loader import resolve_config_path
 from demo.config.scenario import Scenario
+from demo.errors import UserError
 from demo.run.episode import run_episode
 from demo.run.rollout import Harness, Rollout, RunInputs, build_rollout, load_inputs
 from detectors import bench as dbench
 
 
+class BenchmarkError(UserError):
+    """A benchmark measured nothing, or a figure is not a finite number."""
+
+
+def check_measured(figures: dict) -> dict:
+    """``figures`` if each counted something and every number is finite.
+
+    Raises:
+        BenchmarkError: Naming the figure that measured nothing (a count of 0) or is NaN or
+            infinite: a benchmark that timed nothing must fail, not print NaN.
+    """
+    for name, value in figures.items():
+        if name in COUNTS and value == 0:
+            raise BenchmarkError(f"bench: {name} is 0: the benchmark timed nothing")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise BenchmarkError(f"bench: {name} is {value}: nothing was measured for it")
+    return figures
+
+
+# Figures that count what was timed: 0 means the benchmark saw nothing.
+COUNTS = ("frames",)
+
+
 def _open_loop(
-    inputs: RunInputs, episode: int, monitor: bool = True, scenario: Scenario | None = None
+    inputs: RunInputs,
+    episode: int,
+    monitor: bool = True,
+    scenario: Scenario | None = None,
+    seconds: float | None = None,
 ) -> Rollout:
     """An unrecorded open-loop rollout of ``scenario`` (default the inputs'), with or without
-    its monitor: what the speed figures time."""
-    harness = Harness(monitor=monitor, record=False)
+    its monitor, ending after ``seconds`` of simulated time if given: what the speed figures
+    time."""
+    harness = Harness(monitor=monitor, record=False, time_limit=seconds)
     scenario = scenario or inputs.scenario
     return build_rollout(
         scenario, inputs.task, inputs.models, episode, policy="none", harness=harness
@@ -68,23 +99,43 @@ class _Timed:
         self.fn, self.seconds = fn, []
 
     def __call__(self, *args, **kwargs):
-        t = time.perf_counter()
-        out = self.fn(*args, **kwargs)
-        self.seconds.append(time.perf_counter() - t)
-        return out
+        return self.wrapping(self.fn)(*args, **kwargs)
+
+    def wrapping(self, fn):
+        """``fn`` with its calls' wall times kept here (several callables, one record)."""
+
+        def timed(*args, **kwargs):
+            t = time.perf_counter()
+            out = fn(*args, **kwargs)
+            self.seconds.append(time.perf_counter() - t)
+            return out
+
+        return timed
 
 
-def _frame_cost(inputs: RunInputs, episode: int = 0) -> dict:
-    """ms per camera frame over one open-loop episode with the scenario's production settings:
-    rendering (the liquid's markers included) and the VLM's inference, medians over the
-    episode's frames (the arm's share of the picture changes along the task)."""
+def _time_model(model: object) -> _Timed:
+    """Time every inference entry point of a VLM model into one record: the expert calls
+    whichever its model file supports (with or without the pixel density)."""
+    timer = _Timed(None)
+    for name in ("predict", "predict_with_ood_parts", "predict_proba"):
+        method = getattr(model, name, None)
+        if method is not None:
+            setattr(model, name, timer.wrapping(method))
+    return timer
 
-    with _open_loop(inputs, episode) as rollout:
+
+def frame_cost(inputs: RunInputs, episode: int = 0, seconds: float | None = None) -> dict:
+    """ms per camera frame over one open-loop episode (or its first ``seconds``) with the
+    scenario's production settings: rendering (the liquid's markers included) and the VLM's
+    inference, medians over the episode's frames (the arm's share of the picture changes
+    along the task)."""
+
+    with _open_loop(inputs, episode, seconds=seconds) as rollout:
         if rollout.monitor is None or "vlm" not in rollout.monitor.experts:
             return {}
         robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
         render = robot.render = _Timed(robot.render)
-        vlm = model.predict = _Timed(model.predict)
+        vlm = _time_model(model)
         # Each frame drawn a second time as one render of the whole scene (no kept scenery
         # background), timed apart and compared pixel for pixel.
         camera = robot.camera
@@ -199,7 +250,7 @@ BENCHMARKS = ("all", "control", "closed_loop", "frame", "busy", "profile")
 
 
 def run_bench(
-    what: str = "all", scenario: str = "scenarios/pouring/nominal.yaml", suite_episodes: int = 4
+    what: str = "all", scenario: str = "pouring/nominal.yaml", suite_episodes: int = 4
 ) -> dict:
     """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
     scenario's episodes with and without the monitor), ``frame`` (render and VLM ms per camera
@@ -210,10 +261,10 @@ def run_bench(
         if what == "closed_loop":
             figures = _closed_loop(inputs)
         elif what == "frame":
-            figures = {**_frame_cost(inputs), **_arm_render_ab(inputs)}
+            figures = {**frame_cost(inputs), **_arm_render_ab(inputs)}
         else:
             figures = _closed_loop_busy(inputs)
-        return {**figures, "cpu_count": os.cpu_count()}
+        return check_measured({**figures, "cpu_count": os.cpu_count()})
     if what == "profile":
         return profile_episode(scenario)
     control = bench_control()
@@ -239,14 +290,14 @@ def run_bench(
             for k, v in grid.items()
         ],
     }
-    path = Path(scenario)
+    path = resolve_config_path(scenario)
     if path.exists():
         inputs = load_inputs(path)
         camera = inputs.scenario.camera
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
         figures.update(_closed_loop(inputs))
-        figures.update(_frame_cost(inputs))
+        figures.update(frame_cost(inputs))
         figures.update(_arm_render_ab(inputs))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
@@ -258,7 +309,7 @@ def run_bench(
         figures.update(_closed_loop_busy(inputs))
         figures.update(_suite_throughput(path, suite_episodes))
     figures["cpu_count"] = os.cpu_count()
-    return figures
+    return check_measured(figures)
 
 
 def print_bench(figures: dict, as_json: bool) -> None:
