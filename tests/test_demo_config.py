@@ -161,3 +161,16 @@ def test_an_unknown_supervisor_policy_lists_the_valid_ones(tmp_path, capsys):
     status, err = _check(capsys, _write(tmp_path, "supervisor:\n  type: freeze\n"))
     assert status == 2 and "supervisor: type: unknown policy 'freeze'" in err
     assert "halt" in err and "retreat" in err
+
+
+def test_a_key_set_twice_is_refused_with_the_file_the_key_and_both_lines(tmp_path, capsys):
+    from demo.cli.main import main
+
+    path = tmp_path / "twice.yaml"
+    path.write_text(
+        f"extends: {REPO / 'scenarios/pouring/nominal.yaml'}\nmonitor:\n  window: 4\n  window: 8\n"
+    )
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "twice.yaml: window: set twice (lines 3 and 4)" in err

@@ -4,7 +4,10 @@ Each job is one episode of one scenario (closed loop + open-loop twin), run in a
 The parent appends every finished job to the results file at once and flushes it, so an
 interrupted suite loses nothing; ``--resume`` skips the (scenario file, episode, policy) keys
 already in the file. A job that raises is recorded with ``status: crashed`` and the error, and
-the suite goes on; a diverged simulation is recorded as ``diverged`` by the executor.
+the suite goes on; a diverged simulation is recorded as ``diverged`` by the executor. A job
+whose worker process died twice (killed by the out-of-memory killer, say: see
+:mod:`demo.parallel`) is recorded as crashed too, with a ``WorkerLost`` error, so a suite
+accounts for every job and ``--resume`` reruns it.
 """
 
 from __future__ import annotations
@@ -100,6 +103,32 @@ def run_job(job: Job) -> JobRecord:
         )
 
 
+WORKER_LOST = (
+    "WorkerLost: the worker process running this episode died twice (killed by a signal, "
+    "e.g. out of memory); rerun with --resume"
+)
+
+
+def lost_job_record(job: Job) -> JobRecord:
+    """The crashed record of a job given up because its worker process died twice (no Python
+    traceback: the process was killed, it raised nothing)."""
+    try:
+        name = load_scenario(job.scenario_path, job.overrides).name
+    except Exception:  # noqa: BLE001 - the record is made anyway, named by its file
+        name = Path(job.scenario_path).stem
+    return JobRecord(
+        name,
+        job.scenario_path,
+        job.episode,
+        job.policy,
+        0.0,  # the time it ran died with its worker
+        error=WORKER_LOST,
+        traceback=None,
+        split=job.split,
+        overrides=dict(job.overrides),
+    )
+
+
 def run_job_single_threaded(job: Job) -> JobRecord:
     """:func:`run_job` with torch on one thread (for executors that are not our pool)."""
     single_threaded()
@@ -155,10 +184,13 @@ def plan_jobs(
 def run_jobs(
     jobs: Sequence[Job], results: Path, workers: int, progress: bool = True, backend: str = "local"
 ) -> Iterator[JobRecord]:
-    """Run jobs, append each finished record to ``results`` at once, yield it."""
+    """Run jobs, append each finished record to ``results`` at once, yield it; a job whose
+    worker died twice (the local backend) is recorded by :func:`lost_job_record`."""
     results.parent.mkdir(parents=True, exist_ok=True)
     if backend == "local":
-        records = parallel_map(run_job, jobs, workers, "suite", progress, ordered=False)
+        records = parallel_map(
+            run_job, jobs, workers, "suite", progress, ordered=False, on_lost=lost_job_record
+        )
     elif backend == "ray":
         records = ray_map(run_job_single_threaded, jobs, workers)
     else:

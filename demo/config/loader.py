@@ -60,6 +60,29 @@ def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+class _DuplicateKey(Exception):
+    def __init__(self, key: object, first_line: int, line: int):
+        self.key, self.first_line, self.line = key, first_line, line
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key set twice in one mapping: PyYAML would keep the
+    last value silently, and a file that says two things says neither."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        first: dict[object, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            line = key_node.start_mark.line + 1
+            try:
+                if key in first:
+                    raise _DuplicateKey(key, first[key], line)
+                first[key] = line
+            except TypeError:  # an unhashable key: the base class says what is wrong
+                break
+        return super().construct_mapping(node, deep)
+
+
 def resolve_config_path(path: str | Path) -> Path:
     """A scenario or task file by its path, else by its name among the shipped scenarios:
     ``pouring/nominal.yaml`` (or ``scenarios/pouring/nominal.yaml``) works from any folder,
@@ -73,7 +96,8 @@ def resolve_config_path(path: str | Path) -> Path:
 
 
 def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """Read a YAML mapping from ``path`` (:func:`resolve_config_path`) with ``yaml.safe_load``.
+    """Read a YAML mapping from ``path`` (:func:`resolve_config_path`) with PyYAML's safe
+    loader, refusing a key set twice in one mapping.
 
     A top-level ``extends: OTHER.yaml`` (relative to this file) loads that file first and
     applies this one on top of it, mapping by mapping; ``anomaly: null`` removes a section.
@@ -86,7 +110,13 @@ def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
             "file not found (a path, or a shipped scenario like pouring/nominal.yaml)",
         )
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (safe loader)
+    except _DuplicateKey as dup:
+        raise ConfigError(
+            str(path),
+            str(dup.key),
+            f"set twice (lines {dup.first_line} and {dup.line}); keep one",
+        ) from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f"line {mark.line + 1}: " if mark is not None else ""
