@@ -62,9 +62,7 @@ def _run(args: argparse.Namespace) -> int:
         presentation_fps=FPS if args.video else None,
     )
     t0 = time.perf_counter()
-    runs = list(
-        run_scenario(inputs, episodes, args.policy, options, 0 if args.video else None)
-    )
+    runs = list(run_scenario(inputs, episodes, args.policy, options, 0 if args.video else None))
     pairs = [pair for pair, _ in runs]
     summary = summarize(scenario.name, pairs, time.perf_counter() - t0)
     if args.video:

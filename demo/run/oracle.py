@@ -73,7 +73,6 @@ def with_oracle(inputs: Any, kind: str = "onset", latency: float = 0.0, window: 
     """The same run inputs with the monitor replaced by the oracle alone (default: zero
     latency after the ground-truth onset, unfiltered: the best any detector could do)."""
 
-
     monitor = replace(
         inputs.scenario.monitor,
         experts=("oracle",),

@@ -134,7 +134,6 @@ def build_monitor(
     beside two busy processes on a 2-core machine.
     """
     if "vlm" in settings.experts:
-
         torch.set_num_threads(settings.inference_threads)
     experts: dict[str, Any] = {}
     for name in settings.experts:
@@ -258,9 +257,7 @@ def _assemble(
         looks = (mon is not None and "vlm" in scenario.monitor.experts) or keep_frames
         camera_period = scenario.camera.period if scenario.camera and looks else None
     recorder = (
-        EpisodeRecorder(world, [s.id for s in task.skills], keep_frames)
-        if harness.record
-        else None
+        EpisodeRecorder(world, [s.id for s in task.skills], keep_frames) if harness.record else None
     )
     presentation = (
         PresentationCamera.for_world(world, task.world.type, options.presentation_fps)

@@ -42,7 +42,6 @@ def die_with_parent(parent: int) -> None:
     """In the child: be killed when the parent dies (a killed suite worker leaves no orphan
     simulating on). Linux's ``PR_SET_PDEATHSIG``; elsewhere the child ends with its episode."""
     if sys.platform.startswith("linux"):
-
         pr_set_pdeathsig = 1
         ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
     if os.getppid() != parent:  # the parent died before the request took effect
