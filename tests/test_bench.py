@@ -19,6 +19,8 @@ def test_a_figure_that_measured_nothing_is_an_error():
         check_measured({"frames": 0})
     with pytest.raises(BenchmarkError, match="render_ms_per_frame is nan"):
         check_measured({"frames": 2, "render_ms_per_frame": math.nan})
+    with pytest.raises(BenchmarkError, match="closed_loop_rtf_spread"):
+        check_measured({"closed_loop_rtf_spread": [3.0, math.inf], "repeats": 3})
 
 
 @pytest.mark.needs_models

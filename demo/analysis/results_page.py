@@ -215,11 +215,13 @@ def _eval_row(f: EvalFile) -> Row:
 
 def _bench_row(f: BenchFile) -> Row:
     g = f.figures
+    low, high = g["closed_loop_rtf_spread"]
     value = (
-        f"{g['closed_loop_rtf']:.1f}x real time with monitor and camera "
-        f"({g['no_monitor_rtf']:.1f}x without)"
+        f"{g['closed_loop_rtf']:.1f}x real time [{low:.1f}-{high:.1f}] with monitor and camera, "
+        f"{g['no_monitor_rtf']:.1f}x without"
     )
-    return Row("Closed-loop speed (2-core CPU)", value, "pouring nominal, open loop")
+    where = f"pouring nominal, open loop, median of {g['repeats']} interleaved runs"
+    return Row(f"Closed-loop speed ({g['cpu_count']}-core CPU)", value, where)
 
 
 def headline_rows(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> list[Row]:

@@ -43,13 +43,15 @@ def check_measured(figures: dict) -> dict:
     for name, value in figures.items():
         if name in COUNTS and value == 0:
             raise BenchmarkError(f"bench: {name} is 0: the benchmark timed nothing")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise BenchmarkError(f"bench: {name} is {value}: nothing was measured for it")
+        numbers = value if isinstance(value, list) else [value]
+        for number in numbers:
+            if isinstance(number, float) and not math.isfinite(number):
+                raise BenchmarkError(f"bench: {name} is {value}: nothing was measured for it")
     return figures
 
 
 # Figures that count what was timed: 0 means the benchmark saw nothing.
-COUNTS = ("frames",)
+COUNTS = ("frames", "repeats")
 
 
 def _open_loop(
@@ -78,18 +80,34 @@ def _monitored_rtf(inputs: RunInputs, episode: int = 0) -> float:
     return result.sim_seconds / (time.perf_counter() - t)
 
 
-def _closed_loop(inputs: RunInputs, episodes: int = 1) -> dict:
-    """Sim seconds per wall second of an episode with the full monitor, and without one."""
+def _bare_rtf(inputs: RunInputs, episode: int = 0) -> float:
+    """Sim seconds per wall second of the same episode with no monitor and no recorder."""
+    with _open_loop(inputs, episode, monitor=False) as rollout:
+        t = time.perf_counter()
+        rollout.run()
+        return rollout.world.time / (time.perf_counter() - t)
 
+
+def _median_and_spread(name: str, values: list[float]) -> dict:
+    """``name``: the median of repeated runs; ``name_spread``: their [min, max]."""
+    return {name: float(np.median(values)), f"{name}_spread": [min(values), max(values)]}
+
+
+def _closed_loop(inputs: RunInputs, repeats: int = 3) -> dict:
+    """Sim seconds per wall second of an episode with the full monitor and without one,
+    ``repeats`` times each, interleaved (with, without, with, ...) so that a noisy neighbour
+    slows both alike: medians, their spreads, and the median of the per-pair ratios."""
     with_monitor, without = [], []
-    for episode in range(episodes):
-        with_monitor.append(_monitored_rtf(inputs, episode))
-        with _open_loop(inputs, episode, monitor=False) as rollout:
-            t = time.perf_counter()
-            rollout.run()
-            without.append(rollout.world.time / (time.perf_counter() - t))
-    rtf, bare = max(with_monitor), max(without)
-    return {"closed_loop_rtf": rtf, "no_monitor_rtf": bare, "monitor_overhead_ratio": bare / rtf}
+    for _ in range(repeats):
+        with_monitor.append(_monitored_rtf(inputs))
+        without.append(_bare_rtf(inputs))
+    ratios = [b / w for b, w in zip(without, with_monitor, strict=True)]
+    return {
+        **_median_and_spread("closed_loop_rtf", with_monitor),
+        **_median_and_spread("no_monitor_rtf", without),
+        **_median_and_spread("monitor_overhead_ratio", ratios),
+        "repeats": repeats,
+    }
 
 
 class _Timed:
