@@ -1,6 +1,7 @@
 """Physical properties of the Cartesian DMP: reproduction, convergence, goal shift, stopping."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -291,8 +292,36 @@ def test_resuming_at_a_phase_rejoins_the_demonstration(dmp, demo):
     error = np.linalg.norm(out["position"] - p_ref, axis=1)
     assert np.sqrt(np.mean(error**2)) <= 0.01 and error[-1] <= 2e-3  # m
     assert out["progress"][-1] == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="progress"):
-        dmp.reset((demo.positions[0], demo.quaternions[0]), progress=1.0)
+    for outside in (-0.1, 1.01):
+        with pytest.raises(ValueError, match=r"progress must lie in \[0, 1\]"):
+            dmp.reset((demo.positions[0], demo.quaternions[0]), progress=outside)
+
+
+def test_a_reset_at_progress_1_is_the_end_of_the_phase_and_converges_to_the_goal(dmp, demo):
+    # A skill interrupted after its phase had ended (the arm converging to its goal) resumes at
+    # progress 1: the phase at its end s_end, the clock at tau, no forcing term left. From 3 cm
+    # off the goal, moving at 6 cm/s and 0.2 rad/s, the attractor alone (the same DMP with no
+    # weights) pulls the state to the goal: a critically damped spring, done within 1.5 s.
+    goal_p, goal_q = dmp.goal_position_, dmp.goal_quaternion_
+    start = (
+        goal_p + np.array((0.02, -0.015, 0.015)),
+        quat_multiply(quat_from_rotvec((0.0, 0.1, 0.0)), goal_q),
+    )
+    twist = np.array((0.05, 0.0, -0.03, 0.0, 0.2, 0.0))  # m/s, rad/s
+    dmp.reset(start, start_twist=twist, progress=1.0)
+    assert dmp.s == dmp.s_end and dmp.progress == 1.0 and dmp.time == pytest.approx(dmp.tau)
+    assert not dmp.done
+    out = dmp.rollout(DT, 1.5)
+    unforced = replace(dmp.parameters_, weights=np.zeros_like(dmp.weights_))
+    spring = CartesianDMP.from_parameters(dmp.hyperparameters, unforced)
+    spring.reset(start, start_twist=twist)
+    alone = spring.rollout(DT, 1.5)
+    np.testing.assert_allclose(out["position"], alone["position"], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(out["quaternion"], alone["quaternion"], rtol=0.0, atol=1e-12)
+    assert np.all(out["progress"] == 1.0)
+    assert dmp.done
+    assert np.linalg.norm(out["position"][-1] - goal_p) <= dmp.goal_tolerance  # m
+    assert np.linalg.norm(quat_error(goal_q, out["quaternion"][-1])) <= dmp.rotation_tolerance
 
 
 def test_hyperparameters_come_as_a_dataclass_or_as_its_fields(demo):

@@ -306,3 +306,26 @@ def test_an_anomaly_after_the_last_skill_ends_halted_with_nothing_to_retry():
     outcome, _, _, log = _run(lambda obs: obs.t >= t_hold + 0.1)
     assert outcome.status == "halted" and "nothing left to retry" in outcome.reason
     assert outcome.retries == 0 and outcome.reaction_t == pytest.approx(t_hold + 0.1, abs=0.051)
+
+
+def test_a_resume_interrupted_after_its_phase_ended_converges_to_the_goal():
+    # The alarm comes at the first tick after the DMP's phase has ended (progress 1, the arm
+    # still converging to its goal), and the glass is found 6.4 cm away when looked at again.
+    # Nothing is left of the skill but converging: the retry resumes at the end of its phase
+    # (its setpoint mapped into the frame found again), the attractor alone pulls it to the
+    # new goal, and the task goes on. It used to raise: a DMP reset at progress 1.0.
+    skill = replace(SKILL, retry="resume")
+    _, _, _, quiet = _run(lambda obs: False, skill=skill)
+    running = quiet.column("phase") == "skill"
+    t_end = quiet.column("t")[running & (quiet.column("progress") == 1.0)][0]
+    assert np.count_nonzero(running & (quiet.column("t") > t_end)) >= 2  # still converging
+    outcome, robot, _, log = _run(_in_window(t_end, t_end + 0.05), skill=skill, moved=True)
+    assert outcome.status == "success" and outcome.retries == 1
+    assert outcome.reaction_t == pytest.approx(t_end, abs=0.051)
+    phase, attempt, progress = log.column("phase"), log.column("attempt"), log.column("progress")
+    assert progress[(attempt == 0) & (phase == "skill")][-1] == 1.0  # interrupted after the phase
+    retried = (attempt == 1) & (phase == "skill")
+    assert retried.any() and np.all(progress[retried] == 1.0)  # resumed at the phase's end
+    new_goal = pose_compose(*MOVED, GOAL_IN_OBJECT, OBJECT[1])[0]
+    assert np.linalg.norm(robot.tcp_pose()[0] - new_goal) < 2e-3  # m
+    assert np.linalg.norm(robot.tcp_twist()[:3]) < 5e-3  # m/s: at rest there

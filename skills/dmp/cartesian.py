@@ -63,11 +63,12 @@ class CartesianDMP:
     in ``(y, g)``: moving the goal by ``d`` moves the trajectory by ``d (1 - (1 + w t) e^{-w t})``
     with ``w = sqrt(alpha_z beta_z) / tau``, so the endpoint moves by exactly ``d``.
 
-    Beyond the demonstrated phase (``s < s_end``, i.e. progress 1) the forcing term is zero:
-    the weights were fitted on ``s`` in ``[s_end, 1]`` only, and for a long skill whose demos
-    still move near the end they are large (``f`` scales with ``tau^2``); extrapolating
-    ``s f(s)`` there pushed the setpoint 0.3 m off the goal for seconds. With ``f = 0`` the
-    system settles on ``g`` as a critically damped spring from where the demonstration ended.
+    From the end of the demonstrated phase on (``s <= s_end``, i.e. progress 1) the forcing
+    term is zero: the weights were fitted on ``s`` in ``[s_end, 1]`` only, and for a long skill
+    whose demos still move near the end they are large (``f`` scales with ``tau^2``);
+    extrapolating ``s f(s)`` there pushed the setpoint 0.3 m off the goal for seconds. With
+    ``f = 0`` the system settles on ``g`` as a critically damped spring from where the
+    demonstration ended (or from where a reset at progress 1 starts it).
 
     Progress (what expected VLM states are written against)::
 
@@ -187,14 +188,17 @@ class CartesianDMP:
                 frame itself (identity) when None.
             tau: Duration scale (s, > 0); the mean demonstration duration ``tau_`` when None.
             start_twist: Base-frame start twist (6,) ``[v (m/s), omega (rad/s)]``; zero if None.
-            progress: Where in the skill to start, in [0, 1): the phase ``s = exp(-alpha_s
+            progress: Where in the skill to start, in [0, 1]: the phase ``s = exp(-alpha_s
                 progress)`` and the clock ``progress * tau``. Resuming an interrupted skill
                 from ``start_pose`` = the setpoint it was interrupted at: the forcing term
-                goes on from that phase, the attractor pulls towards the same goal.
+                goes on from that phase, the attractor pulls towards the same goal. At 1 (a
+                skill interrupted after its phase had ended, while converging to its goal) the
+                phase is at its end ``s_end`` and the clock at ``tau``: no forcing is left,
+                the attractor alone pulls the state to the goal.
         """
         params = self._fitted()
-        if not 0.0 <= progress < 1.0:
-            raise ValueError(f"progress must lie in [0, 1), got {progress}")
+        if not 0.0 <= progress <= 1.0:
+            raise ValueError(f"progress must lie in [0, 1], got {progress}")
         if object_pose is None:
             p_f, q_f = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
         else:
@@ -286,8 +290,12 @@ class CartesianDMP:
 
     @property
     def progress(self) -> float:
-        """``min(1, ln(s) / ln(s_end))`` in [0, 1], monotone in time; 1 after ``tau`` nominal s."""
-        return float(min(1.0, -math.log(max(self.s, 1e-300)) / self.alpha_s))
+        """``min(1, ln(s) / ln(s_end))`` in [0, 1], monotone in time; 1 after ``tau`` nominal s,
+        and exactly 1 from the phase's end ``s_end`` on (where the forcing term is zero)."""
+        s = self.s
+        if s <= self.s_end:
+            return 1.0
+        return float(min(1.0, -math.log(max(s, 1e-300)) / self.alpha_s))
 
     @property
     def done(self) -> bool:

@@ -18,10 +18,11 @@ Orientation (Ude et al. 2014), in frame ``F``, ``log(q) = (theta/2) n``::
     tau deta/dt = alpha_z (beta_z 2 log(q_g * conj(q)) - eta) + f_o(s)
     q(t + h) = exp(h / (2 tau) eta) * q(t)      (angular velocity omega = eta / tau)
 
-with the forcing term ``f`` of :mod:`skills.dmp.parameters`, zero beyond the demonstrated phase
-(``s < s_end``, see :class:`skills.dmp.CartesianDMP`). A step of ``dt`` is ``n`` semi-implicit
-Euler substeps of ``h = dt / n <= max_substep`` (velocities first, then poses), the phase
-multiplied by ``exp(-alpha_s h / (tau (1 + alpha_err e)))`` per substep with ``e`` held.
+with the forcing term ``f`` of :mod:`skills.dmp.parameters`, zero from the end of the
+demonstrated phase on (``s <= s_end``, progress 1, see :class:`skills.dmp.CartesianDMP`). A step
+of ``dt`` is ``n`` semi-implicit Euler substeps of ``h = dt / n <= max_substep`` (velocities
+first, then poses), the phase multiplied by ``exp(-alpha_s h / (tau (1 + alpha_err e)))`` per
+substep with ``e`` held.
 """
 
 from __future__ import annotations
@@ -108,10 +109,10 @@ def integrate(
     ex, ey, ez = state.eta.tolist()
     no_force = [0.0] * 6
     for _ in range(steps.count):
-        if s >= s_end:
+        if s > s_end:
             psi = np.exp(-widths * (s - centers) ** 2)
             f = ((s / max(float(psi.sum()), 1e-300)) * psi @ weights).tolist()
-        else:  # beyond the demonstrated phase: no forcing (see CartesianDMP)
+        else:  # the demonstrated phase is over (progress 1): no forcing (see CartesianDMP)
             f = no_force
         # orientation error 2 log(q_g * conj(q)), shorter way
         cx = -gqw * qx + qw * gqx - (gqy * qz - gqz * qy)

@@ -6,14 +6,16 @@ an anomaly on the last of ``max_retries`` retries ends the episode ``aborted`` a
 pose, and so does a monitor that never calls the scene normal within ``settle_timeout``.
 
 A retry either restarts the skill from its start or resumes it from the setpoint and phase it
-was interrupted at (the skill's ``retry``). The start is the one its demonstrations share (the
-DMP's learned start, object frame), not the pose the failed try began at: that pose, kept in
-the frame of an object that was mislocated, lies off the demonstrated course relative to the
-object found again (an overshoot's 7-10 cm, which the approach's GMR judges anomalous for the
-whole wait). Both poses are mapped through the object's re-perceived pose, so a retry follows
-a moved glass or box. The wait for the monitor's all-clear is where the skill's expectations
-hold and the arm is safe, judged as an execution of the skill at the progress the retry starts
-from:
+was interrupted at (the skill's ``retry``); a skill interrupted after its phase had ended
+(progress 1, the arm still converging to its goal) resumes at the end of the phase, where
+nothing is left of its course but that convergence, which the DMP's attractor alone makes.
+The start is the one its demonstrations share (the DMP's learned start, object frame), not
+the pose the failed try began at: that pose, kept in the frame of an object that was
+mislocated, lies off the demonstrated course relative to the object found again (an
+overshoot's 7-10 cm, which the approach's GMR judges anomalous for the whole wait). Both
+poses are mapped through the object's re-perceived pose, so a retry follows a moved glass or
+box. The wait for the monitor's all-clear is where the skill's expectations hold and the arm is
+safe, judged as an execution of the skill at the progress the retry starts from:
 
 * restart: move to the skill's start, then wait there (its expected course begins there; a
   wait at the retreat pose, which lies on no skill's course, is judged anomalous by a GMR
@@ -95,6 +97,7 @@ class RecoveryLoop:
             self.loop.tally.retries += 1
             if self.reperceive is not None:
                 self.reperceive(skill.object)
+            # a resume at progress 1 goes on at the phase's end: the goal's attractor alone
             progress = result.progress if skill.retry == "resume" else 0.0
             outcome = self._return_to_course(skill, result, progress)
             if outcome is not None:

@@ -82,7 +82,9 @@ class SkillStepper:
         self.steps_per_update = steps_per_update
 
     def run(self, skill: SkillDefinition, progress: float = 0.0) -> Result:
-        """One try of ``skill``, from its start or (``progress`` > 0) resumed at that phase.
+        """One try of ``skill``, from its start or (``progress`` in (0, 1]) resumed at that
+        phase; at 1 only the convergence to the goal is left (no forcing term, see
+        :meth:`CartesianDMP.reset`).
 
         A try is a new monitored execution, under the skill's stiffness. A resume goes on from
         the setpoint (and its twist) the recovery left it at; a try from the start, from the
