@@ -49,7 +49,7 @@ def test_the_results_page_is_the_reports(results):
 
 def test_every_headline_rate_carries_its_count_interval_and_episodes(results):
     rows = headline_rows(results)
-    assert 6 <= len(rows) <= 14
+    assert 6 <= len(rows) <= 12  # the README's headline: a dozen rows at most
     for row in rows:
         assert row.where, row
         if "Table I" not in row.figure and "speed" not in row.figure:

@@ -195,22 +195,29 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     return [r for r in rows if r is not None]
 
 
-def _eval_row(f: EvalFile) -> Row:
-    r = f.result
-    moe = next(row for row in r["rows"] if row["method"] == "moe")
-    paper = r.get("paper", {}).get("moe", {})
+def _table_one_text(result: dict) -> str:
+    """``pouring F1@50 88.9 (84.7), F1 91.7 (87.2), delay -1.09 s (-0.30)``: the MoE's row of
+    one Table I, the paper's values in brackets."""
+    moe = next(row for row in result["rows"] if row["method"] == "moe")
+    paper = result.get("paper", {}).get("moe", {})
 
-    def cell(key: str) -> str:
-        ours = f"{moe[key]:.1f}"
-        return f"{ours} ({paper[key]:.1f})" if key in paper else ours
+    def cell(key: str, ours_key: str | None = None, digits: int = 1, sign: str = "") -> str:
+        ours = f"{moe[ours_key or key]:{sign}.{digits}f}"
+        return f"{ours} ({paper[key]:{sign}.{digits}f})" if key in paper else ours
 
-    value = (
-        f"F1@50 {cell('f1_50_iou' if 'f1_50_iou' in moe else 'f1_50')}, frame F1 {cell('f1')}, "
-        f"delay {moe['delay_s']:+.2f} s"
-        + (f" ({paper['delay_s']:+.2f})" if "delay_s" in paper else "")
+    f1_50 = "f1_50_iou" if "f1_50_iou" in moe else "f1_50"
+    return (
+        f"{result['task']} F1@50 {cell('f1_50', f1_50)}, F1 {cell('f1')}, "
+        f"delay {cell('delay_s', digits=2, sign='+')} s"
     )
-    name = TASK_NAMES.get(r["task"], r["task"])
-    return Row(f"{name}: Table I, MoE (paper)", value, f"{r['split']}, {r['episodes']} episodes")
+
+
+def _table_one_row(files: Sequence[EvalFile]) -> Row:
+    """One row for every Table I: the MoE's figures per task beside the paper's."""
+    value = "; ".join(_table_one_text(f.result) for f in files)
+    splits = "/".join(sorted({f.result["split"] for f in files}))
+    episodes = " + ".join(str(f.result["episodes"]) for f in files)
+    return Row("Table I, MoE (paper)", value, f"{splits}, {episodes} episodes, open loop")
 
 
 def _bench_row(f: BenchFile) -> Row:
@@ -228,7 +235,8 @@ def headline_rows(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> list[R
     suites = [f for f in results if isinstance(f, SuiteFile)]
     tasks = sorted({r.pair.closed.task for f in suites for r in f.records})
     rows = [row for task in tasks for row in _suite_rows(suites, task)]
-    rows += [_eval_row(f) for f in results if isinstance(f, EvalFile)]
+    evals = [f for f in results if isinstance(f, EvalFile)]
+    rows += [_table_one_row(evals)] if evals else []
     rows += [_bench_row(f) for f in results if isinstance(f, BenchFile)]
     return rows
 
