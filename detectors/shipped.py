@@ -40,9 +40,11 @@ def shipped_dir(kind: str) -> Path:
     )
 
 
-def shipped_task_models(task: str) -> Path:
-    """``models/TASK`` of the shipped models (it may not exist: check before loading)."""
-    return shipped_dir("models") / task
+def shipped_path(kind: str, name: str | Path) -> Path:
+    """Where ``name`` would stand among the shipped ``kind`` (it may not exist: check before
+    loading); a leading ``kind/`` is dropped, so ``models/pouring`` and ``pouring`` agree."""
+    parts = Path(name).parts
+    return shipped_dir(kind).joinpath(*(parts[1:] if parts[:1] == (kind,) else parts))
 
 
 def resolve_model_dir(directory: str | Path) -> Path:
@@ -55,11 +57,9 @@ def resolve_model_dir(directory: str | Path) -> Path:
     path = Path(directory)
     if path.is_dir():
         return path
-    parts = path.parts[1:] if path.parts[:1] == ("models",) else path.parts
-    if len(parts) == 1:
-        shipped = shipped_task_models(parts[0])
-        if shipped.is_dir():
-            return shipped
+    shipped = shipped_path("models", path)
+    if shipped.parent == shipped_dir("models") and shipped.is_dir():
+        return shipped
     raise FileNotFoundError(
         f"{directory}: no such model directory, nor a shipped task (shipped: "
         f"{', '.join(shipped_tasks())}); train one with `moe-demo train TASK`"

@@ -65,7 +65,7 @@ def calibration_rows(data: dict) -> list[tuple[str, str, float | None, float | N
                 f"{expert['frames']} frames",
             )
         )
-        if "ece_verdict_probability" in expert:  # measured since demo.recheck_vlm_expert
+        if "ece_verdict_probability" in expert:  # in files whose training measured it
             rows.append(
                 (
                     "vlm",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from demo.analysis.stats import Rate, Spread
-from demo.analysis.summary import HarmTotal, ScenarioSummary
+from demo.analysis.summary import ScenarioSummary
 from demo.run.records import OUTCOMES
 
 
@@ -24,11 +24,6 @@ def table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
-
-
-def harm_text(harm: HarmTotal) -> str:
-    """``"5737 / 0 ml"``: a harm figure's open-loop and closed-loop aggregate with its unit."""
-    return harm.text()
 
 
 def _harm_cell(summary: ScenarioSummary) -> str:

@@ -113,8 +113,6 @@ class ScenarioSummary:
     no_return_after_onset_s: Spread | None = None  # with points of no return only
     moe_margin_s: Spread | None = None
     unpreventable: int | None = None
-    has_oracle: bool = False
-    has_ponr: bool = False
     overrides: Mapping[str, Any] = field(default_factory=dict)  # a sweep's grid point
     crashed: int | None = None  # a suite row's jobs that raised (counted, not summarised)
 
@@ -130,9 +128,15 @@ class ScenarioSummary:
     def task_success_rate(self) -> float | None:
         return None if self.task_success is None else self.task_success.value
 
-    def with_suite_fields(self, overrides: Mapping[str, Any], crashed: int) -> ScenarioSummary:
-        """This summary as a suite's row: its grid point and its crashed jobs."""
-        return replace(self, overrides=dict(overrides), crashed=crashed)
+    @property
+    def has_oracle(self) -> bool:
+        """Whether oracle runs were judged (``suite --oracle-latency``)."""
+        return self.oracle_prevention is not None
+
+    @property
+    def has_ponr(self) -> bool:
+        """Whether points of no return were found (``suite --ponr``)."""
+        return self.unpreventable is not None
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -237,7 +241,6 @@ def _oracle_figures(harm_bound: Sequence[EpisodePair]) -> dict[str, Any]:
     by_oracle = sum(not p.oracle.harmed for p in judged)
     by_moe = sum(not p.closed.harmed for p in judged)
     return {
-        "has_oracle": True,
         "oracle_prevention": wilson(by_oracle, len(judged)),
         "moe_vs_oracle": by_moe / by_oracle if by_oracle else None,
     }
@@ -279,7 +282,7 @@ def _ponr_figures(harm_bound: Sequence[EpisodePair]) -> dict[str, Any]:
         }
         for p in judged
     ]
-    return {"has_ponr": True, **no_return_figures(rows)}
+    return no_return_figures(rows)
 
 
 def _task_outcomes(pairs: Sequence[EpisodePair]) -> dict[str, Any]:
@@ -367,6 +370,12 @@ def suite_table(records: Sequence[JobRecord]) -> list[ScenarioSummary]:
     )
     for (name, _, requested), recs in order:
         summary = summarize(name, [r.pair for r in recs if not r.crashed])
-        summary = replace(summary, policy=summary.policy or requested or None)
-        rows.append(summary.with_suite_fields(recs[0].overrides, sum(r.crashed for r in recs)))
+        rows.append(
+            replace(
+                summary,
+                policy=summary.policy or requested or None,
+                overrides=dict(recs[0].overrides),
+                crashed=sum(r.crashed for r in recs),
+            )
+        )
     return rows

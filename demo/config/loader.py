@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from detectors.shipped import shipped_dir
+from detectors.shipped import shipped_path
 from robots.config import Sampled
 
 T = TypeVar("T")
@@ -90,8 +90,7 @@ def resolve_config_path(path: str | Path) -> Path:
     path = Path(path)
     if path.is_file() or path.is_absolute():
         return path
-    parts = path.parts[1:] if path.parts[:1] == ("scenarios",) else path.parts
-    shipped = shipped_dir("scenarios").joinpath(*parts)
+    shipped = shipped_path("scenarios", path)
     return shipped if shipped.is_file() else path
 
 

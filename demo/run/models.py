@@ -20,7 +20,7 @@ from pathlib import Path
 from demo.errors import MissingModelsError
 from detectors import GMRExpert, VLMModel, load_gmr_expert
 from detectors.io import check_format
-from detectors.shipped import shipped_dir
+from detectors.shipped import shipped_dir, shipped_path
 from skills.dmp import CartesianDMP
 
 MODELS_DIR = shipped_dir("models")
@@ -33,10 +33,7 @@ def models_dir(task: str, override: str = "") -> Path:
     one from the working directory, else among the shipped ones: ``models/pouring``)."""
     if override:
         path = Path(override)
-        if path.is_absolute() or path.exists():
-            return path
-        parts = path.parts[1:] if path.parts[:1] == ("models",) else path.parts
-        return MODELS_DIR.joinpath(*parts)
+        return path if path.is_absolute() or path.exists() else shipped_path("models", path)
     return MODELS_DIR / task
 
 
