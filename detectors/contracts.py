@@ -5,7 +5,9 @@ tick and hands it to :meth:`detectors.Monitor.step`, which answers with a :class
 Experts answer with an :class:`ExpertOutput`; an expert without input this tick abstains with
 ``confidence == 0``. An expert whose input has grown too old (a camera that stopped sending
 frames) abstains and says so with ``details["stale"] == 1.0``; the :class:`Decision` lists such
-experts in :attr:`Decision.stale`.
+experts in :attr:`Decision.stale`. An expert whose input lies outside what it was taught says
+so in :attr:`ExpertOutput.unfamiliar` (:mod:`detectors.competence`); the :class:`Decision`
+gathers them and confirms an unfamiliar setup apart from an anomaly (:attr:`Decision.state`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from detectors.competence import Unfamiliarity
 
 
 @dataclass(frozen=True)
@@ -52,11 +56,14 @@ class ExpertOutput:
         anomaly: The expert's prediction P (True = anomaly).
         confidence: The paper's C, in [0, 1]; 0 when the expert abstains.
         details: Diagnostic scalars, e.g. ``{"force/D_M": 2.1, "force/epsilon": 0.7}``.
+        unfamiliar: The parts of the input outside what the expert was taught, this tick
+            (empty: all of it familiar).
     """
 
     anomaly: bool
     confidence: float
     details: Mapping[str, float] = field(default_factory=dict)
+    unfamiliar: tuple[Unfamiliarity, ...] = ()
 
     @staticmethod
     def abstain() -> ExpertOutput:
@@ -90,6 +97,10 @@ class Decision:
         experts: Every expert's output this tick, by name.
         stale: Names of the experts that abstained because their input is too old (e.g. no
             camera frame for longer than the VLM expert's ``max_frame_age``); empty normally.
+        unfamiliar: The setup is new to the monitor, after the majority filter (what a
+            supervisor's ``on_unfamiliar`` acts on): an expert withheld a vote on input it was
+            never taught, or no expert is left that can judge (:mod:`detectors.competence`).
+        unfamiliarities: Every expert's unfamiliar parts this tick, in expert order.
     """
 
     anomaly: bool
@@ -98,3 +109,12 @@ class Decision:
     expert: str
     experts: Mapping[str, ExpertOutput]
     stale: tuple[str, ...] = ()
+    unfamiliar: bool = False
+    unfamiliarities: tuple[Unfamiliarity, ...] = ()
+
+    @property
+    def state(self) -> str:
+        """``"anomalous"``, ``"unfamiliar"`` or ``"normal"``: an anomaly stays an anomaly."""
+        if self.anomaly:
+            return "anomalous"
+        return "unfamiliar" if self.unfamiliar else "normal"

@@ -21,6 +21,14 @@ A modality that outputs a feature group the observation marks off the course
 (:attr:`detectors.contracts.Observation.off_course`: a pose held away from the course by the
 executor's design) is left out of P and C; the expert abstains when it would condition on such
 a group or has no modality left.
+
+Competence (:mod:`detectors.competence`): on a skill execution's first judged tick, a context
+modality (the task's ``gmr.context``) whose epsilon exceeds 1 makes the setup unfamiliar,
+unless the context is a taught anomaly's (:class:`~detectors.competence.TaughtContexts`, e.g.
+the empty bottle's weight); every modality out of range on that tick is then out of its taught
+context. An out-of-context modality is left out of P and C for the rest of the execution, as
+an off-course one is, and reported each tick in :attr:`ExpertOutput.unfamiliar` with how far
+beyond its threshold it lay, in its unit; the expert abstains when no modality is left.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from detectors.competence import TaughtContexts, Unfamiliarity, beyond_threshold
 from detectors.contracts import ExpertOutput, Observation
 from detectors.gmr import GMRModel, GMRSpec, fit_gmr
 
@@ -91,6 +100,11 @@ class GMRExpert:
             reports at a lower rate).
         alpha_normal: The scale of a normal verdict's confidence (epsilon <= 1), >= 0; None
             (default): ``alpha`` on both sides, the paper's eq. 5.
+        contexts: The taught anomalies' start contexts; given (even empty), the expert judges
+            each execution's start context (the module docstring). None (default): no
+            competence judgement, the paper's expert exactly.
+        units: Unit of each feature group (``{"held_weight": "N"}``), for the unfamiliar
+            parts' amounts; a group without one is reported in ``"SI"``.
 
     A skill without a model is unknown to the expert (``reset`` raises ValueError); that is the
     caller's choice of experts, not a missing feature.
@@ -103,6 +117,8 @@ class GMRExpert:
         name: str = "gmr",
         missing: str = "error",
         alpha_normal: float | None = None,
+        contexts: TaughtContexts | None = None,
+        units: Mapping[str, str] | None = None,
     ) -> None:
         for label, value in (("alpha", alpha), ("alpha_normal", alpha_normal)):
             if value is not None and (not value >= 0.0 or not math.isfinite(value)):
@@ -117,7 +133,12 @@ class GMRExpert:
         self.name = name
         self.missing = missing
         self.provenance: dict = {}  # filled by detectors.io.load_gmr_expert
+        self.contexts = contexts
+        self.units = dict(units or {})
         self._plan = {s: self._make_plan(m) for s, m in self.models.items()}
+        # This execution's start context: None before its first judged tick, else the
+        # modalities kept out of the vote (indices) and their unfamiliar parts.
+        self._context: tuple[frozenset[int], tuple[Unfamiliarity, ...]] | None = None
 
     @staticmethod
     def _make_plan(model: GMRModel) -> _Plan:
@@ -199,7 +220,15 @@ class GMRExpert:
         for skill, episodes in executions.items():
             spec = dataclasses.replace(self.models[skill].spec, **spec_changes)
             models[skill] = fit_gmr(episodes, spec, seed=seed)
-        return GMRExpert(models, self.alpha, self.name, self.missing, self.alpha_normal)
+        return GMRExpert(
+            models,
+            self.alpha,
+            self.name,
+            self.missing,
+            self.alpha_normal,
+            contexts=self.contexts,
+            units=self.units,
+        )
 
     @property
     def skills(self) -> tuple[str, ...]:
@@ -215,8 +244,9 @@ class GMRExpert:
         return plan
 
     def reset(self, skill: str) -> None:
-        """Start monitoring ``skill`` (the GMR expert is stateless; this checks the id)."""
+        """Start monitoring an execution of ``skill``: its context is judged on its first tick."""
         self._plan_for(skill)
+        self._context = None
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Judge one tick from ``obs.features``.
@@ -251,6 +281,20 @@ class GMRExpert:
             return self._without(obs, ins + outs)
         res = model.step(x_in, x_out)
         k = res.k
+        if self._context is None:
+            self._context = (
+                (frozenset(), ())
+                if self.contexts is None
+                else self._judge_context(obs, model, x_in, x_out, res, judged)
+            )
+        withheld, unfamiliar = self._context
+        if withheld:
+            judged = [
+                (judged is None or judged[i]) and i not in withheld
+                for i in range(len(model.modalities))
+            ]
+            if not any(judged):
+                return ExpertOutput(False, 0.0, {"abstained": 1.0}, unfamiliar)
         alpha, alpha_normal = self.alpha, self.alpha_normal
         anomaly, best_any, best_anom = False, 0.0, 0.0
         details: dict[str, float] = {"k": float(k)}
@@ -273,8 +317,57 @@ class GMRExpert:
                 anomaly = True
                 best_anom = c if c > best_anom else best_anom
         return ExpertOutput(
-            anomaly=anomaly, confidence=best_anom if anomaly else best_any, details=details
+            anomaly=anomaly,
+            confidence=best_anom if anomaly else best_any,
+            details=details,
+            unfamiliar=unfamiliar,
         )
+
+    def _judge_context(
+        self,
+        obs: Observation,
+        model: GMRModel,
+        x_in: np.ndarray,
+        x_out: np.ndarray,
+        res,
+        judged: list[bool] | None,
+    ) -> tuple[frozenset[int], tuple[Unfamiliarity, ...]]:
+        """The execution's start context: which judged modalities lie outside their taught
+        range on this first tick, unless that context is a taught anomaly's."""
+        context = self.contexts.modalities.get(obs.skill, ())
+        d_max = model.d_max_[res.k]
+        out = [
+            i
+            for i, (d_m, dmax) in enumerate(zip(res.d_m, d_max, strict=True))
+            if (judged is None or judged[i]) and d_m > dmax
+        ]
+        new_context = [i for i in out if model.modalities[i] in context]
+        if not new_context:
+            return frozenset(), ()
+        spec = model.spec
+        groups = [g for i in new_context for g in spec.outputs[model.modalities[i]]]
+        values = {g: np.asarray(obs.features[g], float).reshape(-1) for g in groups}
+        if self.contexts.match(obs.skill, values, spec.noise) is not None:
+            return frozenset(), ()  # a taught anomaly's context: judged as always
+        mean = model.condition(x_in)[0][0]
+        slices = model.modality_slices()
+        parts = []
+        for i in out:
+            name = model.modalities[i]
+            eps = res.d_m[i] / float(d_max[i])
+            sl = slices[name]
+            members = spec.outputs[name]
+            units = {self.units.get(g, "SI") for g in members}
+            parts.append(
+                Unfamiliarity(
+                    expert=self.name,
+                    part=f"{name} ({', '.join(members)})",
+                    amount=beyond_threshold(x_out[sl], mean[sl], eps),
+                    unit=units.pop() if len(units) == 1 else "SI",
+                    withheld=True,
+                )
+            )
+        return frozenset(out), tuple(parts)
 
     def _without(
         self, obs: Observation, groups: tuple[tuple[str, tuple[int]], ...]

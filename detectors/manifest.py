@@ -31,6 +31,7 @@ import torch
 
 from detectors.gmr_expert import GMRExpert
 from detectors.io import FormatVersionError, check_format, load_gmr_expert
+from detectors.taught import TAUGHT_FILE, load_taught
 from detectors.vlm import ExpectedStates, VLMExpert
 from detectors.vlm_model import VLMModel
 
@@ -69,6 +70,15 @@ class MonitorManifest:
         """The settings' tie order of the experts ``names``; any it does not list after it."""
         order = [n for n in self.settings["tie_order"] if n in names]
         return order + [n for n in names if n not in order]
+
+    def units(self) -> dict[str, str]:
+        """Each feature group's unit, as the skills' features list them."""
+        return {
+            group: str(spec["unit"])
+            for skill in self.skills
+            for group, spec in skill.get("features", {}).items()
+            if "unit" in spec
+        }
 
     def expects(self) -> dict[str, dict]:
         """Per skill id: description, feature groups, expected states, q_ref, the frame shape,
@@ -143,10 +153,15 @@ def build_experts(
     if "gmr" in names:
         loaded = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint)
         alpha_normal = settings.get("alpha_normal")  # absent or null: alpha on both sides
+        taught = directory / TAUGHT_FILE
         built["gmr"] = GMRExpert(
             loaded.models,
             alpha=float(settings["alpha"]),
             alpha_normal=None if alpha_normal is None else float(alpha_normal),
+            contexts=load_taught(taught, hint, executions=False).contexts
+            if taught.exists()
+            else None,
+            units=manifest.units(),
         )
         built["gmr"].provenance = loaded.provenance
     if "vlm" in names:

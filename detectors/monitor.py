@@ -10,6 +10,11 @@ An expert is anything with a ``name``, ``reset(skill)`` and ``step(obs) -> Exper
 (:class:`Expert`), so a third expert plugs in without changing this module. ``reset(skill)``
 starts a skill execution: every expert forgets its held state and the majority filter empties,
 since the paper evaluates and filters each skill execution on its own.
+
+Beside the anomaly, the monitor confirms an unfamiliar setup (:attr:`Decision.unfamiliar`,
+:mod:`detectors.competence`) through a majority filter of its own: this tick is unfamiliar when
+an expert withheld part of its vote on input it was never taught, or when every expert is
+silent (confidence 0) and one of them reports unfamiliar input.
 """
 
 from __future__ import annotations
@@ -87,6 +92,7 @@ class Monitor:
             )
         self.tie_order = order
         self.filter = MajorityFilter(window)
+        self.unfamiliar_filter = MajorityFilter(window)
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
         self.manifest: MonitorManifest | None = None  # when built from a model directory
@@ -167,6 +173,7 @@ class Monitor:
         for ex in self.experts.values():
             ex.reset(skill)
         self.filter.reset()
+        self.unfamiliar_filter.reset()
         self.skill = skill
 
     def step(self, obs: Observation) -> Decision:
@@ -186,6 +193,10 @@ class Monitor:
         outs = {name: ex.step(obs) for name, ex in self.experts.items()}
         stale = _check_outputs(outs)
         raw, conf, who = self._fuse(outs, self.tie_order)
+        parts = tuple(u for out in outs.values() for u in out.unfamiliar)
+        unfamiliar_raw = bool(parts) and (
+            any(u.withheld for u in parts) or all(o.confidence == 0.0 for o in outs.values())
+        )
         return Decision(
             anomaly=self.filter(raw),
             raw=bool(raw),
@@ -193,6 +204,8 @@ class Monitor:
             expert=who,
             experts=outs,
             stale=stale,
+            unfamiliar=self.unfamiliar_filter(unfamiliar_raw),
+            unfamiliarities=parts,
         )
 
     def _validate(self, obs: Observation) -> None:

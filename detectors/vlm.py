@@ -30,7 +30,8 @@ skill execution's frames so far a scene ratio, their median
 multiplied by :func:`~detectors.calibration.familiarity_weight`, the band's weight of the
 larger of the two (whole up to ``ood_band[0]``, none from ``ood_band[1]``): on a frame, or in
 a scene, the VLM has not seen, the GMR decides. ``details["raw_confidence"]`` keeps eqs.
-6-7's value.
+6-7's value. Where the weight is 0 the output also reports the scene as unfamiliar
+(:attr:`ExpertOutput.unfamiliar`, the larger ratio, :mod:`detectors.competence`).
 
 Frames smaller than the model's input (``VLMModel.img_size`` on either side) are refused: the
 classifier would see an upscaled image with detail it never saw in training.
@@ -54,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detectors.calibration import familiarity_weight, frame_ood_ratio, scene_ood_ratio
+from detectors.competence import Unfamiliarity
 from detectors.contracts import ExpertOutput, Observation
 from detectors.vlm_model import CLASS_NAMES, VLMModel
 
@@ -268,6 +270,7 @@ class VLMExpert:
         else:  # a stand-in model with class probabilities only
             probs, ood = self.model.predict_proba(obs.frame, obs.description), math.nan
         anomaly, conf = vlm_decision(probs, expected, self.model.class_names)
+        unfamiliar: tuple[Unfamiliarity, ...] = ()
         details = dict(zip(self._keys, np.asarray(probs).tolist(), strict=True))
         details["n_expected"] = float(len(expected))
         details["progress"] = float(obs.progress)
@@ -293,7 +296,14 @@ class VLMExpert:
             details["ood_scene"] = scene_ood_ratio(self._ratios)
             details["raw_confidence"] = raw
             conf *= weight
-        self._last = ExpertOutput(anomaly=anomaly, confidence=conf, details=details)
+            if weight == 0.0:
+                # Past the band's upper end: the verdict already gave its confidence up; the
+                # scene is reported as new to the VLM, nothing is withheld.
+                ratio = max(float(ood), details["ood_scene"])
+                unfamiliar = (Unfamiliarity(self.name, "scene", ratio, "x p99", False),)
+        self._last = ExpertOutput(
+            anomaly=anomaly, confidence=conf, details=details, unfamiliar=unfamiliar
+        )
         self._last_t = obs.t
         return self._last
 

@@ -77,6 +77,21 @@ class GMRFeatures:
     min_threshold: float = field(
         default=0.0, metadata={"min": 0.0, "doc": "lower bound on every D_max (0: the paper's)"}
     )
+    context: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "doc": "modalities that measure what the skill is handed (the held weight, where "
+            "the object stands), judged on its first tick: out of the taught range there and "
+            "unlike every taught anomaly, the setup is unfamiliar (detectors.competence)",
+        },
+    )
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.context) - set(self.outputs))
+        if unknown:
+            raise ValueError(
+                f"context: modalities {unknown} are not among the outputs {sorted(self.outputs)}"
+            )
 
 
 @dataclass(frozen=True)

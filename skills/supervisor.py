@@ -17,6 +17,11 @@ Policies (the scenario's ``supervisor.type``):
   pose (the safe pose), as does a scene not judged normal within ``settle_timeout`` s. The
   sequence is :mod:`skills.executor`'s; this module says which policies recover.
 
+On an unfamiliar setup (the monitor's :attr:`~detectors.contracts.Decision.unfamiliar`) the
+scenario's ``on_unfamiliar`` decides: ``halt`` (the default) stops as ``halt`` does and ends the
+episode, since a retry would meet the same object; ``continue`` lets the experts that are still
+competent decide. The ``none`` policy never acts on either.
+
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
 the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the
 impedance controller tracks stays continuous and a push on the arm is still resisted; else from
@@ -34,6 +39,9 @@ from skills.library import SkillDefinition
 from skills.motion import Halt, MotionLimits, MotionState, MotionTarget, MoveTo
 from skills.quaternion import pose_compose
 from skills.robot import Robot
+
+# What a confirmed unfamiliar setup may do (SupervisorConfig.on_unfamiliar).
+UNFAMILIAR_RESPONSES = ("halt", "continue")
 
 # A TCP setpoint, base frame: position (m), quaternion (xyzw), linear_velocity (m/s),
 # angular_velocity (rad/s); the keyword arguments of the motions' start state (MotionState).
@@ -74,9 +82,24 @@ class SupervisorConfig:
         },
     )
 
+    on_unfamiliar: str = field(
+        default="halt",
+        metadata={
+            "doc": "what a confirmed unfamiliar setup (the monitor was never taught this "
+            "object or scene, detectors.competence) does: halt (a jerk-limited stop, then "
+            "the end; no retry) or continue (the experts still competent decide, the others "
+            "abstain and are logged); the none policy never acts",
+        },
+    )
+
     def __post_init__(self) -> None:
         if self.type not in POLICIES:
             raise ValueError(f"type: unknown policy {self.type!r}; valid: {', '.join(POLICIES)}")
+        if self.on_unfamiliar not in UNFAMILIAR_RESPONSES:
+            raise ValueError(
+                f"on_unfamiliar: unknown response {self.on_unfamiliar!r}; valid: "
+                f"{', '.join(UNFAMILIAR_RESPONSES)}"
+            )
 
 
 class Motion(Protocol):

@@ -50,9 +50,11 @@ def delay_text(spread: Spread | None, quartiles: bool = False) -> str:
 def prevention_table(summaries: Sequence[ScenarioSummary]) -> str:
     """The suite's table: one row per scenario.
 
-    ``prevention`` is prevented of harm-bound pairs, ``false alarms`` stopped of nominal pairs,
-    each with its 95 % Wilson interval in brackets. Delays are medians over the anomalous
-    twins (s, negative: before the ground-truth onset), the MoE's with its quartiles.
+    ``prevention`` is prevented of harm-bound pairs, ``false alarms`` stopped on an anomaly of
+    nominal pairs, each with its 95 % Wilson interval in brackets; where a run stopped on an
+    unfamiliar setup, a last column counts those stops and their causes. Delays are medians
+    over the anomalous twins (s, negative: before the ground-truth onset), the MoE's with its
+    quartiles.
     ``harm open / closed`` shows each harm figure its world declares (summed amounts, or
     peaks), ``stop s`` the longest time from a decision to the hazard's end (pouring: the
     last outflow)."""
@@ -85,6 +87,11 @@ def prevention_table(summaries: Sequence[ScenarioSummary]) -> str:
         extra_header = ["oracle prevented", "MoE / oracle"]
     else:
         extra_header = []
+    if any(s.unfamiliar_stops for s in summaries):  # stops on what the monitor never saw
+        for row, s in zip(rows, summaries, strict=True):
+            causes = ", ".join(f"{k} {v}" for k, v in s.unfamiliar_causes.items())
+            row.append(f"{s.unfamiliar_stops}" + (f" ({causes})" if causes else ""))
+        extra_header.append("unfamiliar stops (cause)")
     if any(s.has_ponr for s in summaries):  # suite --ponr
         for row, s in zip(rows, summaries, strict=True):
             row += [

@@ -8,7 +8,12 @@ Definitions (docs/design.md, "Metrics"):
   or a force past the damage limit);
 * ``prevented``: harm-bound pairs whose closed-loop run caused none; rate over harm-bound;
 * ``false_alarms``: pairs whose twin is not anomalous but whose closed-loop supervisor acted
-  (under ``recover`` the run may still finish the task); rate over the non-anomalous pairs;
+  on an anomaly (under ``recover`` the run may still finish the task); rate over the
+  non-anomalous pairs;
+* ``unfamiliar_stops``: pairs whose closed-loop supervisor stopped on an unfamiliar setup
+  (:mod:`detectors.competence`: the monitor was never taught the object or scene), counted
+  apart from false alarms and from anomalies; ``unfamiliar_stop`` the rate over the
+  non-anomalous pairs, ``unfamiliar_causes`` how often each expert's part was the cause;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
   ground-truth onset), negative when early; ``detection_delay`` their median, quartiles and
   range; ``missed`` counts anomalous twins never flagged;
@@ -115,6 +120,9 @@ class ScenarioSummary:
     unpreventable: int | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)  # a sweep's grid point
     crashed: int | None = None  # a suite row's jobs that raised (counted, not summarised)
+    unfamiliar_stops: int = 0
+    unfamiliar_stop: Rate | None = None
+    unfamiliar_causes: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def prevention_rate(self) -> float | None:
@@ -149,6 +157,9 @@ class ScenarioSummary:
             "prevention_rate": self.prevention_rate,
             "false_alarms": self.false_alarms,
             "false_alarm_rate": self.false_alarm_rate,
+            "unfamiliar_stops": self.unfamiliar_stops,
+            "unfamiliar_stop_ci": rate_json(self.unfamiliar_stop),
+            "unfamiliar_causes": dict(self.unfamiliar_causes),
             "detection_delay_s": dict(self.detection_delay_s),
             "detection_delay": dict(self.detection_delay),
             "missed": dict(self.missed),
@@ -181,6 +192,17 @@ class ScenarioSummary:
         if self.crashed is not None:
             out["crashed"] = self.crashed
         return out
+
+
+def _causes(pairs: Sequence[EpisodePair]) -> dict[str, int]:
+    """How often each expert's part (``"gmr weight"``, ``"vlm scene"``) caused an unfamiliar
+    stop: the first words of each cause in the record's ``unfamiliar`` text."""
+    counts: dict[str, int] = {}
+    for p in pairs:
+        for cause in p.closed.unfamiliar.split("; "):
+            key = " ".join(cause.split(" ")[:2])
+            counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def _hazard_json(stop: HazardStop | None) -> dict | None:
@@ -311,8 +333,10 @@ def summarize(
     false_alarms = [
         p
         for p in nominal
-        if p.closed.reaction_t is not None or (p.policy == "none" and p.closed.false_alarm)
+        if (p.closed.reaction_t is not None and p.closed.unfamiliar is None)
+        or (p.policy == "none" and p.closed.false_alarm)
     ]
+    unfamiliar = [p for p in pairs if p.closed.unfamiliar is not None]
     delays, delay_spread, missed = _delays(anomalous)
     runs = [r for p in pairs for r in ((p.closed, p.open) if p.twin_is_separate else (p.closed,))]
     n = len(pairs)
@@ -329,6 +353,9 @@ def summarize(
         missed=missed,
         prevention=wilson(len(prevented), len(harm_bound)),
         false_alarm=wilson(len(false_alarms), len(nominal)),
+        unfamiliar_stops=len(unfamiliar),
+        unfamiliar_stop=wilson(sum(not p.open.anomalous for p in unfamiliar), len(nominal)),
+        unfamiliar_causes=_causes(unfamiliar),
         task_success=wilson(sum(p.closed.success for p in pairs), n),
         nominal_success=wilson(sum(p.closed.success for p in nominal), len(nominal)),
         open_task_success=wilson(sum(p.open.success for p in pairs), n),

@@ -12,10 +12,19 @@ from demo.cli.common import add_json, add_quiet, add_workers
 from demo.config.scenario import nominal_scenario
 from demo.errors import UserError
 from demo.run.models import models_dir
-from demo.training.pipeline import train_task
+from demo.training.pipeline import train_task, write_taught_only
 
 
 def _train(args: argparse.Namespace) -> int:
+    if args.taught_only:
+        path = write_taught_only(
+            args.task,
+            workers=args.workers,
+            progress=not args.quiet,
+            out_dir=Path(args.out) if args.out else None,
+        )
+        print(f"taught data written to {path}")
+        return 0
     report = train_task(
         args.task,
         workers=args.workers,
@@ -56,6 +65,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--dataset",
         help="the VLM data file: read if it exists, else simulated and written there (.npz)",
+    )
+    train.add_argument(
+        "--taught-only",
+        action="store_true",
+        help="only taught.npz (the GMR's executions and the anomalies' start contexts) for a "
+        "model directory trained without one; its other files are kept",
     )
     add_quiet(train)
     train.set_defaults(func=_train)

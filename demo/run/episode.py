@@ -131,6 +131,7 @@ def _record(
         wall_seconds=wall,
         retries=outcome.retries,
         reaction_expert=outcome.reaction_expert,
+        unfamiliar=outcome.unfamiliar,
         harm_onset_t=float(t[np.argmax(harmed_ticks)]) if harmed_ticks.any() else None,
     )
 

@@ -6,6 +6,9 @@ Layout of ``models/TASK/`` (written by ``moe-demo train TASK``):
   version and provenance,
 * ``gmr.npz``: the GMR expert (:func:`detectors.save_gmr_expert`),
 * ``vlm.pt``: the VLM classifier (:meth:`detectors.VLMModel.save`),
+* ``taught.npz``: what the GMR was taught, its training executions and the taught anomalies'
+  start contexts (:mod:`detectors.taught`; without it the GMR judges no context,
+  :mod:`detectors.competence`),
 * ``provenance.json``: how they were made (task, seeds, counts, versions, timings);
 * ``monitor.json``: what a monitor built from the directory expects, skill by skill
   (:mod:`detectors.manifest`, written by :mod:`demo.training.manifest`).
@@ -21,7 +24,9 @@ from demo.errors import MissingModelsError
 from detectors import GMRExpert, VLMModel, load_gmr_expert
 from detectors.io import check_format
 from detectors.shipped import shipped_dir, shipped_path
+from detectors.taught import TAUGHT_FILE, load_taught
 from skills.dmp import CartesianDMP
+from skills.features import FEATURE_DOCS
 
 MODELS_DIR = shipped_dir("models")
 DMP_FILE_FORMAT = "moe-demo/dmps"
@@ -84,6 +89,10 @@ def load_models(
         )
     dmps = load_dmps(directory / "dmps.json", task)
     gmr = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint) if need_gmr else None
+    if gmr is not None and (directory / TAUGHT_FILE).exists():
+        taught = load_taught(directory / TAUGHT_FILE, rebuild_hint=hint, executions=False)
+        gmr.contexts = taught.contexts
+        gmr.units = {g: unit for g, (unit, _, _) in FEATURE_DOCS.items()}
     vlm = VLMModel.load(directory / "vlm.pt", rebuild_hint=hint) if need_vlm else None
     prov_path = directory / "provenance.json"
     provenance = json.loads(prov_path.read_text()) if prov_path.exists() else {}

@@ -76,6 +76,14 @@ class EpisodeRecorder:
                 row[f"{name}/confidence"] = out.confidence
                 for key, value in out.details.items():
                     row[f"{name}/{key}"] = float(value)
+            if decision.unfamiliarities or decision.unfamiliar:
+                # Written only where there is something new, so logs of familiar runs keep
+                # their columns; a flag missing at a tick reads 0 (arrays()).
+                row["moe/unfamiliar"] = float(decision.unfamiliar)
+                for part in decision.unfamiliarities:
+                    key = part.part.split(" ")[0]
+                    row[f"{part.expert}/unfamiliar"] = 1.0
+                    row[f"{part.expert}/unfamiliar_{key}"] = part.amount
         for key, value in self.world.log_values().items():
             row[f"world/{key}"] = float(value)
         for group in tick.observation.off_course:
@@ -89,11 +97,11 @@ class EpisodeRecorder:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Column arrays; a value missing at some ticks (an expert abstaining) is NaN there,
-        an ``off_course/`` flag 0."""
+        a flag (``off_course/``, ``.../unfamiliar``) 0."""
         keys = sorted({k for row in self.rows for k in row})
         out = {
             k: np.array(
-                [row.get(k, 0.0 if k.startswith("off_course/") else np.nan) for row in self.rows]
+                [row.get(k, 0.0 if _is_flag(k) else np.nan) for row in self.rows]
             )
             for k in keys
         }
@@ -109,3 +117,8 @@ class EpisodeRecorder:
             return {"frames": np.zeros((0, 0, 0, 3), np.uint8), "frame_tick": np.zeros(0, int)}
         ticks, frames = zip(*self.frames, strict=True)
         return {"frames": np.stack(frames), "frame_tick": np.asarray(ticks, int)}
+
+
+def _is_flag(key: str) -> bool:
+    """A column that is 0 where a tick did not write it: off-course and unfamiliar flags."""
+    return key.startswith("off_course/") or key.endswith("/unfamiliar")

@@ -66,6 +66,9 @@ class EpisodeRecord:
     retries: int = 0
     reaction_expert: str | None = None  # the expert whose decision the first reaction followed
     harm_onset_t: float | None = None  # s, the first tick at which the run was harmed
+    # What was new to the monitor when the first reaction was a stop on an unfamiliar setup
+    # (detectors.competence), not an anomaly; None otherwise.
+    unfamiliar: str | None = None
 
     @property
     def outcome(self) -> str:
@@ -94,8 +97,10 @@ class EpisodeRecord:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EpisodeRecord:
-        # version 1 had no split (every run was on dev seeds); before recover, no retries
-        data = {"split": "dev", "retries": 0, "reaction_expert": None, "harm_onset_t": None} | data
+        # version 1 had no split (every run was on dev seeds); before recover, no retries;
+        # records written before competence have no unfamiliar stops
+        defaults = {"split": "dev", "retries": 0, "reaction_expert": None, "harm_onset_t": None}
+        data = defaults | {"unfamiliar": None} | data
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:

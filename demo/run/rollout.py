@@ -143,7 +143,13 @@ def build_monitor(
                 alpha, alpha_normal = models.gmr.alpha, models.gmr.alpha_normal
             else:
                 alpha, alpha_normal = settings.alpha, None
-            experts["gmr"] = GMRExpert(models.gmr.models, alpha=alpha, alpha_normal=alpha_normal)
+            experts["gmr"] = GMRExpert(
+                models.gmr.models,
+                alpha=alpha,
+                alpha_normal=alpha_normal,
+                contexts=models.gmr.contexts,
+                units=models.gmr.units,
+            )
         elif name == "vlm":
             experts["vlm"] = VLMExpert(
                 models.vlm,

@@ -137,18 +137,35 @@ def _data_rollout(
     seed: tuple,
     camera_period: float | None,
     collect: Callable[[Tick], None],
+    time_limit: float | None = None,
 ) -> Rollout:
     """An open-loop, unmonitored execution of the learned DMPs on the training stream, with a
-    data collector on every tick (and camera frames every ``camera_period`` s, if given)."""
+    data collector on every tick (and camera frames every ``camera_period`` s, if given),
+    ended at ``time_limit`` s if given."""
     harness = Harness(
         rng=np.random.default_rng(seed),
         monitor=False,
         record=False,
         camera_period=camera_period,
         hooks_post=(collect,),
+        time_limit=time_limit,
     )
     models = TaskModels(task.name, dmps)
     return build_rollout(scenario, task, models, policy="none", harness=harness)
+
+
+def run_collecting(
+    scenario: Scenario,
+    task: TaskDefinition,
+    dmps: dict[str, CartesianDMP],
+    seed: tuple,
+    collect: Callable[[Tick], None],
+    time_limit: float | None = None,
+) -> None:
+    """Run one open-loop, unmonitored episode of ``dmps`` on the training-stream ``seed``
+    without a camera, ``collect`` called on every tick."""
+    with _data_rollout(scenario, task, dmps, seed, None, collect, time_limit) as rollout:
+        rollout.run()
 
 
 def _autonomous(args: tuple) -> dict:

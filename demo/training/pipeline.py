@@ -38,6 +38,7 @@ from demo.training.calibrate import (
     threshold_summary,
 )
 from demo.training.collect import collect_vlm_episodes
+from demo.training.contexts import CONTEXT_EPISODES, collect_contexts, same_gmr, write_taught
 from demo.training.dataset import (
     TrainingFrames,
     labelled,
@@ -48,7 +49,8 @@ from demo.training.dataset import (
 from demo.training.manifest import write_manifest
 from demo.training.motion import MotionModels, learn_motion
 from demo.training.plan import training_rates, vlm_data_plan, vlm_train_seed, vocabulary
-from detectors import GMRExpert, VLMTrainConfig, save_gmr_expert, train_vlm
+from detectors import GMRExpert, VLMTrainConfig, load_gmr_expert, save_gmr_expert, train_vlm
+from detectors.taught import TAUGHT_FILE
 from robots.config import RobotConfig
 from robots.visual_model import ASSET_DIR
 
@@ -122,6 +124,7 @@ def train_task(
     )
     log(threshold_summary(provenance["gmr_thresholds"]))
 
+    _write_taught_stage(task, motion, gmr, run)
     if vlm:
         provenance["vlm"] = _train_vlm_stage(task, motion.dmps, gmr, run)
         provenance["gmr_alpha"] = gmr.alpha  # chosen on the VLM's validation episodes
@@ -135,6 +138,45 @@ def train_task(
     provenance["wall_seconds"] = round(time.perf_counter() - t_start, 1)
     (directory / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
     return TrainingReport(directory, provenance)
+
+
+def _write_taught_stage(
+    task: TaskDefinition, motion: MotionModels, gmr: GMRExpert, run: TrainingRun
+) -> None:
+    """The taught anomalies' start contexts, then ``taught.npz`` beside the GMR."""
+    contexts = collect_contexts(task, motion.dmps, gmr, run.workers, run.progress)
+    prov = {"task": task.name, "seed": task.training.seed, "context_episodes": CONTEXT_EPISODES}
+    path = write_taught(run.directory, motion.gmr_data, contexts, prov)
+    run.log(
+        f"taught data: {sum(map(len, motion.gmr_data.values()))} executions, "
+        f"{len(contexts)} anomalous start contexts -> {path}"
+    )
+
+
+def write_taught_only(
+    task_name: str,
+    workers: int = 2,
+    progress: bool = True,
+    out_dir: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> Path:
+    """``taught.npz`` for a model directory trained without one: stages 1 and 2 simulated
+    again (their executions must refit the directory's GMR exactly, else nothing is written),
+    then the contexts. The directory's other files are left as they are."""
+    task = load_task(task_name)
+    running = nominal_scenario(task_name)
+    scenario = training_rates(task, running)
+    directory = out_dir or models_dir(task_name, scenario.models)
+    shipped = load_gmr_expert(directory / "gmr.npz", rebuild_hint=f"moe-demo train {task_name}")
+    motion = learn_motion(task, scenario, workers, progress)
+    if not same_gmr(motion.gmr, shipped):
+        raise RuntimeError(
+            f"{directory}: the executions simulated again do not refit its GMR (another task "
+            f"file, library version or machine?); retrain with `moe-demo train {task_name}`"
+        )
+    run = TrainingRun(workers, progress, directory, log, None)
+    _write_taught_stage(task, motion, shipped, run)
+    return directory / TAUGHT_FILE
 
 
 def _motion_provenance(task: TaskDefinition, scenario: Scenario, motion: MotionModels) -> dict:

@@ -46,6 +46,10 @@ skills:
       # approach's 1 N regularisation, and in the pour a nominal bottle drains to an empty
       # one's weight.
       outputs: {distance: [pos_rel], force: [force], weight: [held_weight]}
+      # What the approach is handed: the bottle's weight and, from the robot's fixed start,
+      # where the glass stands. Out of the taught range on the first tick (and unlike the
+      # empty bottle training saw), the setup is unfamiliar, not an anomaly.
+      context: [weight, distance]
       n_components: 10
       # The glass stands +-3 cm apart between episodes: the start of the approach varies with
       # it, and 12 executions do not cover the placement square's corners. The floor stays
@@ -87,6 +91,9 @@ skills:
       # bottle is 1.6-2.0 N lighter than at its start, an empty one no lighter (dev logs).
       # And, as in the approach, the weight the bottle began the pour with.
       outputs: {distance: [pos_rel], force: [force], change: [force_change], weight: [held_weight]}
+      # Only the weight: the pour starts where the approach took the bottle, so a start off
+      # the glass is the approach gone wrong (an overshoot), never context.
+      context: [weight]
       n_components: 10
       # The paper's thresholds, the largest training distance per component, with no floor:
       # the regularisation is the sensors' own repeatability only (pose repeatability 0.1 mm,

@@ -6,7 +6,8 @@ on open loop, under the ``none`` policy from then on). Otherwise the motion repl
 ticks go on in the reaction phase. After it, a recovering policy hands the skill back to be
 tried again (an :class:`~skills.execution.reports.Interruption` with the interrupted setpoint in
 the object's frame, so a retry can follow a moved object); any other policy ends the episode
-``halted`` after ``hold_time`` s at rest.
+``halted`` after ``hold_time`` s at rest. An unfamiliar setup under ``on_unfamiliar: halt``
+(:meth:`Reactor.unfamiliar`) stops as the halt policy does and ends the episode ``halted``.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from detectors.competence import describe_all
 from detectors.contracts import Decision
 from skills.execution.control import ControlLoop, Result
 from skills.execution.reports import Interruption
 from skills.library import SkillDefinition
-from skills.supervisor import NonePolicy, Policy, SupervisorConfig
+from skills.supervisor import HaltPolicy, NonePolicy, Policy, SupervisorConfig
 
 
 class Reactor:
@@ -76,5 +78,34 @@ class Reactor:
             progress,
             "halted",
             f"{self.policy.name} on an anomaly flagged by {decision.expert}",
+            decision,
+        )
+
+    def unfamiliar(
+        self,
+        loop: ControlLoop,
+        skill: SkillDefinition,
+        progress: float,
+        decision: Decision,
+        q_ref: np.ndarray,
+    ) -> Result:
+        """React to an unfamiliar setup: with ``on_unfamiliar: halt`` and a policy that acts,
+        a jerk-limited stop, then the end (``halted``, the unfamiliar parts in the reason);
+        None when nothing is done (``continue``, the ``none`` policy, a branch gone open
+        loop)."""
+        if self.supervisor.on_unfamiliar != "halt" or self.policy.name == "none":
+            return None
+        if self.on_reaction is not None and self.on_reaction():
+            self.policy = NonePolicy(self.supervisor)
+            return None
+        motion = HaltPolicy(self.supervisor).react(loop.robot, skill, loop.commander.setpoint)
+        withheld = [u for u in decision.unfamiliarities if u.withheld]
+        parts = withheld or list(decision.unfamiliarities)
+        loop.tally.record_reaction(loop.robot.time(), parts[0].expert, describe_all(parts))
+        result = loop.follow(motion, skill, progress, "reaction", q_ref)
+        if result is not None:
+            return result
+        return loop.end_at_rest(
+            skill, progress, "halted", f"halt on an unfamiliar setup: {describe_all(parts)}",
             decision,
         )

@@ -44,6 +44,9 @@ class Outcome:
     reaction_t: float | None = None  # s, when the supervisor first started acting
     retries: int = 0  # retries the recover policy made, over all skills
     reaction_expert: str | None = None  # the expert that decided the first reaction
+    # The first reaction's unfamiliar parts (detectors.competence.describe_all) when it was a
+    # stop on an unfamiliar setup, not on an anomaly; None otherwise.
+    unfamiliar: str | None = None
 
 
 @dataclass(frozen=True)
@@ -65,16 +68,20 @@ class EpisodeTally:
         reaction_t: s, when the supervisor first started acting; None before.
         reaction_expert: The expert that decided that reaction.
         retries: Retries the recover policy made, over all skills.
+        unfamiliar: What was unfamiliar when that reaction was a stop on an unfamiliar setup.
     """
 
     reaction_t: float | None = None
     reaction_expert: str | None = None
     retries: int = 0
+    unfamiliar: str | None = None
 
-    def record_reaction(self, t: float, expert: str) -> None:
-        """Note a reaction that starts at ``t`` s; only the episode's first one is kept."""
+    def record_reaction(self, t: float, expert: str, unfamiliar: str | None = None) -> None:
+        """Note a reaction that starts at ``t`` s (``unfamiliar``: the parts, for a stop on an
+        unfamiliar setup); only the episode's first one is kept."""
         if self.reaction_t is None:
             self.reaction_t, self.reaction_expert = t, expert
+            self.unfamiliar = unfamiliar
 
     def outcome(
         self, status: Status, reason: str, skill: str, t: float, decision: Decision | None = None
@@ -89,4 +96,5 @@ class EpisodeTally:
             reaction_t=self.reaction_t,
             retries=self.retries,
             reaction_expert=self.reaction_expert,
+            unfamiliar=self.unfamiliar,
         )
