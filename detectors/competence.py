@@ -40,17 +40,20 @@ unfamiliar input (nobody is left who can judge).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-# How near a taught anomaly's start context an out-of-range context must be to be that anomaly,
-# in multiples of the feature group's repeatability (the GMR spec's ``noise``, its unit): two
-# standard deviations of the sensor, so an empty bottle's weight, read again, is the empty
-# bottle, and a bottle with a sixth of its capacity in it is not.
-CONTEXT_TOLERANCE_NOISE = 2.0
+# How near a taught anomaly's start contexts an out-of-range context must be to be that anomaly:
+# within this many of their standard deviations of their mean, value by value (the sensor's
+# repeatability as training saw it). Three, as four recorded episodes underestimate the spread:
+# the empty bottle's weights, 1.89-2.14 N in training, admit 1.6-2.4 N, and a bottle with
+# 60 ml in it (about 0.6 N more) is not empty.
+CONTEXT_TOLERANCE_STD = 3.0
+# The standard deviation's floor, as a share of the group's GMR noise (its unit): a context
+# recorded identically every time still admits a little sensor noise.
+CONTEXT_STD_FLOOR = 0.1
 
 
 @dataclass(frozen=True)
@@ -129,9 +132,9 @@ class TaughtContexts:
     ) -> str | None:
         """The taught anomaly whose start context ``values`` lies within, or None.
 
-        ``values``: the out-of-range feature groups' values at the skill's first tick. A taught
-        anomaly matches when, in every one of these groups, some recorded sample lies within
-        ``CONTEXT_TOLERANCE_NOISE * noise[g] * sqrt(d)`` (Euclidean, the group's unit).
+        ``values``: the out-of-range feature groups' values. A taught anomaly matches when
+        every value of these groups lies within ``CONTEXT_TOLERANCE_STD`` standard deviations
+        of the mean of its recorded samples (floored at ``CONTEXT_STD_FLOOR * noise[g]``).
         """
         for ctx in self.contexts.get(skill, ()):
             if all(_near(ctx.samples.get(g), v, noise.get(g, 0.0)) for g, v in values.items()):
@@ -179,8 +182,10 @@ def _near(samples: np.ndarray | None, value: np.ndarray, noise: float) -> bool:
     if samples is None or len(samples) == 0:
         return False
     value = np.asarray(value, float).reshape(-1)
-    gaps = np.linalg.norm(np.asarray(samples, float).reshape(len(samples), -1) - value, axis=1)
-    return bool(gaps.min() <= CONTEXT_TOLERANCE_NOISE * noise * math.sqrt(value.size))
+    samples = np.asarray(samples, float).reshape(len(samples), -1)
+    std = samples.std(axis=0, ddof=1) if len(samples) > 1 else np.zeros(value.size)
+    tolerance = CONTEXT_TOLERANCE_STD * np.maximum(std, CONTEXT_STD_FLOOR * noise)
+    return bool((np.abs(value - samples.mean(axis=0)) <= tolerance).all())
 
 
 def beyond_threshold(x: np.ndarray, mean: np.ndarray, epsilon: float) -> float:

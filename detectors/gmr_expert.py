@@ -36,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -84,6 +85,30 @@ class _Plan(NamedTuple):
 
 
 MISSING_POLICIES = ("error", "abstain")
+
+
+@dataclass
+class _ContextState:
+    """One skill execution's context judgement (:meth:`GMRExpert._track_context`).
+
+    Attributes:
+        start: The context modalities' readings on the first judged tick, by modality index.
+        settled: Judged for good (unfamiliar, a taught anomaly's, or every reading moved).
+        withheld: Modalities kept out of the vote; parts: their unfamiliar parts.
+    """
+
+    start: dict[int, np.ndarray] | None = None
+    settled: bool = False
+    withheld: frozenset[int] = frozenset()
+    parts: tuple[Unfamiliarity, ...] = ()
+
+
+def _reading(obs: Observation, groups: Sequence[str]) -> np.ndarray:
+    return np.concatenate([np.asarray(obs.features[g], float).reshape(-1) for g in groups])
+
+
+def _same(a: np.ndarray, b: np.ndarray | None) -> bool:
+    return b is not None and a.shape == b.shape and bool(np.array_equal(a, b))
 
 
 class GMRExpert:
@@ -136,9 +161,7 @@ class GMRExpert:
         self.contexts = contexts
         self.units = dict(units or {})
         self._plan = {s: self._make_plan(m) for s, m in self.models.items()}
-        # This execution's start context: None before its first judged tick, else the
-        # modalities kept out of the vote (indices) and their unfamiliar parts.
-        self._context: tuple[frozenset[int], tuple[Unfamiliarity, ...]] | None = None
+        self._context = _ContextState()  # this execution's context judgement
 
     @staticmethod
     def _make_plan(model: GMRModel) -> _Plan:
@@ -244,9 +267,10 @@ class GMRExpert:
         return plan
 
     def reset(self, skill: str) -> None:
-        """Start monitoring an execution of ``skill``: its context is judged on its first tick."""
+        """Start monitoring an execution of ``skill``: its context is judged from its first
+        tick."""
         self._plan_for(skill)
-        self._context = None
+        self._context = _ContextState()
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Judge one tick from ``obs.features``.
@@ -281,13 +305,9 @@ class GMRExpert:
             return self._without(obs, ins + outs)
         res = model.step(x_in, x_out)
         k = res.k
-        if self._context is None:
-            self._context = (
-                (frozenset(), ())
-                if self.contexts is None
-                else self._judge_context(obs, model, x_in, x_out, res, judged)
-            )
-        withheld, unfamiliar = self._context
+        if self.contexts is not None:
+            self._track_context(obs, model, x_in, x_out, res, judged)
+        withheld, unfamiliar = self._context.withheld, self._context.parts
         if withheld:
             judged = [
                 (judged is None or judged[i]) and i not in withheld
@@ -323,7 +343,7 @@ class GMRExpert:
             unfamiliar=unfamiliar,
         )
 
-    def _judge_context(
+    def _track_context(
         self,
         obs: Observation,
         model: GMRModel,
@@ -331,24 +351,51 @@ class GMRExpert:
         x_out: np.ndarray,
         res,
         judged: list[bool] | None,
-    ) -> tuple[frozenset[int], tuple[Unfamiliarity, ...]]:
-        """The execution's start context: which judged modalities lie outside their taught
-        range on this first tick, unless that context is a taught anomaly's."""
+    ) -> None:
+        """Judge the execution's context: on its first judged tick every context modality,
+        later the context modalities whose reading has not changed since then (the held
+        weight is one reading, constant over a try, while its taught range varies with
+        progress); settled once it is unfamiliar or a taught anomaly's."""
+        state = self._context
+        if state.settled:
+            return
         context = self.contexts.modalities.get(obs.skill, ())
+        spec = model.spec
+        readings = {
+            i: _reading(obs, spec.outputs[m])
+            for i, m in enumerate(model.modalities)
+            if m in context
+        }
+        if state.start is None:
+            state.start = readings
+            candidates = set(readings)
+        else:
+            candidates = {i for i, r in readings.items() if _same(r, state.start.get(i))}
+            if not candidates:
+                state.settled = True  # every context reading has moved: the execution's now
+                return
         d_max = model.d_max_[res.k]
         out = [
             i
             for i, (d_m, dmax) in enumerate(zip(res.d_m, d_max, strict=True))
             if (judged is None or judged[i]) and d_m > dmax
         ]
-        new_context = [i for i in out if model.modalities[i] in context]
+        new_context = [i for i in out if i in candidates]
         if not new_context:
-            return frozenset(), ()
-        spec = model.spec
+            return
+        state.settled = True
         groups = [g for i in new_context for g in spec.outputs[model.modalities[i]]]
         values = {g: np.asarray(obs.features[g], float).reshape(-1) for g in groups}
         if self.contexts.match(obs.skill, values, spec.noise) is not None:
-            return frozenset(), ()  # a taught anomaly's context: judged as always
+            return  # a taught anomaly's context: judged as always
+        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, out)
+
+    def _unfamiliar_parts(
+        self, model: GMRModel, x_in: np.ndarray, x_out: np.ndarray, res, out: list[int]
+    ) -> tuple[frozenset[int], tuple[Unfamiliarity, ...]]:
+        """The out-of-range modalities ``out`` as withheld unfamiliar parts, with amounts."""
+        spec = model.spec
+        d_max = model.d_max_[res.k]
         mean = model.condition(x_in)[0][0]
         slices = model.modality_slices()
         parts = []
