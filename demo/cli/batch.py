@@ -16,8 +16,10 @@ from demo.cli.common import (
     add_batch,
     add_first_episode,
     add_json,
+    add_models,
     add_policy,
     judge_goals,
+    models_override,
     print_goals,
     results_file,
     run_unfinished,
@@ -49,6 +51,7 @@ def _suite(args: argparse.Namespace) -> int:
         args.policy,
         options,
         split=args.split,
+        overrides=models_override(args),
         first_episode=args.first_episode,
     )
     run_unfinished(jobs, results, args)
@@ -102,6 +105,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_policy(suite, several=True)
     add_batch(suite, "out/suite.jsonl")
     add_json(suite, "the table")
+    add_models(suite)
     suite.add_argument(
         "--oracle-latency",
         type=float,

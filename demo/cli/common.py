@@ -59,6 +59,32 @@ def non_negative_int(text: str) -> int:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    value = non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def add_models(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--models",
+        help="model directory to run with instead of the scenario's (e.g. one moe-demo "
+        "adapt wrote)",
+    )
+
+
+def models_override(args: argparse.Namespace) -> Overrides:
+    """``--models DIR`` as a scenario override (an absolute path, so workers find it)."""
+    if not getattr(args, "models", None):
+        return ()
+    path = Path(args.models)
+    if not path.is_dir():
+        raise UserError(f"--models {args.models}: no such model directory")
+    return (("models", str(path.resolve())),)
+
+
 def add_first_episode(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--first-episode",

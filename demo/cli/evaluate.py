@@ -7,7 +7,15 @@ import json
 
 from demo.analysis.table_one import format_table
 from demo.batch.evaluation import evaluate
-from demo.cli.common import add_json, add_quiet, add_split, add_workers, single_overrides
+from demo.cli.common import (
+    add_json,
+    add_models,
+    add_quiet,
+    add_split,
+    add_workers,
+    models_override,
+    single_overrides,
+)
 from demo.errors import UserError
 
 
@@ -25,7 +33,7 @@ def _eval(args: argparse.Namespace) -> int:
         split=split,
         first_episode=args.first_episode,
         scale=args.scale,
-        overrides=single_overrides(args.set),
+        overrides=single_overrides(args.set) + models_override(args),
     )
     print(json.dumps(result) if args.json else format_table(result))
     return 0
@@ -53,5 +61,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="set a field of every scenario by its dotted path, e.g. rates.monitor_hz=40 "
         "(repeatable): Table I of another setting on the same episodes",
     )
+    add_models(ev)
     add_quiet(ev)
     ev.set_defaults(func=_eval)

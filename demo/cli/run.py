@@ -15,7 +15,15 @@ from demo.analysis.expectations import judge
 from demo.analysis.report import outcome_table, prevention_table, rate_text
 from demo.analysis.summary import ScenarioSummary, suite_table, summarize
 from demo.batch.suite import plan_jobs, run_jobs
-from demo.cli.common import add_json, add_policy, add_split, add_workers, print_goals
+from demo.cli.common import (
+    add_json,
+    add_models,
+    add_policy,
+    add_split,
+    add_workers,
+    models_override,
+    print_goals,
+)
 from demo.config.scenario import SCENARIOS_DIR
 from demo.media.plots import plot_episode
 from demo.media.video import write_video
@@ -52,7 +60,9 @@ def _print_summary(summary: ScenarioSummary, log_dir: Path | None) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    inputs = load_inputs(args.scenario, args.seed, args.gui, split=args.split)
+    inputs = load_inputs(
+        args.scenario, args.seed, args.gui, split=args.split, overrides=models_override(args)
+    )
     scenario, task = inputs.scenario, inputs.task
     episodes = args.episodes or scenario.episodes
     out = Path(args.out) / scenario.name
@@ -125,6 +135,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     add_split(run)
     add_policy(run)
+    add_models(run)
     run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     run.add_argument("--video", metavar="PATH", help="MP4 of episode 0's closed loop")
     run.add_argument("--out", default="out", help="directory for episode logs (default out)")

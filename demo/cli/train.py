@@ -8,10 +8,11 @@ import json
 from pathlib import Path
 
 from demo.analysis.calibration import calibration_table, load_calibration, plot_calibration
-from demo.cli.common import add_json, add_quiet, add_workers
+from demo.cli.common import add_json, add_quiet, add_workers, positive_int
 from demo.config.scenario import nominal_scenario
 from demo.errors import UserError
 from demo.run.models import models_dir
+from demo.training.adapt import adapt_task
 from demo.training.pipeline import train_task, write_taught_only
 
 
@@ -34,6 +35,20 @@ def _train(args: argparse.Namespace) -> int:
         dataset=Path(args.dataset) if args.dataset else None,
     )
     print(f"models written to {report.directory} in {report.provenance['wall_seconds']:.0f} s")
+    return 0
+
+
+def _adapt(args: argparse.Namespace) -> int:
+    report = adapt_task(
+        args.task,
+        args.scenario,
+        args.runs,
+        Path(args.out),
+        workers=args.workers,
+        progress=not args.quiet,
+    )
+    kept = sum(r.success for r in report.runs)
+    print(f"models written to {report.directory} ({kept} of {len(report.runs)} runs taught)")
     return 0
 
 
@@ -74,6 +89,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_quiet(train)
     train.set_defaults(func=_train)
+
+    adapt = sub.add_parser(
+        "adapt", help="teach a task's models a new setup from a few nominal runs of it"
+    )
+    adapt.add_argument("task", help="task name (the scenario's task)")
+    adapt.add_argument("--scenario", required=True, help="the new setup's scenario file")
+    adapt.add_argument(
+        "--runs", type=positive_int, default=5, help="nominal runs to teach (default 5)"
+    )
+    adapt.add_argument("--out", required=True, help="the adapted model directory")
+    add_workers(adapt)
+    add_quiet(adapt)
+    adapt.set_defaults(func=_adapt)
 
     calibration = sub.add_parser(
         "calibration", help="the experts' reliability diagrams and ECEs, before and after"

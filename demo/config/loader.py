@@ -126,6 +126,7 @@ def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(str(path), "", f"expected a mapping at top level, got {_kind(data)}")
+    _anchor_task_path(data, path)
     parent = data.pop("extends", None)
     if parent is not None:
         if not isinstance(parent, str):
@@ -137,6 +138,16 @@ def load_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
             raise ConfigError(str(path), "extends", f"no such file {parent_path}")
         data = _merge(load_yaml(parent_path, (*_seen, path.resolve())), data)
     return data
+
+
+def _anchor_task_path(data: dict[str, Any], path: Path) -> None:
+    """A ``task:`` file named relative to this file stays this file's, also when another
+    file extends it from elsewhere: it is made absolute here."""
+    task = data.get("task")
+    if isinstance(task, str) and task.endswith((".yaml", ".yml")) and not Path(task).is_absolute():
+        candidate = (path.parent / task).resolve()
+        if candidate.is_file():
+            data["task"] = str(candidate)
 
 
 def from_dict(cls: type[T], data: Any, source: str = "<config>", key: str = "") -> T:

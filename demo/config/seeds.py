@@ -11,6 +11,7 @@ test                   ``[seed, episode, TEST_WORD]``                reported fi
 evaluation set         ``[EVAL_SEED + scenario index, episode]``     ``eval --split dev``
                        (+ ``TEST_WORD`` with ``--split test``)
 training               ``(training.seed, stage, i[, j])``            ``moe-demo train``
+adaptation             ``[seed, run, ADAPT_WORD]``                   ``moe-demo adapt``
 =====================  ===========================================  ==========================
 
 Why they never overlap: numpy's ``SeedSequence`` pads entropy to four 32-bit words with
@@ -21,7 +22,8 @@ exactly when their padded words are. The third word tells the streams apart:
 * training's third word is a run or scenario index (under 10^5: at most 3x a count of at most
   100 runs, or a scenario's index in its task);
 * the test stream's third word is ``TEST_WORD`` = 0x74657374 (ASCII ``test``, about 1.95e9),
-  which no other stream reaches.
+  and the adaptation runs' ``ADAPT_WORD`` = 0x61646170 (ASCII ``adap``), which no other
+  stream reaches: the runs that teach a new setup are never a dev or test episode.
 
 Seeds are kept below 2^31 (the scenario schema's ``seed`` maximum), so each is one word and
 no seed spills into the episode's word. ``tests/test_demo_seeds.py`` checks the padded words
@@ -37,6 +39,7 @@ import numpy as np
 Split = Literal["dev", "test"]
 SPLITS: tuple[Split, ...] = ("dev", "test")
 TEST_WORD = 0x74657374  # ASCII "test": a third entropy word no other stream uses
+ADAPT_WORD = 0x61646170  # ASCII "adap": the adaptation runs' third word
 SEED_MAX = 2**31 - 1  # one 32-bit word, so a seed never reaches the episode's word
 
 
@@ -53,6 +56,11 @@ def episode_entropy(seed: int, episode: int, split: Split = "dev") -> list[int]:
 def episode_generator(seed: int, episode: int, split: Split = "dev") -> np.random.Generator:
     """The one generator of an episode of a given seed and split."""
     return np.random.default_rng(episode_entropy(seed, episode, split))
+
+
+def adaptation_generator(seed: int, run: int) -> np.random.Generator:
+    """The generator of adaptation run ``run`` of a scenario of ``seed`` (``moe-demo adapt``)."""
+    return np.random.default_rng([int(seed), int(run), ADAPT_WORD])
 
 
 def padded_words(entropy: list[int] | tuple[int, ...]) -> tuple[int, ...]:

@@ -1,0 +1,232 @@
+"""``moe-demo adapt TASK --scenario MY_SETUP.yaml --runs K --out DIR``: teach the monitor a
+new setup from a few nominal executions of it.
+
+1. K nominal executions of the scenario (its anomaly, if any, removed), open loop and
+   unmonitored, on the adaptation seed stream (:func:`demo.config.seeds.adaptation_generator`:
+   never a dev or test episode), at the rates training records at, camera frames kept. A run
+   that does not finish the task is not nominal and is left out (and said).
+2. The GMR of every skill fitted again on its taught executions (``taught.npz``) with the new
+   ones added (:meth:`detectors.Monitor.adapt` does this step for a user's own recordings): the
+   thresholds are again the largest training distances, now over the new setup's executions
+   too, and the new setup's context (its bottle's weight) lies inside them. alpha stays the
+   calibrated one.
+3. The VLM's densities and weights are adapted by :mod:`demo.training.adapt_vlm` when asked
+   (``--vlm``).
+4. A model directory: the base directory's files, the refitted ``gmr.npz``, ``taught.npz``
+   with the added executions, and ``provenance.json`` with an ``adaptations`` entry (base
+   models, scenario, runs and their seeds). ``run``, ``suite`` and ``eval`` take it with
+   ``--models DIR``.
+
+What adaptation does not do: teach anomalies. The new setup's anomalies are detected by what
+the models knew of the trained object's (an overshoot moves the pose off its course whatever
+the bottle); the figures before and after are in docs/results.md.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from demo.config.scenario import Scenario, load_scenario_and_task
+from demo.config.seeds import ADAPT_WORD, adaptation_generator
+from demo.config.task import TaskDefinition
+from demo.errors import UserError
+from demo.parallel import parallel_map
+from demo.run.models import TaskModels, load_models, models_dir
+from demo.run.rollout import Harness, build_rollout
+from demo.training.plan import training_rates
+from detectors import GMRExpert, save_gmr_expert
+from detectors.taught import TAUGHT_FILE, TaughtData, load_taught, save_taught
+from skills.executor import Tick
+
+# The files of a model directory that adaptation copies as they are (the GMR's and the taught
+# data are written anew; the VLM's too when it is adapted).
+COPIED = ("dmps.json", "vlm.pt", "monitor.json", "calibration.json", "vlm_training.json")
+
+
+@dataclass(frozen=True)
+class NominalRun:
+    """One adaptation run: per skill its monitor features, and the frames it saw.
+
+    Attributes:
+        run: Its index on the adaptation stream.
+        success: It finished the task without harm (else it teaches nothing).
+        features: Per skill id, feature group -> ``(T, d)``.
+        frames: ``(N, H, W, 3)`` uint8 camera frames; ``frame_skill``, ``frame_progress`` and
+            ``frame_text`` the skill, its progress and its description at each.
+    """
+
+    run: int
+    success: bool
+    features: dict[str, dict[str, np.ndarray]]
+    frames: np.ndarray
+    frame_skill: tuple[str, ...]
+    frame_progress: np.ndarray
+    frame_text: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class AdaptReport:
+    """What an adaptation wrote and from what."""
+
+    directory: Path
+    runs: tuple[NominalRun, ...]
+    provenance: dict
+
+
+def nominal_runs(
+    scenario: Scenario,
+    task: TaskDefinition,
+    models: TaskModels,
+    runs: int,
+    workers: int,
+    progress: bool = True,
+) -> list[NominalRun]:
+    """``runs`` nominal executions of ``scenario`` on the adaptation stream (module step 1)."""
+    nominal = training_rates(task, replace(scenario, anomaly=None))
+    jobs = [(nominal, task, TaskModels(task.name, models.dmps), i) for i in range(runs)]
+    return list(parallel_map(_nominal_run, jobs, workers, "adaptation runs", progress))
+
+
+def _nominal_run(args: tuple) -> NominalRun:
+    scenario, task, models, run = args
+    features: dict[str, dict[str, list]] = {}
+    frames, skills, progress, texts = [], [], [], []
+
+    def keep(tick: Tick) -> None:
+        if tick.phase != "skill":
+            return
+        per = features.setdefault(tick.skill, {})
+        for name, value in tick.observation.features.items():
+            per.setdefault(name, []).append(np.asarray(value, float))
+        if tick.observation.frame is not None:
+            frames.append(tick.observation.frame)
+            skills.append(tick.skill)
+            progress.append(tick.progress)
+            texts.append(tick.observation.description)
+
+    camera = None if scenario.camera is None else 1.0 / scenario.camera.rate_hz
+    harness = Harness(
+        rng=adaptation_generator(scenario.seed, run),
+        monitor=False,
+        record=False,
+        camera_period=camera,
+        hooks_post=(keep,),
+    )
+    with build_rollout(scenario, task, models, policy="none", harness=harness) as rollout:
+        outcome = rollout.run()
+        ok = outcome.status == "success" and rollout.world.success() and not rollout.world.harmed()
+    shape = (0, 1, 1, 3) if not frames else np.shape(frames)
+    return NominalRun(
+        run,
+        bool(ok),
+        {s: {k: np.stack(v) for k, v in f.items()} for s, f in features.items()},
+        np.asarray(frames, np.uint8).reshape(shape),
+        tuple(skills),
+        np.asarray(progress, float),
+        tuple(texts),
+    )
+
+
+def refit_gmr(
+    gmr: GMRExpert,
+    taught: TaughtData,
+    added: Mapping[str, Sequence[Mapping[str, np.ndarray]]],
+    seed: int,
+) -> GMRExpert:
+    """The GMR fitted again on its taught executions and ``added`` (module step 2), its taught
+    contexts and units kept."""
+    executions = {
+        skill: [*taught.executions.get(skill, []), *added.get(skill, [])] for skill in gmr.models
+    }
+    missing = sorted(s for s in gmr.models if not taught.executions.get(s))
+    if missing:
+        raise UserError(
+            f"the taught data has no executions of skills {missing}: adapting would forget "
+            "what the GMR was taught; rebuild it with `moe-demo train TASK --taught-only`"
+        )
+    return gmr.refit(executions, seed=seed)
+
+
+def adapt_task(
+    task_name: str,
+    scenario_path: str | Path,
+    runs: int,
+    out_dir: Path,
+    workers: int = 2,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> AdaptReport:
+    """Run the adaptation of the module docstring and write its model directory."""
+    t0 = time.perf_counter()
+    scenario, task = load_scenario_and_task(scenario_path)
+    if task is None or task.name != task_name:
+        named = None if task is None else task.name
+        raise UserError(
+            f"{scenario_path}: the scenario's task is {named!r}, not {task_name!r}; adapt the "
+            "task the scenario runs"
+        )
+    base_dir = models_dir(task.name, scenario.models)
+    models = load_models(task.name, base_dir)
+    taught_path = base_dir / TAUGHT_FILE
+    if not taught_path.exists():
+        raise UserError(
+            f"{base_dir} has no {TAUGHT_FILE} (the GMR's taught executions); write it with "
+            f"`moe-demo train {task.name} --taught-only`"
+        )
+    taught = load_taught(taught_path, rebuild_hint=f"moe-demo train {task.name} --taught-only")
+    done = nominal_runs(scenario, task, models, runs, workers, progress)
+    good = [r for r in done if r.success]
+    for r in done:
+        if not r.success:
+            log(f"adaptation run {r.run} did not finish the task nominally: left out")
+    if not good:
+        raise UserError(
+            f"{scenario_path}: none of the {runs} adaptation runs finished the task nominally; "
+            "a setup the DMPs cannot perform is not one to teach the monitor"
+        )
+    added = {s: [r.features[s] for r in good if s in r.features] for s in models.gmr.models}
+    gmr = refit_gmr(models.gmr, taught, added, seed=task.training.seed)
+    entry = {
+        "base_models": str(base_dir),
+        "scenario": str(scenario_path),
+        "seed": scenario.seed,
+        "stream_word": ADAPT_WORD,
+        "runs": [r.run for r in good],
+        "runs_left_out": [r.run for r in done if not r.success],
+    }
+    out_dir = Path(out_dir)
+    _write_directory(base_dir, out_dir, gmr, taught.with_executions(added, entry))
+    provenance = _provenance(base_dir, entry, time.perf_counter() - t0)
+    (out_dir / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
+    log(
+        f"adapted {task.name} to {scenario_path} from {len(good)} nominal runs "
+        f"-> {out_dir} in {provenance['adaptations'][-1]['wall_seconds']:.0f} s"
+    )
+    return AdaptReport(out_dir, tuple(done), provenance)
+
+
+def _write_directory(base: Path, out: Path, gmr: GMRExpert, taught: TaughtData) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    if out.resolve() != base.resolve():
+        for name in COPIED:
+            if (base / name).exists():
+                shutil.copy2(base / name, out / name)
+    save_gmr_expert(gmr, out / "gmr.npz", {"adapted_from": str(base)})
+    save_taught(taught, out / TAUGHT_FILE)
+
+
+def _provenance(base: Path, entry: dict, wall: float) -> dict:
+    path = base / "provenance.json"
+    provenance = json.loads(path.read_text()) if path.exists() else {}
+    provenance["adaptations"] = [
+        *provenance.get("adaptations", []),
+        entry | {"wall_seconds": round(wall, 1)},
+    ]
+    return provenance
