@@ -610,6 +610,12 @@ class VLMModel:
         One torch file; its header's ``sha256`` is :func:`detectors.io.contents_sha256` of the
         other header entries and every tensor of the state dict (see :func:`_blob_sha256`).
         """
+        blob = self.to_blob()
+        blob[CHECKSUM_KEY] = _blob_sha256(blob)
+        torch.save(blob, Path(path))
+
+    def to_blob(self) -> dict:
+        """What :meth:`save` writes, but the checksum: :meth:`from_blob` rebuilds the model."""
         blob = {
             "format": VLM_FORMAT,
             "format_version": VLM_FORMAT_VERSION,
@@ -630,8 +636,7 @@ class VLMModel:
         # saves the header, and so the checksum, of the file it was loaded from.
         if self.pixel_density is not None:
             blob["pixel_ood"] = self.pixel_density.to_dict()
-        blob[CHECKSUM_KEY] = _blob_sha256(blob)
-        torch.save(blob, Path(path))
+        return blob
 
     @classmethod
     def from_blob(cls, blob: dict) -> VLMModel:

@@ -76,13 +76,13 @@ def add_models(parser: argparse.ArgumentParser) -> None:
 
 
 def models_override(args: argparse.Namespace) -> Overrides:
-    """``--models DIR`` as a scenario override (an absolute path, so workers find it)."""
+    """``--models DIR`` as a scenario override (as given: the records name it so; workers
+    share this working directory)."""
     if not getattr(args, "models", None):
         return ()
-    path = Path(args.models)
-    if not path.is_dir():
+    if not Path(args.models).is_dir():
         raise UserError(f"--models {args.models}: no such model directory")
-    return (("models", str(path.resolve())),)
+    return (("models", str(args.models)),)
 
 
 def add_first_episode(parser: argparse.ArgumentParser) -> None:

@@ -10,8 +10,8 @@ new setup from a few nominal executions of it.
    thresholds are again the largest training distances, now over the new setup's executions
    too, and the new setup's context (its bottle's weight) lies inside them. alpha stays the
    calibrated one.
-3. The VLM's densities and weights are adapted by :mod:`demo.training.adapt_vlm` when asked
-   (``--vlm``).
+3. The VLM fine-tuned on the runs' frames, labelled by progress, where it reads some of them
+   anomalous with confidence (:mod:`detectors.vlm_adapt`); its densities stay the trained ones.
 4. A model directory: the base directory's files, the refitted ``gmr.npz``, ``taught.npz``
    with the added executions, and ``provenance.json`` with an ``adaptations`` entry (base
    models, scenario, runs and their seeds). ``run``, ``suite`` and ``eval`` take it with
@@ -28,7 +28,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +41,17 @@ from demo.parallel import parallel_map
 from demo.run.models import TaskModels, load_models, models_dir
 from demo.run.rollout import Harness, build_rollout
 from demo.training.plan import training_rates
-from detectors import GMRExpert, save_gmr_expert
+from detectors import GMRExpert, VLMModel, save_gmr_expert
 from detectors.taught import TAUGHT_FILE, TaughtData, load_taught, save_taught
+from detectors.vlm_adapt import (
+    VLMAdaptConfig,
+    confident_false_alarms,
+    finetune_vlm,
+    needs_adaptation,
+    progress_labels,
+)
 from skills.executor import Tick
+from skills.library import expected_state_tables
 
 # The files of a model directory that adaptation copies as they are (the GMR's and the taught
 # data are written anew; the VLM's too when it is adapted).
@@ -88,10 +96,43 @@ def nominal_runs(
     workers: int,
     progress: bool = True,
 ) -> list[NominalRun]:
-    """``runs`` nominal executions of ``scenario`` on the adaptation stream (module step 1)."""
+    """``runs`` nominal executions of ``scenario`` on the adaptation stream (module step 1),
+    its randomisation ranges spread over them (:func:`spread_runs`)."""
     nominal = training_rates(task, replace(scenario, anomaly=None))
-    jobs = [(nominal, task, TaskModels(task.name, models.dmps), i) for i in range(runs)]
+    jobs = [
+        (varied, task, TaskModels(task.name, models.dmps), i)
+        for i, varied in enumerate(spread_runs(nominal, runs))
+    ]
     return list(parallel_map(_nominal_run, jobs, workers, "adaptation runs", progress))
+
+
+def spread_runs(scenario: Scenario, runs: int) -> list[Scenario]:
+    """``scenario`` once per run, each randomisation range ``[low, high]`` (a fill level, a
+    friction) spread evenly over the runs from ``low`` to ``high`` (one run: the middle), so
+    that the setup's extremes are taught, as training's autonomous runs spread their variety:
+    the GMR's thresholds are the largest training distances, and five random draws from a fill
+    range leave a sixth beyond them one time in six. The rest of the randomisation (placement,
+    colours, noise) is drawn per run as always."""
+    ranged = {
+        f.name: getattr(scenario.randomisation, f.name)
+        for f in fields(scenario.randomisation)
+        if _is_range(getattr(scenario.randomisation, f.name))
+    }
+    out = []
+    for i in range(runs):
+        share = 0.5 if runs == 1 else i / (runs - 1)
+        point = {k: (lo + (hi - lo) * share,) * 2 for k, (lo, hi) in ranged.items()}
+        out.append(replace(scenario, randomisation=replace(scenario.randomisation, **point)))
+    return out
+
+
+def _is_range(value: object) -> bool:
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        and value[0] != value[1]
+    )
 
 
 def _nominal_run(args: tuple) -> NominalRun:
@@ -193,6 +234,8 @@ def adapt_task(
         )
     added = {s: [r.features[s] for r in good if s in r.features] for s in models.gmr.models}
     gmr = refit_gmr(models.gmr, taught, added, seed=task.training.seed)
+    vlm, vlm_entry = adapt_vlm(models.vlm, task, good, seed=task.training.seed)
+    log(_vlm_line(vlm_entry))
     entry = {
         "base_models": str(base_dir),
         "scenario": str(scenario_path),
@@ -200,9 +243,12 @@ def adapt_task(
         "stream_word": ADAPT_WORD,
         "runs": [r.run for r in good],
         "runs_left_out": [r.run for r in done if not r.success],
+        "vlm": vlm_entry,
     }
     out_dir = Path(out_dir)
     _write_directory(base_dir, out_dir, gmr, taught.with_executions(added, entry))
+    if vlm is not models.vlm:
+        vlm.save(out_dir / "vlm.pt")
     provenance = _provenance(base_dir, entry, time.perf_counter() - t0)
     (out_dir / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
     log(
@@ -210,6 +256,40 @@ def adapt_task(
         f"-> {out_dir} in {provenance['adaptations'][-1]['wall_seconds']:.0f} s"
     )
     return AdaptReport(out_dir, tuple(done), provenance)
+
+
+def adapt_vlm(
+    model: VLMModel, task: TaskDefinition, runs: Sequence[NominalRun], seed: int
+) -> tuple[VLMModel, dict]:
+    """Module step 3: the VLM fine-tuned on the runs' frames, labelled by progress, when it
+    reads some of them anomalous with confidence (:mod:`detectors.vlm_adapt`); else as it
+    is. Returns the model and what was done, with the confident false-alarm share of the
+    frames before and after."""
+    frames = np.concatenate([r.frames for r in runs]) if runs else np.zeros((0, 1, 1, 3))
+    texts = [t for r in runs for t in r.frame_text]
+    skills = [k for r in runs for k in r.frame_skill]
+    progress = np.concatenate([r.frame_progress for r in runs]) if runs else np.zeros(0)
+    expected = expected_state_tables(task.skills)
+    before = confident_false_alarms(model, frames, texts, skills, progress, expected)
+    entry = {"frames": len(frames), "confident_false_alarms_before": before}
+    if not needs_adaptation(before):
+        return model, entry | {"fine_tuned": False}
+    labels = progress_labels(skills, progress, expected, model.class_names)
+    tuned, report = finetune_vlm(model, frames, texts, labels, VLMAdaptConfig(seed=seed))
+    after = confident_false_alarms(tuned, frames, texts, skills, progress, expected)
+    tuned.provenance["adaptation"] = report
+    return tuned, entry | {"fine_tuned": True, "confident_false_alarms_after": after} | report
+
+
+def _vlm_line(entry: Mapping) -> str:
+    before = f"{100 * entry['confident_false_alarms_before']:.1f} %"
+    if not entry["fine_tuned"]:
+        return f"VLM: {before} of {entry['frames']} frames read anomalous with confidence; kept"
+    after = f"{100 * entry['confident_false_alarms_after']:.1f} %"
+    return (
+        f"VLM: {before} of {entry['frames']} frames read anomalous with confidence; "
+        f"fine-tuned on the {entry['frames_used']} labelled by progress: {after}"
+    )
 
 
 def _write_directory(base: Path, out: Path, gmr: GMRExpert, taught: TaughtData) -> None:
