@@ -31,7 +31,9 @@ from detectors.filters import MajorityFilter
 from detectors.fusion import get_fusion
 from detectors.manifest import MonitorManifest, build_experts, load_manifest
 from detectors.shipped import resolve_model_dir
-from detectors.vlm import check_frame
+from detectors.taught import TAUGHT_FILE, load_taught, refit_with_taught
+from detectors.vlm import VLMExpert, check_frame
+from detectors.vlm_adapt import RecordedFrames, adapt_vlm_model
 
 _PROGRESS_TOL = 1e-6
 
@@ -167,6 +169,55 @@ class Monitor:
                 f"expert {name!r} ({type(expert).__name__}) lacks name/reset(skill)/step(obs)"
             )
         self.experts[name] = expert
+
+    def adapt(
+        self,
+        executions: Mapping[str, Sequence[Mapping[str, np.ndarray]]],
+        frames: RecordedFrames | None = None,
+        seed: int = 0,
+    ) -> Monitor:
+        """This monitor taught a new setup from nominal executions of your own executor.
+
+        The GMR expert is fitted again on what it was taught (the model directory's
+        ``taught.npz``) with ``executions`` added; the VLM expert is fine-tuned on ``frames``
+        labelled by progress where it reads some of them anomalous with confidence
+        (:mod:`detectors.vlm_adapt`). Fusion, filter and tie order stay. What ``moe-demo
+        adapt`` does with simulated runs (docs/monitor-api.md, Adapting to your setup).
+
+        Args:
+            executions: Per skill id, nominal executions, each a mapping feature group ->
+                ``(T, d)`` array (the groups and units of :meth:`expects`).
+            frames: Those executions' camera frames with their descriptions, skills and
+                progress; None leaves the VLM as it is.
+            seed: Seed of the refit's k-means and of the fine-tune's batch order.
+
+        Raises:
+            ValueError: A monitor not built from a model directory with ``taught.npz`` (the
+                GMR would forget what it was taught), or an unknown skill.
+        """
+        if self.manifest is None or not (self.manifest.path.parent / TAUGHT_FILE).exists():
+            raise ValueError(
+                "Monitor.adapt needs the taught executions of a model directory "
+                "(Monitor.from_directory on one with taught.npz; `moe-demo train TASK "
+                "--taught-only` writes it)"
+            )
+        taught = load_taught(self.manifest.path.parent / TAUGHT_FILE)
+        experts = dict(self.experts)
+        if "gmr" in experts:
+            experts["gmr"] = refit_with_taught(experts["gmr"], taught, executions, seed)
+        vlm = experts.get("vlm")
+        if frames is not None and vlm is not None:
+            model, _ = adapt_vlm_model(vlm.model, frames, vlm.expected, seed=seed)
+            experts["vlm"] = VLMExpert(model, vlm.expected, max_frame_age=vlm.max_frame_age)
+        monitor = Monitor(
+            experts,
+            fusion=self.fusion_name,
+            window=self.filter.window,
+            tie_order=self.tie_order,
+            frame_shape=self.frame_shape,
+        )
+        monitor.manifest = self.manifest
+        return monitor
 
     def reset(self, skill: str) -> None:
         """Start a skill execution (ValueError if an expert does not know ``skill``)."""

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from detectors.competence import TaughtContexts
+from detectors.gmr_expert import GMRExpert
 from detectors.io import check_format, corrupted_file_error, missing_file_error
 
 TAUGHT_FILE = "taught.npz"
@@ -109,3 +110,29 @@ def load_taught(
         TaughtContexts.from_arrays(arrays),
         meta.get("provenance", {}),
     )
+
+
+def refit_with_taught(
+    gmr: GMRExpert,
+    taught: TaughtData,
+    added: Mapping[str, Sequence[Execution]],
+    seed: int,
+) -> GMRExpert:
+    """``gmr`` fitted again on its taught executions with ``added`` ones (per skill), its
+    spec, alpha, contexts and units kept: the thresholds are again the largest training
+    distances, now over the added executions too.
+
+    Raises:
+        ValueError: The taught data lacks a skill's executions (a refit on the added ones
+            alone would forget what the expert was taught).
+    """
+    missing = sorted(s for s in gmr.models if not taught.executions.get(s))
+    if missing:
+        raise ValueError(
+            f"the taught data has no executions of skills {missing}: adapting would forget "
+            "what the GMR was taught; rebuild it with `moe-demo train TASK --taught-only`"
+        )
+    executions = {
+        skill: [*taught.executions[skill], *added.get(skill, [])] for skill in gmr.models
+    }
+    return gmr.refit(executions, seed=seed)

@@ -32,6 +32,23 @@ CONFIDENT = 0.5  # a frame's eq. 7 confidence above this is a verdict the fusion
 
 
 @dataclass(frozen=True)
+class RecordedFrames:
+    """Frames of nominal executions of a new setup, each with what the VLM is told.
+
+    Attributes:
+        frames: uint8 RGB ``(N, H, W, 3)``.
+        texts: The skill's description at each frame.
+        skills: The skill id at each frame.
+        progress: The skill's progress at each frame, in [0, 1].
+    """
+
+    frames: np.ndarray
+    texts: Sequence[str]
+    skills: Sequence[str]
+    progress: np.ndarray
+
+
+@dataclass(frozen=True)
 class VLMAdaptConfig:
     """Fine-tuning settings.
 
@@ -141,3 +158,28 @@ def finetune_vlm(
     adapted = VLMModel.from_blob(blob)
     report = {"frames_used": int(len(keep)), "steps": cfg.steps, "last_loss": loss_value}
     return adapted, report
+
+
+def adapt_vlm_model(
+    model: VLMModel,
+    recorded: RecordedFrames,
+    expected: Mapping[str, ExpectedStates],
+    seed: int = 0,
+) -> tuple[VLMModel, dict]:
+    """The VLM fine-tuned on ``recorded`` frames labelled by progress when it reads some of
+    them anomalous with confidence (:func:`needs_adaptation`), else ``model`` itself.
+
+    Returns:
+        ``(model, entry)``: what was done, with the confident false-alarm share of the frames
+        before and (when fine-tuned) after, and the fine-tune's report.
+    """
+    r = recorded
+    before = confident_false_alarms(model, r.frames, r.texts, r.skills, r.progress, expected)
+    entry = {"frames": len(r.frames), "confident_false_alarms_before": before}
+    if not needs_adaptation(before):
+        return model, entry | {"fine_tuned": False}
+    labels = progress_labels(r.skills, r.progress, expected, model.class_names)
+    tuned, report = finetune_vlm(model, r.frames, r.texts, labels, VLMAdaptConfig(seed=seed))
+    after = confident_false_alarms(tuned, r.frames, r.texts, r.skills, r.progress, expected)
+    tuned.provenance["adaptation"] = report
+    return tuned, entry | {"fine_tuned": True, "confident_false_alarms_after": after} | report

@@ -438,3 +438,28 @@ def test_a_negative_first_episode_is_refused_with_status_2(capsys):
         main(["suite", "scenarios/pouring/nominal.yaml", "--first-episode", "-1"])
     assert exc.value.code == 2
     assert "whole number >= 0" in capsys.readouterr().err
+
+
+def test_unfamiliar_stops_are_counted_apart_from_false_alarms():
+    from dataclasses import replace
+
+    cause = "gmr weight (held_weight) +1.4 N beyond the taught range"
+    unfamiliar = replace(
+        _run(False, False, "halted", success=False, reaction_t=0.1), unfamiliar=cause
+    )
+    pairs = [
+        _pair(unfamiliar, _run(False, False)),
+        _pair(_run(False, False, "halted", success=False, reaction_t=3.0), _run(False, False)),
+        _pair(_run(False, False), _run(False, False)),
+        _pair(_run(False, False), _run(False, False)),
+    ]
+    s = summarize("s", pairs)
+    assert s.false_alarms == 1 and s.unfamiliar_stops == 1
+    assert (s.unfamiliar_stop.k, s.unfamiliar_stop.n) == (1, 4)
+    assert s.unfamiliar_causes == {"gmr weight": 1}
+    table = prevention_table([s])
+    assert "unfamiliar stops (cause)" in table and "1 (gmr weight 1)" in table
+    # A record written before competence reads back without unfamiliar stops.
+    data = unfamiliar.to_json()
+    del data["unfamiliar"]
+    assert EpisodeRecord.from_json(data).unfamiliar is None

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from detectors.competence import Unfamiliarity
 from detectors.contracts import Decision, ExpertOutput
 from skills.dmp import CartesianDMP, Demonstration
 from skills.executor import ExecutorSettings, TaskExecutor
@@ -206,3 +207,43 @@ def test_the_monitor_ticks_on_a_whole_number_of_control_steps():
             {"reach": _fitted_dmp()},
             settings=ExecutorSettings(control_steps_per_tick=1.5),
         )
+
+
+class UnfamiliarMonitor(ScriptedMonitor):
+    """Reports an unfamiliar setup (a bottle never taught) from time ``t_alarm`` on."""
+
+    def step(self, obs):
+        self.observations.append(obs)
+        new = obs.t >= self.t_alarm
+        part = Unfamiliarity("gmr", "weight (held_weight)", 1.4, "N", True)
+        out = ExpertOutput(False, 0.0 if new else 0.9, unfamiliar=(part,) if new else ())
+        return Decision(
+            False, False, 0.9, "scripted", {"scripted": out}, (), new, (part,) if new else ()
+        )
+
+
+def test_an_unfamiliar_setup_halts_by_default_and_says_what_was_new():
+    robot, monitor = _robot(), UnfamiliarMonitor(t_alarm=0.3)
+    outcome = _executor(robot, monitor, policy="retreat").run()
+    assert outcome.status == "halted"
+    assert "unfamiliar setup: gmr weight (held_weight) +1.4 N" in outcome.reason
+    assert outcome.unfamiliar is not None and outcome.reaction_t == pytest.approx(0.3, abs=0.06)
+    # A halt, not the retreat: the arm stops within 5 cm of where it was, short of the goal.
+    goal = OBJECT[0] + np.array((0.0, 0.0, 0.2))
+    assert np.linalg.norm(robot.tcp_pose()[0] - goal) > 0.05
+
+
+def test_on_unfamiliar_continue_lets_the_competent_experts_decide():
+    robot, monitor = _robot(), UnfamiliarMonitor(t_alarm=0.3)
+    config = SupervisorConfig(type="retreat", hold_time=0.2, on_unfamiliar="continue")
+    executor = TaskExecutor(
+        robot, [SKILL], {"reach": _fitted_dmp()}, monitor, make_policy(config), config,
+        ExecutorSettings(control_steps_per_tick=50, settle_time=0.2),
+    )  # fmt: skip
+    outcome = executor.run()
+    assert outcome.status == "success" and outcome.unfamiliar is None
+
+
+def test_on_unfamiliar_refuses_an_unknown_response():
+    with pytest.raises(ValueError, match="on_unfamiliar: unknown response 'retry'"):
+        SupervisorConfig(type="retreat", on_unfamiliar="retry")

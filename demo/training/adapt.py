@@ -42,14 +42,14 @@ from demo.run.models import TaskModels, load_models, models_dir
 from demo.run.rollout import Harness, build_rollout
 from demo.training.plan import training_rates
 from detectors import GMRExpert, VLMModel, save_gmr_expert
-from detectors.taught import TAUGHT_FILE, TaughtData, load_taught, save_taught
-from detectors.vlm_adapt import (
-    VLMAdaptConfig,
-    confident_false_alarms,
-    finetune_vlm,
-    needs_adaptation,
-    progress_labels,
+from detectors.taught import (
+    TAUGHT_FILE,
+    TaughtData,
+    load_taught,
+    refit_with_taught,
+    save_taught,
 )
+from detectors.vlm_adapt import RecordedFrames, adapt_vlm_model
 from skills.executor import Tick
 from skills.library import expected_state_tables
 
@@ -175,26 +175,6 @@ def _nominal_run(args: tuple) -> NominalRun:
     )
 
 
-def refit_gmr(
-    gmr: GMRExpert,
-    taught: TaughtData,
-    added: Mapping[str, Sequence[Mapping[str, np.ndarray]]],
-    seed: int,
-) -> GMRExpert:
-    """The GMR fitted again on its taught executions and ``added`` (module step 2), its taught
-    contexts and units kept."""
-    executions = {
-        skill: [*taught.executions.get(skill, []), *added.get(skill, [])] for skill in gmr.models
-    }
-    missing = sorted(s for s in gmr.models if not taught.executions.get(s))
-    if missing:
-        raise UserError(
-            f"the taught data has no executions of skills {missing}: adapting would forget "
-            "what the GMR was taught; rebuild it with `moe-demo train TASK --taught-only`"
-        )
-    return gmr.refit(executions, seed=seed)
-
-
 def adapt_task(
     task_name: str,
     scenario_path: str | Path,
@@ -233,7 +213,7 @@ def adapt_task(
             "a setup the DMPs cannot perform is not one to teach the monitor"
         )
     added = {s: [r.features[s] for r in good if s in r.features] for s in models.gmr.models}
-    gmr = refit_gmr(models.gmr, taught, added, seed=task.training.seed)
+    gmr = refit_with_taught(models.gmr, taught, added, seed=task.training.seed)
     vlm, vlm_entry = adapt_vlm(models.vlm, task, good, seed=task.training.seed)
     log(_vlm_line(vlm_entry))
     entry = {
@@ -261,24 +241,19 @@ def adapt_task(
 def adapt_vlm(
     model: VLMModel, task: TaskDefinition, runs: Sequence[NominalRun], seed: int
 ) -> tuple[VLMModel, dict]:
-    """Module step 3: the VLM fine-tuned on the runs' frames, labelled by progress, when it
-    reads some of them anomalous with confidence (:mod:`detectors.vlm_adapt`); else as it
-    is. Returns the model and what was done, with the confident false-alarm share of the
-    frames before and after."""
+    """Module step 3 on the runs' frames (:func:`detectors.vlm_adapt.adapt_vlm_model`)."""
     frames = np.concatenate([r.frames for r in runs]) if runs else np.zeros((0, 1, 1, 3))
-    texts = [t for r in runs for t in r.frame_text]
-    skills = [k for r in runs for k in r.frame_skill]
-    progress = np.concatenate([r.frame_progress for r in runs]) if runs else np.zeros(0)
-    expected = expected_state_tables(task.skills)
-    before = confident_false_alarms(model, frames, texts, skills, progress, expected)
-    entry = {"frames": len(frames), "confident_false_alarms_before": before}
-    if not needs_adaptation(before):
-        return model, entry | {"fine_tuned": False}
-    labels = progress_labels(skills, progress, expected, model.class_names)
-    tuned, report = finetune_vlm(model, frames, texts, labels, VLMAdaptConfig(seed=seed))
-    after = confident_false_alarms(tuned, frames, texts, skills, progress, expected)
-    tuned.provenance["adaptation"] = report
-    return tuned, entry | {"fine_tuned": True, "confident_false_alarms_after": after} | report
+    return adapt_vlm_model(
+        model,
+        RecordedFrames(
+            frames,
+            tuple(t for r in runs for t in r.frame_text),
+            tuple(k for r in runs for k in r.frame_skill),
+            np.concatenate([r.frame_progress for r in runs]) if runs else np.zeros(0),
+        ),
+        expected_state_tables(task.skills),
+        seed=seed,
+    )
 
 
 def _vlm_line(entry: Mapping) -> str:
