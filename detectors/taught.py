@@ -132,7 +132,5 @@ def refit_with_taught(
             f"the taught data has no executions of skills {missing}: adapting would forget "
             "what the GMR was taught; rebuild it with `moe-demo train TASK --taught-only`"
         )
-    executions = {
-        skill: [*taught.executions[skill], *added.get(skill, [])] for skill in gmr.models
-    }
+    executions = {skill: [*taught.executions[skill], *added.get(skill, [])] for skill in gmr.models}
     return gmr.refit(executions, seed=seed)

@@ -100,9 +100,7 @@ class EpisodeRecorder:
         a flag (``off_course/``, ``.../unfamiliar``) 0."""
         keys = sorted({k for row in self.rows for k in row})
         out = {
-            k: np.array(
-                [row.get(k, 0.0 if _is_flag(k) else np.nan) for row in self.rows]
-            )
+            k: np.array([row.get(k, 0.0 if _is_flag(k) else np.nan) for row in self.rows])
             for k in keys
         }
         for name, values in self.features.items():

@@ -106,6 +106,9 @@ class Reactor:
         if result is not None:
             return result
         return loop.end_at_rest(
-            skill, progress, "halted", f"halt on an unfamiliar setup: {describe_all(parts)}",
+            skill,
+            progress,
+            "halted",
+            f"halt on an unfamiliar setup: {describe_all(parts)}",
             decision,
         )
