@@ -352,10 +352,11 @@ class GMRExpert:
         res,
         judged: list[bool] | None,
     ) -> None:
-        """Judge the execution's context: on its first judged tick every context modality,
-        later the context modalities whose reading has not changed since then (the held
-        weight is one reading, constant over a try, while its taught range varies with
-        progress); settled once it is unfamiliar or a taught anomaly's."""
+        """Judge the execution's context: on its first judged tick every context modality
+        (withheld with every modality out of range then), later the context modalities whose
+        reading has not changed since then (the held weight is one reading, constant over a
+        try, while its taught range varies with progress; withheld alone); settled once it is
+        unfamiliar or a taught anomaly's."""
         state = self._context
         if state.settled:
             return
@@ -366,7 +367,8 @@ class GMRExpert:
             for i, m in enumerate(model.modalities)
             if m in context
         }
-        if state.start is None:
+        first = state.start is None
+        if first:
             state.start = readings
             candidates = set(readings)
         else:
@@ -388,7 +390,11 @@ class GMRExpert:
         values = {g: np.asarray(obs.features[g], float).reshape(-1) for g in groups}
         if self.contexts.match(obs.skill, values, spec.noise) is not None:
             return  # a taught anomaly's context: judged as always
-        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, out)
+        # On the first tick every modality out of range goes with the context (a heavier
+        # bottle pulls the force off its course too); later, only the unchanged readings: what
+        # else leaves its range then is the execution's.
+        withheld = out if first else new_context
+        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, withheld)
 
     def _unfamiliar_parts(
         self, model: GMRModel, x_in: np.ndarray, x_out: np.ndarray, res, out: list[int]

@@ -50,15 +50,23 @@ class SuiteFile:
     records: tuple[JobRecord, ...]
 
     def command(self) -> str:
-        """The ``moe-demo suite`` line that reproduces the file (``--resume`` appends to it)."""
-        paths = sorted({r.scenario_path for r in self.records})
-        policies = sorted({r.requested_policy or "" for r in self.records})
-        splits = sorted({r.split for r in self.records})
-        episodes = sorted({r.episode for r in self.records})
+        """The ``moe-demo suite`` lines that reproduce the file (``--resume`` appends to it):
+        one per model directory its runs used (``--models``), else one."""
+        groups: dict[str, list[JobRecord]] = {}
+        for r in self.records:
+            groups.setdefault(str(r.overrides.get("models", "")), []).append(r)
+        return "\n".join(self._command(models, recs) for models, recs in sorted(groups.items()))
+
+    def _command(self, models: str, records: Sequence[JobRecord]) -> str:
+        paths = sorted({r.scenario_path for r in records})
+        policies = sorted({r.requested_policy or "" for r in records})
+        splits = sorted({r.split for r in records})
+        episodes = sorted({r.episode for r in records})
         first, count = episodes[0], episodes[-1] - episodes[0] + 1
         policy = f" --policy {','.join(p for p in policies if p)}" if any(policies) else ""
+        model_dir = f" --models {models}" if models else ""
         return (
-            f"moe-demo suite {' '.join(paths)}{policy} --split {','.join(splits)} "
+            f"moe-demo suite {' '.join(paths)}{policy}{model_dir} --split {','.join(splits)} "
             f"--first-episode {first} --episodes {count} --results {Path(self.path).name}"
         )
 
@@ -115,19 +123,36 @@ def load_results(paths: Iterable[str | Path]) -> list[SuiteFile | EvalFile | Ben
     return out
 
 
-def _heldout(record: JobRecord) -> bool:
-    return "heldout" in Path(record.scenario_path).parts
+def _kind(record: JobRecord) -> str:
+    """``trained``, ``heldout`` (a held-out variation) or ``unfamiliar`` (an object new to the
+    models, ``scenarios/unfamiliar/``), by the scenario file's folder."""
+    parts = Path(record.scenario_path).parts
+    return next((k for k in ("heldout", "unfamiliar") if k in parts), "trained")
 
 
-def _pairs(files: Sequence[SuiteFile], task: str, policy: str, heldout: bool) -> list[EpisodePair]:
-    """The pairs of ``task`` run under ``policy``, of the held-out variations or the trained
-    scenarios."""
+def _pairs(
+    files: Sequence[SuiteFile], task: str, policy: str, kind: str, adapted: bool = False
+) -> list[EpisodePair]:
+    """The pairs of ``task`` run under ``policy``, of one kind of scenario, with the shipped
+    models or (``adapted``) with a model directory ``moe-demo adapt`` wrote."""
     return [
         r.pair
         for f in files
         for r in f.records
-        if r.pair.closed.task == task and r.pair.policy == policy and _heldout(r) == heldout
+        if r.pair.closed.task == task
+        and r.pair.policy == policy
+        and _kind(r) == kind
+        and ("models" in r.overrides) == adapted
     ]
+
+
+def _stopped(pair: EpisodePair) -> bool:
+    return pair.closed.reaction_t is not None
+
+
+def _false_alarm(pair: EpisodePair) -> bool:
+    """A stop on an anomaly of a nominal run (a stop on an unfamiliar setup is counted apart)."""
+    return _stopped(pair) and pair.closed.unfamiliar is None
 
 
 def _where(pairs: Sequence[EpisodePair]) -> str:
@@ -157,8 +182,9 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     name = TASK_NAMES.get(task, task)
     rows: list[Row | None] = []
     for heldout in (False, True):
+        kind = "heldout" if heldout else "trained"
         label = f"{name}, held-out variations" if heldout else name
-        retreat = _pairs(files, task, "retreat", heldout)
+        retreat = _pairs(files, task, "retreat", kind)
         bound = [p for p in retreat if p.open.harmed]
         nominal = [p for p in retreat if not p.open.anomalous]
         for scenario in HEADLINE_SCENARIOS:
@@ -181,10 +207,10 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
             _rate_row(
                 f"{label}: false alarms on nominal runs (retreat)",
                 nominal,
-                sum(p.closed.reaction_t is not None for p in nominal),
+                sum(_false_alarm(p) for p in nominal),
             )
         )
-        anomalous = [p for p in _pairs(files, task, "recover", heldout) if p.open.anomalous]
+        anomalous = [p for p in _pairs(files, task, "recover", kind) if p.open.anomalous]
         rows.append(
             _rate_row(
                 f"{label}, all anomalies run: task finished (recover)",
@@ -192,6 +218,36 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
                 sum(p.closed.success for p in anomalous),
             )
         )
+    return [r for r in rows if r is not None] + _unfamiliar_rows(files, task)
+
+
+def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
+    """Objects new to the models (``scenarios/unfamiliar/``) under ``retreat``: nominal runs
+    stopped with the shipped models, and how many of those stops said unfamiliar; nominal runs
+    stopped with the adapted models; harm prevented when the anomalies run with the object."""
+    label = f"{TASK_NAMES.get(task, task)}, objects new to the models"
+    before = [p for p in _pairs(files, task, "retreat", "unfamiliar") if not p.open.anomalous]
+    after = _pairs(files, task, "retreat", "unfamiliar", adapted=True)
+    stops = [p for p in before if _stopped(p)]
+    bound = [p for p in after if p.open.harmed]
+    rows = [
+        _rate_row(f"{label}: nominal runs stopped (retreat)", before, len(stops)),
+        _rate_row(
+            f"{label}: stops that said unfamiliar, not anomaly",
+            stops,
+            sum(p.closed.unfamiliar is not None for p in stops),
+        ),
+        _rate_row(
+            f"{label}, after moe-demo adapt: nominal runs stopped (retreat)",
+            [p for p in after if not p.open.anomalous],
+            sum(_stopped(p) for p in after if not p.open.anomalous),
+        ),
+        _rate_row(
+            f"{label}, after moe-demo adapt, anomalies run with the object: harm prevented",
+            bound,
+            sum(not p.closed.harmed for p in bound),
+        ),
+    ]
     return [r for r in rows if r is not None]
 
 

@@ -1,7 +1,8 @@
 """``moe-demo plot EPISODE.npz``: a picture like the paper's Fig. 3.
 
 Rows: for each GMR output modality, the Mahalanobis distance against its threshold; then for
-GMR, VLM and the MoE, the confidence and the filtered prediction against the ground truth. A
+GMR, VLM and the MoE, the confidence and the filtered prediction against the ground truth (the
+MoE's row also the confirmed unfamiliar setup, dashed orange, when the log has one). A
 dotted line marks each reaction of the supervisor; under ``recover`` a shaded band each wait
 and move before a retry, and a dash-dotted line where each retry begins.
 """
@@ -63,6 +64,9 @@ def plot_episode(path: Path, out: Path | None = None) -> Path:
             label="prediction",
         )
         ax.step(t, gt, where="post", color="red", lw=1.0, label="ground truth")
+        if method == "moe" and "moe/unfamiliar" in log:  # a setup new to the models
+            ax.step(t, log["moe/unfamiliar"], where="post", color="tab:orange", lw=1.2,
+                    ls="--", label="unfamiliar")  # fmt: skip
         ax.set_ylim(-0.1, 1.1)
         ax.set_ylabel(method.upper() if method != "moe" else "MoE")
         ax.legend(loc="upper left", fontsize=7)

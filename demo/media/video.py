@@ -9,7 +9,9 @@ Each video frame is a presentation frame (:mod:`demo.run.presentation`, 640x480)
   it reacts), the try (``attempt`` column, when the log has one) and the harm figures; each
   expert's confidence;
 * the decision in the top right corner: ANOMALY (red) if ``moe/anomaly`` was set at any tick
-  since the previous video frame, else nominal (green); below it the first alarm's time.
+  since the previous video frame, else UNFAMILIAR (orange) if ``moe/unfamiliar`` was (a setup
+  new to the models, :mod:`detectors.competence`), else nominal (green); below it the first
+  alarm's time.
 
 Everything drawn comes from the episode's log (:mod:`demo.run.recorder`), by tick index.
 """
@@ -50,6 +52,7 @@ class Overlay:
     first_alarm_t: float | None  # s, the first tick whose decision was an anomaly, if any yet
     harm: tuple[tuple[str, float, str], ...]  # (name, value, unit)
     attempt: int | None = None  # 0 for the first try; None when the log has no such column
+    unfamiliar: bool = False  # the setup confirmed new to the models (no anomaly)
 
 
 def overlay_at(
@@ -80,6 +83,9 @@ def overlay_at(
         first_alarm_t=float(log["t"][alarms[0]]) if len(alarms) else None,
         harm=tuple((name, value(f"world/{name}"), unit) for name, unit in harm),
         attempt=int(value("attempt")) if "attempt" in log else None,
+        unfamiliar=bool(
+            "moe/unfamiliar" in log and (log["moe/unfamiliar"][first : tick + 1] > 0.5).any()
+        ),
     )
 
 
@@ -135,6 +141,8 @@ def compose_frame(picture: np.ndarray, inset: np.ndarray | None, overlay: Overla
         _text(canvas, "confidence   " + "   ".join(parts), (10, 72), 0.55, GREY)
     if o.anomaly is not None:
         label, colour = ("ANOMALY", RED) if o.anomaly else ("nominal", GREEN)
+        if not o.anomaly and o.unfamiliar:
+            label, colour = "UNFAMILIAR", ORANGE
         (tw, th), _ = cv2.getTextSize(label, FONT, 0.9, 2)
         x0, y0 = w - tw - 24, 12
         cv2.rectangle(canvas, (x0 - 8, y0), (w - 14, y0 + th + 16), colour, -1)
