@@ -88,7 +88,7 @@ def load_taught(
     Raises:
         ModelFileError: The file is missing or unreadable; FormatVersionError: another format.
     """
-    path, what = Path(path), "taught-data file"
+    path, what = Path(path), "taught data"
     if not path.exists():
         raise missing_file_error(path, what, rebuild_hint)
     try:

@@ -11,6 +11,7 @@ from demo.config.scenario import load_scenario_and_task
 from demo.training.adapt import spread_runs
 from detectors import Monitor
 from detectors.bench import random_vlm
+from detectors.shipped import resolve_model_dir
 from detectors.vlm import ExpectedStates
 from detectors.vlm_adapt import finetune_vlm, progress_labels
 
@@ -94,7 +95,7 @@ def test_one_adaptation_run_teaches_the_gmr_a_heavier_bottle(tmp_path):
     assert result.returncode == 0, result.stderr
     from detectors.taught import load_taught
 
-    base = load_taught("models/pouring/taught.npz")
+    base = load_taught(resolve_model_dir("pouring") / "taught.npz")
     taught = load_taught(out / "taught.npz")
     assert len(taught.executions["pour"]) == len(base.executions["pour"]) + 1
     weights = [e["held_weight"][0, 0] for e in taught.executions["pour"]]

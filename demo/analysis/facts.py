@@ -3,7 +3,7 @@
 The suite's table gives rates and sums; reading a result also needs the spreads and the
 exceptions: how long after the ground-truth onset the supervisor reacted (negative: before),
 how long the hazard took to end after the decision, which episodes were missed or stopped by
-a false alarm, which expert decided. All from the results file's records (DESIGN.md's
+a false alarm, which expert decided, which stopped on a setup new to the models and why. All from the results file's records (DESIGN.md's
 definitions: an open-loop twin per closed run).
 """
 
@@ -56,6 +56,11 @@ def scenario_facts(pairs: Sequence[EpisodePair]) -> dict[str, str]:
         "decision to hazard end s": f"{_span(stops)} over {len(stops)} runs",
         "harm-bound not prevented (episodes)": ", ".join(map(str, missed)) or "-",
     }
+    unfamiliar = [p.closed for p in reacted if p.closed.unfamiliar is not None]
+    if unfamiliar:  # stops on a setup new to the models, not on an anomaly
+        facts["stopped as unfamiliar (episode: what was new)"] = "; ".join(
+            f"{r.episode}: {r.unfamiliar}" for r in unfamiliar
+        )
     if any(p.closed.retries for p in pairs):  # the recover policy
         outcomes = Counter(p.closed.outcome for p in pairs)
         facts["outcomes (closed)"] = ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))
