@@ -16,7 +16,8 @@ The rule that keeps a real anomaly an anomaly (docs/design.md, Competence):
   approach), so it is never context. When a context modality is out of its taught range, every
   modality out of range on that tick is withheld with it (a heavier bottle also pulls the
   force off its course). The execution going wrong later is judged as always: a modality
-  familiar at the start that leaves its range later is an anomaly.
+  familiar at the start that leaves its range later is an anomaly, except a context reading
+  that has not changed since the start (the held weight): it was judged once.
 * **A context like a taught anomaly's is that anomaly.** Some anomalies are present from the
   start: an empty bottle is lighter than every taught bottle from the grasp on, which is how
   the paper's GMR detects it. Training records each task anomaly's context at every skill's

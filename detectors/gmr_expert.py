@@ -28,7 +28,9 @@ unless the context is a taught anomaly's (:class:`~detectors.competence.TaughtCo
 the empty bottle's weight); every modality out of range on that tick is then out of its taught
 context. An out-of-context modality is left out of P and C for the rest of the execution, as
 an off-course one is, and reported each tick in :attr:`ExpertOutput.unfamiliar` with how far
-beyond its threshold it lay, in its unit; the expert abstains when no modality is left.
+beyond its threshold it lay, in its unit; the expert abstains when no modality is left. A
+familiar context modality whose reading is unchanged since the first tick casts no anomaly
+vote (it was judged there).
 """
 
 from __future__ import annotations
@@ -93,14 +95,17 @@ class _ContextState:
 
     Attributes:
         start: The context modalities' readings on the first judged tick, by modality index.
-        settled: Judged for good (unfamiliar, a taught anomaly's, or every reading moved).
+        anomalous: The start context is a taught anomaly's: every modality votes as always.
         withheld: Modalities kept out of the vote; parts: their unfamiliar parts.
+        resting: This tick's familiar context modalities whose reading is the start's: out
+            of range, they do not vote (within it, they count as always).
     """
 
     start: dict[int, np.ndarray] | None = None
-    settled: bool = False
+    anomalous: bool = False
     withheld: frozenset[int] = frozenset()
     parts: tuple[Unfamiliarity, ...] = ()
+    resting: frozenset[int] = frozenset()
 
 
 def _reading(obs: Observation, groups: Sequence[str]) -> np.ndarray:
@@ -308,6 +313,7 @@ class GMRExpert:
         if self.contexts is not None:
             self._track_context(obs, model, x_in, x_out, res, judged)
         withheld, unfamiliar = self._context.withheld, self._context.parts
+        resting = self._context.resting
         if withheld:
             judged = [
                 (judged is None or judged[i]) and i not in withheld
@@ -332,6 +338,8 @@ class GMRExpert:
             if not (0.0 <= eps < math.inf and 0.0 <= c <= 1.0):
                 self._refuse_non_finite(obs, k_dm.split("/")[0], d_m, eps, c, x_in, x_out)
             details[k_dm], details[k_dmax], details[k_eps], details[k_c] = d_m, dmax, eps, c
+            if p and i in resting:
+                continue  # a context reading accepted at the start, unchanged: no vote
             best_any = c if c > best_any else best_any
             if p:
                 anomaly = True
@@ -352,49 +360,48 @@ class GMRExpert:
         res,
         judged: list[bool] | None,
     ) -> None:
-        """Judge the execution's context: on its first judged tick every context modality
-        (withheld with every modality out of range then), later the context modalities whose
-        reading has not changed since then (the held weight is one reading, constant over a
-        try, while its taught range varies with progress; withheld alone); settled once it is
-        unfamiliar or a taught anomaly's."""
+        """Judge the execution's context on its first judged tick: a context modality out of
+        range there makes it unfamiliar (every modality out of range then is withheld with
+        it), unless it is a taught anomaly's. A familiar context modality whose reading has not
+        changed since then rests (:attr:`_ContextState.resting`): the held weight is one
+        reading, accepted at the start, and its taught range moving with progress does not
+        make it anomalous later."""
         state = self._context
-        if state.settled:
-            return
         context = self.contexts.modalities.get(obs.skill, ())
+        if not context:
+            return
         spec = model.spec
         readings = {
             i: _reading(obs, spec.outputs[m])
             for i, m in enumerate(model.modalities)
             if m in context
         }
-        first = state.start is None
-        if first:
-            state.start = readings
-            candidates = set(readings)
-        else:
-            candidates = {i for i, r in readings.items() if _same(r, state.start.get(i))}
-            if not candidates:
-                state.settled = True  # every context reading has moved: the execution's now
-                return
+        if state.start is not None:
+            if not state.anomalous:
+                state.resting = frozenset(
+                    i
+                    for i, r in readings.items()
+                    if i not in state.withheld and _same(r, state.start.get(i))
+                )
+            return
+        state.start = readings
         d_max = model.d_max_[res.k]
         out = [
             i
             for i, (d_m, dmax) in enumerate(zip(res.d_m, d_max, strict=True))
             if (judged is None or judged[i]) and d_m > dmax
         ]
-        new_context = [i for i in out if i in candidates]
+        new_context = [i for i in out if i in readings]
         if not new_context:
             return
-        state.settled = True
         groups = [g for i in new_context for g in spec.outputs[model.modalities[i]]]
         values = {g: np.asarray(obs.features[g], float).reshape(-1) for g in groups}
         if self.contexts.match(obs.skill, values, spec.noise) is not None:
-            return  # a taught anomaly's context: judged as always
-        # On the first tick every modality out of range goes with the context (a heavier
-        # bottle pulls the force off its course too); later, only the unchanged readings: what
-        # else leaves its range then is the execution's.
-        withheld = out if first else new_context
-        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, withheld)
+            state.anomalous = True  # a taught anomaly's context: judged as always
+            return
+        # Every modality out of range goes with the context (a heavier bottle pulls the force
+        # off its course too).
+        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, out)
 
     def _unfamiliar_parts(
         self, model: GMRModel, x_in: np.ndarray, x_out: np.ndarray, res, out: list[int]

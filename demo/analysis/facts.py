@@ -3,8 +3,8 @@
 The suite's table gives rates and sums; reading a result also needs the spreads and the
 exceptions: how long after the ground-truth onset the supervisor reacted (negative: before),
 how long the hazard took to end after the decision, which episodes were missed or stopped by
-a false alarm, which expert decided, which stopped on a setup new to the models and why. All from the results file's records (DESIGN.md's
-definitions: an open-loop twin per closed run).
+a false alarm, which expert decided, which stopped on a setup new to the models and why. All
+from the results file's records (DESIGN.md's definitions: an open-loop twin per closed run).
 """
 
 from __future__ import annotations
