@@ -203,13 +203,16 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
                 sum(not p.closed.harmed for p in bound),
             )
         )
-        rows.append(
-            _rate_row(
-                f"{label}: false alarms on nominal runs (retreat)",
-                nominal,
-                sum(_false_alarm(p) for p in nominal),
-            )
+        false_alarms = _rate_row(
+            f"{label}: false alarms on nominal runs; unfamiliar stops on all runs (retreat)",
+            nominal,
+            sum(_false_alarm(p) for p in nominal),
         )
+        unfamiliar = wilson(sum(p.closed.unfamiliar is not None for p in retreat), len(retreat))
+        if false_alarms is not None and unfamiliar is not None:
+            value = f"{false_alarms.value}; {rate_text(unfamiliar)}"
+            false_alarms = Row(false_alarms.figure, value, _where(retreat))
+        rows.append(false_alarms)
         anomalous = [p for p in _pairs(files, task, "recover", kind) if p.open.anomalous]
         rows.append(
             _rate_row(
@@ -223,31 +226,32 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
 
 def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     """Objects new to the models (``scenarios/unfamiliar/``) under ``retreat``: nominal runs
-    stopped with the shipped models, and how many of those stops said unfamiliar; nominal runs
-    stopped with the adapted models; harm prevented when the anomalies run with the object."""
+    stopped with the shipped models (and how many of those stops said unfamiliar) and with the
+    adapted models; harm prevented when the anomalies run with the object, adapted."""
     label = f"{TASK_NAMES.get(task, task)}, objects new to the models"
     before = [p for p in _pairs(files, task, "retreat", "unfamiliar") if not p.open.anomalous]
     after = _pairs(files, task, "retreat", "unfamiliar", adapted=True)
-    stops = [p for p in before if _stopped(p)]
+    nominal_after = [p for p in after if not p.open.anomalous]
+    rows: list[Row | None] = []
+    stopped = wilson(sum(map(_stopped, before)), len(before))
+    stopped_after = wilson(sum(map(_stopped, nominal_after)), len(nominal_after))
+    if stopped is not None and stopped_after is not None:
+        said = sum(p.closed.unfamiliar is not None for p in before)
+        value = (
+            f"{rate_text(stopped)} ({said} said unfamiliar); after: {rate_text(stopped_after)}"
+        )
+        where = f"{_where(before)}; after: {_where(nominal_after)}"
+        rows.append(
+            Row(f"{label}: nominal runs stopped, shipped / adapted models (retreat)", value, where)
+        )
     bound = [p for p in after if p.open.harmed]
-    rows = [
-        _rate_row(f"{label}: nominal runs stopped (retreat)", before, len(stops)),
+    rows.append(
         _rate_row(
-            f"{label}: stops that said unfamiliar, not anomaly",
-            stops,
-            sum(p.closed.unfamiliar is not None for p in stops),
-        ),
-        _rate_row(
-            f"{label}, after moe-demo adapt: nominal runs stopped (retreat)",
-            [p for p in after if not p.open.anomalous],
-            sum(_stopped(p) for p in after if not p.open.anomalous),
-        ),
-        _rate_row(
-            f"{label}, after moe-demo adapt, anomalies run with the object: harm prevented",
+            f"{label}, anomalies run with the object, adapted models: harm prevented",
             bound,
             sum(not p.closed.harmed for p in bound),
-        ),
-    ]
+        )
+    )
     return [r for r in rows if r is not None]
 
 
