@@ -97,6 +97,7 @@ class Monitor:
         self.unfamiliar_filter = MajorityFilter(window)
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
+        self._last_t: float | None = None  # s, this execution's latest tick
         self.manifest: MonitorManifest | None = None  # when built from a model directory
 
     @classmethod
@@ -226,6 +227,7 @@ class Monitor:
         self.filter.reset()
         self.unfamiliar_filter.reset()
         self.skill = skill
+        self._last_t = None
 
     def step(self, obs: Observation) -> Decision:
         """Fuse the experts' outputs for one tick and filter.
@@ -233,14 +235,25 @@ class Monitor:
         A skill id different from the last ``reset`` starts that skill (as ``reset`` would).
 
         Raises:
-            ValueError: NaN/inf or non-numeric features, progress outside [0, 1], a frame that
+            ValueError: A field of the wrong kind (``t`` not a number, ``features`` not a
+                mapping, ...), a tick earlier than the previous one of this execution (ticks
+                come in time order; ``reset`` starts an execution), NaN/inf or non-numeric
+                features, progress outside [0, 1], a frame that
                 is not (H, W, 3) uint8 (or not ``frame_shape``), an unknown skill, an expert's
                 own refusal (e.g. a missing feature group, a frame smaller than the VLM's
                 input), an expert confidence that is not a number in [0, 1].
         """
+        _check_kinds(obs)
         if obs.skill != self.skill:
             self.reset(obs.skill)
         self._validate(obs)
+        if self._last_t is not None and obs.t < self._last_t:
+            raise ValueError(
+                f"observation time t = {obs.t} s is before the previous tick's {self._last_t} s "
+                f"in this execution of {obs.skill!r}: ticks must come in time order (call "
+                "reset(skill) to start a new execution, e.g. a new episode)"
+            )
+        self._last_t = float(obs.t)
         outs = {name: ex.step(obs) for name, ex in self.experts.items()}
         stale = _check_outputs(outs)
         raw, conf, who = self._fuse(outs, self.tie_order)
@@ -272,7 +285,7 @@ class Monitor:
         if obs.off_course:
             # A misspelt group would leave the pose judged against the course without a word.
             unknown = [g for g in obs.off_course if g not in obs.features]
-            if unknown or isinstance(obs.off_course, str):
+            if unknown:
                 raise ValueError(
                     f"observation off_course names feature groups {list(obs.off_course)!r}, "
                     f"not all of them in its features {sorted(obs.features)}: give a tuple of "
@@ -280,6 +293,35 @@ class Monitor:
                 )
         if obs.frame is not None:
             check_frame(obs.frame, self.frame_shape)
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+# What each Observation field must be: (field, check, what to say).
+_KINDS = (
+    ("t", _is_number, "a number of seconds"),
+    ("skill", lambda v: isinstance(v, str), "a skill id (str)"),
+    ("description", lambda v: isinstance(v, str), "the skill's description (str)"),
+    ("progress", _is_number, "a number in [0, 1]"),
+    ("features", lambda v: isinstance(v, Mapping), "a mapping of feature group -> array"),
+    ("off_course", lambda v: isinstance(v, (tuple, list)), "a tuple of feature group names"),
+)
+
+
+def _check_kinds(obs: Observation) -> None:
+    """Refuse an observation field of the wrong kind with a ValueError that names it (not the
+    TypeError or AttributeError a later use of it would raise)."""
+    if not isinstance(obs, Observation):
+        raise ValueError(f"Monitor.step takes an Observation, got {type(obs).__name__}")
+    for name, ok, expected in _KINDS:
+        value = getattr(obs, name)
+        if not ok(value):
+            raise ValueError(
+                f"observation field {name!r} must be {expected}, got {type(value).__name__} "
+                f"({value!r:.60})"
+            )
 
 
 def _check_outputs(outs: Mapping[str, ExpertOutput]) -> tuple[str, ...]:

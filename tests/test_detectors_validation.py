@@ -5,6 +5,7 @@ the glass in m and wrist force in N; an untrained 16 x 16 VLM), never the shippe
 """
 
 import math
+import re
 import zipfile
 
 import numpy as np
@@ -185,7 +186,7 @@ def test_an_off_course_group_the_observation_lacks_is_refused(gmr):
     assert not monitor.step(waiting).raw
     with pytest.raises(ValueError, match=r"off_course names feature groups \['pos_rl'\]"):
         monitor.step(Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, ("pos_rl",)))
-    with pytest.raises(ValueError, match="give a tuple"):
+    with pytest.raises(ValueError, match="'off_course' must be a tuple of feature group names"):
         monitor.step(Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, "pos_rel"))
 
 
@@ -495,3 +496,51 @@ def test_monitor_step_returns_a_finite_decision_or_raises_value_error(gmr, vlm_m
         for name, out in decision.experts.items():
             assert _finite_in_0_1(out.confidence), (name, out)
             assert all(math.isfinite(v) for v in out.details.values()), (name, out.details)
+
+
+# ------------------------------------------------------------ the observation stream's contract
+def _tick(time, progress=0.5, **changes):
+    fields = {"t": time, "skill": SKILL, "description": DESCRIPTION, "progress": progress}
+    fields["features"] = nominal_features(0.5)
+    return Observation(**(fields | changes))
+
+
+def test_ticks_come_in_time_order_within_an_execution(gmr):
+    monitor = Monitor({"gmr": gmr})
+    monitor.step(_tick(1.0))
+    with pytest.raises(ValueError, match=r"t = 0.98 s is before the previous tick's 1.0 s"):
+        monitor.step(_tick(0.98))
+    monitor.step(_tick(1.02))  # the refused tick lost nothing: the stream goes on
+    monitor.reset(SKILL)  # a new execution (a new episode) may start its clock again
+    assert isinstance(monitor.step(_tick(0.0)), Decision)
+
+
+@pytest.mark.parametrize(
+    "field,value,said",
+    [
+        ("t", "1.0", "'t' must be a number of seconds, got str"),
+        ("t", True, "'t' must be a number of seconds, got bool"),
+        ("progress", None, "'progress' must be a number in [0, 1], got NoneType"),
+        ("skill", 3, "'skill' must be a skill id (str), got int"),
+        ("description", None, "'description' must be the skill's description (str)"),
+        ("features", [np.zeros(3)], "'features' must be a mapping of feature group"),
+        ("off_course", "pos_rel", "'off_course' must be a tuple of feature group names"),
+    ],
+)
+def test_a_field_of_the_wrong_kind_is_refused_by_name(gmr, field, value, said):
+    with pytest.raises(ValueError, match=re.escape(said)):
+        Monitor({"gmr": gmr}).step(_tick(1.0, **{field: value}))
+
+
+def test_a_stream_of_any_ticks_ends_in_value_errors_or_decisions_in_time_order(gmr):
+    rng = np.random.default_rng(11)
+    monitor = Monitor({"gmr": gmr})
+    accepted = []
+    for _ in range(200):
+        t = float(rng.uniform(0.0, 10.0))
+        try:
+            monitor.step(_tick(t))
+        except ValueError:
+            continue
+        accepted.append(t)
+    assert accepted == sorted(accepted) and len(accepted) > 3
