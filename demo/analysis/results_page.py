@@ -175,10 +175,23 @@ def _rate_row(figure: str, pairs: Sequence[EpisodePair], k: int) -> Row | None:
     return None if rate is None else Row(figure, rate_text(rate), _where(pairs))
 
 
+def _joined(prefix: str, parts: Sequence[tuple[str, Row | None]]) -> Row | None:
+    """Rows of one subject as one: the figure ``prefix`` and the phrases of the rows present,
+    their values, and where each was measured (a place said once when all agree), joined by
+    ``; ``; None when no row is."""
+    present = [(phrase, r) for phrase, r in parts if r is not None]
+    if not present:
+        return None
+    figure = prefix + "; ".join(phrase for phrase, _ in present)
+    wheres = list(dict.fromkeys(r.where for _, r in present))
+    return Row(figure, "; ".join(r.value for _, r in present), "; ".join(wheres))
+
+
 def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
-    """Per task and kind of scenario (trained, held out): harm prevented and false alarms under
-    ``retreat``, the task finished despite an anomaly under ``recover``; and the headline
-    scenarios' own prevention."""
+    """Per task and kind of scenario (trained, held out): harm prevented under ``retreat`` and
+    the task finished despite an anomaly under ``recover``; false alarms on nominal runs and
+    stops on an unfamiliar setup on all runs under ``retreat``; the headline scenarios' own
+    prevention; then the objects new to the models (:func:`_unfamiliar_rows`)."""
     name = TASK_NAMES.get(task, task)
     rows: list[Row | None] = []
     for heldout in (False, True):
@@ -196,63 +209,67 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
                     sum(not p.closed.harmed for p in own),
                 )
             )
-        rows.append(
-            _rate_row(
-                f"{label}, all anomalies run: harm prevented (retreat)",
-                bound,
-                sum(not p.closed.harmed for p in bound),
-            )
-        )
-        false_alarms = _rate_row(
-            f"{label}: false alarms on nominal runs; unfamiliar stops on all runs (retreat)",
-            nominal,
-            sum(_false_alarm(p) for p in nominal),
-        )
-        unfamiliar = wilson(sum(p.closed.unfamiliar is not None for p in retreat), len(retreat))
-        if false_alarms is not None and unfamiliar is not None:
-            value = f"{false_alarms.value}; {rate_text(unfamiliar)}"
-            false_alarms = Row(false_alarms.figure, value, _where(retreat))
-        rows.append(false_alarms)
         anomalous = [p for p in _pairs(files, task, "recover", kind) if p.open.anomalous]
         rows.append(
-            _rate_row(
-                f"{label}, all anomalies run: task finished (recover)",
-                anomalous,
-                sum(p.closed.success for p in anomalous),
+            _joined(
+                f"{label}, all anomalies run: ",
+                [
+                    (
+                        "harm prevented (retreat)",
+                        _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
+                    ),
+                    (
+                        "task finished (recover)",
+                        _rate_row("", anomalous, sum(p.closed.success for p in anomalous)),
+                    ),
+                ],
+            )
+        )
+        rows.append(
+            _joined(
+                f"{label}: ",
+                [
+                    (
+                        "false alarms on nominal runs",
+                        _rate_row("", nominal, sum(map(_false_alarm, nominal))),
+                    ),
+                    (
+                        "unfamiliar stops on all runs (retreat)",
+                        _rate_row(
+                            "", retreat, sum(p.closed.unfamiliar is not None for p in retreat)
+                        ),
+                    ),
+                ],
             )
         )
     return [r for r in rows if r is not None] + _unfamiliar_rows(files, task)
 
 
 def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
-    """Objects new to the models (``scenarios/unfamiliar/``) under ``retreat``: nominal runs
-    stopped with the shipped models (and how many of those stops said unfamiliar) and with the
-    adapted models; harm prevented when the anomalies run with the object, adapted."""
-    label = f"{TASK_NAMES.get(task, task)}, objects new to the models"
+    """Objects new to the models (``scenarios/unfamiliar/``) under ``retreat``, in one row:
+    nominal runs stopped with the shipped models (and how many of those stops said
+    unfamiliar), with the adapted models, and harm prevented when the trained anomalies run
+    with the objects, adapted."""
     before = [p for p in _pairs(files, task, "retreat", "unfamiliar") if not p.open.anomalous]
     after = _pairs(files, task, "retreat", "unfamiliar", adapted=True)
     nominal_after = [p for p in after if not p.open.anomalous]
-    rows: list[Row | None] = []
-    stopped = wilson(sum(map(_stopped, before)), len(before))
-    stopped_after = wilson(sum(map(_stopped, nominal_after)), len(nominal_after))
-    if stopped is not None and stopped_after is not None:
-        said = sum(p.closed.unfamiliar is not None for p in before)
-        value = (
-            f"{rate_text(stopped)} ({said} said unfamiliar); after: {rate_text(stopped_after)}"
-        )
-        where = f"{_where(before)}; after: {_where(nominal_after)}"
-        rows.append(
-            Row(f"{label}: nominal runs stopped, shipped / adapted models (retreat)", value, where)
-        )
     bound = [p for p in after if p.open.harmed]
-    rows.append(
-        _rate_row(
-            f"{label}, anomalies run with the object, adapted models: harm prevented",
-            bound,
-            sum(not p.closed.harmed for p in bound),
-        )
+    stopped = _rate_row("", before, sum(map(_stopped, before)))
+    if stopped is not None:
+        said = sum(p.closed.unfamiliar is not None for p in before)
+        stopped = Row("", f"{stopped.value}, {said} said unfamiliar", stopped.where)
+    row = _joined(
+        f"{TASK_NAMES.get(task, task)}, objects new to the models: ",
+        [
+            ("nominal runs stopped, shipped models", stopped),
+            ("adapted models", _rate_row("", nominal_after, sum(map(_stopped, nominal_after)))),
+            (
+                "anomalies with them, adapted: harm prevented",
+                _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
+            ),
+        ],
     )
-    return [r for r in rows if r is not None]
+    return [row] if row is not None else []
 
 
 def _table_one_text(result: dict) -> str:
