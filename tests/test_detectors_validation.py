@@ -485,11 +485,14 @@ def _finite_in_0_1(x: float) -> bool:
 def test_monitor_step_returns_a_finite_decision_or_raises_value_error(gmr, vlm_model, ticks):
     vlm = VLMExpert(vlm_model, {SKILL: G}, max_frame_age=3 * CAMERA_PERIOD)
     monitor = Monitor({"vlm": vlm, "gmr": gmr})
+    accepted = []  # the stream's contract: what is accepted comes in time order
     for tick in ticks:
         try:
             decision = monitor.step(tick)
         except ValueError:
             continue  # refused, with a message: allowed; anything else fails the test
+        accepted.append(tick.t)
+        assert accepted == sorted(accepted)
         assert isinstance(decision, Decision)
         assert _finite_in_0_1(decision.confidence)
         assert set(decision.stale) <= set(decision.experts)
