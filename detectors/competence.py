@@ -21,10 +21,10 @@ The rule that keeps a real anomaly an anomaly (docs/design.md, Competence):
 * **A context like a taught anomaly's is that anomaly.** Some anomalies are present from the
   start: an empty bottle is lighter than every taught bottle from the grasp on, which is how
   the paper's GMR detects it. Training records each task anomaly's context at every skill's
-  start (:class:`TaughtContexts`); a start context within :data:`CONTEXT_TOLERANCE_NOISE`
-  times the sensor's repeatability (the GMR's ``noise`` of that feature group) of a taught
-  anomaly's context in every out-of-range group is that anomaly, and the modality votes as
-  usual. A context like neither the nominal executions nor a taught anomaly is unfamiliar.
+  start (:class:`TaughtContexts`); a start context within :data:`CONTEXT_TOLERANCE_STD`
+  standard deviations of a taught anomaly's recorded contexts, value by value in every
+  out-of-range group, is that anomaly, and the modality votes as usual. A context like
+  neither the nominal executions nor a taught anomaly is unfamiliar.
 * An unfamiliar modality is kept out of its expert's vote for the rest of the execution (its
   expectation does not hold for this object) and reported each tick as an
   :class:`Unfamiliarity` with how far it lies beyond the taught range, in its unit.

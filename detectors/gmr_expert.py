@@ -84,6 +84,7 @@ class _Plan(NamedTuple):
     keys: tuple[tuple[str, str, str, str], ...]  # details keys per modality, preformatted
     d_max: list[list[float]]  # thresholds D_max^k per component and modality
     modality_groups: tuple[frozenset[str], ...]  # each modality's output groups
+    slices: tuple[slice, ...]  # where each modality sits in the output vector
 
 
 MISSING_POLICIES = ("error", "abstain")
@@ -108,12 +109,15 @@ class _ContextState:
     resting: frozenset[int] = frozenset()
 
 
-def _reading(obs: Observation, groups: Sequence[str]) -> np.ndarray:
-    return np.concatenate([np.asarray(obs.features[g], float).reshape(-1) for g in groups])
-
-
-def _same(a: np.ndarray, b: np.ndarray | None) -> bool:
-    return b is not None and a.shape == b.shape and bool(np.array_equal(a, b))
+def out_of_range(model: GMRModel, res, judged: Sequence[bool] | None = None) -> list[int]:
+    """The modalities (indices) whose distance on this step exceeds its threshold
+    (epsilon > 1), among the judged ones (all when ``judged`` is None)."""
+    d_max = model.d_max_[res.k]
+    return [
+        i
+        for i, (d_m, dmax) in enumerate(zip(res.d_m, d_max, strict=True))
+        if (judged is None or judged[i]) and d_m > dmax
+    ]
 
 
 class GMRExpert:
@@ -178,7 +182,8 @@ class GMRExpert:
             (f"{m}/D_M", f"{m}/D_max", f"{m}/epsilon", f"{m}/confidence") for m in model.modalities
         )
         groups = tuple(frozenset(model.spec.outputs[m]) for m in model.modalities)
-        return _Plan(model, ins, outs, keys, model.d_max_.tolist(), groups)
+        slices = tuple(model.modality_slices()[m] for m in model.modalities)
+        return _Plan(model, ins, outs, keys, model.d_max_.tolist(), groups, slices)
 
     @classmethod
     def fit(
@@ -290,7 +295,7 @@ class GMRExpert:
                 non-numbers; features so large that the distance, epsilon or confidence is not
                 a finite number (never read as "normal").
         """
-        model, ins, outs, keys, d_max, modality_groups = self._plan_for(obs.skill)
+        model, ins, outs, keys, d_max, modality_groups, slices = self._plan_for(obs.skill)
         judged = None  # every modality, on the course
         if obs.off_course:
             off = set(obs.off_course)
@@ -311,7 +316,7 @@ class GMRExpert:
         res = model.step(x_in, x_out)
         k = res.k
         if self.contexts is not None:
-            self._track_context(obs, model, x_in, x_out, res, judged)
+            self._track_context(obs, model, slices, x_in, x_out, res, judged)
         withheld, unfamiliar = self._context.withheld, self._context.parts
         resting = self._context.resting
         if withheld:
@@ -355,6 +360,7 @@ class GMRExpert:
         self,
         obs: Observation,
         model: GMRModel,
+        slices: tuple[slice, ...],
         x_in: np.ndarray,
         x_out: np.ndarray,
         res,
@@ -370,30 +376,21 @@ class GMRExpert:
         context = self.contexts.modalities.get(obs.skill, ())
         if not context:
             return
-        spec = model.spec
-        readings = {
-            i: _reading(obs, spec.outputs[m])
-            for i, m in enumerate(model.modalities)
-            if m in context
-        }
+        readings = {i: x_out[slices[i]] for i, m in enumerate(model.modalities) if m in context}
         if state.start is not None:
             if not state.anomalous:
                 state.resting = frozenset(
                     i
                     for i, r in readings.items()
-                    if i not in state.withheld and _same(r, state.start.get(i))
+                    if i not in state.withheld and np.array_equal(r, state.start[i])
                 )
             return
-        state.start = readings
-        d_max = model.d_max_[res.k]
-        out = [
-            i
-            for i, (d_m, dmax) in enumerate(zip(res.d_m, d_max, strict=True))
-            if (judged is None or judged[i]) and d_m > dmax
-        ]
+        state.start = {i: r.copy() for i, r in readings.items()}  # x_out may be the caller's
+        out = out_of_range(model, res, judged)
         new_context = [i for i in out if i in readings]
         if not new_context:
             return
+        spec = model.spec
         groups = [g for i in new_context for g in spec.outputs[model.modalities[i]]]
         values = {g: np.asarray(obs.features[g], float).reshape(-1) for g in groups}
         if self.contexts.match(obs.skill, values, spec.noise) is not None:
@@ -401,33 +398,32 @@ class GMRExpert:
             return
         # Every modality out of range goes with the context (a heavier bottle pulls the force
         # off its course too).
-        state.withheld, state.parts = self._unfamiliar_parts(model, x_in, x_out, res, out)
-
-    def _unfamiliar_parts(
-        self, model: GMRModel, x_in: np.ndarray, x_out: np.ndarray, res, out: list[int]
-    ) -> tuple[frozenset[int], tuple[Unfamiliarity, ...]]:
-        """The out-of-range modalities ``out`` as withheld unfamiliar parts, with amounts."""
-        spec = model.spec
-        d_max = model.d_max_[res.k]
         mean = model.condition(x_in)[0][0]
-        slices = model.modality_slices()
-        parts = []
-        for i in out:
-            name = model.modalities[i]
-            eps = res.d_m[i] / float(d_max[i])
-            sl = slices[name]
-            members = spec.outputs[name]
-            units = {self.units.get(g, "SI") for g in members}
-            parts.append(
-                Unfamiliarity(
-                    expert=self.name,
-                    part=f"{name} ({', '.join(members)})",
-                    amount=beyond_threshold(x_out[sl], mean[sl], eps),
-                    unit=units.pop() if len(units) == 1 else "SI",
-                    withheld=True,
-                )
-            )
-        return frozenset(out), tuple(parts)
+        state.withheld = frozenset(out)
+        state.parts = tuple(self._unfamiliar_part(model, slices, x_out, mean, res, i) for i in out)
+
+    def _unfamiliar_part(
+        self,
+        model: GMRModel,
+        slices: tuple[slice, ...],
+        x_out: np.ndarray,
+        mean: np.ndarray,
+        res,
+        i: int,
+    ) -> Unfamiliarity:
+        """Modality ``i``, out of its range, as a withheld unfamiliar part with how far beyond
+        its threshold it lies from the expected output ``mean``."""
+        name = model.modalities[i]
+        members = model.spec.outputs[name]
+        units = {self.units.get(g, "SI") for g in members}
+        eps = res.d_m[i] / float(model.d_max_[res.k][i])
+        return Unfamiliarity(
+            expert=self.name,
+            part=f"{name} ({', '.join(members)})",
+            amount=beyond_threshold(x_out[slices[i]], mean[slices[i]], eps),
+            unit=units.pop() if len(units) == 1 else "SI",
+            withheld=True,
+        )
 
     def _without(
         self, obs: Observation, groups: tuple[tuple[str, tuple[int]], ...]

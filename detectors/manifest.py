@@ -31,7 +31,7 @@ import torch
 
 from detectors.gmr_expert import GMRExpert
 from detectors.io import FormatVersionError, check_format, load_gmr_expert
-from detectors.taught import TAUGHT_FILE, load_taught
+from detectors.taught import load_contexts
 from detectors.vlm import ExpectedStates, VLMExpert
 from detectors.vlm_model import VLMModel
 
@@ -153,14 +153,11 @@ def build_experts(
     if "gmr" in names:
         loaded = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint)
         alpha_normal = settings.get("alpha_normal")  # absent or null: alpha on both sides
-        taught = directory / TAUGHT_FILE
         built["gmr"] = GMRExpert(
             loaded.models,
             alpha=float(settings["alpha"]),
             alpha_normal=None if alpha_normal is None else float(alpha_normal),
-            contexts=load_taught(taught, hint, executions=False).contexts
-            if taught.exists()
-            else None,
+            contexts=load_contexts(directory, hint),
             units=manifest.units(),
         )
         built["gmr"].provenance = loaded.provenance

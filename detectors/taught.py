@@ -134,3 +134,10 @@ def refit_with_taught(
         )
     executions = {skill: [*taught.executions[skill], *added.get(skill, [])] for skill in gmr.models}
     return gmr.refit(executions, seed=seed)
+
+
+def load_contexts(directory: str | Path, rebuild_hint: str) -> TaughtContexts | None:
+    """A model directory's taught contexts (its ``taught.npz`` without the executions), or
+    None when it has none: the GMR expert then judges no context."""
+    path = Path(directory) / TAUGHT_FILE
+    return load_taught(path, rebuild_hint, executions=False).contexts if path.exists() else None

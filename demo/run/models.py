@@ -24,7 +24,7 @@ from demo.errors import MissingModelsError
 from detectors import GMRExpert, VLMModel, load_gmr_expert
 from detectors.io import check_format
 from detectors.shipped import shipped_dir, shipped_path
-from detectors.taught import TAUGHT_FILE, load_taught
+from detectors.taught import load_contexts
 from skills.dmp import CartesianDMP
 from skills.features import FEATURE_DOCS
 
@@ -89,9 +89,8 @@ def load_models(
         )
     dmps = load_dmps(directory / "dmps.json", task)
     gmr = load_gmr_expert(directory / "gmr.npz", rebuild_hint=hint) if need_gmr else None
-    if gmr is not None and (directory / TAUGHT_FILE).exists():
-        taught = load_taught(directory / TAUGHT_FILE, rebuild_hint=hint, executions=False)
-        gmr.contexts = taught.contexts
+    if gmr is not None:
+        gmr.contexts = load_contexts(directory, hint)
         gmr.units = {g: unit for g, (unit, _, _) in FEATURE_DOCS.items()}
     vlm = VLMModel.load(directory / "vlm.pt", rebuild_hint=hint) if need_vlm else None
     prov_path = directory / "provenance.json"

@@ -28,6 +28,7 @@ from demo.training.collect import run_collecting
 from demo.training.plan import training_rates
 from detectors import GMRExpert
 from detectors.competence import AnomalousContext, TaughtContexts
+from detectors.gmr_expert import out_of_range
 from detectors.taught import TAUGHT_FILE, TaughtData, save_taught
 from skills.dmp import CartesianDMP
 from skills.executor import Tick
@@ -103,10 +104,10 @@ def contexts_outside(gmr: GMRExpert, episodes: Sequence[Mapping]) -> TaughtConte
                 continue
             x_in = np.concatenate([feats[g] for g in model.spec.inputs])
             x_out = np.concatenate([feats[g] for g in model.spec.output_groups])
-            res = model.step(x_in, x_out)
             context = model_context(gmr, skill)
-            for i, name in enumerate(model.modalities):
-                if name in context and res.d_m[i] > model.d_max_[res.k][i]:
+            for i in out_of_range(model, model.step(x_in, x_out)):
+                name = model.modalities[i]
+                if name in context:
                     per = samples.setdefault(skill, {}).setdefault(ep["anomaly"], {})
                     for g in model.spec.outputs[name]:
                         per.setdefault(g, []).append(feats[g])

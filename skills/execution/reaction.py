@@ -60,8 +60,7 @@ class Reactor:
         motion = self.policy.react(loop.robot, skill, loop.commander.setpoint)
         if motion is None:
             return None
-        if self.on_reaction is not None and self.on_reaction():
-            self.policy = NonePolicy(self.supervisor)  # this branch: open loop
+        if self._branched():
             return None
         t_react = loop.robot.time()
         loop.tally.record_reaction(t_react, decision.expert)
@@ -95,8 +94,7 @@ class Reactor:
         loop)."""
         if self.supervisor.on_unfamiliar != "halt" or self.policy.name == "none":
             return None
-        if self.on_reaction is not None and self.on_reaction():
-            self.policy = NonePolicy(self.supervisor)
+        if self._branched():
             return None
         motion = HaltPolicy(self.supervisor).react(loop.robot, skill, loop.commander.setpoint)
         withheld = [u for u in decision.unfamiliarities if u.withheld]
@@ -112,3 +110,11 @@ class Reactor:
             f"halt on an unfamiliar setup: {describe_all(parts)}",
             decision,
         )
+
+    def _branched(self) -> bool:
+        """Whether the branch hook forked the run here (this branch then goes on open loop,
+        under the ``none`` policy)."""
+        if self.on_reaction is not None and self.on_reaction():
+            self.policy = NonePolicy(self.supervisor)
+            return True
+        return False
