@@ -4,8 +4,8 @@ Every control step: ``robot.step``, then a check that the TCP state is finite an
 robot (else the episode ends ``diverged``), then the monitor tick when one is due, then the
 episode's time limit (after the tick: a tick at the limit is still made). A tick in the skill
 or settle phase whose decision is an anomaly is handed to the :class:`AnomalyResponse` (the
-supervisor's reaction), which runs its motion through this same loop; one whose decision is an
-unfamiliar setup, to its ``unfamiliar`` response.
+supervisor's reaction), which runs its motion through this same loop; so is one whose decision
+is a confirmed unfamiliar setup.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ REACTING_PHASES = ("skill", "settle")
 
 
 class AnomalyResponse(Protocol):
-    """What the loop calls on an anomaly in a reacting phase: the supervisor's reaction
-    (:class:`~skills.execution.reaction.Reactor`)."""
+    """What the loop calls on an anomaly, or a confirmed unfamiliar setup, in a reacting
+    phase: the supervisor's reaction (:class:`~skills.execution.reaction.Reactor`)."""
 
     def __call__(
         self,
@@ -43,18 +43,6 @@ class AnomalyResponse(Protocol):
         decision: Decision,
         q_ref: np.ndarray,
     ) -> Result: ...
-
-    def unfamiliar(
-        self,
-        loop: ControlLoop,
-        skill: SkillDefinition,
-        progress: float,
-        decision: Decision,
-        q_ref: np.ndarray,
-    ) -> Result:
-        """What the loop calls on a confirmed unfamiliar setup (no anomaly) in a reacting
-        phase."""
-        ...
 
 
 class ControlLoop:
@@ -108,13 +96,9 @@ class ControlLoop:
             return diverged
         if due:
             decision = self.ticker.tick(skill, progress, phase, q_ref).decision
-            if phase in REACTING_PHASES and decision is not None:
-                if decision.anomaly:
-                    result = self.respond(self, skill, progress, decision, q_ref)
-                elif decision.unfamiliar:
-                    result = self.respond.unfamiliar(self, skill, progress, decision, q_ref)
-                else:
-                    result = None
+            acting = decision is not None and (decision.anomaly or decision.unfamiliar)
+            if phase in REACTING_PHASES and acting:
+                result = self.respond(self, skill, progress, decision, q_ref)
                 if result is not None:
                     return result
         limit = self.time_limit

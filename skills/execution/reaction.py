@@ -7,7 +7,7 @@ ticks go on in the reaction phase. After it, a recovering policy hands the skill
 tried again (an :class:`~skills.execution.reports.Interruption` with the interrupted setpoint in
 the object's frame, so a retry can follow a moved object); any other policy ends the episode
 ``halted`` after ``hold_time`` s at rest. An unfamiliar setup under ``on_unfamiliar: halt``
-(:meth:`Reactor.unfamiliar`) stops as the halt policy does and ends the episode ``halted``.
+stops as the halt policy does and ends the episode ``halted``.
 """
 
 from __future__ import annotations
@@ -55,8 +55,10 @@ class Reactor:
         decision: Decision,
         q_ref: np.ndarray,
     ) -> Result:
-        """React to ``decision`` (an anomaly) during ``skill`` at ``progress``; None when the
-        policy does nothing or the run goes on open loop."""
+        """React to ``decision`` (an anomaly, else an unfamiliar setup) during ``skill`` at
+        ``progress``; None when the policy does nothing or the run goes on open loop."""
+        if not decision.anomaly:
+            return self._unfamiliar(loop, skill, progress, decision, q_ref)
         motion = self.policy.react(loop.robot, skill, loop.commander.setpoint)
         if motion is None:
             return None
@@ -80,7 +82,7 @@ class Reactor:
             decision,
         )
 
-    def unfamiliar(
+    def _unfamiliar(
         self,
         loop: ControlLoop,
         skill: SkillDefinition,
