@@ -24,13 +24,24 @@ FORBIDDEN_THIRD_PARTY = {"detectors": {"pybullet", "pybullet_data"}, "skills": {
 DEMO_LAYERS = {
     "config": set(),
     "run": {"config"},
+    "envs": {"config", "run"},
     "analysis": {"config", "run"},
     "bounds": {"config", "run", "analysis"},
     "batch": {"config", "run", "analysis", "bounds"},
     "training": {"config", "run", "analysis", "batch"},
     "media": {"config", "run"},
-    "bench": {"config", "run", "analysis", "batch"},
-    "cli": {"config", "run", "analysis", "bounds", "batch", "training", "media", "bench"},
+    "bench": {"config", "run", "envs", "analysis", "batch"},
+    "cli": {
+        "config",
+        "run",
+        "envs",
+        "analysis",
+        "bounds",
+        "batch",
+        "training",
+        "media",
+        "bench",
+    },
 }
 DEMO_FOUNDATIONS = {"errors", "parallel"}
 # In-function imports are for optional or heavy dependencies only.

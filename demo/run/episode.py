@@ -51,7 +51,7 @@ def write_log(path: Path, arrays: dict[str, np.ndarray], preds: dict[str, np.nda
     np.savez_compressed(path, **arrays, **{f"pred/{m}": p for m, p in preds.items()})
 
 
-def _log_meta(inputs: RunInputs, episode: int, policy: str) -> dict[str, np.ndarray]:
+def log_meta(inputs: RunInputs, episode: int, policy: str) -> dict[str, np.ndarray]:
     """``meta``: what rebuilds the run's monitor offline (a JSON string in the log)."""
     scenario = inputs.scenario
     meta = {
@@ -68,7 +68,7 @@ def _log_meta(inputs: RunInputs, episode: int, policy: str) -> dict[str, np.ndar
 
 
 @dataclass(frozen=True)
-class _Ending:
+class Ending:
     """What the world and the executor say when an episode ends (read before it closes)."""
 
     outcome: Outcome
@@ -80,7 +80,7 @@ class _Ending:
     sim_seconds: float
 
     @classmethod
-    def of(cls, world: TaskWorld, outcome: Outcome) -> _Ending:
+    def of(cls, world: TaskWorld, outcome: Outcome) -> Ending:
         return cls(
             outcome=outcome,
             harm=world.harm(),
@@ -92,11 +92,11 @@ class _Ending:
         )
 
 
-def _record(
+def episode_record(
     inputs: RunInputs,
     episode: int,
     policy: str,
-    ending: _Ending,
+    ending: Ending,
     arrays: dict[str, np.ndarray],
     preds: dict[str, np.ndarray],
     wall: float,
@@ -177,14 +177,14 @@ def run_episode(
         arrays = rollout.recorder.arrays()
         if options.log_frames:
             arrays |= rollout.recorder.frame_arrays()
-        ending = _Ending.of(rollout.world, outcome)
+        ending = Ending.of(rollout.world, outcome)
     policy, wall = rollout.supervisor.type, time.perf_counter() - wall0
     if twin is not None and twin.in_child:
         policy, log_path, wall = "none", twin.log_path, twin.wall_seconds
     preds = filtered_predictions(arrays, scenario.monitor.window)
-    record = _record(inputs, episode, policy, ending, arrays, preds, wall)
+    record = episode_record(inputs, episode, policy, ending, arrays, preds, wall)
     if log_path is not None:
-        meta = _log_meta(inputs, episode, policy) if options.log_frames else {}
+        meta = log_meta(inputs, episode, policy) if options.log_frames else {}
         write_log(log_path, arrays | meta, preds)
         record.log = str(log_path)
     presentation = rollout.presentation.frames if rollout.presentation else []

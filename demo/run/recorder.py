@@ -25,6 +25,8 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from robots.task_world import TaskWorld
@@ -39,10 +41,30 @@ def executions(log: dict[str, np.ndarray]) -> np.ndarray:
     return log.get("execution", log["skill"])
 
 
-class EpisodeRecorder:
-    """A post-tick hook that keeps every tick of an episode, for the ``.npz`` log."""
+@dataclass(frozen=True)
+class WorldState:
+    """What the log keeps of the world at a tick, from simulator state: the ground truth
+    (anomalous now), whether a harm figure is past its limit, and the world's log values."""
 
-    def __init__(self, world: TaskWorld, skills: list[str], keep_frames: bool = False):
+    ground_truth: bool
+    harmed: bool
+    values: dict[str, float]
+
+    @classmethod
+    def of(cls, world: TaskWorld) -> WorldState:
+        """The world's state now."""
+        return cls(world.ground_truth(), world.harmed(), world.log_values())
+
+
+class EpisodeRecorder:
+    """A post-tick hook that keeps every tick of an episode, for the ``.npz`` log.
+
+    Called with a tick, it reads the world at once (the hook runs at the tick); a caller that
+    sees its ticks later (:mod:`demo.envs`) keeps each tick's :class:`WorldState` and hands
+    both to :meth:`record`.
+    """
+
+    def __init__(self, world: TaskWorld | None, skills: list[str], keep_frames: bool = False):
         self.world = world
         self.skills = skills
         self.keep_frames = keep_frames
@@ -52,6 +74,10 @@ class EpisodeRecorder:
         self.descriptions: dict[str, str] = {}  # skill id -> the description the monitor saw
 
     def __call__(self, tick: Tick) -> None:
+        self.record(tick, WorldState.of(self.world))
+
+    def record(self, tick: Tick, state: WorldState) -> None:
+        """Keep ``tick`` with the world's state at that tick."""
         row: dict[str, float] = {
             "t": tick.t,
             "skill": float(self.skills.index(tick.skill)),
@@ -59,8 +85,8 @@ class EpisodeRecorder:
             "phase": float(PHASES.index(tick.phase)),
             "attempt": float(tick.attempt),
             "execution": float(tick.execution),
-            "ground_truth": float(self.world.ground_truth()),
-            "harmed": float(self.world.harmed()),
+            "ground_truth": float(state.ground_truth),
+            "harmed": float(state.harmed),
         }
         decision = tick.decision
         if decision is not None:
@@ -84,7 +110,7 @@ class EpisodeRecorder:
                     key = part.part.split(" ")[0]
                     row[f"{part.expert}/unfamiliar"] = 1.0
                     row[f"{part.expert}/unfamiliar_{key}"] = part.amount
-        for key, value in self.world.log_values().items():
+        for key, value in state.values.items():
             row[f"world/{key}"] = float(value)
         for group in tick.observation.off_course:
             row[f"off_course/{group}"] = 1.0

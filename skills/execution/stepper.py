@@ -26,6 +26,16 @@ Pose = tuple[np.ndarray, np.ndarray]  # position (3,) m, quaternion (4,) xyzw
 Setpoint = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # p m, q, v m/s, w rad/s
 
 
+def extrapolate(
+    p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray, lead: float
+) -> Setpoint:
+    """The setpoint ``lead`` s after the pose ``(p, q)`` (m, xyzw, base frame) at the twist
+    ``(v, w)`` (m/s, rad/s, base frame), to first order (see the module docstring); the twist
+    is passed on unchanged. ``lead`` 0 gives ``(p, q)`` itself."""
+    q_cmd = quat_multiply(quat_from_rotvec(w * lead), q) if lead else q
+    return p + v * lead, q_cmd, v, w
+
+
 class DMPSetpoints:
     """The setpoint of every control step from a reset DMP (see the module docstring).
 
@@ -56,10 +66,8 @@ class DMPSetpoints:
             )
             self._since_update = 0
         lead = self._since_update * robot.control_period
-        q_d, w_d = self._q, self._w
-        q_cmd = quat_multiply(quat_from_rotvec(w_d * lead), q_d) if lead else q_d
         self._since_update += 1
-        return self._p + self._v * lead, q_cmd, self._v, w_d
+        return extrapolate(self._p, self._q, self._v, self._w, lead)
 
     @property
     def finished(self) -> bool:

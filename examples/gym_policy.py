@@ -1,0 +1,78 @@
+"""A policy of your own in a Gymnasium loop, watched by the monitor: a pour that overshoots.
+
+The policy is a few lines around the project's DMP policy (``demo.envs.DMPPolicy``) with a
+deliberate error: it believes the glass stands ``--offset`` m (default 8 cm) further along the
+pouring direction (+y) than it does, so it tilts the bottle past the rim, as a mislocated glass
+would make any policy do. Under ``MonitorWrapper`` (the scenario's reaction, ``retreat``) the
+monitor stops it before a drop leaves the glass; with ``--policy none`` (watch only) the same
+episode spills; with ``--offset 0`` the pour is the correct one and nothing stops it.
+
+    python examples/gym_policy.py                 # caught, 0 ml spilled
+    python examples/gym_policy.py --policy none   # watched only: it spills
+    python examples/gym_policy.py --offset 0      # the correct pour, not stopped
+
+The scene is ``scenarios/pouring/nominal.yaml`` (no anomaly of its own): the error is the
+policy's alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+
+import demo.envs  # noqa: F401  (registers MoEDemo/Pouring-v0)
+from demo.envs.dmp_policy import DMPPolicy
+from demo.envs.monitor_wrapper import MonitorWrapper
+
+
+def overshooting(policy, offset: float):
+    """``policy`` told that the pour target stands ``offset`` m further along +y (m, world)."""
+    shift = np.array([0.0, offset, 0.0, 0.0, 0.0, 0.0, 0.0])  # position, then quaternion
+
+    def act(obs, info):
+        objects = dict(obs["objects"], pour_target=obs["objects"]["pour_target"] + shift)
+        return policy(dict(obs, objects=objects), info)
+
+    return act
+
+
+def run(offset: float = 0.08, policy: str = "retreat", seed: int | None = None) -> dict:
+    """One episode of the pouring nominal scene under the monitor; what happened."""
+    env = MonitorWrapper(gym.make("MoEDemo/Pouring-v0"), policy=policy)
+    act = overshooting(DMPPolicy.for_env(env), offset)
+    obs, info = env.reset(seed=seed)
+    first_alarm = None  # (t s, skill, expert) of the first confirmed anomaly
+    while True:
+        obs, _, terminated, truncated, info = env.step(act(obs, info))
+        for tick in info["ticks"]:
+            if first_alarm is None and tick["decision"]["anomaly"]:
+                first_alarm = (tick["t"], tick["skill"], tick["decision"]["expert"])
+        if terminated or truncated:
+            break
+    env.close()
+    return {
+        "status": info["status"],
+        "reason": info["reason"],
+        "first_alarm": first_alarm,
+        "spilled_ml": info["harm"]["spilled_ml"],
+        "success": info["success"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--offset", type=float, default=0.08, help="m the glass is misplaced")
+    parser.add_argument("--policy", default="retreat", help="none, halt or retreat")
+    parser.add_argument("--seed", type=int, help="the scenario's seed, else its own")
+    args = parser.parse_args()
+    result = run(args.offset, args.policy, args.seed)
+    alarm = result["first_alarm"]
+    said = "no alarm" if alarm is None else f"alarm at {alarm[0]:.2f} s in {alarm[1]} ({alarm[2]})"
+    print(f"{said}; {result['status']}: {result['reason']}")
+    print(f"spilled {result['spilled_ml']:.0f} ml; task success: {result['success']}")
+
+
+if __name__ == "__main__":
+    main()
