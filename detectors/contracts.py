@@ -8,16 +8,22 @@ frames) abstains and says so with ``details["stale"] == 1.0``; the :class:`Decis
 experts in :attr:`Decision.stale`. An expert whose input lies outside what it was taught says
 so in :attr:`ExpertOutput.unfamiliar` (:mod:`detectors.competence`); the :class:`Decision`
 gathers them and confirms an unfamiliar setup apart from an anomaly (:attr:`Decision.state`).
+The monitor also checks the sensors themselves (:mod:`detectors.sensor_health`): an expert fed
+by a failing sensor abstains, and the :class:`Decision` names the fault.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from detectors.competence import Unfamiliarity
+
+if TYPE_CHECKING:
+    from detectors.sensor_health import SensorFault
 
 
 @dataclass(frozen=True)
@@ -37,6 +43,9 @@ class Observation:
             expert does not judge these groups against the course (the GMR leaves out each
             modality that outputs one, and abstains if it conditions on one); the rest of the
             observation is judged as usual. Empty (the default) on the course.
+        frame_t: When ``frame`` was taken (s, the clock of ``t``), for a camera whose frames
+            arrive late; None: taken at ``t``. The VLM judges a frame at the progress of
+            that time, and a frame older than the camera's age limit counts as none.
     """
 
     t: float
@@ -46,6 +55,7 @@ class Observation:
     features: Mapping[str, np.ndarray]
     frame: np.ndarray | None = None
     off_course: tuple[str, ...] = ()
+    frame_t: float | None = None
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,20 @@ class ExpertOutput:
             details={"abstained": 1.0, "stale": 1.0, "input_age_s": float(age)},
         )
 
+    @staticmethod
+    def sensor_abstain(fault: SensorFault) -> ExpertOutput:
+        """The answer of an expert fed by a sensor failing this tick; a camera whose latest
+        frame is too old makes it stale too (``details["stale"]``, the age in s)."""
+        details = {"abstained": 1.0, f"sensor_fault_{fault.sensor}": 1.0}
+        if fault.unit == "s" and fault.sensor == "camera":
+            details |= {"stale": 1.0, "input_age_s": float(fault.amount)}
+        return ExpertOutput(anomaly=False, confidence=0.0, details=details)
+
+    @property
+    def sensor_fault(self) -> bool:
+        """True if the expert abstained because a sensor it reads is failing."""
+        return any(k.startswith("sensor_fault_") for k in self.details)
+
     @property
     def stale(self) -> bool:
         """True if the expert abstained because its input is too old (``details["stale"]``)."""
@@ -101,6 +125,10 @@ class Decision:
             supervisor's ``on_unfamiliar`` acts on): an expert withheld a vote on input it was
             never taught, or no expert is left that can judge (:mod:`detectors.competence`).
         unfamiliarities: Every expert's unfamiliar parts this tick, in expert order.
+        sensor_faults: The failing inputs this tick (:mod:`detectors.sensor_health`); the
+            experts fed by them abstained. Empty normally.
+        blind: No expert is left that can judge, because of failing sensors, after the
+            majority filter (what a supervisor halts on whatever ``on_sensor_fault`` says).
     """
 
     anomaly: bool
@@ -111,10 +139,20 @@ class Decision:
     stale: tuple[str, ...] = ()
     unfamiliar: bool = False
     unfamiliarities: tuple[Unfamiliarity, ...] = ()
+    sensor_faults: tuple[SensorFault, ...] = ()
+    blind: bool = False
+
+    @property
+    def sensor_fault(self) -> bool:
+        """True if some input is failing this tick."""
+        return bool(self.sensor_faults)
 
     @property
     def state(self) -> str:
-        """``"anomalous"``, ``"unfamiliar"`` or ``"normal"``: an anomaly stays an anomaly."""
+        """``"anomalous"``, ``"sensor_fault"``, ``"unfamiliar"`` or ``"normal"``: an anomaly
+        stays an anomaly, and a failing sensor is named before what it makes look new."""
         if self.anomaly:
             return "anomalous"
+        if self.sensor_faults:
+            return "sensor_fault"
         return "unfamiliar" if self.unfamiliar else "normal"

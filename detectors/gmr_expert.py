@@ -165,6 +165,9 @@ class GMRExpert:
         self.alpha = float(alpha)
         self.alpha_normal = None if alpha_normal is None else float(alpha_normal)
         self.name = name
+        # The sensor whose failure silences it (detectors.monitor): its force and weight
+        # modalities come from the wrist; the pose from the arm's joints, which it trusts.
+        self.sensors = ("wrist",)
         self.missing = missing
         self.provenance: dict = {}  # filled by detectors.io.load_gmr_expert
         self.contexts = contexts

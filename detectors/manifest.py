@@ -32,7 +32,7 @@ import torch
 from detectors.gmr_expert import GMRExpert
 from detectors.io import FormatVersionError, check_format, load_gmr_expert
 from detectors.taught import load_contexts
-from detectors.vlm import ExpectedStates, VLMExpert
+from detectors.vlm import RECOMMENDED_FRAME_PERIODS, ExpectedStates, VLMExpert
 from detectors.vlm_model import VLMModel
 
 MANIFEST_FILE = "monitor.json"
@@ -172,7 +172,11 @@ def build_experts(
             for s in manifest.skills
             if s["expected_states"]
         }
-        built["vlm"] = VLMExpert(model, tables)
+        # A camera that stops sending frames makes the VLM abstain and the monitor name it
+        # after three of its periods, as the scenarios' default (`max_frame_age: auto`).
+        camera_hz = manifest.camera.get("rate_hz") if manifest.camera else None
+        max_age = RECOMMENDED_FRAME_PERIODS / float(camera_hz) if camera_hz else None
+        built["vlm"] = VLMExpert(model, tables, max_frame_age=max_age)
     return built
 
 

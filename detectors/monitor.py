@@ -15,12 +15,20 @@ Beside the anomaly, the monitor confirms an unfamiliar setup (:attr:`Decision.un
 :mod:`detectors.competence`) through a majority filter of its own: this tick is unfamiliar when
 an expert withheld part of its vote on input it was never taught, or when every expert is
 silent (confidence 0) and one of them reports unfamiliar input.
+
+Before the experts judge, the monitor checks the sensors (:mod:`detectors.sensor_health`): an
+expert fed by a failing sensor (its ``sensors`` attribute names what it reads: the VLM the
+camera, the GMR the wrist) abstains this tick, and the decision lists the fault
+(:attr:`Decision.sensor_faults`): it does not see the observation, so what it keeps from tick
+to tick is never judged from a failing input. When failing sensors leave no expert that can
+judge, the decision says so, confirmed by a third majority filter (:attr:`Decision.blind`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -30,6 +38,7 @@ from detectors.contracts import Decision, ExpertOutput, Observation
 from detectors.filters import MajorityFilter
 from detectors.fusion import get_fusion
 from detectors.manifest import MonitorManifest, build_experts, load_manifest
+from detectors.sensor_health import HealthLimits, SensorFault, SensorHealth
 from detectors.shipped import resolve_model_dir
 from detectors.taught import TAUGHT_FILE, load_taught, refit_with_taught
 from detectors.vlm import VLMExpert, check_frame
@@ -66,6 +75,9 @@ class Monitor:
         tie_order: Expert names in tie-break priority; default: "vlm" first, then the rest in
             mapping order (the paper's ``C_VLM >= C_GMM`` rule).
         frame_shape: If given, every frame must have exactly this (H, W, 3) shape.
+        health: The limits of the sensor checks (:class:`~detectors.sensor_health.HealthLimits`;
+            default: the camera's age limit is the VLM expert's ``max_frame_age``, none
+            without one); None: no sensor checks.
     """
 
     def __init__(
@@ -75,6 +87,7 @@ class Monitor:
         window: int = 8,
         tie_order: Sequence[str] | None = None,
         frame_shape: tuple[int, int, int] | None = None,
+        health: HealthLimits | None = HealthLimits(),
     ) -> None:
         if not experts:
             raise ValueError("Monitor needs at least one expert")
@@ -95,6 +108,8 @@ class Monitor:
         self.tie_order = order
         self.filter = MajorityFilter(window)
         self.unfamiliar_filter = MajorityFilter(window)
+        self.blind_filter = MajorityFilter(window)
+        self.health = None if health is None else SensorHealth(_with_frame_age(health, experts))
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
         self._last_t: float | None = None  # s, this execution's latest tick
@@ -157,6 +172,18 @@ class Monitor:
             entry["frame_shape"] = self.frame_shape
         return out
 
+    def set_max_frame_age(self, seconds: float | None) -> None:
+        """How old the camera's latest frame may be (s; None: no limit) before the VLM
+        abstains and the monitor names the camera failing: every VLM expert's
+        ``max_frame_age`` and the sensor check's. Three camera periods are recommended
+        (:data:`detectors.vlm.RECOMMENDED_FRAME_PERIODS`)."""
+        for expert in self.experts.values():
+            if isinstance(expert, VLMExpert):
+                expert.max_frame_age = None if seconds is None else float(seconds)
+        if self.health is not None:
+            limits = replace(self.health.limits, max_frame_age=seconds)
+            self.health.limits = limits
+
     def replace_expert(self, name: str, expert: Expert) -> None:
         """Put ``expert`` in place of the expert called ``name`` (e.g. a GMR expert refitted
         on your executor's executions, :meth:`GMRExpert.refit`); fusion, filter and tie order
@@ -216,6 +243,7 @@ class Monitor:
             window=self.filter.window,
             tie_order=self.tie_order,
             frame_shape=self.frame_shape,
+            health=None if self.health is None else self.health.limits,
         )
         monitor.manifest = self.manifest
         return monitor
@@ -226,6 +254,9 @@ class Monitor:
             ex.reset(skill)
         self.filter.reset()
         self.unfamiliar_filter.reset()
+        self.blind_filter.reset()
+        if self.health is not None:
+            self.health.reset()
         self.skill = skill
         self._last_t = None
 
@@ -254,8 +285,12 @@ class Monitor:
                 "reset(skill) to start a new execution, e.g. a new episode)"
             )
         self._last_t = float(obs.t)
-        outs = {name: ex.step(obs) for name, ex in self.experts.items()}
+        faults = self.health.check(obs) if self.health is not None else ()
+        outs = self._judge(obs, faults)
         stale = _check_outputs(outs)
+        blind = any(o.sensor_fault for o in outs.values()) and all(
+            o.confidence == 0.0 for o in outs.values()
+        )
         raw, conf, who = self._fuse(outs, self.tie_order)
         parts = tuple(u for out in outs.values() for u in out.unfamiliar)
         unfamiliar_raw = bool(parts) and (
@@ -270,7 +305,24 @@ class Monitor:
             stale=stale,
             unfamiliar=self.unfamiliar_filter(unfamiliar_raw),
             unfamiliarities=parts,
+            sensor_faults=faults,
+            blind=self.blind_filter(blind),
         )
+
+    def _judge(self, obs: Observation, faults: tuple[SensorFault, ...]) -> dict[str, ExpertOutput]:
+        """Every expert's output this tick; one fed by a failing sensor abstains without
+        seeing the observation (what it holds, e.g. the GMR's start context, is never judged
+        from a failing input)."""
+        outs = {}
+        for name, expert in self.experts.items():
+            # A fault held from an earlier reading (a spike) leaves this tick's reading sound.
+            sensors = getattr(expert, "sensors", ())
+            reads = [f for f in faults if f.sensor in sensors and not f.held]
+            if not reads:
+                outs[name] = expert.step(obs)
+                continue
+            outs[name] = ExpertOutput.sensor_abstain(reads[0])
+        return outs
 
     def _validate(self, obs: Observation) -> None:
         p = obs.progress
@@ -293,6 +345,15 @@ class Monitor:
                 )
         if obs.frame is not None:
             check_frame(obs.frame, self.frame_shape)
+
+
+def _with_frame_age(health: HealthLimits, experts: Mapping[str, Expert]) -> HealthLimits:
+    """``health`` with the camera's age limit of the VLM experts when it names none."""
+    if health.max_frame_age is not None:
+        return health
+    ages = [getattr(ex, "max_frame_age", None) for ex in experts.values()]
+    ages = [a for a in ages if a is not None]
+    return replace(health, max_frame_age=min(ages)) if ages else health
 
 
 def _is_number(v: object) -> bool:

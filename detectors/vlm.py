@@ -205,6 +205,7 @@ class VLMExpert:
                     f"classes {list(model.class_names)}"
                 )
         self.name = name
+        self.sensors = ("camera",)  # what a failing sensor check silences (detectors.monitor)
         self.max_frame_age = None if max_frame_age is None else float(max_frame_age)
         # The smallest frame side the model takes without upscaling. A stand-in model without
         # an ``img_size`` (a test double) sets no minimum.
@@ -215,6 +216,7 @@ class VLMExpert:
         self._last_t: float | None = None  # time of the held frame, s
         self._start_t: float | None = None  # time of the skill's first tick, s
         self._ratios: list[float] = []  # this skill execution's frames' OOD ratios
+        self._progress: list[tuple[float, float]] = []  # (t s, progress) of this execution
 
     @property
     def skills(self) -> tuple[str, ...]:
@@ -235,6 +237,7 @@ class VLMExpert:
         self._skill, self._last = skill, None
         self._last_t = self._start_t = None
         self._ratios = []
+        self._progress: list[tuple[float, float]] = []  # (t s, progress) of this execution
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Classify ``obs.frame`` if there is one, else repeat the last output of this skill.
@@ -254,11 +257,14 @@ class VLMExpert:
             self.reset(obs.skill)
         if self._start_t is None:
             self._start_t = obs.t
+        self._progress.append((float(obs.t), float(obs.progress)))
         if obs.frame is None:
             return self._held(obs.t)
         check_frame(obs.frame)
         self._check_size(obs.frame)
-        expected = g(obs.progress)
+        taken = obs.t if obs.frame_t is None else float(obs.frame_t)
+        progress = self._progress_at(taken) if taken < obs.t else float(obs.progress)
+        expected = g(progress)
         pixel_ood = math.nan
         if hasattr(self.model, "predict_with_ood_parts"):
             probs, feature_ood, pixel_ood = self.model.predict_with_ood_parts(
@@ -273,7 +279,7 @@ class VLMExpert:
         unfamiliar: tuple[Unfamiliarity, ...] = ()
         details = dict(zip(self._keys, np.asarray(probs).tolist(), strict=True))
         details["n_expected"] = float(len(expected))
-        details["progress"] = float(obs.progress)
+        details["progress"] = progress
         raw = float(conf)
         known = self._known_words.get(obs.description)
         if known is None:
@@ -304,8 +310,14 @@ class VLMExpert:
         self._last = ExpertOutput(
             anomaly=anomaly, confidence=conf, details=details, unfamiliar=unfamiliar
         )
-        self._last_t = obs.t
+        self._last_t = taken
         return self._last
+
+    def _progress_at(self, t: float) -> float:
+        """The skill's progress at ``t`` s, interpolated between this execution's ticks (the
+        first tick's for an earlier ``t``): what a late frame shows."""
+        times, values = zip(*self._progress, strict=True)
+        return float(np.interp(t, times, values))
 
     def _check_words(self, obs: Observation) -> float:
         """The description's known-word share, with a warning when most words are unknown."""

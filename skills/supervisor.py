@@ -22,6 +22,12 @@ scenario's ``on_unfamiliar`` decides: ``halt`` (the default) stops as ``halt`` d
 episode, since a retry would meet the same object; ``continue`` lets the experts that are still
 competent decide. The ``none`` policy never acts on either.
 
+On a failing sensor (:attr:`~detectors.contracts.Decision.sensor_faults`: the experts it feeds
+abstain) the scenario's ``on_sensor_fault`` decides: ``continue`` (the default) goes on with
+the sensors that remain, ``halt`` stops as ``halt`` does and ends the episode. When failing
+sensors leave no expert that can judge the skill (:attr:`~detectors.contracts.Decision.blind`),
+the arm halts whatever ``on_sensor_fault`` says: it would run unwatched.
+
 Motions are planned in Cartesian position plus rotation vector (see :mod:`skills.motion`) from
 the last commanded setpoint (pose and twist) when the executor passes it, so the setpoint the
 impedance controller tracks stays continuous and a push on the arm is still resisted; else from
@@ -42,6 +48,8 @@ from skills.robot import Robot
 
 # What a confirmed unfamiliar setup may do (SupervisorConfig.on_unfamiliar).
 UNFAMILIAR_RESPONSES = ("halt", "continue")
+# What a failing sensor may do (SupervisorConfig.on_sensor_fault).
+SENSOR_FAULT_RESPONSES = ("continue", "halt")
 
 # A TCP setpoint, base frame: position (m), quaternion (xyzw), linear_velocity (m/s),
 # angular_velocity (rad/s); the keyword arguments of the motions' start state (MotionState).
@@ -92,7 +100,22 @@ class SupervisorConfig:
         },
     )
 
+    on_sensor_fault: str = field(
+        default="continue",
+        metadata={
+            "doc": "what a failing sensor (detectors.sensor_health: the experts it feeds "
+            "abstain) does: continue on the sensors that remain, or halt (a jerk-limited stop, "
+            "then the end); with no expert left that can judge, the arm halts either way; the "
+            "none policy never acts",
+        },
+    )
+
     def __post_init__(self) -> None:
+        if self.on_sensor_fault not in SENSOR_FAULT_RESPONSES:
+            raise ValueError(
+                f"on_sensor_fault: unknown response {self.on_sensor_fault!r}; valid: "
+                f"{', '.join(SENSOR_FAULT_RESPONSES)}"
+            )
         if self.type not in POLICIES:
             raise ValueError(f"type: unknown policy {self.type!r}; valid: {', '.join(POLICIES)}")
         if self.on_unfamiliar not in UNFAMILIAR_RESPONSES:

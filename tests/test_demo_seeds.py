@@ -174,3 +174,17 @@ def test_a_failed_training_run_is_tried_again_with_a_new_seed_and_its_own_fill()
     assert [(r["fill"], r["attempt"]) for r in runs] == [(0.3, 0), (0.5, 3)]
     with pytest.raises(RuntimeError, match="only 0 of 1 runs succeeded in 3 attempts"):
         _successful(lambda args: {"success": False}, [(0.3,)], 1, 7, 1, 1, "runs", False)
+
+
+def test_the_fault_stream_is_its_own_and_leaves_the_world_as_it_is():
+    """A fault draws from a fourth entropy word: every other stream has at most three (its
+    fourth padded word 0), so the faults never take a draw from an episode's generator."""
+    from demo.config.seeds import FAULT_WORD, episode_generator, fault_generator
+
+    for split in ("dev", "test"):
+        words = episode_entropy(100, 3, split)
+        assert len(words) <= 3 and padded_words(words)[3] == 0
+        faults = fault_generator(100, 3, split).random(4)
+        fourth = np.random.default_rng([*padded_words(words)[:3], FAULT_WORD]).random(4)
+        assert np.array_equal(faults, fourth)
+        assert not np.array_equal(faults, episode_generator(100, 3, split).random(4))

@@ -5,6 +5,7 @@ import pytest
 
 from detectors.competence import Unfamiliarity
 from detectors.contracts import Decision, ExpertOutput
+from detectors.sensor_health import SensorFault
 from skills.dmp import CartesianDMP, Demonstration
 from skills.executor import ExecutorSettings, TaskExecutor
 from skills.fake_robot import FakeRobot
@@ -244,6 +245,87 @@ def test_on_unfamiliar_continue_lets_the_competent_experts_decide():
     assert outcome.status == "success" and outcome.unfamiliar is None
 
 
+class FaultMonitor(ScriptedMonitor):
+    """Names the camera failing from ``t_alarm`` on; ``blind``: no expert is left then."""
+
+    def __init__(self, t_alarm, blind=False):
+        super().__init__(t_alarm)
+        self.blind = blind
+
+    def step(self, obs):
+        self.observations.append(obs)
+        failing = obs.t >= self.t_alarm
+        faults = (SensorFault("camera", "frozen", 12.0, "mm moved"),) if failing else ()
+        out = ExpertOutput(False, 0.0 if failing else 0.9)
+        return Decision(
+            False, False, 0.9, "scripted", {"scripted": out},
+            sensor_faults=faults, blind=failing and self.blind,
+        )  # fmt: skip
+
+
+def _fault_executor(robot, monitor, **supervisor):
+    config = SupervisorConfig(type="retreat", hold_time=0.2, **supervisor)
+    return TaskExecutor(
+        robot, [SKILL], {"reach": _fitted_dmp()}, monitor, make_policy(config), config,
+        ExecutorSettings(control_steps_per_tick=50, settle_time=0.2),
+    )  # fmt: skip
+
+
+def test_a_failing_sensor_goes_on_by_default_on_the_sensors_that_remain():
+    outcome = _fault_executor(_robot(), FaultMonitor(t_alarm=0.3)).run()
+    assert outcome.status == "success" and outcome.sensor_fault is None
+
+
+def test_no_expert_left_halts_whatever_on_sensor_fault_says_and_names_the_sensor():
+    robot = _robot()
+    outcome = _fault_executor(robot, FaultMonitor(t_alarm=0.3, blind=True)).run()
+    assert outcome.status == "halted" and outcome.reaction_t == pytest.approx(0.3, abs=0.06)
+    assert "no expert left that can judge: camera frozen (12 mm moved)" in outcome.reason
+    assert outcome.sensor_fault == "camera frozen (12 mm moved)"
+    goal = OBJECT[0] + np.array((0.0, 0.0, 0.2))
+    assert np.linalg.norm(robot.tcp_pose()[0] - goal) > 0.05  # a halt short of the goal
+
+
+def test_on_sensor_fault_halt_stops_on_the_first_failing_sensor():
+    monitor = FaultMonitor(t_alarm=0.3)
+    outcome = _fault_executor(_robot(), monitor, on_sensor_fault="halt").run()
+    assert outcome.status == "halted" and "a failing sensor: camera frozen" in outcome.reason
+    with pytest.raises(ValueError, match="on_sensor_fault: unknown response 'retry'"):
+        SupervisorConfig(type="retreat", on_sensor_fault="retry")
+
+
 def test_on_unfamiliar_refuses_an_unknown_response():
     with pytest.raises(ValueError, match="on_unfamiliar: unknown response 'retry'"):
         SupervisorConfig(type="retreat", on_unfamiliar="retry")
+
+
+class StuckWristMonitor(ScriptedMonitor):
+    """Names the wrist stuck on the first ``ticks`` ticks of the episode."""
+
+    def __init__(self, ticks):
+        super().__init__()
+        self.ticks = ticks
+
+    def step(self, obs):
+        self.observations.append(obs)
+        stuck = len(self.observations) <= self.ticks
+        faults = (SensorFault("wrist", "stuck on z", -1.5, "N"),) if stuck else ()
+        out = ExpertOutput(False, 0.9)
+        return Decision(False, False, 0.9, "scripted", {"scripted": out}, sensor_faults=faults)
+
+
+def test_a_force_reference_read_from_a_stuck_wrist_is_read_again():
+    """A weight hangs from the tool from the start (3 N, growing 1 N/s): the reference of the
+    skill's first ticks, named stuck, is not kept; the first sound tick's is."""
+    robot = FakeRobot(
+        position=START[0],
+        orientation=START[1],
+        objects={"target": OBJECT},
+        force_field=lambda t, x: np.array([0.0, 0.0, -3.0 - t]),
+    )
+    monitor = StuckWristMonitor(ticks=3)
+    _executor(robot, monitor).run()
+    weights = [float(o.features["held_weight"][0]) for o in monitor.observations]
+    sound = monitor.observations[3]
+    assert weights[3] == pytest.approx(-float(sound.features["force"][2]))  # N
+    assert weights[-1] == weights[3] != weights[0]

@@ -158,3 +158,42 @@ def outcome_table(summaries: Sequence[ScenarioSummary]) -> str:
             "harm open / closed",
         ],
     )
+
+
+def fault_table(summaries: Sequence[ScenarioSummary]) -> str | None:
+    """How the monitor met the sensor faults, one row per scenario and policy with faults
+    drawn or a sensor named failing (:mod:`demo.analysis.fault_figures`); None without any."""
+    rows = []
+    for s in summaries:
+        f = s.faults
+        if f is None:
+            continue
+        rows.append(
+            [
+                s.scenario,
+                s.policy or "-",
+                f.faults,
+                rate_text(f.reported),
+                delay_text(f.report_delay, quartiles=True),
+                rate_text(f.false_reports),
+                rate_text(s.false_alarm),
+                f.sensor_fault_stops,
+                rate_text(s.prevention),
+            ]
+        )
+    if not rows:
+        return None
+    return table(
+        rows,
+        [
+            "scenario",
+            "policy",
+            "faults",
+            "reported [95% CI]",
+            "report delay s [IQR]",
+            "runs with a false report",
+            "false alarms [95% CI]",
+            "sensor-fault stops",
+            "prevented [95% CI]",
+        ],
+    )

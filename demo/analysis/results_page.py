@@ -23,7 +23,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from demo.analysis.report import outcome_table, prevention_table, rate_text
+from demo.analysis.fault_figures import fault_figures
+from demo.analysis.report import fault_table, outcome_table, prevention_table, rate_text
 from demo.analysis.stats import wilson
 from demo.analysis.summary import suite_table
 from demo.analysis.table_one import format_table
@@ -124,10 +125,11 @@ def load_results(paths: Iterable[str | Path]) -> list[SuiteFile | EvalFile | Ben
 
 
 def _kind(record: JobRecord) -> str:
-    """``trained``, ``heldout`` (a held-out variation) or ``unfamiliar`` (an object new to the
-    models, ``scenarios/unfamiliar/``), by the scenario file's folder."""
+    """``trained``, ``heldout`` (a held-out variation), ``unfamiliar`` (an object new to the
+    models, ``scenarios/unfamiliar/``) or ``faults`` (a sensor fault on a trained scenario,
+    ``scenarios/faults/``), by the scenario file's folder."""
     parts = Path(record.scenario_path).parts
-    return next((k for k in ("heldout", "unfamiliar") if k in parts), "trained")
+    return next((k for k in ("heldout", "unfamiliar", "faults") if k in parts), "trained")
 
 
 def _pairs(
@@ -151,8 +153,9 @@ def _stopped(pair: EpisodePair) -> bool:
 
 
 def _false_alarm(pair: EpisodePair) -> bool:
-    """A stop on an anomaly of a nominal run (a stop on an unfamiliar setup is counted apart)."""
-    return _stopped(pair) and pair.closed.unfamiliar is None
+    """A stop on an anomaly of a nominal run (a stop on an unfamiliar setup, or on failing
+    sensors, is counted apart)."""
+    return _stopped(pair) and pair.closed.unfamiliar is None and pair.closed.sensor_fault is None
 
 
 def _where(pairs: Sequence[EpisodePair]) -> str:
@@ -242,7 +245,11 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
                 ],
             )
         )
-    return [r for r in rows if r is not None] + _unfamiliar_rows(files, task)
+    return (
+        [r for r in rows if r is not None]
+        + _unfamiliar_rows(files, task)
+        + _fault_rows(files, task)
+    )
 
 
 def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
@@ -265,6 +272,35 @@ def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
             ("adapted models", _rate_row("", nominal_after, sum(map(_stopped, nominal_after)))),
             (
                 "anomalies with them, adapted: harm prevented",
+                _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
+            ),
+        ],
+    )
+    return [row] if row is not None else []
+
+
+def _fault_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
+    """Sensor faults on the trained scenarios (``scenarios/faults/``) under ``retreat``, in
+    one row: faults named by the monitor, false alarms and stops on failing sensors of the
+    nominal runs, and harm prevented when an anomaly runs with a fault."""
+    retreat = _pairs(files, task, "retreat", "faults")
+    nominal = [p for p in retreat if not p.open.anomalous]
+    bound = [p for p in retreat if p.open.harmed]
+    figures = fault_figures(nominal)
+    named = None
+    if figures is not None and figures.reported is not None:
+        named = Row("", rate_text(figures.reported), _where(nominal) + " (faults)")
+    row = _joined(
+        f"{TASK_NAMES.get(task, task)}, sensor faults: ",
+        [
+            ("faults named on nominal runs", named),
+            ("false alarms", _rate_row("", nominal, sum(map(_false_alarm, nominal)))),
+            (
+                "stops on failing sensors",
+                _rate_row("", nominal, sum(p.closed.sensor_fault is not None for p in nominal)),
+            ),
+            (
+                "anomalies with a fault: harm prevented",
                 _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
             ),
         ],
@@ -339,6 +375,9 @@ def results_block(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> str:
             table = suite_table(list(f.records))
             parts += ["", f"### {Path(f.path).name}", "", "```", f.command(), "```", ""]
             parts += ["```", prevention_table(table), "", outcome_table(table), "```"]
+            faults = fault_table(table)
+            if faults is not None:
+                parts += ["", "```", faults, "```"]
         elif isinstance(f, EvalFile):
             parts += ["", f"### {Path(f.path).name}", "", "```", f.command(), "```", ""]
             parts += ["```", format_table(f.result), "```"]

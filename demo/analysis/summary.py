@@ -14,6 +14,8 @@ Definitions (docs/design.md, "Metrics"):
   (:mod:`detectors.competence`: the monitor was never taught the object or scene), counted
   apart from false alarms and from anomalies; ``unfamiliar_stop`` the rate over the
   non-anomalous pairs, ``unfamiliar_causes`` how often each expert's part was the cause;
+* ``faults``: with sensor faults drawn, or a sensor named failing, how the monitor met them
+  (:mod:`demo.analysis.fault_figures`); a stop on failing sensors is not a false alarm;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
   ground-truth onset), negative when early; ``detection_delay`` their median, quartiles and
   range; ``missed`` counts anomalous twins never flagged;
@@ -49,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from demo.analysis.fault_figures import FaultFigures, fault_figures
 from demo.analysis.stats import Rate, Spread, rate_json, spread, wilson
 from demo.run.episode import METHODS
 from demo.run.records import OUTCOMES, EpisodePair, JobRecord, grid_point_order, overrides_key
@@ -123,6 +126,7 @@ class ScenarioSummary:
     unfamiliar_stops: int = 0
     unfamiliar_stop: Rate | None = None
     unfamiliar_causes: Mapping[str, int] = field(default_factory=dict)
+    faults: FaultFigures | None = None
 
     @property
     def prevention_rate(self) -> float | None:
@@ -187,6 +191,8 @@ class ScenarioSummary:
             "sim_seconds": self.sim_seconds,
             "wall_seconds": self.wall_seconds,
         }
+        if self.faults is not None:
+            out["faults"] = self.faults.to_json()
         if self.overrides:
             out["overrides"] = dict(self.overrides)
         if self.crashed is not None:
@@ -333,7 +339,11 @@ def summarize(
     false_alarms = [
         p
         for p in nominal
-        if (p.closed.reaction_t is not None and p.closed.unfamiliar is None)
+        if (
+            p.closed.reaction_t is not None
+            and p.closed.unfamiliar is None
+            and p.closed.sensor_fault is None
+        )
         or (p.policy == "none" and p.closed.false_alarm)
     ]
     unfamiliar = [p for p in pairs if p.closed.unfamiliar is not None]
@@ -366,6 +376,7 @@ def summarize(
         wall_seconds=wall_seconds
         if wall_seconds is not None
         else sum(r.wall_seconds for r in runs),
+        faults=fault_figures(pairs),
         **_task_outcomes(pairs),
         **_oracle_figures(harm_bound),
         **_ponr_figures(harm_bound),

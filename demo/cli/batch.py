@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from demo.analysis.report import outcome_table, prevention_table
+from demo.analysis.report import fault_table, outcome_table, prevention_table
 from demo.analysis.summary import suite_table
 from demo.batch.suite import plan_jobs
 from demo.batch.sweep import format_sweep, grid, plan_sweep, plot_sweep
@@ -65,6 +65,9 @@ def _suite(args: argparse.Namespace) -> int:
         splits = ", ".join(sorted({split for _, split in planned}))
         print(prevention_table(table))
         print(f"\nTask outcomes\n{outcome_table(table)}")
+        faults = fault_table(table)
+        if faults is not None:
+            print(f"\nSensor faults\n{faults}")
         print(f"results: {results} ({splits} split)")
     print_goals([v for judged in verdicts.values() for v in judged], args.json)
     return 0

@@ -12,13 +12,14 @@ import copy
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from demo.config.loader import ConfigError, from_dict, from_registered, load_yaml
+from demo.config.loader import ConfigError, Registered, from_dict, from_registered, load_yaml
 from demo.config.seeds import SEED_MAX, Split
 from demo.config.task import TaskDefinition, load_task
 from detectors import fusion_names
 from detectors.shipped import shipped_dir
+from detectors.vlm import RECOMMENDED_FRAME_PERIODS
 from robots.config import (
     CameraConfig,
     ControllerConfig,
@@ -29,6 +30,7 @@ from robots.config import (
     WorldConfig,
     check_divides,
 )
+from robots.faults import FAULT_TYPES
 from robots.registry import world_type
 from skills.supervisor import SupervisorConfig
 
@@ -74,13 +76,14 @@ class MonitorSettings:
     tie_order: tuple[ExpertName, ...] = field(
         default=("vlm", "gmr"), metadata={"doc": "who wins a confidence tie (paper: VLM)"}
     )
-    max_frame_age: float | None = field(
-        default=None,
+    max_frame_age: float | Literal["auto"] | None = field(
+        default="auto",
         metadata={
             "min": 0.0,
             "exclusive_min": True,
-            "doc": "s a VLM verdict may hold without a new frame before the VLM abstains and "
-            "the decision says it is stale (null: no limit; about 3 camera periods is a good "
+            "doc": "s a camera may go without a frame, or a frame may be old, before the VLM "
+            "abstains and the decision names a camera fault (auto: 3 camera periods, e.g. "
+            "0.24 s at 12.5 Hz: two frames lost still hold, a third is a fault; null: no "
             "limit)",
         },
     )
@@ -171,6 +174,14 @@ class Scenario:
             "registered": True,
         },
     )
+    faults: tuple[Annotated[object, Registered(FAULT_TYPES)], ...] = field(
+        default=(),
+        metadata={
+            "doc": "sensor faults, each a mapping with type: (robots/faults.py: camera_drop, "
+            "camera_freeze, camera_delay, wrench_spikes, wrench_drift, wrench_saturation, "
+            "late_tick), drawn per episode from a stream of their own; combine with any anomaly"
+        },
+    )
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     descriptions: Mapping[str, str] = field(
@@ -238,7 +249,7 @@ def load_scenario_and_task(
     source = str(path)
     data = apply_overrides(load_yaml(path), overrides, source)
     anomaly = data.pop("anomaly", None)
-    scenario = from_dict(Scenario, data, source)
+    scenario = _with_frame_age(from_dict(Scenario, data, source))
     task = load_task(scenario.task, relative_to=Path(path)) if scenario.task else None
     if task is not None and scenario.descriptions:
         task = _with_descriptions(task, scenario.descriptions, source)
@@ -255,6 +266,16 @@ def load_scenario_and_task(
             source, "anomaly.skill", f"unknown skill {skill!r}; task {task.name} has {skills}"
         )
     return replace(scenario, anomaly=config), task
+
+
+def _with_frame_age(scenario: Scenario) -> Scenario:
+    """The scenario with ``monitor.max_frame_age: auto`` made a number of seconds: three of
+    its camera's periods (none without a camera)."""
+    if scenario.monitor.max_frame_age != "auto":
+        return scenario
+    periods = RECOMMENDED_FRAME_PERIODS
+    age = None if scenario.camera is None else periods * scenario.camera.period
+    return replace(scenario, monitor=replace(scenario.monitor, max_frame_age=age))
 
 
 def _with_descriptions(

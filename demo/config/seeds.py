@@ -12,6 +12,7 @@ evaluation set         ``[EVAL_SEED + scenario index, episode]``     ``eval --sp
                        (+ ``TEST_WORD`` with ``--split test``)
 training               ``(training.seed, stage, i[, j])``            ``moe-demo train``
 adaptation             ``[seed, run, ADAPT_WORD]``                   ``moe-demo adapt``
+sensor faults          the episode's words + ``[FAULT_WORD]``        a ``faults:`` section
 =====================  ===========================================  ==========================
 
 Why they never overlap: numpy's ``SeedSequence`` pads entropy to four 32-bit words with
@@ -24,6 +25,11 @@ exactly when their padded words are. The third word tells the streams apart:
 * the test stream's third word is ``TEST_WORD`` = 0x74657374 (ASCII ``test``, about 1.95e9),
   and the adaptation runs' ``ADAPT_WORD`` = 0x61646170 (ASCII ``adap``), which no other
   stream reaches: the runs that teach a new setup are never a dev or test episode.
+
+The sensor faults' draws have a fourth word, ``FAULT_WORD`` (ASCII ``flt!``), after the
+episode's three (dev's third word 0 written out): no other stream has a fourth word, so the
+faults never take a draw from the world's generator, and an episode with a fault has the world,
+the anomaly and the noise of the same episode without it.
 
 Seeds are kept below 2^31 (the scenario schema's ``seed`` maximum), so each is one word and
 no seed spills into the episode's word. ``tests/test_demo_seeds.py`` checks the padded words
@@ -40,6 +46,7 @@ Split = Literal["dev", "test"]
 SPLITS: tuple[Split, ...] = ("dev", "test")
 TEST_WORD = 0x74657374  # ASCII "test": a third entropy word no other stream uses
 ADAPT_WORD = 0x61646170  # ASCII "adap": the adaptation runs' third word
+FAULT_WORD = 0x666C7421  # ASCII "flt!": the sensor faults' fourth word
 SEED_MAX = 2**31 - 1  # one 32-bit word, so a seed never reaches the episode's word
 
 
@@ -56,6 +63,12 @@ def episode_entropy(seed: int, episode: int, split: Split = "dev") -> list[int]:
 def episode_generator(seed: int, episode: int, split: Split = "dev") -> np.random.Generator:
     """The one generator of an episode of a given seed and split."""
     return np.random.default_rng(episode_entropy(seed, episode, split))
+
+
+def fault_generator(seed: int, episode: int, split: Split = "dev") -> np.random.Generator:
+    """The generator of an episode's sensor faults (onsets, magnitudes, per-reading draws)."""
+    words = episode_entropy(seed, episode, split)
+    return np.random.default_rng(words + [0] * (3 - len(words)) + [FAULT_WORD])
 
 
 def adaptation_generator(seed: int, run: int) -> np.random.Generator:

@@ -23,6 +23,7 @@ from demo.run.records import EpisodeRecord
 from demo.run.rollout import Harness, RunInputs, build_rollout
 from demo.run.twin import TwinFork
 from detectors import majority_filter_per_skill
+from robots.faults import FaultySensors
 from robots.task_world import TaskWorld
 from skills.executor import Outcome
 
@@ -78,9 +79,11 @@ class _Ending:
     hazard_end: float | None
     success: bool
     sim_seconds: float
+    faults: tuple[dict, ...] = ()
 
     @classmethod
-    def of(cls, world: TaskWorld, outcome: Outcome) -> _Ending:
+    def of(cls, world: TaskWorld, outcome: Outcome, faults: FaultySensors | None) -> _Ending:
+        drawn = () if faults is None else faults.faults
         return cls(
             outcome=outcome,
             harm=world.harm(),
@@ -89,6 +92,9 @@ class _Ending:
             hazard_end=world.hazard_end_t(),
             success=world.success() and outcome.status == "success",
             sim_seconds=world.time,
+            faults=tuple(
+                {"type": f.type, "sensor": f.sensor, "start": f.start, "end": f.end} for f in drawn
+            ),
         )
 
 
@@ -132,8 +138,25 @@ def _record(
         retries=outcome.retries,
         reaction_expert=outcome.reaction_expert,
         unfamiliar=outcome.unfamiliar,
+        sensor_fault=outcome.sensor_fault,
+        faults=ending.faults,
+        fault_reports=_fault_reports(arrays),
         harm_onset_t=float(t[np.argmax(harmed_ticks)]) if harmed_ticks.any() else None,
     )
+
+
+def _fault_reports(arrays: dict[str, np.ndarray]) -> dict[str, list[float]]:
+    """Per sensor the monitor named failing, the ticks (s) at which each of its reports began
+    (the flag rising from 0 to 1)."""
+    t = arrays["t"]
+    reports = {}
+    for key, flags in arrays.items():
+        if key.startswith("sensor_fault/") and not key.endswith("_amount"):
+            named = flags > 0.5
+            rises = named & ~np.concatenate(([False], named[:-1]))
+            if rises.any():
+                reports[key.split("/", 1)[1]] = [float(v) for v in t[rises]]
+    return reports
 
 
 def run_episode(
@@ -177,7 +200,7 @@ def run_episode(
         arrays = rollout.recorder.arrays()
         if options.log_frames:
             arrays |= rollout.recorder.frame_arrays()
-        ending = _Ending.of(rollout.world, outcome)
+        ending = _Ending.of(rollout.world, outcome, rollout.recorder.faults)
     policy, wall = rollout.supervisor.type, time.perf_counter() - wall0
     if twin is not None and twin.in_child:
         policy, log_path, wall = "none", twin.log_path, twin.wall_seconds

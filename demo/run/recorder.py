@@ -16,6 +16,11 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
 * ``feature/GROUP``: each feature group, shape (T, n);
 * ``off_course/GROUP`` (0/1), for each group some tick marked off the course
   (``Observation.off_course``: a resumed skill's wait at its retreat pose);
+* with sensor faults in the scenario: ``fault/SENSOR`` (0/1, the ground truth: a fault of
+  :mod:`robots.faults` active on that sensor); where the monitor found a failing input:
+  ``moe/sensor_fault`` and ``moe/blind`` (0/1), ``sensor_fault/SENSOR`` (0/1) and
+  ``sensor_fault/SENSOR_amount`` (in the fault's unit,
+  :class:`detectors.sensor_health.SensorFault`; NaN where none);
 * ``pred/METHOD``: each method's filtered decision (added when the log is written);
 * with frames logged (``moe-demo run`` by default, ``suite --log-frames``): ``frames``
   (N, H, W, 3) uint8, every frame the monitor saw, and ``frame_tick`` (N,) the tick it
@@ -27,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from robots.faults import FAULT_SENSOR, FaultySensors
 from robots.task_world import TaskWorld
 from skills.executor import Tick
 
@@ -42,8 +48,15 @@ def executions(log: dict[str, np.ndarray]) -> np.ndarray:
 class EpisodeRecorder:
     """A post-tick hook that keeps every tick of an episode, for the ``.npz`` log."""
 
-    def __init__(self, world: TaskWorld, skills: list[str], keep_frames: bool = False):
+    def __init__(
+        self,
+        world: TaskWorld,
+        skills: list[str],
+        keep_frames: bool = False,
+        faults: FaultySensors | None = None,
+    ):
         self.world = world
+        self.faults = faults
         self.skills = skills
         self.keep_frames = keep_frames
         self.rows: list[dict[str, float]] = []
@@ -84,6 +97,16 @@ class EpisodeRecorder:
                     key = part.part.split(" ")[0]
                     row[f"{part.expert}/unfamiliar"] = 1.0
                     row[f"{part.expert}/unfamiliar_{key}"] = part.amount
+            if decision.sensor_faults or decision.blind:
+                row["moe/sensor_fault"] = float(decision.sensor_fault)
+                row["moe/blind"] = float(decision.blind)
+                for fault in decision.sensor_faults:
+                    row[f"sensor_fault/{fault.sensor}"] = 1.0
+                    row[f"sensor_fault/{fault.sensor}_amount"] = fault.amount
+        if self.faults is not None:
+            active = {f.sensor for f in self.faults.active(tick.t)}
+            for sensor in sorted(set(FAULT_SENSOR.values())):
+                row[f"fault/{sensor}"] = float(sensor in active)
         for key, value in self.world.log_values().items():
             row[f"world/{key}"] = float(value)
         for group in tick.observation.off_course:
@@ -97,7 +120,7 @@ class EpisodeRecorder:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Column arrays; a value missing at some ticks (an expert abstaining) is NaN there,
-        a flag (``off_course/``, ``.../unfamiliar``) 0."""
+        a flag (``off_course/``, ``.../unfamiliar``, sensor faults) 0."""
         keys = sorted({k for row in self.rows for k in row})
         out = {
             k: np.array([row.get(k, 0.0 if _is_flag(k) else np.nan) for row in self.rows])
@@ -119,4 +142,9 @@ class EpisodeRecorder:
 
 def _is_flag(key: str) -> bool:
     """A column that is 0 where a tick did not write it: off-course and unfamiliar flags."""
-    return key.startswith("off_course/") or key.endswith("/unfamiliar")
+    return (
+        key.startswith("off_course/")
+        or (key.startswith("sensor_fault/") and not key.endswith("_amount"))
+        or key.endswith("/unfamiliar")
+        or key in ("moe/sensor_fault", "moe/blind")
+    )

@@ -69,6 +69,12 @@ class EpisodeRecord:
     # What was new to the monitor when the first reaction was a stop on an unfamiliar setup
     # (detectors.competence), not an anomaly; None otherwise.
     unfamiliar: str | None = None
+    # The failing sensors when the first reaction was a stop on them; None otherwise.
+    sensor_fault: str | None = None
+    # The scenario's sensor faults as drawn (robots.faults): type, sensor, start and end (s).
+    faults: tuple[dict[str, Any], ...] = ()
+    # Per sensor the monitor named failing, the ticks (s) at which each of its reports began.
+    fault_reports: dict[str, list[float]] = field(default_factory=dict)
 
     @property
     def outcome(self) -> str:
@@ -100,13 +106,15 @@ class EpisodeRecord:
         # version 1 had no split (every run was on dev seeds); before recover, no retries;
         # records written before competence have no unfamiliar stops
         defaults = {"split": "dev", "retries": 0, "reaction_expert": None, "harm_onset_t": None}
-        data = defaults | {"unfamiliar": None} | data
+        data = defaults | {"unfamiliar": None, "sensor_fault": None} | data
+        data = {"faults": (), "fault_reports": {}} | data
         names = {f.name for f in fields(cls)}
         missing = sorted(names - set(data))
         if missing:
             raise RecordFormatError(f"episode record lacks {', '.join(missing)}")
         values = {k: data[k] for k in names}
         values["harm_figures"] = tuple(HarmFigure(**f) for f in data["harm_figures"])
+        values["faults"] = tuple(dict(f) for f in data["faults"])
         return cls(**values)
 
 

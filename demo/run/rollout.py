@@ -27,7 +27,7 @@ import torch
 
 from demo.config.loader import ConfigError
 from demo.config.scenario import MonitorSettings, Overrides, Scenario, load_scenario_and_task
-from demo.config.seeds import Split, episode_generator
+from demo.config.seeds import Split, episode_generator, fault_generator
 from demo.config.task import TaskDefinition
 from demo.errors import UserError
 from demo.run.models import TaskModels, load_models, models_dir
@@ -36,10 +36,12 @@ from demo.run.oracle import make_oracle
 from demo.run.presentation import PresentationCamera
 from demo.run.recorder import EpisodeRecorder
 from detectors import GMRExpert, Monitor, VLMExpert
+from robots.faults import FaultySensors, draw_faults, faults_of
 from robots.registry import world_type
 from robots.task_world import TaskWorld
 from skills.executor import ExecutorSettings, Outcome, PostTickHook, TaskExecutor
 from skills.library import expected_state_tables
+from skills.robot import Robot
 from skills.supervisor import SupervisorConfig, make_policy
 
 AUTO = "auto"  # camera_period: render only when a VLM expert or a frame recorder looks
@@ -240,7 +242,11 @@ def build_rollout(
     rng = harness.rng if harness.rng is not None else episode_rng(scenario, episode)
     world = build_world(scenario, task, rng)
     try:
-        return _assemble(scenario, task, models, world, supervisor, options, harness)
+        robot = world.robot
+        if scenario.faults:
+            frng = fault_generator(scenario.seed, episode, scenario.split)
+            robot = FaultySensors(robot, draw_faults(scenario.faults, frng), frng)
+        return _assemble(scenario, task, models, world, robot, supervisor, options, harness)
     except BaseException:
         world.close()
         raise
@@ -251,11 +257,13 @@ def _assemble(
     task: TaskDefinition,
     models: TaskModels,
     world: TaskWorld,
+    robot: Robot,
     supervisor: SupervisorConfig,
     options: RunOptions,
     harness: Harness,
 ) -> Rollout:
-    """The monitor, recorder, presentation camera and executor around a built world."""
+    """The monitor, recorder, presentation camera and executor around a built world, driving
+    ``robot`` (the world's, or it with the scenario's sensor faults)."""
     keep_frames = options.keeps_frames
     mon = build_monitor(scenario.monitor, task, models, world) if harness.monitor else None
     camera_period = harness.camera_period
@@ -263,7 +271,9 @@ def _assemble(
         looks = (mon is not None and "vlm" in scenario.monitor.experts) or keep_frames
         camera_period = scenario.camera.period if scenario.camera and looks else None
     recorder = (
-        EpisodeRecorder(world, [s.id for s in task.skills], keep_frames) if harness.record else None
+        EpisodeRecorder(world, [s.id for s in task.skills], keep_frames, faults_of(robot))
+        if harness.record
+        else None
     )
     presentation = (
         PresentationCamera.for_world(world, task.world.type, options.presentation_fps)
@@ -284,7 +294,7 @@ def _assemble(
         reperceive=world.reperceive,
     )
     executor = TaskExecutor(
-        world.robot,
+        robot,
         task.skills,
         models.dmps,
         mon,

@@ -5,7 +5,7 @@ robot (else the episode ends ``diverged``), then the monitor tick when one is du
 episode's time limit (after the tick: a tick at the limit is still made). A tick in the skill
 or settle phase whose decision is an anomaly is handed to the :class:`AnomalyResponse` (the
 supervisor's reaction), which runs its motion through this same loop; so is one whose decision
-is a confirmed unfamiliar setup.
+is a confirmed unfamiliar setup or names a failing sensor.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ class ControlLoop:
             return diverged
         if due:
             decision = self.ticker.tick(skill, progress, phase, q_ref).decision
-            acting = decision is not None and (decision.anomaly or decision.unfamiliar)
+            acting = decision is not None and (decision.state != "normal" or decision.blind)
             if phase in REACTING_PHASES and acting:
                 result = self.respond(self, skill, progress, decision, q_ref)
                 if result is not None:

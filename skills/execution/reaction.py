@@ -7,7 +7,8 @@ ticks go on in the reaction phase. After it, a recovering policy hands the skill
 tried again (an :class:`~skills.execution.reports.Interruption` with the interrupted setpoint in
 the object's frame, so a retry can follow a moved object); any other policy ends the episode
 ``halted`` after ``hold_time`` s at rest. An unfamiliar setup under ``on_unfamiliar: halt``
-stops as the halt policy does and ends the episode ``halted``.
+stops as the halt policy does and ends the episode ``halted``; so do failing sensors under
+``on_sensor_fault: halt``, or whenever they leave no expert that can judge.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 
 from detectors.competence import describe_all
 from detectors.contracts import Decision
+from detectors.sensor_health import describe_faults
 from skills.execution.control import ControlLoop, Result
 from skills.execution.reports import Interruption
 from skills.library import SkillDefinition
@@ -55,9 +57,15 @@ class Reactor:
         decision: Decision,
         q_ref: np.ndarray,
     ) -> Result:
-        """React to ``decision`` (an anomaly, else an unfamiliar setup) during ``skill`` at
-        ``progress``; None when the policy does nothing or the run goes on open loop."""
+        """React to ``decision`` (an anomaly, else failing sensors, else an unfamiliar setup)
+        during ``skill`` at ``progress``; None when the policy does nothing or the run goes on
+        open loop."""
         if not decision.anomaly:
+            halting = decision.blind or self.supervisor.on_sensor_fault == "halt"
+            if decision.sensor_faults and halting:
+                return self._sensor_fault(loop, skill, progress, decision, q_ref)
+            if not decision.unfamiliar:
+                return None
             return self._unfamiliar(loop, skill, progress, decision, q_ref)
         motion = self.policy.react(loop.robot, skill, loop.commander.setpoint)
         if motion is None:
@@ -94,24 +102,68 @@ class Reactor:
         a jerk-limited stop, then the end (``halted``, the unfamiliar parts in the reason);
         None when nothing is done (``continue``, the ``none`` policy, a branch gone open
         loop)."""
-        if self.supervisor.on_unfamiliar != "halt" or self.policy.name == "none":
+        if self.supervisor.on_unfamiliar != "halt":
             return None
-        if self._branched():
-            return None
-        motion = HaltPolicy(self.supervisor).react(loop.robot, skill, loop.commander.setpoint)
         withheld = [u for u in decision.unfamiliarities if u.withheld]
         parts = withheld or list(decision.unfamiliarities)
-        loop.tally.record_reaction(loop.robot.time(), parts[0].expert, describe_all(parts))
+        what = describe_all(parts)
+        return self._halt(
+            loop,
+            skill,
+            progress,
+            decision,
+            q_ref,
+            parts[0].expert,
+            f"halt on an unfamiliar setup: {what}",
+            unfamiliar=what,
+        )
+
+    def _sensor_fault(
+        self,
+        loop: ControlLoop,
+        skill: SkillDefinition,
+        progress: float,
+        decision: Decision,
+        q_ref: np.ndarray,
+    ) -> Result:
+        """React to failing sensors the supervisor halts on (``on_sensor_fault: halt``, or
+        none left that can judge): a jerk-limited stop, then the end (``halted``, the sensors
+        in the reason)."""
+        what = describe_faults(decision.sensor_faults)
+        why = "no expert left that can judge" if decision.blind else "a failing sensor"
+        return self._halt(
+            loop,
+            skill,
+            progress,
+            decision,
+            q_ref,
+            decision.sensor_faults[0].sensor,
+            f"halt on {why}: {what}",
+            sensor_fault=what,
+        )
+
+    def _halt(
+        self,
+        loop: ControlLoop,
+        skill: SkillDefinition,
+        progress: float,
+        decision: Decision,
+        q_ref: np.ndarray,
+        who: str,
+        reason: str,
+        unfamiliar: str | None = None,
+        sensor_fault: str | None = None,
+    ) -> Result:
+        """A jerk-limited stop and the end at rest, for a cause that a retry would meet again;
+        None under the ``none`` policy or where the run goes on open loop."""
+        if self.policy.name == "none" or self._branched():
+            return None
+        motion = HaltPolicy(self.supervisor).react(loop.robot, skill, loop.commander.setpoint)
+        loop.tally.record_reaction(loop.robot.time(), who, unfamiliar, sensor_fault)
         result = loop.follow(motion, skill, progress, "reaction", q_ref)
         if result is not None:
             return result
-        return loop.end_at_rest(
-            skill,
-            progress,
-            "halted",
-            f"halt on an unfamiliar setup: {describe_all(parts)}",
-            decision,
-        )
+        return loop.end_at_rest(skill, progress, "halted", reason, decision)
 
     def _branched(self) -> bool:
         """Whether the branch hook forked the run here (this branch then goes on open loop,

@@ -47,6 +47,9 @@ class Outcome:
     # The first reaction's unfamiliar parts (detectors.competence.describe_all) when it was a
     # stop on an unfamiliar setup, not on an anomaly; None otherwise.
     unfamiliar: str | None = None
+    # The failing sensors (detectors.sensor_health.describe_faults) when the first reaction
+    # was a stop on failing sensors; None otherwise.
+    sensor_fault: str | None = None
 
 
 @dataclass(frozen=True)
@@ -69,19 +72,28 @@ class EpisodeTally:
         reaction_expert: The expert that decided that reaction.
         retries: Retries the recover policy made, over all skills.
         unfamiliar: What was unfamiliar when that reaction was a stop on an unfamiliar setup.
+        sensor_fault: The failing sensors when that reaction was a stop on them.
     """
 
     reaction_t: float | None = None
     reaction_expert: str | None = None
     retries: int = 0
     unfamiliar: str | None = None
+    sensor_fault: str | None = None
 
-    def record_reaction(self, t: float, expert: str, unfamiliar: str | None = None) -> None:
+    def record_reaction(
+        self,
+        t: float,
+        expert: str,
+        unfamiliar: str | None = None,
+        sensor_fault: str | None = None,
+    ) -> None:
         """Note a reaction that starts at ``t`` s (``unfamiliar``: the parts, for a stop on an
-        unfamiliar setup); only the episode's first one is kept."""
+        unfamiliar setup; ``sensor_fault``: the sensors, for a stop on failing sensors); only
+        the episode's first one is kept."""
         if self.reaction_t is None:
             self.reaction_t, self.reaction_expert = t, expert
-            self.unfamiliar = unfamiliar
+            self.unfamiliar, self.sensor_fault = unfamiliar, sensor_fault
 
     def outcome(
         self, status: Status, reason: str, skill: str, t: float, decision: Decision | None = None
@@ -97,4 +109,5 @@ class EpisodeTally:
             retries=self.retries,
             reaction_expert=self.reaction_expert,
             unfamiliar=self.unfamiliar,
+            sensor_fault=self.sensor_fault,
         )

@@ -7,11 +7,15 @@ step on the :class:`~detectors.contracts.Observation`, the post-tick hooks (reco
 
 ``force_change``'s reference is the force read on the first tick of a try that begins at the
 skill's start (progress 0); a try resumed mid-skill keeps the reference of the try it resumes.
-The sensor is read on ticks only, so the reference is a reading like every other.
+The sensor is read on ticks only, so the reference is a reading like every other; one that the
+monitor names wrong (a stuck wrist axis, :attr:`~detectors.contracts.Decision.sensor_faults`)
+is replaced by the latest sound reading (or read again at the next tick), since every
+``force_change`` and the held weight of the try would carry its error.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Protocol
@@ -19,11 +23,16 @@ from typing import Protocol
 import numpy as np
 
 from detectors.contracts import Decision, Observation
+from detectors.sensor_health import HealthLimits
 from skills.execution.reports import Phase, Tick
 from skills.execution.settings import ExecutorSettings
 from skills.features import compute_features
 from skills.library import SkillDefinition
 from skills.robot import Robot
+
+# Ticks without a wrist fault after which a reading counts as sound: a stuck axis is named only
+# after this many ticks of it, so the readings before are not known sound until then.
+CONFIRM_TICKS = HealthLimits().stuck_ticks
 
 
 class MonitorLike(Protocol):
@@ -72,6 +81,10 @@ class MonitorTicker:
         self._next_frame_t = 0.0
         # Per skill, the wrist force when its current try began at progress 0 (N, base frame).
         self._force_at_start: dict[str, np.ndarray] = {}
+        # The latest wrist force known sound (N, base frame), and the readings since, not yet
+        # known to be (sound once CONFIRM_TICKS more ticks named no wrist fault).
+        self._last_sound_force: np.ndarray | None = None
+        self._unconfirmed: deque[np.ndarray] = deque(maxlen=CONFIRM_TICKS)
 
     def begin_execution(self, skill: SkillDefinition) -> None:
         """Start a new monitored execution of ``skill`` (the filter and expert state reset)."""
@@ -106,10 +119,15 @@ class MonitorTicker:
         t = robot.time()
         for hook in settings.hooks_pre:
             hook(skill.id, progress)
-        frame = None
+        frame = frame_t = None
         if settings.camera_period is not None and t + 1e-9 >= self._next_frame_t:
             frame = robot.render()
             self._next_frame_t = t + settings.camera_period
+            # A camera that timestamps its frames (robots.faults: a late one) says when this
+            # one was taken; otherwise it was taken now.
+            taken = getattr(robot, "frame_time", None)
+            frame_t = taken() if frame is not None and taken is not None else None
+        fresh_reference = skill.id not in self._force_at_start
         observation = Observation(
             t=t,
             skill=skill.id,
@@ -118,8 +136,18 @@ class MonitorTicker:
             features=self._features(skill, q_ref, progress),
             frame=frame,
             off_course=self.off_course,
+            frame_t=None if frame_t == t else frame_t,
         )
-        decision = self.monitor.step(observation) if self.monitor is not None else None
+        decision = self.last_decision
+        if self.monitor is not None and not self._held_back(t):
+            decision = self.monitor.step(observation)
+            wrong = [f for f in decision.sensor_faults if f.sensor == "wrist" and not f.held]
+            if fresh_reference and wrong:
+                self._replace_reference(skill)
+            elif wrong:
+                self._unconfirmed.clear()  # the readings before it may have been wrong too
+            else:
+                self._confirm(observation.features["force"])
         self.last_decision = decision
         tick = Tick(
             self.index,
@@ -136,6 +164,28 @@ class MonitorTicker:
         for hook in settings.hooks_post:
             hook(tick)
         return tick
+
+    def _confirm(self, force: np.ndarray) -> None:
+        """Keep ``force`` as a candidate: it counts as sound once :data:`CONFIRM_TICKS` later
+        ticks passed without a wrist fault (a stuck axis is named only after that many)."""
+        if len(self._unconfirmed) == self._unconfirmed.maxlen:
+            self._last_sound_force = self._unconfirmed[0]
+        self._unconfirmed.append(force.copy())
+
+    def _replace_reference(self, skill: SkillDefinition) -> None:
+        """A reference read from a wrist the monitor named wrong: the last sound reading
+        stands for it (the held weight does not change across a skill boundary), or, with none
+        yet, the next tick reads it again."""
+        if self._last_sound_force is not None:
+            self._force_at_start[skill.id] = self._last_sound_force.copy()
+        else:
+            self._force_at_start.pop(skill.id, None)
+
+    def _held_back(self, t: float) -> bool:
+        """Whether the monitor's step is held back at ``t`` (a late tick, robots.faults): the
+        last decision stands until it runs again."""
+        delayed = getattr(self.robot, "tick_delayed", None)
+        return delayed is not None and delayed(t)
 
     def _features(
         self, skill: SkillDefinition, q_ref: np.ndarray, progress: float

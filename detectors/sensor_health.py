@@ -1,0 +1,258 @@
+"""Sensor health: the monitor judges its own inputs before its experts judge the execution.
+
+An expert fed by a failing sensor gives a confident wrong answer: a frozen camera shows a scene
+that never changes, a saturated wrist a weight that never moves. :class:`SensorHealth` checks
+every observation against what a working sensor cannot do, and names the sensor and why
+(:class:`SensorFault`); the monitor then makes the experts fed by that sensor abstain
+(:attr:`Expert.sensors <detectors.monitor.Expert>`), so the others decide.
+
+The checks and the bound within which each reports (ticks at the monitor's rate):
+
+==========  ==================  =========================================================
+sensor      reason              the rule, and when it reports
+==========  ==================  =========================================================
+camera      ``no frame``        no frame for longer than ``max_frame_age`` s (since the
+                                execution began or since the last frame): at the first
+                                tick past the limit
+camera      ``stale frame``     a frame taken more than ``max_frame_age`` s before the
+                                tick that delivers it (``Observation.frame_t``): at once
+camera      ``frozen``          a frame equal to the last one, byte for byte, after the
+                                hand moved ``freeze_motion`` m (default 10 mm) or turned
+                                ``freeze_turn`` rad (default 0.05, 3 degrees) in the
+                                skill's frame (``pos_rel``, ``rot_rel``), or the skill
+                                advanced ``freeze_progress`` (default 0.1) since the image
+                                last changed in this execution (an image that has not
+                                changed yet, the arm out of view, is no evidence): at the
+                                first frame after that; it holds until a frame differs
+wrist       ``spike``           one reading ``spike_jump`` N (default 10 N) or more away
+                                from the readings before and after it, which agree within
+                                half that: one tick after the spike; named for ``hold`` s
+                                (``SensorFault.held``: the readings after it are sound,
+                                and the experts go on judging them)
+wrist       ``stuck``           a force axis reading the same value, bit for bit, on
+                                ``stuck_ticks`` ticks in a row (default 3) after it had
+                                varied: a noisy sensor never repeats itself, a saturated
+                                or stuck one does; at the last of those ticks, held while
+                                it repeats
+clock       ``late tick``       a tick more than ``late_factor`` (default 3) of the
+                                shortest tick interval of the execution after the one
+                                before: at that tick (a report: no expert abstains)
+==========  ==================  =========================================================
+
+A slow drift of the wrist's bias is not among them: one sensor cannot tell a bias that grows
+from a force that grows; what tells them apart is a second estimate of the same force (a
+Panda's joint torques), which the observation does not carry. A drift is judged as any force
+is, by the GMR (docs/faults.md).
+
+A sensor is the same sensor from one skill execution to the next, so the checks carry their
+readings over a ``reset`` (a camera frozen, or a wrist saturated, at a skill's end is so at the
+next one's start); only the camera's "no frame" counts from the execution's start. A tick
+earlier than the last one begins a new episode and forgets every reading. Units: s, m, rad, N.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from detectors.contracts import Observation
+
+# The sensors an expert can be fed by (Expert.sensors).
+SENSORS = ("camera", "wrist", "clock")
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A failing input at one tick.
+
+    Attributes:
+        sensor: ``camera``, ``wrist`` or ``clock``.
+        reason: What is wrong (the rule's name in the module docstring).
+        amount: How much, in ``unit`` (the age, the motion, the jump, the stuck value, the
+            lateness).
+        unit: ``s``, ``mm moved``, ``deg turned``, ``% of the skill`` or ``N``.
+        held: The fault was found in an earlier reading and is held for a while (a spike's
+            ``hold``): this tick's reading may be sound. False: this tick's reading is wrong.
+    """
+
+    sensor: str
+    reason: str
+    amount: float
+    unit: str
+    held: bool = False
+
+    def describe(self) -> str:
+        """One phrase, e.g. ``"camera frozen (hand moved 14 mm)"``."""
+        return f"{self.sensor} {self.reason} ({self.amount:.3g} {self.unit})"
+
+
+def describe_faults(faults: tuple[SensorFault, ...]) -> str:
+    """The faults as one phrase, each sensor once."""
+    seen: dict[str, SensorFault] = {}
+    for fault in faults:
+        seen.setdefault(fault.sensor, fault)
+    return "; ".join(f.describe() for f in seen.values())
+
+
+@dataclass(frozen=True)
+class HealthLimits:
+    """The thresholds of the checks (see the module docstring).
+
+    Attributes:
+        max_frame_age: s a camera may go without a frame, or a frame may be old; None: the
+            camera's age is not checked.
+        freeze_motion: m of hand motion after which an unchanged image is a frozen camera.
+        freeze_turn: rad of hand rotation after which an unchanged image is a frozen camera.
+        freeze_progress: skill progress after which an unchanged image is a frozen camera (a
+            grasped object moves with the hand, which then does not move in its frame).
+        spike_jump: N, the least jump of a wrist spike.
+        stuck_ticks: ticks of a force axis repeating its value that make it stuck.
+        hold: s a wrist spike keeps the wrist named (the next spikes are likely near).
+        late_factor: a tick interval above this multiple of the shortest is a late tick.
+    """
+
+    max_frame_age: float | None = None
+    freeze_motion: float = 0.01
+    freeze_turn: float = 0.05
+    freeze_progress: float = 0.1
+    spike_jump: float = 10.0
+    stuck_ticks: int = 3
+    hold: float = 0.5
+    late_factor: float = 3.0
+
+
+class SensorHealth:
+    """Checks each observation's sensors (see the module docstring)."""
+
+    def __init__(self, limits: HealthLimits = HealthLimits()) -> None:
+        self.limits = limits
+        self._forget()
+
+    def reset(self) -> None:
+        """A new skill execution: the camera's "no frame" counts from its first tick, and the
+        hand's motion from its first frame (the skill's frame is another object's)."""
+        self._start_t = None
+        self._at_change = None
+
+    def _forget(self) -> None:
+        """A new episode: forget every reading."""
+        self._start_t: float | None = None
+        self._last_t: float | None = None
+        self._min_dt = math.inf
+        self._frame_t: float | None = None  # capture time (s) of the latest frame
+        self._frame: np.ndarray | None = None
+        # (hand pose in the skill's frame, progress) when the image last changed; None until
+        # it has changed in this execution
+        self._at_change: tuple | None = None
+        self._frozen: SensorFault | None = None
+        self._forces: list[np.ndarray] = []  # the last three force readings, N
+        self._spike_until = -math.inf
+        self._spike: SensorFault | None = None
+        self._repeats = np.zeros(3, int)
+        self._varied = np.zeros(3, bool)
+
+    def check(self, obs: Observation) -> tuple[SensorFault, ...]:
+        """The faults of this tick's inputs (empty: every sensor looks sound)."""
+        faults: list[SensorFault] = []
+        if self._last_t is not None and obs.t < self._last_t:
+            self._forget()
+        if self._start_t is None:
+            self._start_t = obs.t
+        faults += self._clock(obs.t)
+        faults += self._camera(obs)
+        if "force" in obs.features:
+            faults += self._wrist(obs.t, np.asarray(obs.features["force"], float))
+        return tuple(faults)
+
+    def _clock(self, t: float) -> list[SensorFault]:
+        faults = []
+        if self._last_t is not None:
+            dt = t - self._last_t
+            if math.isfinite(self._min_dt) and dt > self.limits.late_factor * self._min_dt:
+                faults.append(SensorFault("clock", "late tick", dt - self._min_dt, "s"))
+            if dt > 0.0:
+                self._min_dt = min(self._min_dt, dt)
+        self._last_t = t
+        return faults
+
+    def _camera(self, obs: Observation) -> list[SensorFault]:
+        limit = self.limits.max_frame_age
+        if obs.frame is None:
+            if self._frozen is not None:
+                return [self._frozen]
+            since = self._frame_t if self._frame_t is not None else self._start_t
+            if limit is not None and obs.t - since > limit:
+                return [SensorFault("camera", "no frame", obs.t - since, "s")]
+            return []
+        taken = obs.t if obs.frame_t is None else float(obs.frame_t)
+        self._frame_t = taken
+        pose = _hand_pose(obs)
+        seen = self._frame is not None
+        same = seen and np.array_equal(obs.frame, self._frame)
+        self._frame = obs.frame
+        if seen and not same:
+            # The image changed: the camera shows this execution's motion, and a frozen one
+            # is told by an unchanged image from here on.
+            self._frozen, self._at_change = None, (pose, float(obs.progress))
+        elif same and self._at_change is not None and self._frozen is None:
+            self._frozen = self._frozen_after(self._at_change, pose, float(obs.progress))
+        if self._frozen is not None:
+            return [self._frozen]
+        if limit is not None and obs.t - taken > limit:
+            return [SensorFault("camera", "stale frame", obs.t - taken, "s")]
+        return []
+
+    def _frozen_after(
+        self, at_change: tuple, pose: tuple | None, progress: float
+    ) -> SensorFault | None:
+        """The frozen-camera fault if the hand moved, turned, or the skill advanced enough
+        since the image last changed (``at_change``: the hand's pose and the progress then)."""
+        before, progress_before = at_change
+        limits = self.limits
+        if pose is not None and before is not None:
+            moved = float(np.linalg.norm(pose[0] - before[0]))
+            turned = float(np.linalg.norm(pose[1] - before[1]))
+            if moved >= limits.freeze_motion:
+                return SensorFault("camera", "frozen", 1000.0 * moved, "mm moved")
+            if turned >= limits.freeze_turn:
+                return SensorFault("camera", "frozen", float(np.degrees(turned)), "deg turned")
+        advanced = progress - progress_before
+        if advanced >= limits.freeze_progress:
+            return SensorFault("camera", "frozen", 100.0 * advanced, "% of the skill")
+        return None
+
+    def _wrist(self, t: float, force: np.ndarray) -> list[SensorFault]:
+        faults = []
+        forces = self._forces
+        if forces:
+            same = force == forces[-1]
+            self._varied |= ~same
+            self._repeats = np.where(same, self._repeats + 1, 0)
+        forces.append(force.copy())
+        del forces[:-3]
+        if len(forces) == 3:
+            before, suspect, after = forces
+            jump = float(np.linalg.norm(suspect - before))
+            if (
+                jump >= self.limits.spike_jump
+                and np.linalg.norm(after - before) <= 0.5 * self.limits.spike_jump
+            ):
+                self._spike = SensorFault("wrist", "spike", jump, "N", held=True)
+                self._spike_until = t + self.limits.hold
+        if self._spike is not None and t <= self._spike_until + 1e-9:
+            faults.append(self._spike)
+        stuck = self._varied & (self._repeats + 1 >= self.limits.stuck_ticks)
+        if stuck.any():
+            axis = int(np.argmax(stuck))
+            faults.append(SensorFault("wrist", f"stuck on {'xyz'[axis]}", float(force[axis]), "N"))
+        return faults
+
+
+def _hand_pose(obs: Observation) -> tuple[np.ndarray, np.ndarray] | None:
+    """The hand's position (m) and rotation vector (rad) in the skill's frame, if observed."""
+    pos, rot = obs.features.get("pos_rel"), obs.features.get("rot_rel")
+    if pos is None or rot is None:
+        return None
+    return np.asarray(pos, float), np.asarray(rot, float)

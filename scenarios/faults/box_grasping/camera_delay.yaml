@@ -1,0 +1,7 @@
+# Nominal box grasping with a sensor fault: frames arrive 0.3-0.5 s late for 1-3 s, from 2-8 s
+# (the four skills run from 0 to about 11.5 s). Faults: docs/faults.md.
+extends: ../../box_grasping/nominal.yaml
+name: box_grasping_camera_delay
+faults:
+  - type: camera_delay
+    onset: [2.0, 8.0]

@@ -1,0 +1,7 @@
+# Locked slides with a sensor fault on top (camera_drop, from 2-8 s): prevented where the sensor
+# that decides remains. Faults: docs/faults.md.
+extends: ../../box_grasping/slides_locked.yaml
+name: box_grasping_slides_locked_camera_drop
+faults:
+  - type: camera_drop
+    onset: [2.0, 8.0]

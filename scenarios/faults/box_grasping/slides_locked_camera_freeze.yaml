@@ -1,0 +1,7 @@
+# Locked slides with a sensor fault on top (camera_freeze, from 2-8 s): prevented where the sensor
+# that decides remains. Faults: docs/faults.md.
+extends: ../../box_grasping/slides_locked.yaml
+name: box_grasping_slides_locked_camera_freeze
+faults:
+  - type: camera_freeze
+    onset: [2.0, 8.0]

@@ -1,0 +1,7 @@
+# Locked slides with a sensor fault on top (wrench_saturation, from 2-8 s): prevented where the sensor
+# that decides remains. Faults: docs/faults.md.
+extends: ../../box_grasping/slides_locked.yaml
+name: box_grasping_slides_locked_wrench_saturation
+faults:
+  - type: wrench_saturation
+    onset: [2.0, 8.0]

@@ -1,0 +1,7 @@
+# Nominal box grasping with a sensor fault: the wrist's bias grows 0.5-2 N/s for 1-3 s, from 2-8 s
+# (the four skills run from 0 to about 11.5 s). Faults: docs/faults.md.
+extends: ../../box_grasping/nominal.yaml
+name: box_grasping_wrench_drift
+faults:
+  - type: wrench_drift
+    onset: [2.0, 8.0]

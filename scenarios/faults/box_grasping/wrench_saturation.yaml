@@ -1,0 +1,7 @@
+# Nominal box grasping with a sensor fault: each wrist force axis clipped to 1-2 N for 1-3 s, from 2-8 s
+# (the four skills run from 0 to about 11.5 s). Faults: docs/faults.md.
+extends: ../../box_grasping/nominal.yaml
+name: box_grasping_wrench_saturation
+faults:
+  - type: wrench_saturation
+    onset: [2.0, 8.0]

@@ -1,0 +1,7 @@
+# A nominal pour with a sensor fault: the camera repeats one image for 1-3 s, from 3-8 s
+# (the pour runs from about 3.4 s to 27 s). Faults: docs/faults.md.
+extends: ../../pouring/nominal.yaml
+name: pouring_camera_freeze
+faults:
+  - type: camera_freeze
+    onset: [3.0, 8.0]

@@ -1,0 +1,7 @@
+# The glass moved anomaly with a sensor fault on top (wrench_spikes, from 3-8 s): prevented where the
+# sensor that decides remains. Faults: docs/faults.md.
+extends: ../../pouring/glass_moved.yaml
+name: pouring_glass_moved_wrench_spikes
+faults:
+  - type: wrench_spikes
+    onset: [3.0, 8.0]

@@ -1,0 +1,7 @@
+# A nominal pour with a sensor fault: the monitor's ticks stop for 0.2-0.5 s, from 3-8 s
+# (the pour runs from about 3.4 s to 27 s). Faults: docs/faults.md.
+extends: ../../pouring/nominal.yaml
+name: pouring_late_tick
+faults:
+  - type: late_tick
+    onset: [3.0, 8.0]

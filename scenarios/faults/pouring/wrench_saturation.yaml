@@ -1,0 +1,7 @@
+# A nominal pour with a sensor fault: each wrist force axis clipped to 1-2 N for 1-3 s, from 3-8 s
+# (the pour runs from about 3.4 s to 27 s). Faults: docs/faults.md.
+extends: ../../pouring/nominal.yaml
+name: pouring_wrench_saturation
+faults:
+  - type: wrench_saturation
+    onset: [3.0, 8.0]

@@ -1,0 +1,7 @@
+# A nominal pour with a sensor fault: single wrist readings off by 20-60 N, 3 a second, for 1-3 s, from 3-8 s
+# (the pour runs from about 3.4 s to 27 s). Faults: docs/faults.md.
+extends: ../../pouring/nominal.yaml
+name: pouring_wrench_spikes
+faults:
+  - type: wrench_spikes
+    onset: [3.0, 8.0]
