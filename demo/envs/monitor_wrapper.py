@@ -11,7 +11,8 @@ words), and ``decision``, the last tick's (None in a step without a tick).
 With a reaction (``halt`` or ``retreat``; default the scenario's supervisor policy, ``none``
 watching only), a confirmed anomaly in the skill or settle phase replaces the policy's actions
 by the supervisor's motion and hold (:mod:`demo.envs.reaction`); so does a confirmed unfamiliar
-setup with the scenario's ``on_unfamiliar: halt`` (a halt). The episode then ends as the
+setup with the scenario's ``on_unfamiliar: halt`` (a halt), and failing sensors with
+``on_sensor_fault: halt`` or none left that can judge (a halt). The episode then ends as the
 project's records end: ``terminated``, ``info["status"] == "halted"``, the reason as the
 executor words it. ``recover`` (retry the skill) is the executor's alone: use ``moe-demo run``.
 """
@@ -28,6 +29,7 @@ from demo.run.models import TaskModels, load_models, models_dir
 from demo.run.rollout import build_monitor
 from detectors.competence import describe_all
 from detectors.contracts import Decision
+from detectors.sensor_health import describe_faults
 from skills.execution.control import REACTING_PHASES
 
 POLICIES = ("none", *REACTIONS)
@@ -43,6 +45,8 @@ def decision_info(decision: Decision) -> dict[str, Any]:
         "state": decision.state,
         "unfamiliar": bool(decision.unfamiliar),
         "unfamiliarities": [u.describe() for u in decision.unfamiliarities],
+        "sensor_faults": [f.describe() for f in decision.sensor_faults],
+        "blind": bool(decision.blind),
     }
 
 
@@ -132,25 +136,38 @@ class MonitorWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.monitor.step(observation_of(tick))
 
     def _acts_on(self, decision: Decision) -> bool:
-        """Whether the supervisor reacts to ``decision``: an anomaly, or an unfamiliar setup
-        under ``on_unfamiliar: halt``; never under ``none``."""
+        """Whether the supervisor reacts to ``decision``: an anomaly, failing sensors under
+        ``on_sensor_fault: halt`` or with no expert left that can judge, or an unfamiliar
+        setup under ``on_unfamiliar: halt``; never under ``none``."""
         if self.policy == "none":
             return False
-        unfamiliar_stops = self.scenario.supervisor.on_unfamiliar == "halt"
-        return decision.anomaly or (decision.unfamiliar and unfamiliar_stops)
+        return decision.anomaly or self._sensor_stop(decision) or self._unfamiliar_stop(decision)
+
+    def _sensor_stop(self, decision: Decision) -> bool:
+        halting = self.scenario.supervisor.on_sensor_fault == "halt" or decision.blind
+        return bool(decision.sensor_faults) and halting
+
+    def _unfamiliar_stop(self, decision: Decision) -> bool:
+        return decision.unfamiliar and self.scenario.supervisor.on_unfamiliar == "halt"
 
     def _begin(self, obs: dict[str, Any], tick: dict[str, Any], decision: Decision) -> None:
         """Start the reaction to ``decision`` from the step's last setpoint."""
         base = self.env.unwrapped
         period = base.control_steps_per_action * base.control_period
         supervisor = self.scenario.supervisor
+        sensor_fault = None
         if decision.anomaly:
             kind, unfamiliar, expert = self.policy, None, decision.expert
             self._reason = f"{self.policy} on an anomaly flagged by {decision.expert}"
+        elif self._sensor_stop(decision):
+            sensor_fault = describe_faults(decision.sensor_faults)
+            why = "no expert left that can judge" if decision.blind else "a failing sensor"
+            kind, unfamiliar, expert = "halt", None, decision.sensor_faults[0].sensor
+            self._reason = f"halt on {why}: {sensor_fault}"
         else:
             withheld = [u for u in decision.unfamiliarities if u.withheld]
             parts = withheld or list(decision.unfamiliarities)
             kind, unfamiliar, expert = "halt", describe_all(parts), parts[0].expert
             self._reason = f"halt on an unfamiliar setup: {unfamiliar}"
         self._reaction = Reaction(kind, base.skill, obs, supervisor, period)
-        base.begin_reaction(expert, unfamiliar)
+        base.begin_reaction(expert, unfamiliar, sensor_fault)

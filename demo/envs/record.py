@@ -39,6 +39,7 @@ from demo.run.recorder import EpisodeRecorder
 from demo.run.records import EpisodePair, EpisodeRecord, JobRecord, append_record
 from demo.run.rollout import RunInputs
 from demo.run.runner import log_stem
+from robots.faults import faults_of
 
 
 class RecordEpisodes(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -86,7 +87,10 @@ class RecordEpisodes(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        self._recorder = EpisodeRecorder(None, self.env.unwrapped.skill_ids, self.log_frames)
+        base = self.env.unwrapped
+        self._recorder = EpisodeRecorder(
+            None, base.skill_ids, self.log_frames, faults_of(base.robot)
+        )
         self._wall0 = time.perf_counter()
         return obs, info
 
@@ -115,7 +119,7 @@ class RecordEpisodes(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self.log_frames:
             arrays |= self._recorder.frame_arrays()
         preds = filtered_predictions(arrays, inputs.scenario.monitor.window)
-        ending = Ending.of(base.world, base.outcome)
+        ending = Ending.of(base.world, base.outcome, faults_of(base.robot))
         record = episode_record(inputs, base.episode, policy, ending, arrays, preds, wall)
         stem = log_stem(inputs, base.episode)
         if self.log_dir is not None:

@@ -42,7 +42,7 @@ from demo.envs.spaces import ARM_JOINTS, action_space, observation_space, parse_
 from demo.envs.ticks import tick_info
 from demo.run.presentation import PresentationCamera
 from demo.run.recorder import WorldState
-from demo.run.rollout import build_world, episode_rng, load_inputs
+from demo.run.rollout import build_world, episode_rng, load_inputs, with_sensor_faults
 from skills.execution.control import ControlLoop
 from skills.execution.reports import Outcome, Phase, Tick
 from skills.execution.setpoint import SetpointCommander
@@ -132,6 +132,7 @@ class TaskEnv(gym.Env):
         self.action_space = action_space()
         self.observation_space = observation_space(self.objects, self.frame_shape)
         self.world = None
+        self.robot = None  # the world's robot as the ticks read it (with sensor faults)
         self.outcome: Outcome | None = None
         self.seed_value = self.scenario.seed
         self.episode = -1
@@ -156,7 +157,8 @@ class TaskEnv(gym.Env):
         self.close()
         scenario = replace(self.scenario, seed=self.seed_value)
         self.world = build_world(scenario, self.task, episode_rng(scenario, self.episode))
-        robot = self.world.robot
+        # What the monitor's ticks read: the world's robot, with the scenario's sensor faults.
+        robot = self.robot = with_sensor_faults(scenario, self.episode, self.world.robot)
         settings = ExecutorSettings(
             control_steps_per_tick=scenario.rates.control_steps_per_monitor,
             camera_period=self.camera_period,
@@ -251,12 +253,15 @@ class TaskEnv(gym.Env):
         self.phase, self.progress = "settle", 1.0
         self._settle_steps = round(SETTLE_TIME / self.control_period)
 
-    def begin_reaction(self, expert: str, unfamiliar: str | None = None) -> None:
+    def begin_reaction(
+        self, expert: str, unfamiliar: str | None = None, sensor_fault: str | None = None
+    ) -> None:
         """A supervisor takes over (a wrapper's reaction): the ticks from now on are in the
         ``reaction`` phase at the present progress, and the episode's record notes the first
         reaction's time and the expert that decided it (``unfamiliar``: the parts, for a stop
-        on an unfamiliar setup). ``next_skill`` is ignored from now on."""
-        self._loop.tally.record_reaction(self.world.robot.time(), expert, unfamiliar)
+        on an unfamiliar setup; ``sensor_fault``: the sensors, for a stop on failing ones).
+        ``next_skill`` is ignored from now on."""
+        self._loop.tally.record_reaction(self.world.robot.time(), expert, unfamiliar, sensor_fault)
         self.phase = "reaction"
 
     def end(self, status: str, reason: str) -> dict[str, Any]:

@@ -23,7 +23,8 @@ from skills.execution.reports import Tick
 def tick_info(tick: Tick, state: WorldState) -> dict[str, Any]:
     """One tick as plain values: when (``t`` s), what ran (``skill``, ``progress``, ``phase``,
     ``attempt``, ``execution``: the monitored execution it belongs to), what the monitor is to
-    see (``description``, ``features``, ``frame`` or None, ``off_course``) and the world then
+    see (``description``, ``features``, ``frame`` or None, ``frame_t``, ``off_course``) and the
+    world then
     (``ground_truth``, ``harmed``, ``world``: its log values)."""
     obs = tick.observation
     return {
@@ -37,6 +38,7 @@ def tick_info(tick: Tick, state: WorldState) -> dict[str, Any]:
         "description": obs.description,
         "features": {g: np.array(v, dtype=float) for g, v in obs.features.items()},
         "frame": None if obs.frame is None else obs.frame.copy(),
+        "frame_t": obs.frame_t,
         "off_course": tuple(obs.off_course),
         "ground_truth": bool(state.ground_truth),
         "harmed": bool(state.harmed),
@@ -54,6 +56,7 @@ def observation_of(info: dict[str, Any]) -> Observation:
         features=info["features"],
         frame=info["frame"],
         off_course=info["off_course"],
+        frame_t=info.get("frame_t"),
     )
 
 
