@@ -98,6 +98,13 @@ class RobotConfig:
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_q: tuple[float, ...] = field(default=PANDA_READY_Q, metadata={"length": 7})
     finger_width: float = field(default=0.04, metadata={"min": 0.0, "max": 0.08, "doc": "m"})
+    reflexes: bool = field(
+        default=True,
+        metadata={
+            "doc": "stop the arm (status reflex, counted as harm) when a joint crosses the "
+            "Panda datasheet's position or velocity limits (robots/reflexes.py)"
+        },
+    )
     passive_joints: tuple[str, ...] = field(
         default=(),
         metadata={

@@ -18,6 +18,7 @@ from robots.config import CameraConfig, ControllerConfig, RobotConfig, SensorsCo
 from robots.disturbance import ExternalForce, apply_forces
 from robots.impedance import CartesianImpedanceController
 from robots.panda import Panda
+from robots.reflexes import Reflex, ReflexGuard
 from robots.world import World
 from robots.wrench import WristSensor
 
@@ -76,6 +77,7 @@ class PandaSim:
             if camera
             else None
         )
+        self._reflexes = ReflexGuard() if self.panda.config.reflexes else None
         self.objects: dict[str, int] = {}
         self.disturbances: list[ExternalForce] = []
         self.applied_force = np.zeros(3)  # N, the disturbance acting now (ground truth)
@@ -179,6 +181,8 @@ class PandaSim:
     def step(self) -> None:
         panda = self.panda
         q, dq = panda.joint_state_lists()
+        if self._reflexes is not None:
+            self._reflexes.check(q, dq, self.world.time)
         pos, quat, twist = self._tcp_floats()
         position_d, orientation_d, twist_d = self._setpoint
         # Floats throughout: the controller and PyBullet take them without conversion.
@@ -214,6 +218,11 @@ class PandaSim:
         return self.camera.render()
 
     # --- beyond the protocol --------------------------------------------------------------
+    def reflex(self) -> Reflex | None:
+        """The reflex that stopped the arm (a joint past the datasheet's limits at the start
+        of a control step, :mod:`robots.reflexes`), or None."""
+        return None if self._reflexes is None else self._reflexes.tripped
+
     def add_step_hook(self, hook: StepHook) -> None:
         """Call ``hook(t)`` after every physics step (t in s)."""
         self._hooks.append(hook)

@@ -329,3 +329,14 @@ def test_a_force_reference_read_from_a_stuck_wrist_is_read_again():
     sound = monitor.observations[3]
     assert weights[3] == pytest.approx(-float(sound.features["force"][2]))  # N
     assert weights[-1] == weights[3] != weights[0]
+
+
+def test_a_reflex_ends_the_episode_there_and_says_which_joint():
+    from robots.reflexes import Reflex
+
+    robot = _robot()
+    tripped = Reflex(4, "velocity", 2.3, 2.175, 0.4)
+    robot.reflex = lambda: tripped if robot.time() >= 0.4 else None
+    outcome = _executor(robot, ScriptedMonitor(), policy="retreat").run()
+    assert outcome.status == "reflex" and outcome.t == pytest.approx(0.4)
+    assert outcome.reason == "reflex: joint 4 velocity 2.3 rad/s beyond 2.175 at 0.40 s"

@@ -92,6 +92,10 @@ def prevention_table(summaries: Sequence[ScenarioSummary]) -> str:
             causes = ", ".join(f"{k} {v}" for k, v in s.unfamiliar_causes.items())
             row.append(f"{s.unfamiliar_stops}" + (f" ({causes})" if causes else ""))
         extra_header.append("unfamiliar stops (cause)")
+    if any(any(s.reflexes) for s in summaries):  # a joint past its limits stopped the arm
+        for row, s in zip(rows, summaries, strict=True):
+            row.append(f"{s.reflexes[0]} / {s.reflexes[1]}")
+        extra_header.append("reflexes open / closed")
     if any(s.has_ponr for s in summaries):  # suite --ponr
         for row, s in zip(rows, summaries, strict=True):
             row += [

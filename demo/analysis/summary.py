@@ -14,6 +14,8 @@ Definitions (docs/design.md, "Metrics"):
   (:mod:`detectors.competence`: the monitor was never taught the object or scene), counted
   apart from false alarms and from anomalies; ``unfamiliar_stop`` the rate over the
   non-anomalous pairs, ``unfamiliar_causes`` how often each expert's part was the cause;
+* ``reflexes``: runs a reflex stopped (a joint past the Panda's limits, counted as harm),
+  open-loop twins and closed loop;
 * ``faults``: with sensor faults drawn, or a sensor named failing, how the monitor met them
   (:mod:`demo.analysis.fault_figures`); a stop on failing sensors is not a false alarm;
 * ``detection_delay_s``: per method, the mean over anomalous twins of (first filtered alarm -
@@ -127,6 +129,7 @@ class ScenarioSummary:
     unfamiliar_stop: Rate | None = None
     unfamiliar_causes: Mapping[str, int] = field(default_factory=dict)
     faults: FaultFigures | None = None
+    reflexes: tuple[int, int] = (0, 0)  # runs a reflex stopped: open-loop twins, closed loop
 
     @property
     def prevention_rate(self) -> float | None:
@@ -188,6 +191,7 @@ class ScenarioSummary:
             "harm": {name: vars(h).copy() for name, h in self.harm.items()},
             "hazard_stop_s": _hazard_json(self.hazard_stop_s),
             "diverged": self.diverged,
+            "reflexes": {"open": self.reflexes[0], "closed": self.reflexes[1]},
             "sim_seconds": self.sim_seconds,
             "wall_seconds": self.wall_seconds,
         }
@@ -372,6 +376,10 @@ def summarize(
         harm=_harm(pairs),
         hazard_stop_s=_hazard_stop_s(pairs),
         diverged=sum(p.closed.status == "diverged" for p in pairs),
+        reflexes=(
+            sum(p.open.status == "reflex" for p in pairs),
+            sum(p.closed.status == "reflex" for p in pairs),
+        ),
         sim_seconds=sum(r.sim_seconds for r in runs),
         wall_seconds=wall_seconds
         if wall_seconds is not None

@@ -18,8 +18,9 @@ from demo.run.records import read_records
 
 def _facts(args: argparse.Namespace) -> int:
     results = Path(args.results)
-    if not results.exists():
-        raise UserError(f"{results}: no such results file (moe-demo suite --results writes one)")
+    if not results.is_file():
+        what = "a directory, not a results file" if results.is_dir() else "no such results file"
+        raise UserError(f"{results}: {what} (moe-demo suite --results writes one)")
     by_scenario = defaultdict(list)
     for record in read_records(results):
         if not record.crashed and (not args.scenario or record.scenario in args.scenario):

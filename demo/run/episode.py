@@ -88,7 +88,8 @@ class _Ending:
             outcome=outcome,
             harm=world.harm(),
             figures=world.harm_figures(),
-            harmed=world.harmed(),
+            # A reflex stopped the arm past a joint limit: harm, whatever the world's figures.
+            harmed=world.harmed() or outcome.status == "reflex",
             hazard_end=world.hazard_end_t(),
             success=world.success() and outcome.status == "success",
             sim_seconds=world.time,

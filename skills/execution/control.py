@@ -1,11 +1,12 @@
 """The control loop: one control step at a time under the present setpoint, ticks when due.
 
 Every control step: ``robot.step``, then a check that the TCP state is finite and near the
-robot (else the episode ends ``diverged``), then the monitor tick when one is due, then the
-episode's time limit (after the tick: a tick at the limit is still made). A tick in the skill
-or settle phase whose decision is an anomaly is handed to the :class:`AnomalyResponse` (the
-supervisor's reaction), which runs its motion through this same loop; so is one whose decision
-is a confirmed unfamiliar setup or names a failing sensor.
+robot (else the episode ends ``diverged``) and that no reflex stopped the arm (a joint past
+its limits, :mod:`robots.reflexes`: the episode ends ``reflex``), then the monitor tick when
+one is due, then the episode's time limit (after the tick: a tick at the limit is still
+made). A tick in the skill or settle phase whose decision is an anomaly is handed to the
+:class:`AnomalyResponse` (the supervisor's reaction), which runs its motion through this same
+loop; so is one whose decision is a confirmed unfamiliar setup or names a failing sensor.
 """
 
 from __future__ import annotations
@@ -76,6 +77,8 @@ class ControlLoop:
         self.hold_time = hold_time
         self.time_limit = time_limit
         self.tally = EpisodeTally()
+        # A robot with reflexes says which stopped it (robots.reflexes); others have none.
+        self._reflex = getattr(robot, "reflex", None)
 
     def outcome(self, status: Status, reason: str, skill: str, **kw) -> Outcome:
         """An episode's end now (or at ``t``), with the tally."""
@@ -94,6 +97,9 @@ class ControlLoop:
         diverged = self._check_finite(skill)
         if diverged is not None:
             return diverged
+        reflex = self._reflex() if self._reflex is not None else None
+        if reflex is not None:
+            return self.outcome("reflex", f"reflex: {reflex.describe()}", skill.id, t=reflex.t)
         if due:
             decision = self.ticker.tick(skill, progress, phase, q_ref).decision
             acting = decision is not None and (decision.state != "normal" or decision.blind)

@@ -11,7 +11,7 @@ import numpy as np
 
 from detectors.contracts import Decision, Observation
 
-Status = Literal["success", "halted", "aborted", "timeout", "diverged"]
+Status = Literal["success", "halted", "aborted", "timeout", "diverged", "reflex"]
 # skill: a DMP runs; reaction: the supervisor's motion and hold; settle: the hold after the last
 # skill; recovery: the move to a retry's start and the wait for the monitor's all-clear.
 Phase = Literal["skill", "reaction", "settle", "recovery"]
