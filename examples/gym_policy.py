@@ -11,6 +11,11 @@ episode spills; with ``--offset 0`` the pour is the correct one and nothing stop
     python examples/gym_policy.py --policy none   # watched only: it spills
     python examples/gym_policy.py --offset 0      # the correct pour, not stopped
 
+With ``--episodes N`` it measures: N episodes of the seed stream (``--split test``, from
+``--first-episode``), each run under the reaction and watched only; it prints how many of the
+spills the monitor prevented, and with ``--offset 0`` how many correct pours it stopped, each
+with its 95 % Wilson interval.
+
 The scene is ``scenarios/pouring/nominal.yaml`` (no anomaly of its own): the error is the
 policy's alone.
 """
@@ -23,6 +28,8 @@ import gymnasium as gym
 import numpy as np
 
 import demo.envs  # noqa: F401  (registers MoEDemo/Pouring-v0)
+from demo.analysis.report import rate_text
+from demo.analysis.stats import wilson
 from demo.envs.dmp_policy import DMPPolicy
 from demo.envs.monitor_wrapper import MonitorWrapper
 
@@ -38,11 +45,17 @@ def overshooting(policy, offset: float):
     return act
 
 
-def run(offset: float = 0.08, policy: str = "retreat", seed: int | None = None) -> dict:
+def run(
+    offset: float = 0.08,
+    policy: str = "retreat",
+    seed: int | None = None,
+    split: str | None = None,
+    episode: int = 0,
+) -> dict:
     """One episode of the pouring nominal scene under the monitor; what happened."""
-    env = MonitorWrapper(gym.make("MoEDemo/Pouring-v0"), policy=policy)
+    env = MonitorWrapper(gym.make("MoEDemo/Pouring-v0", split=split), policy=policy)
     act = overshooting(DMPPolicy.for_env(env), offset)
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"episode": episode})
     first_alarm = None  # (t s, skill, expert) of the first confirmed anomaly
     while True:
         obs, _, terminated, truncated, info = env.step(act(obs, info))
@@ -57,8 +70,24 @@ def run(offset: float = 0.08, policy: str = "retreat", seed: int | None = None) 
         "reason": info["reason"],
         "first_alarm": first_alarm,
         "spilled_ml": info["harm"]["spilled_ml"],
+        "harmed": info["harmed"],
         "success": info["success"],
     }
+
+
+def measure(args: argparse.Namespace) -> None:
+    """Prevention (and stops) over ``args.episodes`` episodes, each beside its watched twin."""
+    bound = prevented = stopped = 0
+    for episode in range(args.first_episode, args.first_episode + args.episodes):
+        closed = run(args.offset, args.policy, args.seed, args.split, episode)
+        watched = run(args.offset, "none", args.seed, args.split, episode)
+        stopped += closed["status"] == "halted"
+        if watched["harmed"]:
+            bound += 1
+            prevented += not closed["harmed"]
+    where = f"{args.split or 'dev'} split, episodes {args.first_episode} on, offset {args.offset} m"
+    print(f"spills prevented: {rate_text(wilson(prevented, bound))} ({where})")
+    print(f"runs stopped: {rate_text(wilson(stopped, args.episodes))}")
 
 
 def main() -> None:
@@ -66,8 +95,14 @@ def main() -> None:
     parser.add_argument("--offset", type=float, default=0.08, help="m the glass is misplaced")
     parser.add_argument("--policy", default="retreat", help="none, halt or retreat")
     parser.add_argument("--seed", type=int, help="the scenario's seed, else its own")
+    parser.add_argument("--episodes", type=int, help="measure over this many episodes")
+    parser.add_argument("--first-episode", type=int, default=0, help="the first of them")
+    parser.add_argument("--split", choices=("dev", "test"), help="seed stream (default dev)")
     args = parser.parse_args()
-    result = run(args.offset, args.policy, args.seed)
+    if args.episodes:
+        measure(args)
+        return
+    result = run(args.offset, args.policy, args.seed, args.split)
     alarm = result["first_alarm"]
     said = "no alarm" if alarm is None else f"alarm at {alarm[0]:.2f} s in {alarm[1]} ({alarm[2]})"
     print(f"{said}; {result['status']}: {result['reason']}")
