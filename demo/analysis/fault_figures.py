@@ -7,7 +7,7 @@ ended is one *fault*:
   tick from the fault's start to :data:`REPORT_SLACK_S` after its end; ``report_delay`` the
   spread of (first such report - fault start), s;
 * ``false_reports``: runs in which the monitor named a sensor at a tick outside every window
-  of a fault on it (with the same slack): a sound sensor called failing;
+  of a fault on it, or of a late tick (with the same slack): a sound sensor called failing;
 * ``sensor_fault_stops``: runs the supervisor halted on failing sensors
   (``on_sensor_fault: halt``, or no expert left that can judge), apart from false alarms.
 
@@ -78,10 +78,14 @@ def _report_delay(run: EpisodeRecord, fault: dict) -> float | None:
 
 
 def _falsely_reported(run: EpisodeRecord) -> bool:
-    """Whether some report began outside every window of a fault on its sensor."""
+    """Whether some report began outside every window of a fault on its sensor (a late tick
+    counts for every sensor: the monitor saw none of them meanwhile, its camera's frames
+    included)."""
     for sensor, times in run.fault_reports.items():
         windows = [
-            (f["start"], f["end"] + REPORT_SLACK_S) for f in run.faults if f["sensor"] == sensor
+            (f["start"], f["end"] + REPORT_SLACK_S)
+            for f in run.faults
+            if f["sensor"] in (sensor, "clock")
         ]
         if any(not any(lo <= t <= hi for lo, hi in windows) for t in times):
             return True
