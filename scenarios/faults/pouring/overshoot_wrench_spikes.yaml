@@ -1,7 +1,8 @@
-# The overshoot anomaly with a sensor fault on top (wrench_spikes, from 3-8 s): prevented where the
-# sensor that decides remains. Faults: docs/faults.md.
+# The overshoot with a sensor fault on top (wrench_spikes), early: from 0-1 s, while the overshoot
+# shows in the approach (1.1-1.5 s in). Prevented where the sensor that decides remains.
+# Faults: docs/faults.md.
 extends: ../../pouring/overshoot.yaml
 name: pouring_overshoot_wrench_spikes
 faults:
   - type: wrench_spikes
-    onset: [3.0, 8.0]
+    onset: [0.0, 1.0]
