@@ -1,7 +1,12 @@
 """Episodes in worker processes with a progress bar: the one pool the CLI commands share.
 
-Workers are spawned (not forked: PyBullet and torch state must not be copied) and run torch on
-one thread each, so that W workers use W cores.
+Workers start clean (never forked from the caller: its PyBullet and torch state must not be
+copied) and run torch on one thread each, so that W workers use W cores. Where the platform
+has fork servers (POSIX), one fresh server process imports the job function's module (torch,
+PyBullet, the project: about two seconds of CPU) once per command, and each worker is a fork of
+that server, in which nothing has run yet: W workers cost one import instead of W side by side,
+a replacement for a dead worker starts in milliseconds, and the workers share the server's
+imported pages. Elsewhere they are spawned.
 
 A worker can die without a word: the kernel's out-of-memory killer sends it SIGKILL, and the
 job it ran goes with it. A ``multiprocessing.Pool`` then waits for that job's result for ever.
@@ -14,6 +19,8 @@ that job: the job runs again in a new worker, and is given up if its worker dies
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import sys
 from collections import Counter, deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -38,6 +45,14 @@ def single_threaded() -> None:
     """Worker initialiser: the pool is the parallelism, not torch's intra-op threads."""
 
     torch.set_num_threads(1)
+
+
+def _start_worker(environment: dict[str, str]) -> None:
+    """Worker initialiser: the caller's environment as it is now (a fork server's copy is the
+    one of its start), then torch on one thread."""
+    os.environ.clear()
+    os.environ.update(environment)
+    single_threaded()
 
 
 def parallel_map(
@@ -77,9 +92,34 @@ def parallel_map(
                 turn += 1
 
 
-def _worker() -> ProcessPoolExecutor:
-    """One spawned worker process running one job at a time."""
-    return ProcessPoolExecutor(1, mp.get_context("spawn"), initializer=single_threaded)
+def _context(preload: str) -> mp.context.BaseContext:
+    """Where workers start from: a fork server that has imported ``preload`` (the job
+    function's module), or spawned processes where there are no fork servers. The server is
+    started once per process; its preload is the one of the first map that starts it."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    context = mp.get_context("forkserver")
+    context.set_forkserver_preload([preload])
+    return context
+
+
+def stop_fork_server() -> None:
+    """End this process's fork server, if one runs (the next map starts a new one): for a
+    benchmark that times each suite as a fresh command would run it, start-up included. (The
+    standard library stops its server only in its own tests, through a private method.)"""
+    forkserver = sys.modules.get("multiprocessing.forkserver")  # imported once one started
+    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+    if stop is not None:
+        stop()
+
+
+def _worker(fn: Callable[[Any], Any]) -> ProcessPoolExecutor:
+    """One worker process, started clean (see the module docstring), running one job at a
+    time."""
+    module = getattr(fn, "__module__", None)
+    # A script's own function comes with its script, which each worker imports anyway.
+    context = _context(__name__ if module in (None, "__main__") else module)
+    return ProcessPoolExecutor(1, context, initializer=_start_worker, initargs=(dict(os.environ),))
 
 
 def _stop(worker: ProcessPoolExecutor) -> None:
@@ -99,7 +139,7 @@ def _run_in_workers(
 ) -> Iterator[tuple[int, Any]]:
     """Yield (index, ``fn(job)``) as jobs finish; a job whose worker died is rerun in a new
     one, and given up (``on_lost`` or :class:`WorkerLost`) when it has died twice."""
-    slots = [_worker() for _ in range(workers)]
+    slots = [_worker(fn) for _ in range(workers)]
     todo = deque(enumerate(jobs))
     running: dict[Future, tuple[int, int]] = {}  # future -> (slot, job index)
     deaths: Counter[int] = Counter()
@@ -117,7 +157,7 @@ def _run_in_workers(
                     result = future.result()
                 except BrokenProcessPool:  # its process died: so did the job it ran
                     _stop(slots[slot])
-                    slots[slot] = _worker()
+                    slots[slot] = _worker(fn)
                     deaths[index] += 1
                     if deaths[index] < DEATHS_TO_GIVE_UP:
                         todo.appendleft((index, jobs[index]))

@@ -13,7 +13,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +21,11 @@ import numpy as np
 from demo.batch.suite import plan_jobs, run_jobs
 from demo.bench.controller_checks import bench_control
 from demo.bench.profiling import format_profile, profile_episode
+from demo.bench.scaling import measure_scaling, scaling_block
 from demo.config.loader import resolve_config_path
 from demo.config.scenario import Scenario
 from demo.errors import UserError
-from demo.run.episode import run_episode
+from demo.parallel import stop_fork_server
 from demo.run.rollout import Harness, Rollout, RunInputs, build_rollout, load_inputs
 from detectors import bench as dbench
 
@@ -33,25 +34,78 @@ class BenchmarkError(UserError):
     """A benchmark measured nothing, or a figure is not a finite number."""
 
 
-def check_measured(figures: dict) -> dict:
-    """``figures`` if each counted something and every number is finite.
+# Figures that count what was timed (frames, steps, runs, jobs, simulated seconds, profiled
+# functions): 0 or less means the benchmark saw nothing of what it names.
+COUNTS = (
+    "frames",
+    "arm_frames",
+    "repeats",
+    "steps",
+    "sim_seconds",
+    "suite_jobs",
+    "profiled_functions",
+    "suite_runs",
+)
+
+
+def check_measured(figures: dict, row: str = "") -> dict:
+    """``figures`` if each count is above zero and every number in them is finite.
+
+    Nested dicts and lists (a profile's parts, the GMR grid, spreads) are checked too.
 
     Raises:
-        BenchmarkError: Naming the figure that measured nothing (a count of 0) or is NaN or
-            infinite: a benchmark that timed nothing must fail, not print NaN.
+        BenchmarkError: Naming the figure that measured nothing (a count of 0), is NaN or
+            infinite, or the row whose figures are empty: a benchmark that timed nothing must
+            fail, not print NaN.
     """
-    for name, value in figures.items():
-        if name in COUNTS and value == 0:
-            raise BenchmarkError(f"bench: {name} is 0: the benchmark timed nothing")
-        numbers = value if isinstance(value, list) else [value]
-        for number in numbers:
-            if isinstance(number, float) and not math.isfinite(number):
-                raise BenchmarkError(f"bench: {name} is {value}: nothing was measured for it")
+    where = f"bench {row}: " if row else "bench: "
+    if not figures:
+        raise BenchmarkError(f"{where}no figures: the benchmark measured nothing")
+    _check(figures, where, "")
     return figures
 
 
-# Figures that count what was timed: 0 means the benchmark saw nothing.
-COUNTS = ("frames", "repeats")
+def _check(value: object, where: str, name: str) -> None:
+    """Raise :class:`BenchmarkError` on a count <= 0 or a non-finite number in ``value``."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if key in COUNTS and isinstance(item, int | float) and not item > 0:
+                raise BenchmarkError(f"{where}{key} is {item}: the benchmark timed nothing")
+            _check(item, where, f"{name}.{key}" if name else str(key))
+    elif isinstance(value, list | tuple):
+        for item in value:
+            _check(item, where, name)
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise BenchmarkError(f"{where}{name} is {value}: nothing was measured for it")
+
+
+@dataclass(frozen=True)
+class BenchSizes:
+    """How much each benchmark measures. The defaults give the published figures; tiny sizes
+    (a test's) run every row in seconds.
+
+    Attributes:
+        repeats: Interleaved repeats of each compared pair (ratios: the median per-pair ratio
+            and its spread [min, max]).
+        control_steps: Physics steps per control measurement.
+        episode_seconds: Simulated s per timed episode (None: the whole episode).
+        arm_frames: Start-scene frames per arm in the decimated / full-mesh comparison.
+        suite_episodes: Episodes per suite-throughput run (at least 2, so both workers run).
+    """
+
+    repeats: int = 3
+    control_steps: int = 5000
+    episode_seconds: float | None = None
+    arm_frames: int = 40
+    suite_episodes: int = 4
+
+    def __post_init__(self) -> None:
+        if self.repeats < 1 or self.control_steps < 1 or self.arm_frames < 1:
+            raise BenchmarkError("bench: repeats, steps and frames must be at least 1")
+        if self.suite_episodes < 2:
+            raise BenchmarkError("bench: --suite-episodes must be at least 2 (two workers)")
+        if self.episode_seconds is not None and not self.episode_seconds > 0.0:
+            raise BenchmarkError("bench: --seconds must be above 0")
 
 
 def _open_loop(
@@ -60,32 +114,28 @@ def _open_loop(
     monitor: bool = True,
     scenario: Scenario | None = None,
     seconds: float | None = None,
+    record: bool = False,
 ) -> Rollout:
-    """An unrecorded open-loop rollout of ``scenario`` (default the inputs'), with or without
-    its monitor, ending after ``seconds`` of simulated time if given: what the speed figures
-    time."""
-    harness = Harness(monitor=monitor, record=False, time_limit=seconds)
+    """An open-loop rollout of ``scenario`` (default the inputs'), with or without its monitor
+    and its per-tick recorder, ending after ``seconds`` of simulated time if given: what the
+    speed figures time."""
+    harness = Harness(monitor=monitor, record=record, time_limit=seconds)
     scenario = scenario or inputs.scenario
     return build_rollout(
         scenario, inputs.task, inputs.models, episode, policy="none", harness=harness
     )
 
 
-def _monitored_rtf(inputs: RunInputs, episode: int = 0) -> float:
-    """Sim seconds per wall second of one episode, open loop, with the scenario's monitor and
-    camera (the production settings; open loop so that every run lasts the whole task)."""
-
-    t = time.perf_counter()
-    result, _, _ = run_episode(inputs, episode, policy="none")
-    return result.sim_seconds / (time.perf_counter() - t)
-
-
-def _bare_rtf(inputs: RunInputs, episode: int = 0) -> float:
-    """Sim seconds per wall second of the same episode with no monitor and no recorder."""
-    with _open_loop(inputs, episode, monitor=False) as rollout:
+def _rtf(inputs: RunInputs, monitor: bool, seconds: float | None, episode: int = 0) -> float:
+    """Sim seconds per wall second of one open-loop episode (open loop so that every run lasts
+    the whole task): with ``monitor`` the scenario's monitor, camera and per-tick recorder (the
+    production settings), else neither monitor nor recorder. Both time the loop alone, not
+    the world's construction."""
+    with _open_loop(inputs, episode, monitor=monitor, seconds=seconds, record=monitor) as rollout:
         t = time.perf_counter()
         rollout.run()
-        return rollout.world.time / (time.perf_counter() - t)
+        wall = time.perf_counter() - t
+        return rollout.world.time / wall
 
 
 def _median_and_spread(name: str, values: list[float]) -> dict:
@@ -93,21 +143,33 @@ def _median_and_spread(name: str, values: list[float]) -> dict:
     return {name: float(np.median(values)), f"{name}_spread": [min(values), max(values)]}
 
 
-def _closed_loop(inputs: RunInputs, repeats: int = 3) -> dict:
-    """Sim seconds per wall second of an episode with the full monitor and without one,
-    ``repeats`` times each, interleaved (with, without, with, ...) so that a noisy neighbour
-    slows both alike: medians, their spreads, and the median of the per-pair ratios."""
-    with_monitor, without = [], []
+def _interleaved(names: tuple[str, str], ratio: str, runs: tuple, repeats: int) -> dict:
+    """Run the two measurements ``runs`` alternately ``repeats`` times (a, b, a, b, ...), so a
+    noisy neighbour slows both alike: each one's median and spread, and the median and spread
+    of the per-pair ratio b / a."""
+    a_values, b_values = [], []
     for _ in range(repeats):
-        with_monitor.append(_monitored_rtf(inputs))
-        without.append(_bare_rtf(inputs))
-    ratios = [b / w for b, w in zip(without, with_monitor, strict=True)]
+        a_values.append(runs[0]())
+        b_values.append(runs[1]())
+    ratios = [b / a for a, b in zip(a_values, b_values, strict=True)]
     return {
-        **_median_and_spread("closed_loop_rtf", with_monitor),
-        **_median_and_spread("no_monitor_rtf", without),
-        **_median_and_spread("monitor_overhead_ratio", ratios),
-        "repeats": repeats,
+        **_median_and_spread(names[0], a_values),
+        **_median_and_spread(names[1], b_values),
+        **_median_and_spread(ratio, ratios),
     }
+
+
+def _closed_loop(inputs: RunInputs, sizes: BenchSizes = BenchSizes()) -> dict:
+    """Sim seconds per wall second of an episode with the full monitor and without one,
+    interleaved: medians, their spreads, and the median per-pair ratio (without / with)."""
+    seconds = sizes.episode_seconds
+    figures = _interleaved(
+        ("closed_loop_rtf", "no_monitor_rtf"),
+        "monitor_overhead_ratio",
+        (lambda: _rtf(inputs, True, seconds), lambda: _rtf(inputs, False, seconds)),
+        sizes.repeats,
+    )
+    return {**figures, "repeats": sizes.repeats}
 
 
 class _Timed:
@@ -143,14 +205,20 @@ def _time_model(model: object) -> _Timed:
 
 
 def frame_cost(inputs: RunInputs, episode: int = 0, seconds: float | None = None) -> dict:
-    """ms per camera frame over one open-loop episode (or its first ``seconds``) with the
-    scenario's production settings: rendering (the liquid's markers included) and the VLM's
-    inference, medians over the episode's frames (the arm's share of the picture changes
-    along the task)."""
+    """ms per 80x80 camera frame (the scenario's size) over one open-loop episode (or its first
+    ``seconds``) with the scenario's production settings: rendering (the liquid's markers
+    included) and the VLM's inference, medians over the episode's frames (the arm's share of
+    the picture changes along the task).
+
+    Raises:
+        BenchmarkError: The scenario's monitor has no VLM expert (no frame to time).
+    """
 
     with _open_loop(inputs, episode, seconds=seconds) as rollout:
         if rollout.monitor is None or "vlm" not in rollout.monitor.experts:
-            return {}
+            raise BenchmarkError(
+                f"bench frame: scenario {inputs.scenario.name} has no VLM expert: no frame to time"
+            )
         robot, model = rollout.world.robot, rollout.monitor.experts["vlm"].model
         render = robot.render = _Timed(robot.render)
         vlm = _time_model(model)
@@ -168,12 +236,15 @@ def frame_cost(inputs: RunInputs, episode: int = 0, seconds: float | None = None
         camera.render = render_both
         rollout.run()
     n = min(len(render.seconds), len(vlm.seconds))
+    if n == 0:  # the loop drew no frame through the timed calls: say so, never a NaN median
+        return {"frames": 0}
     # A frame's render without the whole-scene copy, which each frame timed apart
     render_ms = 1e3 * (np.array(render.seconds[:n]) - np.array(whole.seconds[:n]))
     vlm_ms = 1e3 * np.array(vlm.seconds[:n])
     kept_ms, whole_ms = (1e3 * float(np.median(t.seconds)) for t in (production, whole))
     return {
         "frames": n,
+        "frame_height_width": [camera.config.height, camera.config.width],
         "render_ms_per_frame": float(np.median(render_ms)),
         "vlm_ms_per_frame_in_loop": float(np.median(vlm_ms)),
         "render_plus_vlm_ms_per_frame": float(np.median(render_ms + vlm_ms)),
@@ -186,28 +257,28 @@ def frame_cost(inputs: RunInputs, episode: int = 0, seconds: float | None = None
 
 def _arm_render_ab(inputs: RunInputs, frames: int = 40) -> dict:
     """ms per frame of the scenario's start scene with the decimated arm and with the full
-    meshes (``robot.visual``), rendered alternately in one process: the ratio holds on a noisy
-    machine. The start scene, not an episode: both arms must show the same picture."""
+    meshes (``robot.visual``), rendered alternately in one process, and the median and spread
+    of the per-frame ratios: the ratio holds on a noisy machine. The start scene, not an
+    episode: both arms must show the same picture."""
 
     def rollout(scenario):
         return _open_loop(inputs, 0, monitor=False, scenario=scenario)
 
+    def timed(robot) -> float:
+        t = time.perf_counter()
+        robot.render()
+        return 1e3 * (time.perf_counter() - t)
+
     with rollout(inputs.scenario) as decimated:
         full_robot = replace(decimated.world.robot.panda.config, visual="full")
         with rollout(replace(inputs.scenario, robot=full_robot)) as full:
-            robots = {"decimated": decimated.world.robot, "full": full.world.robot}
-            times: dict[str, list[float]] = {name: [] for name in robots}
-            for _ in range(frames):
-                for name, robot in robots.items():
-                    t = time.perf_counter()
-                    robot.render()
-                    times[name].append(time.perf_counter() - t)
-    ms = {name: 1e3 * float(np.median(v)) for name, v in times.items()}
-    return {
-        "start_scene_render_ms_decimated_arm": ms["decimated"],
-        "start_scene_render_ms_full_arm": ms["full"],
-        "full_to_decimated_render_ratio": ms["full"] / ms["decimated"],
-    }
+            figures = _interleaved(
+                ("start_scene_render_ms_decimated_arm", "start_scene_render_ms_full_arm"),
+                "full_to_decimated_render_ratio",
+                (lambda: timed(decimated.world.robot), lambda: timed(full.world.robot)),
+                frames,
+            )
+    return {**figures, "arm_frames": frames}
 
 
 BUSY_SECONDS = 300.0  # s: the busy neighbours end by themselves after this, whatever happens
@@ -235,59 +306,93 @@ class BusyNeighbours:
             p.wait()
 
 
-def _closed_loop_busy(inputs: RunInputs) -> dict:
-    """The closed loop's speed beside two busy processes, against idle, in the same run."""
-    idle = _monitored_rtf(inputs)
-    with BusyNeighbours(2):
-        busy = _monitored_rtf(inputs)
-    return {
-        "closed_loop_rtf_idle": idle,
-        "closed_loop_rtf_two_busy": busy,
-        "busy_to_idle_ratio": busy / idle,
-    }
+def _closed_loop_busy(inputs: RunInputs, sizes: BenchSizes = BenchSizes()) -> dict:
+    """The closed loop's speed beside two busy processes against idle, interleaved (idle, busy,
+    idle, ...): medians, spreads and the median per-pair ratio busy / idle."""
+    seconds = sizes.episode_seconds
 
+    def busy() -> float:
+        with BusyNeighbours(2):
+            return _rtf(inputs, True, seconds)
 
-def _suite_throughput(scenario_path: Path, episodes: int) -> dict:
-
-    out = {}
-    for workers in (1, 2):
-        with tempfile.TemporaryDirectory() as tmp:
-            jobs = plan_jobs([str(scenario_path)], episodes, "none")
-            t = time.perf_counter()
-            for _ in run_jobs(jobs, Path(tmp) / "r.jsonl", workers, progress=False):
-                pass
-            out[f"suite_episodes_per_min_{workers}"] = len(jobs) / (time.perf_counter() - t) * 60
-    out["suite_speedup_2_workers"] = (
-        out["suite_episodes_per_min_2"] / out["suite_episodes_per_min_1"]
+    figures = _interleaved(
+        ("closed_loop_rtf_idle", "closed_loop_rtf_two_busy"),
+        "busy_to_idle_ratio",
+        (lambda: _rtf(inputs, True, seconds), busy),
+        sizes.repeats,
     )
-    return out
+    return {**figures, "repeats": sizes.repeats}
+
+
+def _suite_rate(scenario_path: Path, episodes: int, workers: int) -> float:
+    """Episodes per minute of one ``suite`` run of ``episodes`` open-loop pairs on ``workers``
+    worker processes (one: in this process, as ``moe-demo suite --workers 1`` runs), start-up
+    of the workers and the results file included."""
+    stop_fork_server()  # each run starts its workers as a new command would
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = plan_jobs([str(scenario_path)], episodes, "none")
+        t = time.perf_counter()
+        done = sum(1 for _ in run_jobs(jobs, Path(tmp) / "r.jsonl", workers, progress=False))
+        return done / (time.perf_counter() - t) * 60
+
+
+def _suite_throughput(scenario_path: Path, sizes: BenchSizes = BenchSizes()) -> dict:
+    """Suite throughput on one and two workers, interleaved: episodes per minute and the
+    median per-pair speed-up of two workers over one."""
+    episodes = sizes.suite_episodes
+    figures = _interleaved(
+        ("suite_episodes_per_min_1", "suite_episodes_per_min_2"),
+        "suite_speedup_2_workers",
+        (
+            lambda: _suite_rate(scenario_path, episodes, 1),
+            lambda: _suite_rate(scenario_path, episodes, 2),
+        ),
+        sizes.repeats,
+    )
+    return {**figures, "suite_jobs": episodes, "suite_repeats": sizes.repeats}
 
 
 # What ``bench`` measures.
-BENCHMARKS = ("all", "control", "closed_loop", "frame", "busy", "profile")
+BENCHMARKS = ("all", "control", "closed_loop", "frame", "busy", "suite", "scaling", "profile")
 
 
 def run_bench(
-    what: str = "all", scenario: str = "pouring/nominal.yaml", suite_episodes: int = 4
+    what: str = "all", scenario: str = "pouring/nominal.yaml", sizes: BenchSizes = BenchSizes()
 ) -> dict:
-    """The figures of ``what``: ``control``, ``closed_loop`` (sim seconds per wall second of the
-    scenario's episodes with and without the monitor), ``frame`` (render and VLM ms per camera
-    frame), ``busy`` (the closed loop idle and beside two busy processes) or ``all``."""
+    """The figures of ``what`` (:data:`BENCHMARKS`; docs/performance.md lists each one's), each
+    checked by :func:`check_measured`.
 
+    Raises:
+        BenchmarkError: A figure measured nothing or is not a finite number.
+    """
+    if what not in BENCHMARKS:
+        raise UserError(f"unknown benchmark {what!r}; valid: {', '.join(BENCHMARKS)}")
+    return check_measured(_figures(what, scenario, sizes), what)
+
+
+def _figures(what: str, scenario: str, sizes: BenchSizes) -> dict:
+    """The unchecked figures of :func:`run_bench`."""
+    seconds = sizes.episode_seconds
     if what in ("closed_loop", "frame", "busy"):
         inputs = load_inputs(Path(scenario))
         if what == "closed_loop":
-            figures = _closed_loop(inputs)
+            figures = _closed_loop(inputs, sizes)
         elif what == "frame":
-            figures = {**frame_cost(inputs), **_arm_render_ab(inputs)}
+            figures = frame_cost(inputs, seconds=seconds)
+            figures.update(_arm_render_ab(inputs, sizes.arm_frames))
         else:
-            figures = _closed_loop_busy(inputs)
-        return check_measured({**figures, "cpu_count": os.cpu_count()})
+            figures = _closed_loop_busy(inputs, sizes)
+        return {**figures, "cpu_count": os.cpu_count()}
+    if what == "suite":
+        figures = _suite_throughput(resolve_config_path(scenario), sizes)
+        return {**figures, "cpu_count": os.cpu_count()}
     if what == "profile":
-        return profile_episode(scenario)
-    control = bench_control()
+        return profile_episode(scenario, seconds=seconds)
+    if what == "scaling":  # its own scenarios: one of each task
+        return {**measure_scaling(), "cpu_count": os.cpu_count()}
+    control = bench_control(sizes.control_steps, sizes.repeats)
     if what == "control":
-        return control
+        return {**control, "cpu_count": os.cpu_count()}
 
     gmr = dbench.bench_gmr_vs_package(10, 6, 3)
     vlm = dbench.bench_vlm((64, 64), threads=1)
@@ -301,8 +406,9 @@ def run_bench(
         "vlm_ms_per_frame": vlm["ms_per_frame"],
         "monitor_step_us": monitor["step_no_frame_us"],
         "monitor_step_with_frame_us": monitor["step_with_frame_us"],
-        **{k: v for k, v in control.items() if k != "ratio"},
+        **{k: v for k, v in control.items() if not k.startswith("ratio")},
         "controlled_vs_physics_ratio": control["ratio"],
+        "controlled_vs_physics_ratio_spread": control["ratio_spread"],
         "gmr_scaling": [
             {"K": int(k.split(",")[0][2:]), "dim": int(k.split("=")[2]), "step_us": v}
             for k, v in grid.items()
@@ -314,9 +420,9 @@ def run_bench(
         camera = inputs.scenario.camera
         if camera is not None:
             figures["vlm_share_of_camera_period"] = vlm["ms_per_frame"] / (1e3 * camera.period)
-        figures.update(_closed_loop(inputs))
-        figures.update(frame_cost(inputs))
-        figures.update(_arm_render_ab(inputs))
+        figures.update(_closed_loop(inputs, sizes))
+        figures.update(frame_cost(inputs, seconds=seconds))
+        figures.update(_arm_render_ab(inputs, sizes.arm_frames))
         # Physics steps the closed loop gets through per wall second, against bare physics
         # steps of the controller benchmark's world (the arm alone).
         figures["closed_loop_vs_bare_physics"] = (
@@ -324,10 +430,10 @@ def run_bench(
             * inputs.scenario.rates.physics_hz
             / control["physics_steps_per_s"]
         )
-        figures.update(_closed_loop_busy(inputs))
-        figures.update(_suite_throughput(path, suite_episodes))
+        figures.update(_closed_loop_busy(inputs, sizes))
+        figures.update(_suite_throughput(path, sizes))
     figures["cpu_count"] = os.cpu_count()
-    return check_measured(figures)
+    return figures
 
 
 def print_bench(figures: dict, as_json: bool) -> None:
@@ -337,6 +443,9 @@ def print_bench(figures: dict, as_json: bool) -> None:
     if "parts" in figures:  # a profile
         print(format_profile(figures))
         return
+    if "runs" in figures:  # scaling
+        print(scaling_block(figures, "this run"))
+        return
     for name, value in figures.items():
         if name == "gmr_scaling":
             print(
@@ -345,5 +454,7 @@ def print_bench(figures: dict, as_json: bool) -> None:
             )
         elif isinstance(value, float):
             print(f"  {name:>30}: {value:,.3f}")
+        elif isinstance(value, list) and all(isinstance(v, float) for v in value):
+            print(f"  {name:>30}: [{', '.join(f'{v:,.3f}' for v in value)}]")
         else:
             print(f"  {name:>30}: {value}")

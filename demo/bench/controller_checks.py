@@ -116,16 +116,19 @@ def compliance(
     return ComplianceResult(displaced, force / sim.controller.stiffness[0], residual)
 
 
-def bench_control(steps: int = 5000, repeats: int = 3) -> dict[str, float]:
+def bench_control(steps: int = 5000, repeats: int = 3) -> dict:
     """Controlled steps per second against bare physics steps of the same world, in one run.
 
     A controlled step is one physics step with impedance control at the control rate (1 kHz
-    by default: one torque computation per physics step). Best of ``repeats`` for each, taken
-    alternately so that machine load hits both alike.
+    by default: one torque computation per physics step). ``repeats`` pairs of ``steps``
+    physics steps each, bare then controlled, so that machine load hits both alike: the
+    medians, their spreads [min, max], and the median and spread of the per-pair ratio.
     """
     sim = make_sim()
     bare, controlled = [], []
     q_ready = np.asarray(sim.panda.config.initial_q)
+    per_control = sim.rates.physics_steps_per_control
+    control_steps = max(1, steps // per_control)
     for _ in range(repeats):
         sim.panda.reset(q_ready)  # same posture and contacts for both measurements
         t = time.perf_counter()
@@ -134,11 +137,19 @@ def bench_control(steps: int = 5000, repeats: int = 3) -> dict[str, float]:
         bare.append(steps / (time.perf_counter() - t))
         sim.panda.reset(q_ready)
         sim.hold_current_pose()
-        per_control = sim.rates.physics_steps_per_control
         t = time.perf_counter()
-        for _ in range(steps // per_control):
+        for _ in range(control_steps):
             sim.step()
-        controlled.append(steps // per_control * per_control / (time.perf_counter() - t))
+        controlled.append(control_steps * per_control / (time.perf_counter() - t))
     sim.world.close()
-    physics, ctrl = max(bare), max(controlled)
-    return {"physics_steps_per_s": physics, "controlled_steps_per_s": ctrl, "ratio": ctrl / physics}
+    ratios = [c / b for b, c in zip(bare, controlled, strict=True)]
+    return {
+        "physics_steps_per_s": float(np.median(bare)),
+        "physics_steps_per_s_spread": [min(bare), max(bare)],
+        "controlled_steps_per_s": float(np.median(controlled)),
+        "controlled_steps_per_s_spread": [min(controlled), max(controlled)],
+        "ratio": float(np.median(ratios)),
+        "ratio_spread": [min(ratios), max(ratios)],
+        "steps": steps,
+        "repeats": repeats,
+    }

@@ -21,8 +21,7 @@ import time
 from pathlib import Path
 
 from demo.analysis.report import table
-from demo.run.episode import run_episode
-from demo.run.rollout import load_inputs
+from demo.run.rollout import Harness, build_rollout, load_inputs
 
 # Part of the loop for each project module, or for one function of it ("module:function"):
 # a function's own entry wins, else the longest matching module prefix. A module mapped to None
@@ -129,25 +128,33 @@ def shares(stats: pstats.Stats) -> dict[str, float]:
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
-def profile_episode(scenario_path: str, episode: int = 0) -> dict:
-    """Profile one episode of ``scenario_path``: per part its seconds and share of the total."""
+def profile_episode(scenario_path: str, episode: int = 0, seconds: float | None = None) -> dict:
+    """Profile one episode of ``scenario_path`` (its first ``seconds`` of simulated time if
+    given): per part its seconds and share of the total."""
 
     inputs = load_inputs(scenario_path)
+    scenario = inputs.scenario
     profiler = cProfile.Profile()
     t0 = time.perf_counter()
-    profiler.enable()
-    record, _, _ = run_episode(inputs, episode)
+    profiler.enable()  # the world's construction too: the part "set-up"
+    with build_rollout(
+        scenario, inputs.task, inputs.models, episode, harness=Harness(time_limit=seconds)
+    ) as rollout:
+        rollout.run()
+        sim_seconds = rollout.world.time
     profiler.disable()
     wall = time.perf_counter() - t0
-    seconds = shares(pstats.Stats(profiler))
-    total = sum(seconds.values())
+    stats = pstats.Stats(profiler)
+    seconds_per_part = shares(stats)
+    total = sum(seconds_per_part.values())
     return {
-        "scenario": inputs.scenario.name,
+        "scenario": scenario.name,
         "episode": episode,
-        "policy": record.policy,
-        "sim_seconds": record.sim_seconds,
+        "policy": rollout.supervisor.type,
+        "sim_seconds": sim_seconds,
         "profiled_wall_seconds": wall,
-        "parts": {p: {"seconds": s, "share": s / total} for p, s in seconds.items()},
+        "profiled_functions": len(stats.stats),
+        "parts": {p: {"seconds": s, "share": s / total} for p, s in seconds_per_part.items()},
     }
 
 
