@@ -20,6 +20,7 @@ import numpy as np
 
 from demo.batch.suite import plan_jobs, run_jobs
 from demo.bench.controller_checks import bench_control
+from demo.bench.env_overhead import env_overhead
 from demo.bench.profiling import format_profile, profile_episode
 from demo.bench.scaling import measure_scaling, scaling_block
 from demo.config.loader import resolve_config_path
@@ -353,7 +354,17 @@ def _suite_throughput(scenario_path: Path, sizes: BenchSizes = BenchSizes()) -> 
 
 
 # What ``bench`` measures.
-BENCHMARKS = ("all", "control", "closed_loop", "frame", "busy", "suite", "scaling", "profile")
+BENCHMARKS = (
+    "all",
+    "control",
+    "closed_loop",
+    "frame",
+    "busy",
+    "suite",
+    "scaling",
+    "profile",
+    "env",
+)
 
 
 def run_bench(
@@ -388,6 +399,8 @@ def _figures(what: str, scenario: str, sizes: BenchSizes) -> dict:
         return {**figures, "cpu_count": os.cpu_count()}
     if what == "profile":
         return profile_episode(scenario, seconds=seconds)
+    if what == "env":  # the Gymnasium environment against the rollout, same episode
+        return {**env_overhead(scenario, sizes.repeats), "cpu_count": os.cpu_count()}
     if what == "scaling":  # its own scenarios: one of each task
         return {**measure_scaling(), "cpu_count": os.cpu_count()}
     control = bench_control(sizes.control_steps, sizes.repeats)

@@ -65,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "what",
         nargs="?",
         default="all",
-        help="all (default), control, closed_loop, frame, busy, suite, scaling or profile",
+        help="all (default), control, closed_loop, frame, busy, suite, scaling, profile or env",
     )
     add_json(bench, "one JSON object")
     bench.add_argument(
