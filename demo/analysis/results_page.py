@@ -193,8 +193,9 @@ def _joined(prefix: str, parts: Sequence[tuple[str, Row | None]]) -> Row | None:
 def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     """Per task and kind of scenario (trained, held out): harm prevented under ``retreat`` and
     the task finished despite an anomaly under ``recover``; false alarms on nominal runs and
-    stops on an unfamiliar setup on all runs under ``retreat``; the headline scenarios' own
-    prevention; then the objects new to the models (:func:`_unfamiliar_rows`)."""
+    stops on an unfamiliar setup on all runs under ``retreat`` (the held-out variations' in
+    one row); the headline scenarios' own prevention; then the objects new to the models
+    (:func:`_unfamiliar_rows`)."""
     name = TASK_NAMES.get(task, task)
     rows: list[Row | None] = []
     for heldout in (False, True):
@@ -213,43 +214,32 @@ def _suite_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
                 )
             )
         anomalous = [p for p in _pairs(files, task, "recover", kind) if p.open.anomalous]
-        rows.append(
-            _joined(
-                f"{label}, all anomalies run: ",
-                [
-                    (
-                        "harm prevented (retreat)",
-                        _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
-                    ),
-                    (
-                        "task finished (recover)",
-                        _rate_row("", anomalous, sum(p.closed.success for p in anomalous)),
-                    ),
-                ],
-            )
-        )
-        rows.append(
-            _joined(
-                f"{label}: ",
-                [
-                    (
-                        "false alarms on nominal runs",
-                        _rate_row("", nominal, sum(map(_false_alarm, nominal))),
-                    ),
-                    (
-                        "unfamiliar stops on all runs (retreat)",
-                        _rate_row(
-                            "", retreat, sum(p.closed.unfamiliar is not None for p in retreat)
-                        ),
-                    ),
-                ],
-            )
-        )
-    return (
-        [r for r in rows if r is not None]
-        + _unfamiliar_rows(files, task)
-        + _fault_rows(files, task)
-    )
+        anomaly_parts = [
+            (
+                "harm prevented (retreat)",
+                _rate_row("", bound, sum(not p.closed.harmed for p in bound)),
+            ),
+            (
+                "task finished (recover)",
+                _rate_row("", anomalous, sum(p.closed.success for p in anomalous)),
+            ),
+        ]
+        alarm_parts = [
+            (
+                "false alarms on nominal runs",
+                _rate_row("", nominal, sum(map(_false_alarm, nominal))),
+            ),
+            (
+                "unfamiliar stops on all runs (retreat)",
+                _rate_row("", retreat, sum(p.closed.unfamiliar is not None for p in retreat)),
+            ),
+        ]
+        if heldout:  # one row: the variations are the held-out check of the rows above
+            rows.append(_joined(f"{label}: ", anomaly_parts + alarm_parts))
+        else:
+            rows.append(_joined(f"{label}, all anomalies run: ", anomaly_parts))
+            rows.append(_joined(f"{label}: ", alarm_parts))
+    return [r for r in rows if r is not None] + _unfamiliar_rows(files, task)
 
 
 def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
@@ -279,11 +269,12 @@ def _unfamiliar_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     return [row] if row is not None else []
 
 
-def _fault_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
-    """Sensor faults on the trained scenarios (``scenarios/faults/``) under ``retreat``, in
-    one row: faults named by the monitor, false alarms and stops on failing sensors of the
-    nominal runs, and harm prevented when an anomaly runs with a fault."""
-    retreat = _pairs(files, task, "retreat", "faults")
+def _fault_rows(files: Sequence[SuiteFile]) -> list[Row]:
+    """Sensor faults on the trained scenarios of both tasks (``scenarios/faults/``) under
+    ``retreat``, in one row: faults named by the monitor on the nominal runs, their false
+    alarms and stops on failing sensors, and harm prevented when an anomaly runs with a
+    fault."""
+    retreat = [p for task in TASK_NAMES for p in _pairs(files, task, "retreat", "faults")]
     nominal = [p for p in retreat if not p.open.anomalous]
     bound = [p for p in retreat if p.open.harmed]
     figures = fault_figures(nominal)
@@ -291,7 +282,7 @@ def _fault_rows(files: Sequence[SuiteFile], task: str) -> list[Row]:
     if figures is not None and figures.reported is not None:
         named = Row("", rate_text(figures.reported), _where(nominal) + " (faults)")
     row = _joined(
-        f"{TASK_NAMES.get(task, task)}, sensor faults: ",
+        "Sensor faults, both tasks: ",
         [
             ("faults named on nominal runs", named),
             ("false alarms", _rate_row("", nominal, sum(map(_false_alarm, nominal)))),
@@ -347,7 +338,7 @@ def _bench_row(f: BenchFile) -> Row:
 def headline_rows(results: Sequence[SuiteFile | EvalFile | BenchFile]) -> list[Row]:
     suites = [f for f in results if isinstance(f, SuiteFile)]
     tasks = sorted({r.pair.closed.task for f in suites for r in f.records})
-    rows = [row for task in tasks for row in _suite_rows(suites, task)]
+    rows = [row for task in tasks for row in _suite_rows(suites, task)] + _fault_rows(suites)
     evals = [f for f in results if isinstance(f, EvalFile)]
     rows += [_table_one_row(evals)] if evals else []
     rows += [_bench_row(f) for f in results if isinstance(f, BenchFile)]
