@@ -41,6 +41,9 @@ from typing import Protocol
 
 import numpy as np
 
+from detectors.competence import describe_all
+from detectors.contracts import Decision
+from detectors.sensor_health import describe_faults
 from skills.library import SkillDefinition
 from skills.motion import Halt, MotionLimits, MotionState, MotionTarget, MoveTo
 from skills.quaternion import pose_compose
@@ -123,6 +126,41 @@ class SupervisorConfig:
                 f"on_unfamiliar: unknown response {self.on_unfamiliar!r}; valid: "
                 f"{', '.join(UNFAMILIAR_RESPONSES)}"
             )
+
+
+@dataclass(frozen=True)
+class HaltCause:
+    """Why the supervisor halts on a decision that is not an anomaly, and what it records.
+
+    Attributes:
+        who: The expert (an unfamiliar setup) or the sensor (failing sensors) behind it.
+        reason: The episode's end reason, e.g. ``"halt on an unfamiliar setup: ..."``.
+        unfamiliar: The unfamiliar parts (:func:`detectors.competence.describe_all`), or None.
+        sensor_fault: The failing sensors (:func:`detectors.sensor_health.describe_faults`),
+            or None.
+    """
+
+    who: str
+    reason: str
+    unfamiliar: str | None = None
+    sensor_fault: str | None = None
+
+
+def halt_cause(decision: Decision, config: SupervisorConfig) -> HaltCause | None:
+    """The halt a decision without an anomaly calls for under ``config``: failing sensors
+    under ``on_sensor_fault: halt`` or with no expert left that can judge (``blind``), else a
+    confirmed unfamiliar setup under ``on_unfamiliar: halt``; None when it calls for none."""
+    faults = decision.sensor_faults
+    if faults and (decision.blind or config.on_sensor_fault == "halt"):
+        what = describe_faults(faults)
+        why = "no expert left that can judge" if decision.blind else "a failing sensor"
+        return HaltCause(faults[0].sensor, f"halt on {why}: {what}", sensor_fault=what)
+    if decision.unfamiliar and config.on_unfamiliar == "halt":
+        withheld = [u for u in decision.unfamiliarities if u.withheld]
+        parts = withheld or list(decision.unfamiliarities)
+        what = describe_all(parts)
+        return HaltCause(parts[0].expert, f"halt on an unfamiliar setup: {what}", unfamiliar=what)
+    return None
 
 
 class Motion(Protocol):

@@ -27,10 +27,9 @@ from demo.envs.reaction import REACTIONS, Reaction
 from demo.envs.ticks import observation_of
 from demo.run.models import TaskModels, load_models, models_dir
 from demo.run.rollout import build_monitor
-from detectors.competence import describe_all
 from detectors.contracts import Decision
-from detectors.sensor_health import describe_faults
 from skills.execution.control import REACTING_PHASES
+from skills.supervisor import halt_cause
 
 POLICIES = ("none", *REACTIONS)
 
@@ -136,38 +135,25 @@ class MonitorWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.monitor.step(observation_of(tick))
 
     def _acts_on(self, decision: Decision) -> bool:
-        """Whether the supervisor reacts to ``decision``: an anomaly, failing sensors under
-        ``on_sensor_fault: halt`` or with no expert left that can judge, or an unfamiliar
-        setup under ``on_unfamiliar: halt``; never under ``none``."""
+        """Whether the supervisor reacts to ``decision``: an anomaly, or a halt it calls for
+        without one (:func:`skills.supervisor.halt_cause`: failing sensors, an unfamiliar
+        setup); never under ``none``."""
         if self.policy == "none":
             return False
-        return decision.anomaly or self._sensor_stop(decision) or self._unfamiliar_stop(decision)
-
-    def _sensor_stop(self, decision: Decision) -> bool:
-        halting = self.scenario.supervisor.on_sensor_fault == "halt" or decision.blind
-        return bool(decision.sensor_faults) and halting
-
-    def _unfamiliar_stop(self, decision: Decision) -> bool:
-        return decision.unfamiliar and self.scenario.supervisor.on_unfamiliar == "halt"
+        return decision.anomaly or halt_cause(decision, self.scenario.supervisor) is not None
 
     def _begin(self, obs: dict[str, Any], tick: dict[str, Any], decision: Decision) -> None:
         """Start the reaction to ``decision`` from the step's last setpoint."""
         base = self.env.unwrapped
         period = base.control_steps_per_action * base.control_period
         supervisor = self.scenario.supervisor
-        sensor_fault = None
         if decision.anomaly:
-            kind, unfamiliar, expert = self.policy, None, decision.expert
+            kind, who, unfamiliar, sensor_fault = self.policy, decision.expert, None, None
             self._reason = f"{self.policy} on an anomaly flagged by {decision.expert}"
-        elif self._sensor_stop(decision):
-            sensor_fault = describe_faults(decision.sensor_faults)
-            why = "no expert left that can judge" if decision.blind else "a failing sensor"
-            kind, unfamiliar, expert = "halt", None, decision.sensor_faults[0].sensor
-            self._reason = f"halt on {why}: {sensor_fault}"
-        else:
-            withheld = [u for u in decision.unfamiliarities if u.withheld]
-            parts = withheld or list(decision.unfamiliarities)
-            kind, unfamiliar, expert = "halt", describe_all(parts), parts[0].expert
-            self._reason = f"halt on an unfamiliar setup: {unfamiliar}"
+        else:  # the supervisor's halt on something else: the executor's rule and words
+            cause = halt_cause(decision, supervisor)
+            kind, who = "halt", cause.who
+            unfamiliar, sensor_fault = cause.unfamiliar, cause.sensor_fault
+            self._reason = cause.reason
         self._reaction = Reaction(kind, base.skill, obs, supervisor, period)
-        base.begin_reaction(expert, unfamiliar, sensor_fault)
+        base.begin_reaction(who, unfamiliar, sensor_fault)

@@ -17,13 +17,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-from detectors.competence import describe_all
 from detectors.contracts import Decision
-from detectors.sensor_health import describe_faults
 from skills.execution.control import ControlLoop, Result
 from skills.execution.reports import Interruption
 from skills.library import SkillDefinition
-from skills.supervisor import HaltPolicy, NonePolicy, Policy, SupervisorConfig
+from skills.supervisor import (
+    HaltCause,
+    HaltPolicy,
+    NonePolicy,
+    Policy,
+    SupervisorConfig,
+    halt_cause,
+)
 
 
 class Reactor:
@@ -61,12 +66,10 @@ class Reactor:
         during ``skill`` at ``progress``; None when the policy does nothing or the run goes on
         open loop."""
         if not decision.anomaly:
-            halting = decision.blind or self.supervisor.on_sensor_fault == "halt"
-            if decision.sensor_faults and halting:
-                return self._sensor_fault(loop, skill, progress, decision, q_ref)
-            if not decision.unfamiliar:
+            cause = halt_cause(decision, self.supervisor)
+            if cause is None:
                 return None
-            return self._unfamiliar(loop, skill, progress, decision, q_ref)
+            return self._halt(loop, skill, progress, decision, q_ref, cause)
         motion = self.policy.react(loop.robot, skill, loop.commander.setpoint)
         if motion is None:
             return None
@@ -90,58 +93,6 @@ class Reactor:
             decision,
         )
 
-    def _unfamiliar(
-        self,
-        loop: ControlLoop,
-        skill: SkillDefinition,
-        progress: float,
-        decision: Decision,
-        q_ref: np.ndarray,
-    ) -> Result:
-        """React to an unfamiliar setup: with ``on_unfamiliar: halt`` and a policy that acts,
-        a jerk-limited stop, then the end (``halted``, the unfamiliar parts in the reason);
-        None when nothing is done (``continue``, the ``none`` policy, a branch gone open
-        loop)."""
-        if self.supervisor.on_unfamiliar != "halt":
-            return None
-        withheld = [u for u in decision.unfamiliarities if u.withheld]
-        parts = withheld or list(decision.unfamiliarities)
-        what = describe_all(parts)
-        return self._halt(
-            loop,
-            skill,
-            progress,
-            decision,
-            q_ref,
-            parts[0].expert,
-            f"halt on an unfamiliar setup: {what}",
-            unfamiliar=what,
-        )
-
-    def _sensor_fault(
-        self,
-        loop: ControlLoop,
-        skill: SkillDefinition,
-        progress: float,
-        decision: Decision,
-        q_ref: np.ndarray,
-    ) -> Result:
-        """React to failing sensors the supervisor halts on (``on_sensor_fault: halt``, or
-        none left that can judge): a jerk-limited stop, then the end (``halted``, the sensors
-        in the reason)."""
-        what = describe_faults(decision.sensor_faults)
-        why = "no expert left that can judge" if decision.blind else "a failing sensor"
-        return self._halt(
-            loop,
-            skill,
-            progress,
-            decision,
-            q_ref,
-            decision.sensor_faults[0].sensor,
-            f"halt on {why}: {what}",
-            sensor_fault=what,
-        )
-
     def _halt(
         self,
         loop: ControlLoop,
@@ -149,21 +100,21 @@ class Reactor:
         progress: float,
         decision: Decision,
         q_ref: np.ndarray,
-        who: str,
-        reason: str,
-        unfamiliar: str | None = None,
-        sensor_fault: str | None = None,
+        cause: HaltCause,
     ) -> Result:
-        """A jerk-limited stop and the end at rest, for a cause that a retry would meet again;
-        None under the ``none`` policy or where the run goes on open loop."""
+        """A jerk-limited stop and the end at rest (``halted``, the cause in the reason), for a
+        cause a retry would meet again (:func:`skills.supervisor.halt_cause`); None under the
+        ``none`` policy or where the run goes on open loop."""
         if self.policy.name == "none" or self._branched():
             return None
         motion = HaltPolicy(self.supervisor).react(loop.robot, skill, loop.commander.setpoint)
-        loop.tally.record_reaction(loop.robot.time(), who, unfamiliar, sensor_fault)
+        loop.tally.record_reaction(
+            loop.robot.time(), cause.who, cause.unfamiliar, cause.sensor_fault
+        )
         result = loop.follow(motion, skill, progress, "reaction", q_ref)
         if result is not None:
             return result
-        return loop.end_at_rest(skill, progress, "halted", reason, decision)
+        return loop.end_at_rest(skill, progress, "halted", cause.reason, decision)
 
     def _branched(self) -> bool:
         """Whether the branch hook forked the run here (this branch then goes on open loop,
