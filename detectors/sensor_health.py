@@ -59,9 +59,6 @@ import numpy as np
 
 from detectors.contracts import Observation
 
-# The sensors an expert can be fed by (Expert.sensors).
-SENSORS = ("camera", "wrist", "clock")
-
 
 @dataclass(frozen=True)
 class SensorFault:

@@ -127,7 +127,7 @@ FAULT_TYPES: dict[str, type] = {
     )
 }
 # Which sensor each fault type makes report wrongly (the ground truth's sensor).
-FAULT_SENSOR = {
+FAULT_SENSOR: dict[str, str] = {
     "camera_drop": "camera",
     "camera_freeze": "camera",
     "camera_delay": "camera",
@@ -136,6 +136,7 @@ FAULT_SENSOR = {
     "wrench_saturation": "wrist",
     "late_tick": "clock",
 }
+SENSORS = tuple(sorted(set(FAULT_SENSOR.values())))  # camera, clock, wrist
 
 
 @dataclass(frozen=True, eq=False)  # compared and hashed by identity: a key per drawn fault
@@ -173,9 +174,8 @@ def draw_faults(configs: tuple[object, ...], rng: np.random.Generator) -> tuple[
             if name != "type"
         }
         start = values.pop("onset")
-        length = values.pop("delay") if config.type == "late_tick" else values.pop("duration")
-        if config.type == "late_tick":
-            values["delay"] = length
+        # A late tick's window is its delay (kept in its parameters); the others' a duration.
+        length = values["delay"] if config.type == "late_tick" else values.pop("duration")
         drawn.append(DrawnFault(config.type, start, start + length, values))
     return tuple(drawn)
 
@@ -219,7 +219,8 @@ class FaultySensors:
         """The wrench reading (6,), N and Nm, base frame, with the active wrench faults."""
         t = self._robot.time()
         wrench = np.array(self._robot.wrench(), dtype=float)
-        for fault in self.active(t):
+        active = self.active(t)
+        for fault in active:
             if fault.type == "wrench_drift":
                 rate = fault.params["rate"]
                 wrench[:3] += rate * (t - fault.start) * self._drift_dirs[fault]
@@ -229,7 +230,7 @@ class FaultySensors:
                 n = np.count_nonzero((times > self._last_wrench_t) & (times <= t))
                 for _ in range(n):
                     wrench[:3] += fault.params["magnitude"] * _unit(self._rng)
-        for fault in self.active(t):
+        for fault in active:  # after the others: the sensor clips what it would read
             if fault.type == "wrench_saturation":
                 limit = fault.params["limit"]
                 wrench[:3] = np.clip(wrench[:3], -limit, limit)

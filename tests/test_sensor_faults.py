@@ -61,6 +61,18 @@ def stream(n, *, frame=None, force=None, frame_t=None, skip=()):
         )
 
 
+def frozen_from(tick):
+    """A ``frame`` override of :func:`stream`: from ``tick`` on, the first image again."""
+    kept = {}
+
+    def freeze(i, image):
+        if image is None or i < tick:
+            return image
+        return kept.setdefault("image", image)
+
+    return freeze
+
+
 def first_report(observations, sensor, limits=HealthLimits(max_frame_age=MAX_AGE)):
     """(t of the first tick naming ``sensor``, the fault) or (None, None)."""
     health = SensorHealth(limits)
@@ -96,14 +108,7 @@ def test_a_late_frame_is_named_stale_at_once():
 
 
 def test_a_frozen_camera_is_named_once_the_hand_moved_10_mm():
-    frozen = {}
-
-    def freeze(i, image):
-        if image is None or i < 100:
-            return image
-        return frozen.setdefault("image", image)
-
-    t, fault = first_report(stream(400, frame=freeze), "camera")
+    t, fault = first_report(stream(400, frame=frozen_from(100)), "camera")
     assert fault.reason == "frozen"
     # Frozen from 2.0 s; at 2 cm/s the hand moves 10 mm in 0.5 s, and the frame after that
     # (every 0.08 s) names it.
@@ -319,16 +324,9 @@ def test_a_frozen_camera_in_a_pour_is_logged_named_and_does_not_stop_it(tmp_path
 
 def test_a_frozen_camera_is_named_when_the_skill_advances_with_a_grasped_object():
     """The box moves with the hand: the hand rests in the box's frame, the skill goes on."""
-    frozen = {}
-
-    def freeze(i, image):
-        if image is None or i < 100:
-            return image
-        return frozen.setdefault("image", image)
-
     health = SensorHealth(HealthLimits(max_frame_age=MAX_AGE))
     reports = []
-    for obs in stream(400, frame=freeze):
+    for obs in stream(400, frame=frozen_from(100)):
         held = dict(obs.features, pos_rel=np.zeros(3))
         reports += [
             (obs.t, f) for f in health.check(Observation(**{**vars(obs), "features": held}))

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robots.faults import FAULT_SENSOR, FaultySensors
+from robots.faults import SENSORS, FaultySensors
 from robots.task_world import TaskWorld
 from skills.executor import Tick
 
@@ -132,7 +132,7 @@ class EpisodeRecorder:
                     row[f"sensor_fault/{fault.sensor}_amount"] = fault.amount
         if self.faults is not None:
             active = {f.sensor for f in self.faults.active(tick.t)}
-            for sensor in sorted(set(FAULT_SENSOR.values())):
+            for sensor in SENSORS:
                 row[f"fault/{sensor}"] = float(sensor in active)
         for key, value in state.values.items():
             row[f"world/{key}"] = float(value)

@@ -79,6 +79,10 @@ class MonitorTicker:
         self.off_course: tuple[str, ...] = ()
         self._steps = 0
         self._next_frame_t = 0.0
+        # What a robot with a sensor-fault layer offers beyond the protocol (robots.faults):
+        # its frames' capture times and the ticks a late-tick fault holds back.
+        self._frame_time = getattr(robot, "frame_time", None)
+        self._tick_delayed = getattr(robot, "tick_delayed", None)
         # Per skill, the wrist force when its current try began at progress 0 (N, base frame).
         self._force_at_start: dict[str, np.ndarray] = {}
         # The latest wrist force known sound (N, base frame), and the readings since, not yet
@@ -125,7 +129,7 @@ class MonitorTicker:
             self._next_frame_t = t + settings.camera_period
             # A camera that timestamps its frames (robots.faults: a late one) says when this
             # one was taken; otherwise it was taken now.
-            taken = getattr(robot, "frame_time", None)
+            taken = self._frame_time
             frame_t = taken() if frame is not None and taken is not None else None
         fresh_reference = skill.id not in self._force_at_start
         observation = Observation(
@@ -184,7 +188,7 @@ class MonitorTicker:
     def _held_back(self, t: float) -> bool:
         """Whether the monitor's step is held back at ``t`` (a late tick, robots.faults): the
         last decision stands until it runs again."""
-        delayed = getattr(self.robot, "tick_delayed", None)
+        delayed = self._tick_delayed
         return delayed is not None and delayed(t)
 
     def _features(
