@@ -41,15 +41,26 @@ wrist       ``stuck``           a force axis reading the same value, bit for bit
                                 varied: a noisy sensor never repeats itself, a saturated
                                 or stuck one does; at the last of those ticks, held while
                                 it repeats
+wrist       ``off the arm's``   the gap between the wrist's force and the arm's own
+            ``estimate``        estimate of it (``arm_force``: from the joint torques),
+                                its per-axis median over the last ``bias_time`` s
+                                (default 0.2 s) of ticks where the estimate changes at
+                                most ``bias_steady`` N/s (default 20: a low-pass lags a
+                                changing force), moved ``bias_force`` N (default 0.5 N)
+                                from its median over the episode's first such span:
+                                at the tick it does, about ``bias_time`` / 2 after the
+                                bias reached ``bias_force``; held until the move falls
+                                below half of it. A bias that drifts, or a clipped
+                                reading, shows in one reading; a real force in both
 clock       ``late tick``       a tick more than ``late_factor`` (default 3) of the
                                 shortest tick interval of the execution after the one
                                 before: at that tick (a report: no expert abstains)
 ==========  ==================  =========================================================
 
-A slow drift of the wrist's bias is not among them: one sensor cannot tell a bias that grows
-from a force that grows; what tells them apart is a second estimate of the same force (a
-Panda's joint torques), which the observation does not carry. A drift is judged as any force
-is, by the GMR (docs/faults.md).
+One sensor cannot tell a bias that grows from a force that grows; a second estimate of the
+same force can. The bias check runs only where the observation carries the feature group
+``arm_force`` (the simulated arm does; a user's Panda can hand in its ``O_F_ext_hat_K``'s
+force); without it a drifting wrist is judged as any force is, by the GMR (docs/faults.md).
 
 A sensor is the same sensor from one skill execution to the next, so the checks carry their
 readings over a ``reset`` (a camera frozen, or a wrist saturated, at a skill's end is so at the
@@ -117,6 +128,12 @@ class HealthLimits:
         stuck_ticks: ticks of a force axis repeating its value that make it stuck.
         hold: s a wrist spike keeps the wrist named (the next spikes are likely near).
         late_factor: a tick interval above this multiple of the shortest is a late tick.
+        bias_force: N, the least change of the gap between the wrist's force and the arm's
+            estimate of it that makes the wrist biased; None: no bias check.
+        bias_time: s over which the gap's median is taken (the first such span of the
+            episode is the reference).
+        bias_steady: N/s, the fastest change of the arm's estimate from one tick to the next
+            at which the two readings are compared.
     """
 
     max_frame_age: float | None = None
@@ -128,6 +145,9 @@ class HealthLimits:
     stuck_ticks: int = 3
     hold: float = 0.5
     late_factor: float = 3.0
+    bias_force: float | None = 0.5
+    bias_time: float = 0.2
+    bias_steady: float = 20.0
 
 
 class SensorHealth:
@@ -164,6 +184,13 @@ class SensorHealth:
         self._spike: SensorFault | None = None
         self._repeats = np.zeros(3, int)
         self._varied = np.zeros(3, bool)
+        # (t, wrist minus arm force, N) of the steady ticks of the last bias_time s; the gap's
+        # median over the episode's first such span, once it has passed
+        self._gaps: deque[tuple[float, np.ndarray]] = deque()
+        self._gap_at_start: np.ndarray | None = None
+        self._arm_before: tuple[float, np.ndarray] | None = None  # (t, arm force) last tick
+        self._bias_change = 0.0  # N, how far the gap's median moved, at the last steady tick
+        self._biased = False
 
     def check(self, obs: Observation) -> tuple[SensorFault, ...]:
         """The faults of this tick's inputs (empty: every sensor looks sound)."""
@@ -176,7 +203,10 @@ class SensorHealth:
         self._recent.append((obs.t, _hand_pose(obs), float(obs.progress)))
         faults += self._camera(obs)
         if "force" in obs.features:
-            faults += self._wrist(obs.t, np.asarray(obs.features["force"], float))
+            force = np.asarray(obs.features["force"], float)
+            faults += self._wrist(obs.t, force)
+            if "arm_force" in obs.features and self.limits.bias_force is not None:
+                faults += self._bias(obs.t, force, np.asarray(obs.features["arm_force"], float))
         return tuple(faults)
 
     def _clock(self, t: float) -> list[SensorFault]:
@@ -277,6 +307,41 @@ class SensorHealth:
             axis = int(np.argmax(stuck))
             faults.append(SensorFault("wrist", f"stuck on {'xyz'[axis]}", float(force[axis]), "N"))
         return faults
+
+    def _bias(self, t: float, force: np.ndarray, arm_force: np.ndarray) -> list[SensorFault]:
+        """The wrist named off the arm's estimate (see the module docstring): the gap between
+        the two readings, its median over the last ``bias_time`` s of steady force against its
+        median over the episode's first such span (a constant offset between two calibrations
+        is no fault). Steady: the estimate changed by at most ``bias_steady`` N/s since the
+        tick before, for a low-pass filter lags a changing force (a 30 Hz one by 5 ms: 0.7 N
+        at the 140 N/s of a box set down); a median, not a mean, so that a contact that comes
+        and goes within a tick or two, which the wrist's low-pass smooths and the estimate
+        does not, moves nothing."""
+        limits = self.limits
+        previous, self._arm_before = self._arm_before, (t, arm_force)
+        if previous is None or t <= previous[0]:
+            return self._bias_report()
+        rate = float(np.linalg.norm(arm_force - previous[1])) / (t - previous[0])
+        if rate > limits.bias_steady:
+            return self._bias_report()  # the last judgement holds while the force changes
+        gaps = self._gaps
+        gaps.append((t, force - arm_force))
+        while t - gaps[0][0] > limits.bias_time + 1e-9:
+            gaps.popleft()
+        median = np.median([g for _, g in gaps], axis=0)
+        if self._gap_at_start is None:
+            if t - gaps[0][0] >= limits.bias_time - 1e-9:
+                self._gap_at_start = median
+            return []
+        self._bias_change = float(np.linalg.norm(median - self._gap_at_start))
+        bound = 0.5 * limits.bias_force if self._biased else limits.bias_force
+        self._biased = self._bias_change >= bound
+        return self._bias_report()
+
+    def _bias_report(self) -> list[SensorFault]:
+        if not self._biased:
+            return []
+        return [SensorFault("wrist", "off the arm's estimate", self._bias_change, "N")]
 
 
 _RECENT_TICKS = 64  # ticks of pose history (1.3 s at 50 Hz): a frame that late is long stale

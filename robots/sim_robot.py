@@ -19,6 +19,7 @@ from robots.disturbance import ExternalForce, apply_forces
 from robots.impedance import CartesianImpedanceController
 from robots.panda import Panda
 from robots.reflexes import Reflex, ReflexGuard
+from robots.torque_estimate import external_force
 from robots.world import World
 from robots.wrench import WristSensor
 
@@ -87,6 +88,7 @@ class PandaSim:
         self._physics_per_control = self.rates.physics_steps_per_control
         self._control_steps = 0
         self._wrench: np.ndarray | None = None
+        self._step_start: tuple[list[float], list[float]] | None = None  # (q, dq) lists
         # TCP state read after the last step's physics (see _tcp_state) and what it is valid for
         self._tcp: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._tcp_valid_for: tuple[int, int] | None = None  # (physics step, arm resets)
@@ -181,6 +183,7 @@ class PandaSim:
     def step(self) -> None:
         panda = self.panda
         q, dq = panda.joint_state_lists()
+        self._step_start = (q, dq)  # the joint-torque estimate's start of the period
         if self._reflexes is not None:
             self._reflexes.check(q, dq, self.world.time)
         pos, quat, twist = self._tcp_floats()
@@ -218,6 +221,16 @@ class PandaSim:
         return self.camera.render()
 
     # --- beyond the protocol --------------------------------------------------------------
+    def arm_force(self) -> np.ndarray:
+        """The external force on the tool (3,), N, base frame, estimated from the joint
+        torques over the last control period (:mod:`robots.torque_estimate`): the second
+        reading of the wrist's force that the monitor's bias check compares it with."""
+        now = self.panda.joint_state_lists()
+        # The last period's start, unless the arm was moved outside this class's steps since
+        # (set-up code, a teleport): then the estimate of the arm at rest in its present state.
+        start = self._step_start if self._tcp_shareable() and self._step_start else now
+        return external_force(self.panda, start, now[1], self.control_period, self.sensor.tool_mass)
+
     def reflex(self) -> Reflex | None:
         """The reflex that stopped the arm (a joint past the datasheet's limits at the start
         of a control step, :mod:`robots.reflexes`), or None."""

@@ -17,6 +17,11 @@ Feature groups (SI units):
   tool held weighed when the skill began (constant over a try). A half-full bottle and an
   empty one differ in it from the first tick, whatever they lose later.
 * ``progress`` (1,): skill progress in [0, 1].
+* ``arm_force`` (3,): the same external force as ``force``, estimated from the arm's joint
+  torques instead of the wrist sensor, base frame, N; only from a robot that offers
+  ``arm_force()`` (a Panda's ``O_F_ext_hat_K``; the simulated arm: :mod:`robots.torque_estimate`).
+  No expert judges it: the monitor's sensor checks compare it with ``force`` to tell a wrist
+  whose bias drifts from a force that changes (:mod:`detectors.sensor_health`).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ FEATURE_SIZES = {
     "force_change": 3,
     "held_weight": 1,
     "progress": 1,
+    "arm_force": 3,
 }
 
 # What a client must hand the monitor per group: (unit, frame, meaning). "object" stands for
@@ -62,6 +68,12 @@ FEATURE_DOCS = {
         "object's weight then, constant over a try",
     ),
     "progress": ("1", "-", "skill progress in [0, 1], monotone"),
+    "arm_force": (
+        "N",
+        "base",
+        "external force on the tool estimated from the arm's joint torques (optional: only "
+        "the sensor checks read it)",
+    ),
 }
 
 # The groups whose expected values depend on where the tool is and how it is turned: the pose
@@ -100,4 +112,7 @@ def compute_features(
     start = wrench[:3].copy() if force_at_start is None else np.array(force_at_start, dtype=float)
     features["force_change"] = wrench[:3] - start
     features["held_weight"] = -start[2:3]
+    estimate = getattr(robot, "arm_force", None)  # an optional second reading of the force
+    if estimate is not None:
+        features["arm_force"] = np.asarray(estimate(), dtype=float)
     return features

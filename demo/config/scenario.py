@@ -18,6 +18,7 @@ from demo.config.loader import ConfigError, Registered, from_dict, from_register
 from demo.config.seeds import SEED_MAX, Split
 from demo.config.task import TaskDefinition, load_task
 from detectors import fusion_names
+from detectors.sensor_health import HealthLimits
 from detectors.shipped import shipped_dir
 from detectors.vlm import RECOMMENDED_FRAME_PERIODS
 from robots.config import (
@@ -85,6 +86,27 @@ class MonitorSettings:
             "abstains and the decision names a camera fault (auto: 3 camera periods, e.g. "
             "0.24 s at 12.5 Hz: two frames lost still hold, a third is a fault; null: no "
             "limit)",
+        },
+    )
+    bias_force: float | None = field(
+        default=HealthLimits().bias_force,
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "N by which the wrist's force may move away from the arm's joint-torque "
+            "estimate of it (since the episode began) before the wrist is named biased and "
+            "the GMR abstains (docs/faults.md); on a real arm, above the estimate's own "
+            "error; null: no bias check",
+        },
+    )
+    bias_time: float = field(
+        default=HealthLimits().bias_time,
+        metadata={
+            "min": 0.0,
+            "exclusive_min": True,
+            "doc": "s over which the gap between the two readings is taken as a median (the "
+            "episode's first such span is the reference): a biased wrist is named about half "
+            "of it after its bias reached bias_force",
         },
     )
     oracle: OracleSettings = field(

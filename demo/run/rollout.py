@@ -36,6 +36,7 @@ from demo.run.oracle import make_oracle
 from demo.run.presentation import PresentationCamera
 from demo.run.recorder import EpisodeRecorder
 from detectors import GMRExpert, Monitor, VLMExpert
+from detectors.sensor_health import HealthLimits
 from robots.faults import CameraLatency, FaultySensors, draw_faults, faults_of
 from robots.registry import world_type
 from robots.task_world import TaskWorld
@@ -180,7 +181,10 @@ def build_monitor(
             experts["oracle"] = make_oracle(settings.oracle, world)
     order = [n for n in settings.tie_order if n in experts]
     order += [n for n in experts if n not in order]
-    return Monitor(experts, fusion=settings.fusion, window=settings.window, tie_order=order)
+    health = HealthLimits(bias_force=settings.bias_force, bias_time=settings.bias_time)
+    return Monitor(
+        experts, fusion=settings.fusion, window=settings.window, tie_order=order, health=health
+    )
 
 
 @dataclass
