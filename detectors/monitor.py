@@ -184,6 +184,21 @@ class Monitor:
             limits = replace(self.health.limits, max_frame_age=seconds)
             self.health.limits = limits
 
+    def set_bias_check(self, force: float | None, seconds: float = 0.2) -> None:
+        """Check the wrist against the arm's own estimate of the force (observations with
+        the feature group ``arm_force``, :mod:`detectors.sensor_health`): the wrist is named
+        biased, and the GMR abstains, once the gap between the two readings moved ``force``
+        N plus 2 % of the force, as a median over ``seconds`` s. Set ``force`` above the
+        estimate's own error on your arm (a Panda's errs by 1.4-1.7 N at rest); None: no
+        check (the default)."""
+        if force is not None and not (math.isfinite(force) and force > 0.0):
+            raise ValueError(f"bias check: force must be a number of newtons > 0, got {force}")
+        if not (math.isfinite(seconds) and seconds > 0.0):
+            raise ValueError(f"bias check: seconds must be > 0, got {seconds}")
+        if self.health is not None:
+            limits = replace(self.health.limits, bias_force=force, bias_time=float(seconds))
+            self.health.limits = limits
+
     def replace_expert(self, name: str, expert: Expert) -> None:
         """Put ``expert`` in place of the expert called ``name`` (e.g. a GMR expert refitted
         on your executor's executions, :meth:`GMRExpert.refit`); fusion, filter and tie order

@@ -46,12 +46,15 @@ wrist       ``off the arm's``   the gap between the wrist's force and the arm's 
                                 its per-axis median over the last ``bias_time`` s
                                 (default 0.2 s) of ticks where the estimate changes at
                                 most ``bias_steady`` N/s (default 20: a low-pass lags a
-                                changing force), moved ``bias_force`` N (default 0.5 N)
-                                from its median over the episode's first such span:
-                                at the tick it does, about ``bias_time`` / 2 after the
-                                bias reached ``bias_force``; held until the move falls
-                                below half of it. A bias that drifts, or a clipped
-                                reading, shows in one reading; a real force in both
+                                changing force), moved ``bias_force`` N (no default: the
+                                simulated arm's files set 0.5 N) plus ``bias_share``
+                                (default 2 %) of the force from its
+                                median over the episode's first ``bias_reference`` s
+                                (default 1 s) of such ticks: at the tick it does, about
+                                ``bias_time`` / 2 after the bias reached the limit; held
+                                until the move falls below half of it. A bias that
+                                drifts, or a clipped reading, shows in one reading; a
+                                real force in both
 clock       ``late tick``       a tick more than ``late_factor`` (default 3) of the
                                 shortest tick interval of the execution after the one
                                 before: at that tick (a report: no expert abstains)
@@ -129,9 +132,12 @@ class HealthLimits:
         hold: s a wrist spike keeps the wrist named (the next spikes are likely near).
         late_factor: a tick interval above this multiple of the shortest is a late tick.
         bias_force: N, the least change of the gap between the wrist's force and the arm's
-            estimate of it that makes the wrist biased; None: no bias check.
-        bias_time: s over which the gap's median is taken (the first such span of the
-            episode is the reference).
+            estimate of it that makes the wrist biased; None (the default): no bias check,
+            since the limit must lie above the estimate's own error, which is the robot's.
+        bias_share: the limit's growth with the force, a share of the estimate's magnitude.
+        bias_time: s over which the gap's median is taken.
+        bias_reference: s at the episode's start over which the gap's median is the
+            reference.
         bias_steady: N/s, the fastest change of the arm's estimate from one tick to the next
             at which the two readings are compared.
     """
@@ -145,8 +151,10 @@ class HealthLimits:
     stuck_ticks: int = 3
     hold: float = 0.5
     late_factor: float = 3.0
-    bias_force: float | None = 0.5
+    bias_force: float | None = None
+    bias_share: float = 0.02
     bias_time: float = 0.2
+    bias_reference: float = 1.0
     bias_steady: float = 20.0
 
 
@@ -185,8 +193,10 @@ class SensorHealth:
         self._repeats = np.zeros(3, int)
         self._varied = np.zeros(3, bool)
         # (t, wrist minus arm force, N) of the steady ticks of the last bias_time s; the gap's
-        # median over the episode's first such span, once it has passed
+        # median over the episode's first bias_reference s of steady ticks, once they passed
         self._gaps: deque[tuple[float, np.ndarray]] = deque()
+        self._reference: list[np.ndarray] = []  # the gaps of the episode's first steady ticks
+        self._reference_t0: float | None = None
         self._gap_at_start: np.ndarray | None = None
         self._arm_before: tuple[float, np.ndarray] | None = None  # (t, arm force) last tick
         self._bias_change = 0.0  # N, how far the gap's median moved, at the last steady tick
@@ -311,12 +321,16 @@ class SensorHealth:
     def _bias(self, t: float, force: np.ndarray, arm_force: np.ndarray) -> list[SensorFault]:
         """The wrist named off the arm's estimate (see the module docstring): the gap between
         the two readings, its median over the last ``bias_time`` s of steady force against its
-        median over the episode's first such span (a constant offset between two calibrations
-        is no fault). Steady: the estimate changed by at most ``bias_steady`` N/s since the
-        tick before, for a low-pass filter lags a changing force (a 30 Hz one by 5 ms: 0.7 N
-        at the 140 N/s of a box set down); a median, not a mean, so that a contact that comes
-        and goes within a tick or two, which the wrist's low-pass smooths and the estimate
-        does not, moves nothing."""
+        median over the episode's first ``bias_reference`` s of it (a constant offset between
+        two calibrations is no fault).
+
+        Steady: the estimate changed by at most ``bias_steady`` N/s since the tick before, for
+        a low-pass filter lags a changing force (a 30 Hz one by 5 ms: 0.7 N at the 140 N/s of
+        a box set down). A median, not a mean, so that a contact that comes and goes within a
+        tick or two, which the wrist's low-pass smooths and the estimate does not, moves
+        nothing. The limit grows by ``bias_share`` of the force: two force sensors agree to a
+        share of what they read, not to a constant (the simulated pair to 1 % at 58 N).
+        """
         limits = self.limits
         previous, self._arm_before = self._arm_before, (t, arm_force)
         if previous is None or t <= previous[0]:
@@ -324,18 +338,22 @@ class SensorHealth:
         rate = float(np.linalg.norm(arm_force - previous[1])) / (t - previous[0])
         if rate > limits.bias_steady:
             return self._bias_report()  # the last judgement holds while the force changes
+        gap = force - arm_force
+        if self._gap_at_start is None:
+            self._reference.append(gap)
+            if self._reference_t0 is None:
+                self._reference_t0 = t
+            if t - self._reference_t0 >= limits.bias_reference - 1e-9:
+                self._gap_at_start = np.median(self._reference, axis=0)
+            return []
         gaps = self._gaps
-        gaps.append((t, force - arm_force))
+        gaps.append((t, gap))
         while t - gaps[0][0] > limits.bias_time + 1e-9:
             gaps.popleft()
         median = np.median([g for _, g in gaps], axis=0)
-        if self._gap_at_start is None:
-            if t - gaps[0][0] >= limits.bias_time - 1e-9:
-                self._gap_at_start = median
-            return []
         self._bias_change = float(np.linalg.norm(median - self._gap_at_start))
-        bound = 0.5 * limits.bias_force if self._biased else limits.bias_force
-        self._biased = self._bias_change >= bound
+        limit = limits.bias_force + limits.bias_share * float(np.linalg.norm(arm_force))
+        self._biased = self._bias_change >= (0.5 * limit if self._biased else limit)
         return self._bias_report()
 
     def _bias_report(self) -> list[SensorFault]:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from demo.bench.controller_checks import make_sim
-from detectors import Observation
+from detectors import ExpertOutput, Monitor, Observation
 from detectors.sensor_health import HealthLimits, SensorHealth
 from robots.disturbance import ExternalForce
 
@@ -66,11 +66,12 @@ def test_an_offset_between_the_readings_from_the_start_is_no_bias():
 
 
 @pytest.mark.parametrize("rate", [0.5, 2.0])
-def test_a_drifting_bias_is_named_a_tenth_of_a_second_after_it_reached_half_a_newton(rate):
+def test_a_drifting_bias_is_named_a_tenth_of_a_second_after_it_reached_the_limit(rate):
     reports = bias_reports(observations(400, wrist=drift(rate, start=3.0)))
     first_t, amount = reports[0]
-    # the bias is 0.5 N at `reached`; the median of the last 0.2 s is, 0.1 s later
-    reached = 3.0 + LIMITS.bias_force / rate
+    # the bias reaches the limit (0.5 N + 2 % of the 3 N weight) at `reached`; the median of
+    # the last 0.2 s does 0.1 s later
+    reached = 3.0 + (LIMITS.bias_force + LIMITS.bias_share * 3.0) / rate
     expected = reached + LIMITS.bias_time / 2
     # noise of 0.1 N per axis on both readings moves the crossing by a tick or two
     assert expected - 3 * TICK <= first_t <= expected + 3 * TICK
@@ -80,17 +81,52 @@ def test_a_drifting_bias_is_named_a_tenth_of_a_second_after_it_reached_half_a_ne
 def test_a_bias_is_held_until_the_gap_falls_below_half_the_limit():
     reports = bias_reports(observations(400, wrist=drift(2.0, start=2.0, end=3.0)))
     times = [t for t, _ in reports]
-    # named from 2.35 s (0.5 N at 2.25 s, then half the median's span) while the bias grows to
-    # 2 N; once it is gone at 3 s, the median over 0.2 s drops within half of that span
-    assert 2.3 <= times[0] <= 2.4
+    # named from 2.38 s (0.56 N at 2.28 s, then half the median's span) while the bias grows
+    # to 2 N; once it is gone at 3 s, the median over 0.2 s drops within half of that span
+    assert 2.32 <= times[0] <= 2.44
     assert 3.0 <= times[-1] <= 3.0 + LIMITS.bias_time / 2 + TICK
     assert np.allclose(np.diff(times), TICK)  # every tick between: no flicker
 
 
-def test_without_the_arms_estimate_or_with_the_check_off_nothing_is_named():
-    biased = drift(2.0, start=1.0)
+def test_readings_that_agree_to_one_percent_of_a_large_force_are_no_bias():
+    def press(t):  # pressing 60 N down from 2 s on, the wrist reading 1 % more
+        return np.array([0.0, 0.0, 60.0]) if t >= 2.0 else 0.0
+
+    def one_percent(t):
+        return np.array([0.0, 0.0, 0.6]) if t >= 2.0 else 0.0
+
+    assert bias_reports(observations(500, real=press, wrist=one_percent)) == []
+    drifting = drift(2.0, start=6.0)
+    assert bias_reports(observations(500, real=press, wrist=lambda t: one_percent(t) + drifting(t)))
+
+
+def test_without_the_arms_estimate_or_a_limit_nothing_is_named():
+    biased = drift(2.0, start=1.5)
     assert bias_reports(observations(300, wrist=biased, with_arm=False)) == []
-    assert bias_reports(observations(300, wrist=biased), HealthLimits(bias_force=None)) == []
+    assert bias_reports(observations(300, wrist=biased), HealthLimits()) == []  # off by default
+
+
+def test_a_monitor_given_a_limit_names_the_wrist_and_its_gmr_abstains():
+    class Constant:  # an expert fed by `sensors` that always answers the same
+        def __init__(self, name, sensors, anomaly):
+            self.name, self.sensors, self.out = name, sensors, ExpertOutput(anomaly, 0.9)
+
+        def reset(self, skill):
+            pass
+
+        def step(self, obs):
+            return self.out
+
+    gmr = Constant("gmr", ("wrist",), anomaly=True)  # what a bias judged as a force looks like
+    monitor = Monitor({"gmr": gmr, "vlm": Constant("vlm", ("camera",), False)}, window=1)
+    monitor.set_bias_check(0.5)
+    monitor.reset("pour")
+    decisions = [monitor.step(obs) for obs in observations(300, wrist=drift(2.0, start=3.0))]
+    named = [d for d in decisions if d.sensor_faults]
+    assert named and all(d.sensor_faults[0].reason == "off the arm's estimate" for d in named)
+    assert all(d.experts["gmr"].confidence == 0.0 and not d.anomaly for d in named)
+    with pytest.raises(ValueError, match="newtons"):
+        monitor.set_bias_check(-1.0)
 
 
 # --- the simulated arm's estimate ---------------------------------------------------------

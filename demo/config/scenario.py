@@ -89,14 +89,15 @@ class MonitorSettings:
         },
     )
     bias_force: float | None = field(
-        default=HealthLimits().bias_force,
+        default=None,
         metadata={
             "min": 0.0,
             "exclusive_min": True,
-            "doc": "N by which the wrist's force may move away from the arm's joint-torque "
-            "estimate of it (since the episode began) before the wrist is named biased and "
-            "the GMR abstains (docs/faults.md); on a real arm, above the estimate's own "
-            "error; null: no bias check",
+            "doc": "N (plus 2 % of the force) by which the wrist's force may move away from "
+            "the arm's joint-torque estimate of it (since the episode began) before the "
+            "wrist is named biased and the GMR abstains (docs/faults.md); above the "
+            "estimate's own error, which is the robot's: 0.5 suits the simulated arm (the "
+            "fault scenarios set it); null: no bias check",
         },
     )
     bias_time: float = field(

@@ -5,3 +5,6 @@ name: box_grasping_slides_locked_wrench_saturation
 faults:
   - type: wrench_saturation
     onset: [2.0, 8.0]
+# The wrist checked against the arm's joint-torque estimate of its force (docs/faults.md).
+monitor:
+  bias_force: 0.5

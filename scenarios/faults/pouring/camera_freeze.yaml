@@ -5,3 +5,6 @@ name: pouring_camera_freeze
 faults:
   - type: camera_freeze
     onset: [3.0, 8.0]
+# The wrist checked against the arm's joint-torque estimate of its force (docs/faults.md).
+monitor:
+  bias_force: 0.5

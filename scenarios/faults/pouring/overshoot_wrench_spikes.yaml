@@ -6,3 +6,6 @@ name: pouring_overshoot_wrench_spikes
 faults:
   - type: wrench_spikes
     onset: [0.0, 1.0]
+# The wrist checked against the arm's joint-torque estimate of its force (docs/faults.md).
+monitor:
+  bias_force: 0.5
