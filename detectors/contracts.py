@@ -46,6 +46,11 @@ class Observation:
         frame_t: When ``frame`` was taken (s, the clock of ``t``), for a camera whose frames
             arrive late; None: taken at ``t``. The VLM judges a frame at the progress of
             that time, and a frame older than the camera's age limit counts as none.
+        tcp_pose_base: The hand's (TCP's) pose in the robot's base frame: position (3,) in m
+            and orientation quaternion (4,) x, y, z, w; None: not given. The frozen-camera
+            check measures the hand's motion in it when the image last changed in an earlier
+            skill execution (the skill's frame of ``pos_rel`` is another object's there);
+            without it that check judges within an execution only.
     """
 
     t: float
@@ -56,6 +61,7 @@ class Observation:
     frame: np.ndarray | None = None
     off_course: tuple[str, ...] = ()
     frame_t: float | None = None
+    tcp_pose_base: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)

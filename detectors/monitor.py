@@ -277,7 +277,8 @@ class Monitor:
                 mapping, ...), a tick earlier than the previous one of this execution (ticks
                 come in time order; ``reset`` starts an execution), NaN/inf or non-numeric
                 features, progress outside [0, 1], a frame that
-                is not (H, W, 3) uint8 (or not ``frame_shape``), an unknown skill, an expert's
+                is not (H, W, 3) uint8 (or not ``frame_shape``), a ``tcp_pose_base`` that is not
+                a finite position and quaternion, an unknown skill, an expert's
                 own refusal (e.g. a missing feature group, a frame smaller than the VLM's
                 input), an expert confidence that is not a number in [0, 1].
         """
@@ -352,6 +353,29 @@ class Monitor:
                 )
         if obs.frame is not None:
             check_frame(obs.frame, self.frame_shape)
+        if obs.tcp_pose_base is not None:
+            _check_pose(obs.tcp_pose_base)
+
+
+def _check_pose(pose: object) -> None:
+    """Refuse a base-frame hand pose that is not a finite position (3,) and unit quaternion
+    (4,)."""
+    ok = isinstance(pose, (tuple, list)) and len(pose) == 2
+    if ok:
+        pos, quat = (np.asarray(v) for v in pose)
+        ok = (
+            pos.shape == (3,)
+            and quat.shape == (4,)
+            and pos.dtype.kind in "fiu"
+            and quat.dtype.kind in "fiu"
+            and bool(np.isfinite(pos).all() and np.isfinite(quat).all())
+            and abs(float(np.linalg.norm(quat)) - 1.0) <= 1e-3
+        )
+    if not ok:
+        raise ValueError(
+            "observation tcp_pose_base must be None or (position (3,) m, unit quaternion (4,) "
+            f"x, y, z, w), finite, got {pose!r:.80}"
+        )
 
 
 def _with_frame_age(health: HealthLimits, experts: Mapping[str, Expert]) -> HealthLimits:

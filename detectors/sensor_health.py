@@ -19,12 +19,16 @@ camera      ``stale frame``     a frame taken more than ``max_frame_age`` s befo
 camera      ``frozen``          ``freeze_frames`` frames in a row (default 3) equal to the
                                 last one, byte for byte, after the hand moved
                                 ``freeze_motion`` m (default 10 mm) or turned
-                                ``freeze_turn`` rad (default 0.05, 3 degrees) in the
-                                skill's frame (``pos_rel``, ``rot_rel``), or the skill
-                                advanced ``freeze_progress`` (default 0.1) since the image
-                                last changed in this execution (an image that has not
-                                changed yet, the arm out of view, is no evidence): at the
-                                first frame after both; it holds until a frame differs.
+                                ``freeze_turn`` rad (default 0.05, 3 degrees) since the
+                                image last changed, or the skill advanced
+                                ``freeze_progress`` (default 0.1) since then: measured in
+                                the skill's frame (``pos_rel``, ``rot_rel``) if the image
+                                changed in this execution; in the base frame
+                                (``Observation.tcp_pose_base``) if it last changed in an
+                                earlier one, the skill's progress then not counting (an
+                                image that has not changed yet in the episode, the arm out
+                                of view, is no evidence): at the first frame after both; it
+                                holds until a frame differs.
                                 One or two repeats are no evidence: an arm at the edge of
                                 the view moved up to 35 mm between changes of an 80 x 80
                                 image in the development episodes.
@@ -53,15 +57,19 @@ is, by the GMR (docs/faults.md).
 
 A sensor is the same sensor from one skill execution to the next, so the checks carry their
 readings over a ``reset`` (a camera frozen, or a wrist saturated, at a skill's end is so at the
-next one's start); only the camera's "no frame" counts from the execution's start. A tick
-earlier than the last one begins a new episode and forgets every reading. Units: s, m, rad, N.
+next one's start, and a camera repeating an image when one execution ends is judged on the
+hand's motion in the base frame in the next); only the camera's "no frame" counts from the
+execution's start. A tick earlier than the last one begins a new episode and forgets every
+reading. Units: s, m, rad, N.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -139,10 +147,11 @@ class SensorHealth:
 
     def reset(self) -> None:
         """A new skill execution: the camera's "no frame" counts from its first tick, and the
-        hand's motion from its first frame (the skill's frame is another object's)."""
+        hand's motion in the skill's frame from its first frame (the skill's frame is another
+        object's); its motion in the base frame counts on from the image's last change."""
         self._start_t = None
         self._at_change = None
-        self._recent.clear()  # poses in the last execution's frame
+        self._execution += 1
 
     def _forget(self) -> None:
         """A new episode: forget every reading."""
@@ -154,11 +163,14 @@ class SensorHealth:
         # (hand pose in the skill's frame, progress) when the image last changed; None until
         # it has changed in this execution
         self._at_change: tuple | None = None
+        # The hand's pose in the base frame when the image last changed; None until it has
+        # changed in this episode (or with no base pose given then)
+        self._base_at_change: tuple | None = None
         self._frozen: SensorFault | None = None
         self._same_frames = 0  # frames in a row equal to the one before
-        # (t, hand pose, progress) of this execution's latest ticks, to read the hand where it
-        # was when a late frame was taken
-        self._recent: deque[tuple[float, tuple | None, float]] = deque(maxlen=_RECENT_TICKS)
+        self._execution = 0  # skill executions begun since the episode began, less one
+        # The latest ticks, to read the hand where it was when a late frame was taken
+        self._recent: deque[_Tick] = deque(maxlen=_RECENT_TICKS)
         self._forces: list[np.ndarray] = []  # the last three force readings, N
         self._spike_until = -math.inf
         self._spike: SensorFault | None = None
@@ -173,7 +185,9 @@ class SensorHealth:
         if self._start_t is None:
             self._start_t = obs.t
         faults += self._clock(obs.t)
-        self._recent.append((obs.t, _hand_pose(obs), float(obs.progress)))
+        self._recent.append(
+            _Tick(obs.t, self._execution, _hand_pose(obs), float(obs.progress), _base_pose(obs))
+        )
         faults += self._camera(obs)
         if "force" in obs.features:
             faults += self._wrist(obs.t, np.asarray(obs.features["force"], float))
@@ -201,37 +215,46 @@ class SensorHealth:
             return []
         taken = obs.t if obs.frame_t is None else float(obs.frame_t)
         self._frame_t = taken
-        pose, progress = self._when_taken(taken)
+        pose, progress, base = self._when_taken(taken)
         seen = self._frame is not None
         same = seen and np.array_equal(obs.frame, self._frame)
         self._frame = obs.frame
         if seen and not same:
-            # The image changed: the camera shows this execution's motion, and a frozen one
-            # is told by an unchanged image from here on.
+            # The image changed: the camera shows the hand's motion, and a frozen one is told
+            # by an unchanged image from here on.
             self._frozen, self._at_change, self._same_frames = None, (pose, progress), 0
+            self._base_at_change = base
         elif same:
             self._same_frames += 1
-            if (
-                self._at_change is not None
-                and self._frozen is None
-                and self._same_frames >= self.limits.freeze_frames
-            ):
-                self._frozen = self._frozen_after(self._at_change, pose, progress)
+            if self._frozen is None and self._same_frames >= self.limits.freeze_frames:
+                if self._at_change is not None:
+                    self._frozen = self._frozen_after(self._at_change, pose, progress)
+                elif self._base_at_change is not None and base is not None:
+                    # The image last changed in an earlier execution: only the base frame
+                    # means there what it meant then, and the progress is another skill's.
+                    self._frozen = self._moved(self._base_at_change, base, _quaternion_angle)
         if self._frozen is not None:
             return [self._frozen]
         if limit is not None and obs.t - taken > limit:
             return [SensorFault("camera", "stale frame", obs.t - taken, "s")]
         return []
 
-    def _when_taken(self, taken: float) -> tuple[tuple | None, float]:
-        """The hand's pose and the progress at the last tick on or before ``taken`` (s), the
-        frame's capture time; the execution's earliest kept tick for a frame taken before it."""
-        pick = self._recent[0]
+    def _when_taken(self, taken: float) -> tuple[tuple | None, float, tuple | None]:
+        """The hand's pose in the skill's frame and the progress at the last tick of this
+        execution on or before ``taken`` (s), the frame's capture time (the execution's
+        earliest kept tick for a frame taken before it), and the hand's pose in the base frame
+        at the last kept tick on or before ``taken``, of any execution."""
+        pick = base_pick = None
         for tick in self._recent:
-            if tick[0] > taken + 1e-9:
+            if tick.t > taken + 1e-9:
                 break
-            pick = tick
-        return pick[1], pick[2]
+            base_pick = tick
+            if tick.execution == self._execution:
+                pick = tick
+        if pick is None:
+            pick = next(tick for tick in self._recent if tick.execution == self._execution)
+        base = (base_pick or self._recent[0]).pose_base
+        return pick.pose_rel, pick.progress, base
 
     def _frozen_after(
         self, at_change: tuple, pose: tuple | None, progress: float
@@ -239,17 +262,26 @@ class SensorHealth:
         """The frozen-camera fault if the hand moved, turned, or the skill advanced enough
         since the image last changed (``at_change``: the hand's pose and the progress then)."""
         before, progress_before = at_change
-        limits = self.limits
         if pose is not None and before is not None:
-            moved = float(np.linalg.norm(pose[0] - before[0]))
-            turned = float(np.linalg.norm(pose[1] - before[1]))
-            if moved >= limits.freeze_motion:
-                return SensorFault("camera", "frozen", 1000.0 * moved, "mm moved")
-            if turned >= limits.freeze_turn:
-                return SensorFault("camera", "frozen", float(np.degrees(turned)), "deg turned")
+            fault = self._moved(before, pose, _rotvec_angle)
+            if fault is not None:
+                return fault
         advanced = progress - progress_before
-        if advanced >= limits.freeze_progress:
+        if advanced >= self.limits.freeze_progress:
             return SensorFault("camera", "frozen", 100.0 * advanced, "% of the skill")
+        return None
+
+    def _moved(
+        self, before: tuple, pose: tuple, angle: Callable[[np.ndarray, np.ndarray], float]
+    ) -> SensorFault | None:
+        """The frozen-camera fault if the hand moved or turned enough from ``before`` to
+        ``pose`` (position m, orientation; ``angle`` the rad between two orientations)."""
+        moved = float(np.linalg.norm(pose[0] - before[0]))
+        if moved >= self.limits.freeze_motion:
+            return SensorFault("camera", "frozen", 1000.0 * moved, "mm moved")
+        turned = angle(before[1], pose[1])
+        if turned >= self.limits.freeze_turn:
+            return SensorFault("camera", "frozen", float(np.degrees(turned)), "deg turned")
         return None
 
     def _wrist(self, t: float, force: np.ndarray) -> list[SensorFault]:
@@ -282,9 +314,40 @@ class SensorHealth:
 _RECENT_TICKS = 64  # ticks of pose history (1.3 s at 50 Hz): a frame that late is long stale
 
 
+class _Tick(NamedTuple):
+    """What the camera's check keeps of a tick: its time (s), the execution it belongs to, the
+    hand's pose in the skill's frame and in the base frame (None: not observed), the progress."""
+
+    t: float
+    execution: int
+    pose_rel: tuple[np.ndarray, np.ndarray] | None
+    progress: float
+    pose_base: tuple[np.ndarray, np.ndarray] | None
+
+
 def _hand_pose(obs: Observation) -> tuple[np.ndarray, np.ndarray] | None:
     """The hand's position (m) and rotation vector (rad) in the skill's frame, if observed."""
     pos, rot = obs.features.get("pos_rel"), obs.features.get("rot_rel")
     if pos is None or rot is None:
         return None
     return np.asarray(pos, float), np.asarray(rot, float)
+
+
+def _base_pose(obs: Observation) -> tuple[np.ndarray, np.ndarray] | None:
+    """The hand's position (m) and unit quaternion in the base frame, if observed."""
+    if obs.tcp_pose_base is None:
+        return None
+    pos, quat = obs.tcp_pose_base
+    quat = np.asarray(quat, float)
+    return np.asarray(pos, float), quat / np.linalg.norm(quat)
+
+
+def _rotvec_angle(before: np.ndarray, after: np.ndarray) -> float:
+    """The rad between two rotation vectors measured from one reference, to first order."""
+    return float(np.linalg.norm(after - before))
+
+
+def _quaternion_angle(before: np.ndarray, after: np.ndarray) -> float:
+    """The rad of the rotation between two unit quaternions (either component order: the dot
+    product is the same; either sign: q and -q are one orientation)."""
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(before, after)))))

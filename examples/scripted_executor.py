@@ -138,6 +138,7 @@ class _Execution:
             progress=progress,
             features=features,
             frame=frame,
+            tcp_pose_base=robot.tcp_pose(),
         )
         decision = self.monitor.step(obs)
         log.ticks += 1

@@ -75,6 +75,23 @@ def test_the_log_keeps_which_ticks_were_off_the_course_and_replay_hands_it_on():
     assert [o.off_course for o in observations(log)] == [(), ("pos_rel", "torque"), ()]
 
 
+def test_the_log_keeps_the_hands_base_pose_and_replay_hands_it_on():
+    # The frozen-camera check measures the hand's motion since an image change in an earlier
+    # skill execution in the base frame; a replay without the pose would not name that freeze.
+    recorder = EpisodeRecorder(_StillWorld(), ["pour"])
+    features = {"pos_rel": np.zeros(3), "force": np.array([0.0, 0.0, -5.5])}  # m, N
+    pose = (np.array([0.45, -0.02, 0.31]), np.array([1.0, 0.0, 0.0, 0.0]))  # m; x, y, z, w
+    for i, given in enumerate((None, pose)):
+        obs = Observation(0.02 * i, "pour", "pour", 0.3, features, tcp_pose_base=given)
+        recorder(Tick(i, obs.t, "pour", 0.3, "skill", obs, None))
+    log = recorder.arrays()
+    assert log["tcp_pose_base"].shape == (2, 7) and np.isnan(log["tcp_pose_base"][0]).all()
+    log.update(frame_tick=np.zeros(0, int), frames=np.zeros((0, 8, 8, 3), np.uint8))
+    first, second = (o.tcp_pose_base for o in observations(log))
+    assert first is None
+    np.testing.assert_array_equal(np.concatenate(second), np.concatenate(pose))
+
+
 class _StillWorld:
     """The world state a recorder asks for, of a scene where nothing happens."""
 

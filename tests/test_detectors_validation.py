@@ -190,6 +190,20 @@ def test_an_off_course_group_the_observation_lacks_is_refused(gmr):
         monitor.step(Observation(0.0, SKILL, DESCRIPTION, 0.5, f, None, "pos_rel"))
 
 
+def test_a_base_pose_that_is_not_a_position_and_a_unit_quaternion_is_refused(gmr):
+    monitor = Monitor({"gmr": gmr})
+    position, quaternion = np.array([0.4, 0.0, 0.3]), np.array([1.0, 0.0, 0.0, 0.0])
+    assert isinstance(monitor.step(_tick(1.0, tcp_pose_base=(position, quaternion))), Decision)
+    for bad in [
+        (position,),
+        (position[:2], quaternion),
+        (position, 2.0 * quaternion),
+        (np.array([np.nan, 0.0, 0.3]), quaternion),
+    ]:
+        with pytest.raises(ValueError, match=r"tcp_pose_base must be None or \(position"):
+            monitor.step(_tick(1.02, tcp_pose_base=bad))
+
+
 # ------------------------------------------------------------------------------ VLM frames
 def test_frame_smaller_than_the_model_input_is_refused(vlm_model):
     ex = VLMExpert(vlm_model, {SKILL: G})

@@ -186,6 +186,114 @@ def test_an_image_unchanged_while_the_hand_rests_is_not_a_fault():
         assert not health.check(Observation(**{**vars(obs), "features": features}))
 
 
+BOUNDARY = 100  # tick at which the second skill execution begins (2.0 s)
+TURN_RATE = np.radians(6.0)  # rad/s, the hand turning about the base z axis
+
+
+def two_executions(n, *, hand, frame, progress_rate=0.1):
+    """(tick, observation) of two skill executions, the second from BOUNDARY on: the hand at
+    ``hand(t) = (x, angle)``, m along the base x axis and rad turned about its z axis, and
+    tick i's image ``frame(i, image)`` (None: none). Each execution measures ``pos_rel`` and
+    ``rot_rel`` from its own object and reference (the second's 0.3 m and 0.5 rad further on)
+    and its progress from 0 at ``progress_rate`` per second."""
+    rng = np.random.default_rng(3)
+    for i in range(n):
+        t = i * TICK
+        image = rng.integers(0, 255, (8, 8, 3), dtype=np.uint8) if i % FRAME_EVERY == 0 else None
+        second = i >= BOUNDARY
+        x, angle = hand(t)
+        quaternion = np.array([0.0, 0.0, np.sin(angle / 2.0), np.cos(angle / 2.0)])  # x, y, z, w
+        yield (
+            i,
+            Observation(
+                t=t,
+                skill="place" if second else "carry",
+                description="",
+                progress=min(1.0, progress_rate * (t - BOUNDARY * TICK if second else t)),
+                features={
+                    "pos_rel": np.array([x - (0.3 if second else 0.0), 0.0, 0.0]),
+                    "rot_rel": np.array([0.0, 0.0, angle - (0.5 if second else 0.0)]),
+                    "force": np.array([0.0, 0.0, -3.0]) + rng.normal(0.0, 0.1, 3),
+                },
+                frame=frame(i, image),
+                tcp_pose_base=(np.array([0.4 + x, 0.0, 0.3]), quaternion),
+            ),
+        )
+
+
+def camera_reports(ticks, limits=HealthLimits(max_frame_age=MAX_AGE)):
+    """(t, fault) of each camera fault, the health reset as the second execution begins."""
+    health = SensorHealth(limits)
+    reports = []
+    for i, obs in ticks:
+        if i == BOUNDARY:
+            health.reset()
+        reports += [(obs.t, f) for f in health.check(obs) if f.sensor == "camera"]
+    return reports
+
+
+def frozen_before(tick):
+    """A ``frame`` override: from ``tick`` on, the last image before it (a camera_freeze)."""
+    kept = {}
+
+    def freeze(i, image):
+        if image is not None and i < tick:
+            kept["image"] = image
+        return image if image is None or i < tick else kept["image"]
+
+    return freeze
+
+
+@pytest.mark.parametrize(
+    "hand,unit,named_after",
+    [
+        # 10 mm at 2 cm/s; 0.05 rad (2.9 degrees) at 6 degrees/s
+        (lambda t: (SPEED * t, 0.0), "mm moved", 0.01 / SPEED),
+        (lambda t: (0.0, TURN_RATE * t), "deg turned", 0.05 / TURN_RATE),
+    ],
+    ids=["moving", "turning"],
+)
+def test_a_camera_frozen_before_a_skill_boundary_is_named_in_the_next_execution(
+    hand, unit, named_after
+):
+    # Frozen at 1.7 s, 0.3 s before the next skill begins: the image taken at 1.68 s repeats
+    # from 1.76 s on, and by 2.0 s the hand has moved 6.4 mm (turned 1.9 degrees) since, too
+    # little to name it. It goes on in the next execution, whose frames and progress are its
+    # own: named at the first frame after 10 mm (3 degrees) past 1.68 s, in the base frame.
+    reports = camera_reports(two_executions(300, hand=hand, frame=frozen_before(85)))
+    t, fault = reports[0]
+    assert fault.reason == "frozen" and fault.unit == unit
+    assert 1.68 + named_after <= t <= 1.68 + named_after + FRAME_EVERY * TICK + 1e-9
+    assert all(f.reason == "frozen" for _, f in reports)  # held: the image never changes
+    assert reports[-1][0] == pytest.approx(299 * TICK)
+
+    # Without the hand's pose in the base frame, nothing measures the motion across the
+    # boundary: the image has not changed in this execution, no evidence.
+    def without_base_pose(ticks):
+        for i, obs in ticks:
+            yield i, Observation(**{**vars(obs), "tcp_pose_base": None})
+
+    assert not camera_reports(
+        without_base_pose(two_executions(300, hand=hand, frame=frozen_before(85)))
+    )
+
+
+def test_a_sound_camera_still_at_a_boundary_while_the_hand_rests_is_not_frozen():
+    # The hand moves 2 cm/s until the next skill begins at 2.0 s and rests from then on (a
+    # grasp closing), its position jittering 0.1 mm; the image changes until then and repeats
+    # for the next 4 s, while that skill's progress advances 0.4 and its pos_rel and rot_rel
+    # read 0.3 m and 0.5 rad off the last execution's (another object and reference).
+    jitter = np.random.default_rng(4).normal(0.0, 1e-4, 300)
+
+    def resting_from_2_s(t):
+        return SPEED * min(t, 2.0) + jitter[round(t / TICK)], 0.0
+
+    reports = camera_reports(
+        two_executions(300, hand=resting_from_2_s, frame=frozen_before(BOUNDARY))
+    )
+    assert reports == []
+
+
 def test_a_wrist_spike_is_named_one_tick_later_and_held_half_a_second():
     spike_at = 150
 

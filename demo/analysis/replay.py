@@ -100,6 +100,7 @@ def observations(log: dict[str, np.ndarray]):
     off_groups = [k[len("off_course/") :] for k in log if k.startswith("off_course/")]
     frame_at = {int(tick): i for i, tick in enumerate(log["frame_tick"])}
     taken = log.get("frame_t")  # capture times, logged where frames arrived late
+    poses = log.get("tcp_pose_base")  # (T, 7), NaN where a tick had none
     for i, t in enumerate(log["t"]):
         skill = int(log["skill"][i])
         frame = frame_t = None
@@ -107,6 +108,9 @@ def observations(log: dict[str, np.ndarray]):
             frame = log["frames"][frame_at[i]]
             if taken is not None and taken[frame_at[i]] != t:
                 frame_t = float(taken[frame_at[i]])
+        pose = None
+        if poses is not None and np.isfinite(poses[i]).all():
+            pose = (poses[i, :3], poses[i, 3:])
         yield Observation(
             t=float(t),
             skill=names[skill],
@@ -116,6 +120,7 @@ def observations(log: dict[str, np.ndarray]):
             frame=frame,
             off_course=tuple(g for g in off_groups if log[f"off_course/{g}"][i] > 0.5),
             frame_t=frame_t,
+            tcp_pose_base=pose,
         )
 
 

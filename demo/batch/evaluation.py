@@ -105,7 +105,9 @@ def _run(job: EvalJob) -> dict:
     )
     scenario = inputs.scenario
     _, arrays, _ = run_episode(inputs, job.episode, policy="none")
-    keep = {k: v for k, v in arrays.items() if not k.startswith("feature/")}
+    keep = {
+        k: v for k, v in arrays.items() if not k.startswith("feature/") and k != "tcp_pose_base"
+    }
     return {
         "anomaly": scenario.anomaly_type,
         "window": scenario.monitor.window,

@@ -23,8 +23,8 @@ from skills.execution.reports import Tick
 def tick_info(tick: Tick, state: WorldState) -> dict[str, Any]:
     """One tick as plain values: when (``t`` s), what ran (``skill``, ``progress``, ``phase``,
     ``attempt``, ``execution``: the monitored execution it belongs to), what the monitor is to
-    see (``description``, ``features``, ``frame`` or None, ``frame_t``, ``off_course``) and the
-    world then
+    see (``description``, ``features``, ``frame`` or None, ``frame_t``, ``off_course``,
+    ``tcp_pose_base``: position and quaternion or None) and the world then
     (``ground_truth``, ``harmed``, ``world``: its log values)."""
     obs = tick.observation
     return {
@@ -40,6 +40,9 @@ def tick_info(tick: Tick, state: WorldState) -> dict[str, Any]:
         "frame": None if obs.frame is None else obs.frame.copy(),
         "frame_t": obs.frame_t,
         "off_course": tuple(obs.off_course),
+        "tcp_pose_base": None
+        if obs.tcp_pose_base is None
+        else tuple(np.array(v, dtype=float) for v in obs.tcp_pose_base),
         "ground_truth": bool(state.ground_truth),
         "harmed": bool(state.harmed),
         "world": dict(state.values),
@@ -57,6 +60,7 @@ def observation_of(info: dict[str, Any]) -> Observation:
         frame=info["frame"],
         off_course=info["off_course"],
         frame_t=info.get("frame_t"),
+        tcp_pose_base=info.get("tcp_pose_base"),
     )
 
 

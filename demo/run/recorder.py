@@ -14,6 +14,8 @@ The log is a dict of equal-length column arrays, written as an ``.npz`` per run:
   (e.g. ``gmr/force/D_M``);
 * ``world/KEY``: the world's :meth:`robots.task_world.TaskWorld.log_values`;
 * ``feature/GROUP``: each feature group, shape (T, n);
+* ``tcp_pose_base`` (T, 7): the hand's pose in the base frame as the monitor saw it
+  (``Observation.tcp_pose_base``: position m, then quaternion x, y, z, w; NaN where none);
 * ``off_course/GROUP`` (0/1), for each group some tick marked off the course
   (``Observation.off_course``: a resumed skill's wait at its retreat pose);
 * with sensor faults in the scenario: ``fault/SENSOR`` (0/1, the ground truth: a fault of
@@ -86,6 +88,7 @@ class EpisodeRecorder:
         self.keep_frames = keep_frames
         self.rows: list[dict[str, float]] = []
         self.features: dict[str, list[np.ndarray]] = {}
+        self.tcp_poses: list[np.ndarray] = []  # (7,) per tick, NaN where the tick had none
         # (row, image, capture time s or None: taken at its tick)
         self.frames: list[tuple[int, np.ndarray, float | None]] = []
         self.descriptions: dict[str, str] = {}  # skill id -> the description the monitor saw
@@ -145,6 +148,8 @@ class EpisodeRecorder:
         self.descriptions.setdefault(tick.skill, tick.observation.description)
         for name, value in tick.observation.features.items():
             self.features.setdefault(name, []).append(np.asarray(value, float))
+        pose = tick.observation.tcp_pose_base
+        self.tcp_poses.append(np.full(7, np.nan) if pose is None else np.concatenate(pose))
         if self.keep_frames and tick.observation.frame is not None:
             observation = tick.observation
             self.frames.append((len(self.rows) - 1, observation.frame, observation.frame_t))
@@ -159,6 +164,8 @@ class EpisodeRecorder:
         }
         for name, values in self.features.items():
             out[f"feature/{name}"] = np.asarray(values)
+        if any(np.isfinite(pose).all() for pose in self.tcp_poses):
+            out["tcp_pose_base"] = np.asarray(self.tcp_poses)
         out["skill_names"] = np.array(self.skills)
         out["skill_descriptions"] = np.array([self.descriptions.get(s, "") for s in self.skills])
         return out

@@ -1,10 +1,11 @@
 """The monitor's tick: when one is due, what it observes, and the monitor's judgement.
 
 A tick is due every ``control_steps_per_tick`` control steps. A tick runs, in this order: the
-pre-tick hooks (the world: timed anomalies), the features (and a camera frame when the camera
-is due: on the first tick at least ``camera_period`` s after the last frame; from a camera
-whose frames arrive after a latency, also one that arrived since the last tick), the monitor's
-step on the :class:`~detectors.contracts.Observation`, the post-tick hooks (recorders).
+pre-tick hooks (the world: timed anomalies), the features and the hand's pose in the base
+frame (and a camera frame when the camera is due: on the first tick at least
+``camera_period`` s after the last frame; from a camera whose frames arrive after a latency,
+also one that arrived since the last tick), the monitor's step on the
+:class:`~detectors.contracts.Observation`, the post-tick hooks (recorders).
 
 ``force_change``'s reference is the force read on the first tick of a try that begins at the
 skill's start (progress 0); a try resumed mid-skill keeps the reference of the try it resumes.
@@ -149,6 +150,7 @@ class MonitorTicker:
             frame=frame,
             off_course=self.off_course,
             frame_t=None if frame_t == t else frame_t,
+            tcp_pose_base=robot.tcp_pose(),
         )
         decision = self.last_decision
         if self.monitor is not None and not self._held_back(t):
