@@ -54,7 +54,8 @@ wrist       ``off the arm's``   the gap between the wrist's force and the arm's 
                                 simulated arm's files set 0.5 N) plus ``bias_share``
                                 (default 2 %) of the force from its
                                 median over the episode's first ``bias_reference`` s
-                                (default 1 s) of such ticks: at the tick it does, about
+                                (default 1 s) of such ticks (judged once the ticks span
+                                half of ``bias_time``): at the tick it does, about
                                 ``bias_time`` / 2 after the bias reached the limit; held
                                 until the move falls below half of it. A bias that
                                 drifts, or a clipped reading, shows in one reading; a
@@ -383,6 +384,10 @@ class SensorHealth:
         gaps.append((t, gap))
         while t - gaps[0][0] > limits.bias_time + 1e-9:
             gaps.popleft()
+        if t - gaps[0][0] < 0.5 * limits.bias_time - 1e-9:
+            # Too few steady ticks for a median (after the reference, or after the force
+            # changed fast): one or two noisy readings would decide. The last judgement holds.
+            return self._bias_report()
         median = np.median([g for _, g in gaps], axis=0)
         self._bias_change = float(np.linalg.norm(median - self._gap_at_start))
         limit = limits.bias_force + limits.bias_share * float(np.linalg.norm(arm_force))

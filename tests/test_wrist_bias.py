@@ -61,6 +61,15 @@ def test_a_push_that_both_readings_see_is_no_bias_nor_is_a_two_tick_gap():
     assert bias_reports(observations(500, wrist=contact)) == []
 
 
+def test_one_reading_off_right_after_the_reference_second_is_no_bias():
+    # the reference is the median of the first second of ticks (from 0.02 s, the first with a
+    # tick before it); the first tick judged after it, at 1.06 s, is no median on its own
+    def one_off(t):
+        return np.array([0.0, 0.0, 0.8]) if 1.05 < t < 1.07 else 0.0
+
+    assert bias_reports(observations(200, wrist=one_off)) == []
+
+
 def test_an_offset_between_the_readings_from_the_start_is_no_bias():
     assert bias_reports(observations(500, wrist=lambda t: np.array([2.0, -1.0, 1.5]))) == []
 
