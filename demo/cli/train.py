@@ -13,6 +13,7 @@ from demo.config.scenario import nominal_scenario
 from demo.errors import UserError
 from demo.run.models import models_dir
 from demo.training.adapt import adapt_task
+from demo.training.adapt_logs import adapt_from_logs
 from demo.training.pipeline import train_task, write_taught_only
 
 
@@ -39,14 +40,21 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _adapt(args: argparse.Namespace) -> int:
-    report = adapt_task(
-        args.task,
-        args.scenario,
-        args.runs,
-        Path(args.out),
-        workers=args.workers,
-        progress=not args.quiet,
-    )
+    if args.logs:
+        if args.runs is not None:
+            raise UserError("--runs counts simulated runs of --scenario; --logs teaches every log")
+        report = adapt_from_logs(args.task, args.logs, Path(args.out), models=args.models)
+    else:
+        if args.models:
+            raise UserError("--models is for --logs; a scenario names its base models itself")
+        report = adapt_task(
+            args.task,
+            args.scenario,
+            5 if args.runs is None else args.runs,
+            Path(args.out),
+            workers=args.workers,
+            progress=not args.quiet,
+        )
     kept = sum(r.success for r in report.runs)
     print(f"models written to {report.directory} ({kept} of {len(report.runs)} runs taught)")
     return 0
@@ -91,12 +99,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     train.set_defaults(func=_train)
 
     adapt = sub.add_parser(
-        "adapt", help="teach a task's models a new setup from a few nominal runs of it"
+        "adapt",
+        help="teach a task's models a new setup from a few nominal runs of it, simulated "
+        "or recorded by your own executor",
     )
     adapt.add_argument("task", help="task name (the scenario's task)")
-    adapt.add_argument("--scenario", required=True, help="the new setup's scenario file")
+    source = adapt.add_mutually_exclusive_group(required=True)
+    source.add_argument("--scenario", help="the new setup's scenario file, run here")
+    source.add_argument(
+        "--logs",
+        nargs="+",
+        metavar="LOG",
+        help="episode logs (.npz, or directories of them) of nominal runs your executor "
+        "recorded (RecordEpisodes, moe-demo run); those not nominal are left out",
+    )
     adapt.add_argument(
-        "--runs", type=positive_int, default=5, help="nominal runs to teach (default 5)"
+        "--runs", type=positive_int, help="nominal runs of --scenario to teach (default 5)"
+    )
+    adapt.add_argument(
+        "--models", help="with --logs: the model directory to adapt (default the shipped one)"
     )
     adapt.add_argument("--out", required=True, help="the adapted model directory")
     add_workers(adapt)

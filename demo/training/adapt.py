@@ -75,11 +75,12 @@ class NominalRun:
     """One adaptation run: per skill its monitor features, and the frames it saw.
 
     Attributes:
-        run: Its index on the adaptation stream.
+        run: Its index on the adaptation stream (or among the logs it was read from).
         success: It finished the task without harm (else it teaches nothing).
         features: Per skill id, feature group -> ``(T, d)``.
         frames: ``(N, H, W, 3)`` uint8 camera frames; ``frame_skill``, ``frame_progress`` and
             ``frame_text`` the skill, its progress and its description at each.
+        why: Why it teaches nothing, where it is no success (else the generic words).
     """
 
     run: int
@@ -89,6 +90,7 @@ class NominalRun:
     frame_skill: tuple[str, ...]
     frame_progress: np.ndarray
     frame_text: tuple[str, ...]
+    why: str = ""
 
 
 @dataclass(frozen=True)
@@ -207,22 +209,40 @@ def adapt_task(
         )
     base_dir = models_dir(task.name, scenario.models)
     models = load_models(task.name, base_dir)
-    taught_path = base_dir / TAUGHT_FILE
-    if not taught_path.exists():
-        raise UserError(
-            f"{base_dir} has no {TAUGHT_FILE} (the GMR's taught executions); write it with "
-            f"`moe-demo train {task.name} --taught-only`"
-        )
-    taught = load_taught(taught_path, rebuild_hint=f"moe-demo train {task.name} --taught-only")
+    taught = _taught(task, base_dir)
     done = nominal_runs(scenario, task, models, runs, workers, progress)
+    source = {
+        "scenario": str(scenario_path),
+        "seed": scenario.seed,
+        "stream_word": ADAPT_WORD,
+    }
+    return teach(task, base_dir, models, taught, done, source, Path(out_dir), log, t0)
+
+
+def teach(
+    task: TaskDefinition,
+    base_dir: Path,
+    models: TaskModels,
+    taught: TaughtData,
+    done: Sequence[NominalRun],
+    source: Mapping,
+    out_dir: Path,
+    log: Callable[[str], None] = print,
+    t0: float | None = None,
+) -> AdaptReport:
+    """Module steps 2-4 on ``done``, the nominal runs (simulated, or read from an executor's
+    logs), and the directory written; ``source`` says in the provenance where they came from
+    (``scenario`` names them in the messages)."""
+    t0 = time.perf_counter() if t0 is None else t0
     good = [r for r in done if r.success]
     for r in done:
         if not r.success:
-            log(f"adaptation run {r.run} did not finish the task nominally: left out")
+            why = r.why or "did not finish the task nominally"
+            log(f"adaptation run {r.run} {why}: left out")
     if not good:
         raise UserError(
-            f"{scenario_path}: none of the {runs} adaptation runs finished the task nominally; "
-            "a setup the DMPs cannot perform is not one to teach the monitor"
+            f"{source['scenario']}: none of the {len(done)} adaptation runs finished the task "
+            "nominally; a setup the DMPs cannot perform is not one to teach the monitor"
         )
     added = {s: [r.features[s] for r in good if s in r.features] for s in models.gmr.models}
     gmr = refit_with_taught(models.gmr, taught, added, seed=task.training.seed)
@@ -232,14 +252,11 @@ def adapt_task(
     log(_vlm_line(vlm_entry))
     entry = {
         "base_models": str(base_dir),
-        "scenario": str(scenario_path),
-        "seed": scenario.seed,
-        "stream_word": ADAPT_WORD,
+        **source,
         "runs": [r.run for r in good],
         "runs_left_out": [r.run for r in done if not r.success],
         "vlm": vlm_entry,
     }
-    out_dir = Path(out_dir)
     _write_directory(base_dir, out_dir, gmr, taught.with_executions(added, entry))
     if vlm.model is not models.vlm:
         vlm.model.save(out_dir / "vlm.pt")
@@ -248,10 +265,21 @@ def adapt_task(
     provenance = _provenance(base_dir, entry, time.perf_counter() - t0)
     (out_dir / "provenance.json").write_text(json.dumps(provenance, indent=1, default=str))
     log(
-        f"adapted {task.name} to {scenario_path} from {len(good)} nominal runs "
+        f"adapted {task.name} to {source['scenario']} from {len(good)} nominal runs "
         f"-> {out_dir} in {provenance['adaptations'][-1]['wall_seconds']:.0f} s"
     )
     return AdaptReport(out_dir, tuple(done), provenance)
+
+
+def _taught(task: TaskDefinition, base_dir: Path) -> TaughtData:
+    """The base directory's taught executions, which every adaptation refits on."""
+    taught_path = base_dir / TAUGHT_FILE
+    if not taught_path.exists():
+        raise UserError(
+            f"{base_dir} has no {TAUGHT_FILE} (the GMR's taught executions); write it with "
+            f"`moe-demo train {task.name} --taught-only`"
+        )
+    return load_taught(taught_path, rebuild_hint=f"moe-demo train {task.name} --taught-only")
 
 
 def adapt_vlm(
