@@ -31,6 +31,13 @@ an off-course one is, and reported each tick in :attr:`ExpertOutput.unfamiliar` 
 beyond its threshold it lay, in its unit; the expert abstains when no modality is left. A
 familiar context modality whose reading is unchanged since the first tick casts no anomaly
 vote (it was judged there).
+
+Two readings of the force (:mod:`detectors.second_reading`): with :attr:`GMRExpert.second_force`
+set (the monitor sets it where its bias check trusts the arm's joint-torque estimate), a
+modality whose groups are all force-derived (``force``, ``force_change``, ``held_weight``) is
+scored on the wrist's and on the arm's reading, and its distance is the smaller one: anomalous
+only where both readings are. Both distances are in the details (``MODALITY/D_M_wrist``,
+``MODALITY/D_M_arm``).
 """
 
 from __future__ import annotations
@@ -45,7 +52,8 @@ import numpy as np
 
 from detectors.competence import TaughtContexts, Unfamiliarity, beyond_threshold
 from detectors.contracts import ExpertOutput, Observation
-from detectors.gmr import GMRModel, GMRSpec, fit_gmr
+from detectors.gmr import GMRModel, GMRSpec, GMRStep, fit_gmr
+from detectors.second_reading import SECOND_GROUPS, ArmForceReading
 
 
 def paper_sigma(x: float) -> float:
@@ -85,6 +93,10 @@ class _Plan(NamedTuple):
     d_max: list[list[float]]  # thresholds D_max^k per component and modality
     modality_groups: tuple[frozenset[str], ...]  # each modality's output groups
     slices: tuple[slice, ...]  # where each modality sits in the output vector
+    # Output groups that have a second reading, with where each sits in the output vector, and
+    # the modalities judged on both readings (all of whose groups have one), with their keys.
+    second_slices: tuple[tuple[str, slice], ...]
+    second_modalities: tuple[tuple[int, str, str], ...]
 
 
 MISSING_POLICIES = ("error", "abstain")
@@ -174,6 +186,9 @@ class GMRExpert:
         self.units = dict(units or {})
         self._plan = {s: self._make_plan(m) for s, m in self.models.items()}
         self._context = _ContextState()  # this execution's context judgement
+        # The force read a second time, from the arm's joint torques (detectors.second_reading):
+        # None (default) judges the wrist alone; the monitor sets it where its bias check is on.
+        self.second_force: ArmForceReading | None = None
 
     @staticmethod
     def _make_plan(model: GMRModel) -> _Plan:
@@ -186,7 +201,23 @@ class GMRExpert:
         )
         groups = tuple(frozenset(model.spec.outputs[m]) for m in model.modalities)
         slices = tuple(model.modality_slices()[m] for m in model.modalities)
-        return _Plan(model, ins, outs, keys, model.d_max_.tolist(), groups, slices)
+        offsets = np.cumsum([0] + [shape[0] for _, shape in outs])
+        second_slices = tuple(
+            (g, slice(int(offsets[j]), int(offsets[j + 1])))
+            for j, (g, _) in enumerate(outs)
+            if g in SECOND_GROUPS
+        )
+        if any(g in SECOND_GROUPS for g, _ in ins):
+            # Conditioned on a wrist reading, the two readings' expectations would differ too.
+            second_slices = ()
+        second = tuple(
+            (i, f"{m}/D_M_wrist", f"{m}/D_M_arm")
+            for i, m in enumerate(model.modalities)
+            if second_slices and groups[i] <= SECOND_GROUPS
+        )
+        return _Plan(
+            model, ins, outs, keys, model.d_max_.tolist(), groups, slices, second_slices, second
+        )
 
     @classmethod
     def fit(
@@ -284,6 +315,8 @@ class GMRExpert:
         tick."""
         self._plan_for(skill)
         self._context = _ContextState()
+        if self.second_force is not None:
+            self.second_force.reset()
 
     def step(self, obs: Observation) -> ExpertOutput:
         """Judge one tick from ``obs.features``.
@@ -298,7 +331,8 @@ class GMRExpert:
                 non-numbers; features so large that the distance, epsilon or confidence is not
                 a finite number (never read as "normal").
         """
-        model, ins, outs, keys, d_max, modality_groups, slices = self._plan_for(obs.skill)
+        plan = self._plan_for(obs.skill)
+        model, ins, outs, keys, d_max, modality_groups, slices = plan[:7]
         judged = None  # every modality, on the course
         if obs.off_course:
             off = set(obs.off_course)
@@ -318,6 +352,9 @@ class GMRExpert:
             return self._without(obs, ins + outs)
         res = model.step(x_in, x_out)
         k = res.k
+        details: dict[str, float] = {"k": float(k)}
+        if self.second_force is not None and plan.second_modalities:
+            res = self._both_readings(plan, feats, x_in, x_out, res, details)
         if self.contexts is not None:
             self._track_context(obs, model, slices, x_in, x_out, res, judged)
         withheld, unfamiliar = self._context.withheld, self._context.parts
@@ -331,7 +368,6 @@ class GMRExpert:
                 return ExpertOutput(False, 0.0, {"abstained": 1.0}, unfamiliar)
         alpha, alpha_normal = self.alpha, self.alpha_normal
         anomaly, best_any, best_anom = False, 0.0, 0.0
-        details: dict[str, float] = {"k": float(k)}
         for i, ((k_dm, k_dmax, k_eps, k_c), d_m, dmax) in enumerate(
             zip(keys, res.d_m, d_max[k], strict=True)
         ):
@@ -358,6 +394,33 @@ class GMRExpert:
             details=details,
             unfamiliar=unfamiliar,
         )
+
+    def _both_readings(
+        self,
+        plan: _Plan,
+        feats: Mapping[str, object],
+        x_in: np.ndarray,
+        x_out: np.ndarray,
+        res: GMRStep,
+        details: dict[str, float],
+    ) -> GMRStep:
+        """``res`` with each force modality's distance the smaller of the wrist's and the arm
+        estimate's (two out of two: :mod:`detectors.second_reading`); both kept in
+        ``details``. Unchanged on a tick without the arm's reading."""
+        second = self.second_force.groups(feats)
+        if second is None:
+            return res
+        x_arm = x_out.copy()
+        for group, where in plan.second_slices:
+            if group in second:
+                x_arm[where] = second[group]
+        arm = plan.model.step(x_in, x_arm)
+        d_m = list(res.d_m)
+        for i, k_wrist, k_arm in plan.second_modalities:
+            details[k_wrist], details[k_arm] = d_m[i], arm.d_m[i]
+            if arm.d_m[i] < d_m[i]:  # False for NaN: the wrist's stands
+                d_m[i] = arm.d_m[i]
+        return GMRStep(d_m=d_m, k=res.k)
 
     def _track_context(
         self,

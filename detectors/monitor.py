@@ -37,7 +37,9 @@ import numpy as np
 from detectors.contracts import Decision, ExpertOutput, Observation
 from detectors.filters import MajorityFilter
 from detectors.fusion import get_fusion
+from detectors.gmr_expert import GMRExpert
 from detectors.manifest import MonitorManifest, build_experts, load_manifest
+from detectors.second_reading import ArmForceReading
 from detectors.sensor_health import HealthLimits, SensorFault, SensorHealth
 from detectors.shipped import resolve_model_dir
 from detectors.taught import TAUGHT_FILE, load_taught, refit_with_taught
@@ -110,6 +112,7 @@ class Monitor:
         self.unfamiliar_filter = MajorityFilter(window)
         self.blind_filter = MajorityFilter(window)
         self.health = None if health is None else SensorHealth(_with_frame_age(health, experts))
+        self._read_force_twice()
         self.frame_shape = None if frame_shape is None else tuple(frame_shape)
         self.skill: str | None = None
         self._last_t: float | None = None  # s, this execution's latest tick
@@ -188,7 +191,9 @@ class Monitor:
         """Check the wrist against the arm's own estimate of the force (observations with
         the feature group ``arm_force``, :mod:`detectors.sensor_health`): the wrist is named
         biased, and the GMR abstains, once the gap between the two readings moved ``force``
-        N plus 2 % of the force, as a median over ``seconds`` s. Set ``force`` above the
+        N plus 2 % of the force, as a median over ``seconds`` s; until then the GMR calls a
+        force modality anomalous only where both readings are
+        (:mod:`detectors.second_reading`). Set ``force`` above the
         estimate's own error on your arm (a Panda's errs by 1.4-1.7 N at rest); None: no
         check (the default)."""
         if force is not None and not (math.isfinite(force) and force > 0.0):
@@ -198,6 +203,16 @@ class Monitor:
         if self.health is not None:
             limits = replace(self.health.limits, bias_force=force, bias_time=float(seconds))
             self.health.limits = limits
+        self._read_force_twice()
+
+    def _read_force_twice(self) -> None:
+        """Where the bias check trusts the arm's estimate of the force, the GMR experts judge
+        their force modalities on it too, and call them anomalous only where both readings
+        are (:mod:`detectors.second_reading`); else on the wrist alone."""
+        on = self.health is not None and self.health.limits.bias_force is not None
+        for expert in self.experts.values():
+            if isinstance(expert, GMRExpert):
+                expert.second_force = ArmForceReading() if on else None
 
     def replace_expert(self, name: str, expert: Expert) -> None:
         """Put ``expert`` in place of the expert called ``name`` (e.g. a GMR expert refitted
@@ -212,6 +227,7 @@ class Monitor:
                 f"expert {name!r} ({type(expert).__name__}) lacks name/reset(skill)/step(obs)"
             )
         self.experts[name] = expert
+        self._read_force_twice()
 
     def adapt(
         self,
