@@ -105,7 +105,7 @@ def test_adapt_from_logs_adds_one_execution_per_skill_and_leaves_out_the_harmed(
     [
         (["--logs", "no/such/dir"], "no/such/dir: no such episode log or directory of logs"),
         (["--logs", "LOG", "--runs", "3"], "--runs counts simulated runs of --scenario"),
-        (["--scenario", "box_grasping/nominal.yaml", "--models", "m"], "--models is for --logs"),
+        (["--logs", "LOG", "--models", "no/such/models"], "no/such/models"),
     ],
 )
 def test_adapt_refuses_what_it_cannot_teach_with_status_2(args, said, box_log, tmp_path):

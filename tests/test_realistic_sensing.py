@@ -274,3 +274,53 @@ def test_training_simulates_ideal_sensors_whatever_the_scenario_files_turn_on(ta
     as_files = replace(task, training=replace(task.training, sensing="scenario"))
     trained = training_scenario(as_files, realistic)
     assert trained.sensors.rest_wrench == REST and not trained.camera.delays_frames
+
+
+# --- the realistic files' models ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task_name", ["pouring", "box_grasping"])
+def test_the_realistic_files_run_the_wrists_error_with_models_adapted_to_it(task_name):
+    import json
+
+    from demo.run.models import models_dir
+    from detectors.taught import load_taught
+
+    folder = REPO / "scenarios/realistic" / task_name
+    for path in sorted(folder.glob("*.yaml")):
+        scenario, task = load_scenario_and_task(path)
+        assert scenario.sensors.rest_wrench == REST, path.name
+        assert task.training.sensing == "scenario"  # what adapt teaches is the files' wrist
+        assert models_dir(task.name, scenario.models) == REPO / "models/realistic" / task_name
+    adapted = REPO / "models/realistic" / task_name
+    base = load_taught(REPO / "models" / task_name / "taught.npz")
+    taught = load_taught(adapted / "taught.npz")
+    for skill, runs in base.executions.items():
+        assert len(taught.executions[skill]) == len(runs) + 5  # five nominal runs added
+    (entry,) = json.loads((adapted / "provenance.json").read_text())["adaptations"]
+    assert entry["scenario"] == f"scenarios/realistic/{task_name}/nominal.yaml"
+    assert entry["base_models"] == f"models/{task_name}" and entry["vlm"] == {"kept": True}
+    # The VLM is the trained one: the wrist's error is not in its frames.
+    assert (adapted / "vlm.pt").read_bytes() == (
+        REPO / "models" / task_name / "vlm.pt"
+    ).read_bytes()
+
+
+@pytest.mark.slow
+def test_a_nominal_pour_with_the_wrists_error_is_a_false_alarm_only_to_the_shipped_gmr(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def false_alarms(*models):
+        result = subprocess.run(
+            [sys.executable, "-m", "demo", "run", "realistic/pouring/nominal.yaml", "--policy",
+             "retreat", "--episodes", "1", "--json", "--no-log-frames", "--out", str(tmp_path),
+             *models],
+            capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        return json.loads(result.stdout)["false_alarms"]
+
+    assert false_alarms() == 0  # the files' models, adapted to the wrist's 2-4 N at rest
+    assert false_alarms("--models", "pouring") == 1  # the models of an ideal wrist

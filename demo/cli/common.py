@@ -19,6 +19,7 @@ from demo.batch.sweep import grid
 from demo.config.scenario import Overrides, load_scenario
 from demo.config.seeds import SPLITS
 from demo.errors import UserError
+from detectors.shipped import shipped_dir, shipped_path
 from skills.supervisor import POLICIES
 
 
@@ -71,17 +72,21 @@ def add_models(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--models",
         help="model directory to run with instead of the scenario's (e.g. one moe-demo "
-        "adapt wrote)",
+        "adapt wrote, or a shipped one by its name)",
     )
 
 
 def models_override(args: argparse.Namespace) -> Overrides:
     """``--models DIR`` as a scenario override (as given: the records name it so; workers
-    share this working directory)."""
+    share this working directory). DIR is a directory, else a shipped one by its name
+    (``pouring``, ``realistic/pouring``), as a scenario's ``models`` key names it."""
     if not getattr(args, "models", None):
         return ()
-    if not Path(args.models).is_dir():
-        raise UserError(f"--models {args.models}: no such model directory")
+    if not Path(args.models).is_dir() and not shipped_path("models", args.models).is_dir():
+        raise UserError(
+            f"--models {args.models}: no such model directory, nor a shipped one "
+            f"({shipped_dir('models')})"
+        )
     return (("models", str(args.models)),)
 
 

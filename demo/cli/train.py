@@ -43,10 +43,10 @@ def _adapt(args: argparse.Namespace) -> int:
     if args.logs:
         if args.runs is not None:
             raise UserError("--runs counts simulated runs of --scenario; --logs teaches every log")
-        report = adapt_from_logs(args.task, args.logs, Path(args.out), models=args.models)
+        report = adapt_from_logs(
+            args.task, args.logs, Path(args.out), models=args.models, keep_vlm=args.keep_vlm
+        )
     else:
-        if args.models:
-            raise UserError("--models is for --logs; a scenario names its base models itself")
         report = adapt_task(
             args.task,
             args.scenario,
@@ -54,6 +54,8 @@ def _adapt(args: argparse.Namespace) -> int:
             Path(args.out),
             workers=args.workers,
             progress=not args.quiet,
+            models=args.models,
+            keep_vlm=args.keep_vlm,
         )
     kept = sum(r.success for r in report.runs)
     print(f"models written to {report.directory} ({kept} of {len(report.runs)} runs taught)")
@@ -117,9 +119,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--runs", type=positive_int, help="nominal runs of --scenario to teach (default 5)"
     )
     adapt.add_argument(
-        "--models", help="with --logs: the model directory to adapt (default the shipped one)"
+        "--models",
+        help="the model directory to adapt (default: the scenario's, else the shipped one)",
     )
     adapt.add_argument("--out", required=True, help="the adapted model directory")
+    adapt.add_argument(
+        "--keep-vlm",
+        action="store_true",
+        help="adapt the GMR alone and leave the VLM as it is (a change the camera does not "
+        "see: a wrist's error)",
+    )
     add_workers(adapt)
     add_quiet(adapt)
     adapt.set_defaults(func=_adapt)

@@ -47,6 +47,7 @@ from demo.run.rollout import Harness, build_rollout
 from demo.training.plan import training_scenario
 from detectors import GMRExpert, VLMModel, save_gmr_expert
 from detectors.manifest import MANIFEST_FILE, with_expected_states
+from detectors.shipped import shipped_dir
 from detectors.taught import (
     TAUGHT_FILE,
     TaughtData,
@@ -197,8 +198,11 @@ def adapt_task(
     workers: int = 2,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    models: str | None = None,
+    keep_vlm: bool = False,
 ) -> AdaptReport:
-    """Run the adaptation of the module docstring and write its model directory."""
+    """Run the adaptation of the module docstring and write its model directory (``models``:
+    the directory to adapt, default the scenario's; ``keep_vlm``: step 3 left out)."""
     t0 = time.perf_counter()
     scenario, task = load_scenario_and_task(scenario_path)
     if task is None or task.name != task_name:
@@ -207,16 +211,16 @@ def adapt_task(
             f"{scenario_path}: the scenario's task is {named!r}, not {task_name!r}; adapt the "
             "task the scenario runs"
         )
-    base_dir = models_dir(task.name, scenario.models)
-    models = load_models(task.name, base_dir)
+    base_dir = models_dir(task.name, models or scenario.models)
+    loaded = load_models(task.name, base_dir)
     taught = _taught(task, base_dir)
-    done = nominal_runs(scenario, task, models, runs, workers, progress)
+    done = nominal_runs(scenario, task, loaded, runs, workers, progress)
     source = {
         "scenario": str(scenario_path),
         "seed": scenario.seed,
         "stream_word": ADAPT_WORD,
     }
-    return teach(task, base_dir, models, taught, done, source, Path(out_dir), log, t0)
+    return teach(task, base_dir, loaded, taught, done, source, Path(out_dir), log, t0, keep_vlm)
 
 
 def teach(
@@ -229,10 +233,12 @@ def teach(
     out_dir: Path,
     log: Callable[[str], None] = print,
     t0: float | None = None,
+    keep_vlm: bool = False,
 ) -> AdaptReport:
     """Module steps 2-4 on ``done``, the nominal runs (simulated, or read from an executor's
     logs), and the directory written; ``source`` says in the provenance where they came from
-    (``scenario`` names them in the messages)."""
+    (``scenario`` names them in the messages). ``keep_vlm`` leaves the VLM as it is, for a
+    change that only the GMR's sensors see (a wrist's error)."""
     t0 = time.perf_counter() if t0 is None else t0
     good = [r for r in done if r.success]
     for r in done:
@@ -247,11 +253,15 @@ def teach(
     added = {s: [r.features[s] for r in good if s in r.features] for s in models.gmr.models}
     gmr = refit_with_taught(models.gmr, taught, added, seed=task.training.seed)
     base_expected = models.expected or expected_state_tables(task.skills)
-    vlm = adapt_vlm(models.vlm, base_expected, good, seed=task.training.seed)
+    if keep_vlm:
+        vlm = AdaptedVLM(models.vlm, dict(base_expected), {"kept": True})
+        log("VLM: kept as it is")
+    else:
+        vlm = adapt_vlm(models.vlm, base_expected, good, seed=task.training.seed)
+        log(_vlm_line(vlm.report))
     vlm_entry = vlm.report
-    log(_vlm_line(vlm_entry))
     entry = {
-        "base_models": str(base_dir),
+        "base_models": _named(base_dir),
         **source,
         "runs": [r.run for r in good],
         "runs_left_out": [r.run for r in done if not r.success],
@@ -335,8 +345,18 @@ def _write_directory(base: Path, out: Path, gmr: GMRExpert, taught: TaughtData) 
         for name in COPIED:
             if (base / name).exists():
                 shutil.copy2(base / name, out / name)
-    save_gmr_expert(gmr, out / "gmr.npz", {"adapted_from": str(base)})
+    save_gmr_expert(gmr, out / "gmr.npz", {"adapted_from": _named(base)})
     save_taught(taught, out / TAUGHT_FILE)
+
+
+def _named(directory: Path) -> str:
+    """A model directory as the provenance names it: a shipped one as ``models/NAME`` (the
+    same on every machine), any other by its path."""
+    try:
+        inside = directory.resolve().relative_to(shipped_dir("models").resolve())
+    except ValueError:
+        return str(directory)
+    return f"models/{inside.as_posix()}"
 
 
 def _provenance(base: Path, entry: dict, wall: float) -> dict:

@@ -97,9 +97,11 @@ def adapt_from_logs(
     out_dir: Path,
     models: str | None = None,
     log: Callable[[str], None] = print,
+    keep_vlm: bool = False,
 ) -> AdaptReport:
     """Teach ``task_name``'s models (``models``, default the shipped ones) the episodes in
-    ``paths`` and write the adapted directory (:func:`demo.training.adapt.teach`)."""
+    ``paths`` and write the adapted directory (:func:`demo.training.adapt.teach`; ``keep_vlm``
+    leaves the VLM as it is)."""
     t0 = time.perf_counter()
     task = load_task(task_name)
     base_dir = models_dir(task.name, models)
@@ -108,7 +110,7 @@ def adapt_from_logs(
     files = log_files(paths)
     done = [run_from_log(path, task, i) for i, path in enumerate(files)]
     source = {"scenario": "recorded episodes", "logs": [str(p.resolve()) for p in files]}
-    return teach(task, base_dir, loaded, taught, done, source, Path(out_dir), log, t0)
+    return teach(task, base_dir, loaded, taught, done, source, Path(out_dir), log, t0, keep_vlm)
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
