@@ -95,6 +95,16 @@ class NominalRun:
 
 
 @dataclass(frozen=True)
+class BaseModels:
+    """The model directory an adaptation starts from: where it is, its models and the GMR's
+    taught executions (which the refit keeps)."""
+
+    directory: Path
+    models: TaskModels
+    taught: TaughtData
+
+
+@dataclass(frozen=True)
 class AdaptReport:
     """What an adaptation wrote and from what."""
 
@@ -211,23 +221,19 @@ def adapt_task(
             f"{scenario_path}: the scenario's task is {named!r}, not {task_name!r}; adapt the "
             "task the scenario runs"
         )
-    base_dir = models_dir(task.name, models or scenario.models)
-    loaded = load_models(task.name, base_dir)
-    taught = _taught(task, base_dir)
-    done = nominal_runs(scenario, task, loaded, runs, workers, progress)
+    base = load_base(task, models or scenario.models)
+    done = nominal_runs(scenario, task, base.models, runs, workers, progress)
     source = {
         "scenario": str(scenario_path),
         "seed": scenario.seed,
         "stream_word": ADAPT_WORD,
     }
-    return teach(task, base_dir, loaded, taught, done, source, Path(out_dir), log, t0, keep_vlm)
+    return teach(task, base, done, source, Path(out_dir), log, t0, keep_vlm)
 
 
 def teach(
     task: TaskDefinition,
-    base_dir: Path,
-    models: TaskModels,
-    taught: TaughtData,
+    base: BaseModels,
     done: Sequence[NominalRun],
     source: Mapping,
     out_dir: Path,
@@ -240,6 +246,7 @@ def teach(
     (``scenario`` names them in the messages). ``keep_vlm`` leaves the VLM as it is, for a
     change that only the GMR's sensors see (a wrist's error)."""
     t0 = time.perf_counter() if t0 is None else t0
+    base_dir, models, taught = base.directory, base.models, base.taught
     good = [r for r in done if r.success]
     for r in done:
         if not r.success:
@@ -281,15 +288,24 @@ def teach(
     return AdaptReport(out_dir, tuple(done), provenance)
 
 
-def _taught(task: TaskDefinition, base_dir: Path) -> TaughtData:
-    """The base directory's taught executions, which every adaptation refits on."""
-    taught_path = base_dir / TAUGHT_FILE
+def load_base(task: TaskDefinition, models: str | None) -> BaseModels:
+    """The model directory ``models`` names (a scenario's ``models`` key; empty or None: the
+    shipped ``models/TASK``), with the taught executions every adaptation refits on.
+
+    Raises:
+        MissingModelsError: The directory lacks the models.
+        UserError: It has no ``taught.npz`` (the message names the command).
+    """
+    directory = models_dir(task.name, models or "")
+    loaded = load_models(task.name, directory)
+    taught_path = directory / TAUGHT_FILE
     if not taught_path.exists():
         raise UserError(
-            f"{base_dir} has no {TAUGHT_FILE} (the GMR's taught executions); write it with "
+            f"{directory} has no {TAUGHT_FILE} (the GMR's taught executions); write it with "
             f"`moe-demo train {task.name} --taught-only`"
         )
-    return load_taught(taught_path, rebuild_hint=f"moe-demo train {task.name} --taught-only")
+    taught = load_taught(taught_path, rebuild_hint=f"moe-demo train {task.name} --taught-only")
+    return BaseModels(directory, loaded, taught)
 
 
 def adapt_vlm(

@@ -24,9 +24,8 @@ import numpy as np
 
 from demo.config.task import TaskDefinition, load_task
 from demo.errors import UserError
-from demo.run.models import load_models, models_dir
 from demo.run.recorder import PHASES, executions
-from demo.training.adapt import AdaptReport, NominalRun, _taught, teach
+from demo.training.adapt import AdaptReport, NominalRun, load_base, teach
 
 SKILL_PHASE = PHASES.index("skill")
 ACTING_PHASES = tuple(PHASES.index(p) for p in ("reaction", "recovery"))
@@ -104,13 +103,11 @@ def adapt_from_logs(
     leaves the VLM as it is)."""
     t0 = time.perf_counter()
     task = load_task(task_name)
-    base_dir = models_dir(task.name, models)
-    loaded = load_models(task.name, base_dir)
-    taught = _taught(task, base_dir)
+    base = load_base(task, models)
     files = log_files(paths)
     done = [run_from_log(path, task, i) for i, path in enumerate(files)]
     source = {"scenario": "recorded episodes", "logs": [str(p.resolve()) for p in files]}
-    return teach(task, base_dir, loaded, taught, done, source, Path(out_dir), log, t0, keep_vlm)
+    return teach(task, base, done, source, Path(out_dir), log, t0, keep_vlm)
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
