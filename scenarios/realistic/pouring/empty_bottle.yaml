@@ -7,7 +7,8 @@ name: realistic_pouring_empty_bottle
 camera:
   latency: 0.035
   latency_jitter: 0.001
-# The wrist's error at rest, as one Panda read it (N, then Nm): franka_ros issue 404.
+# The wrist's error at rest, as one Panda read it (N, then Nm):
+# https://github.com/frankarobotics/franka_ros/issues/404
 sensors:
   rest_wrench: [1.40, -0.37, 1.72, 0.003, 0.45, -0.15]
 # The shipped models adapted to it from five nominal runs of nominal.yaml
